@@ -1,0 +1,250 @@
+//! `zenarm`: the command line of zenarm.
+//!
+//! Today it answers kinematics questions about a robot model (a preset, a TOML
+//! model file or a URDF). The controller commands (`up`, `power`, `home`, …) join
+//! as their issues land.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand};
+use serde::Serialize;
+use zenarm_kinematics::{
+    RobotModel,
+    model::presets,
+    rotation::{rotation_to_quaternion, rotation_to_rpy},
+    singularity::SingularityThresholds,
+    structure::ArmStructure,
+    workspace::{Region, Workspace},
+};
+
+#[derive(Parser)]
+#[command(
+    name = "zenarm",
+    version,
+    about = "zenarm — an open controller for 6-axis arms (simulated Stäubli RX60 by default)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Forward kinematics: the flange pose of joint angles (degrees unless --rad).
+    Fk {
+        #[command(flatten)]
+        robot: RobotArgs,
+        /// Joint values, one per joint (degrees, or radians with --rad).
+        #[arg(allow_negative_numbers = true, required = true)]
+        joints: Vec<f64>,
+        /// Joint values are in radians.
+        #[arg(long)]
+        rad: bool,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Is a wrist-centre position (mm) inside the theoretical workspace (thesis fig. 8.1)?
+    Workspace {
+        #[command(flatten)]
+        robot: RobotArgs,
+        /// x y z in millimetres.
+        #[arg(allow_negative_numbers = true, num_args = 3, required = true)]
+        point_mm: Vec<f64>,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print a robot model as a TOML model file.
+    Model {
+        #[command(flatten)]
+        robot: RobotArgs,
+    },
+    /// List the built-in robots.
+    Robots,
+}
+
+#[derive(Args)]
+struct RobotArgs {
+    /// Built-in robot: rx60 (default), rx60l, puma560.
+    #[arg(long, default_value = "rx60", conflicts_with_all = ["model", "urdf"])]
+    robot: String,
+    /// A TOML model file instead of a built-in robot.
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// A URDF file instead of a built-in robot.
+    #[arg(long)]
+    urdf: Option<PathBuf>,
+    /// With --urdf: the tip link of the chain (default: the only leaf link).
+    #[arg(long, requires = "urdf")]
+    tip: Option<String>,
+}
+
+impl RobotArgs {
+    fn load(&self) -> Result<RobotModel> {
+        if let Some(p) = &self.model {
+            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            return RobotModel::from_toml_str(&text).with_context(|| format!("in model file {}", p.display()));
+        }
+        if let Some(p) = &self.urdf {
+            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            return RobotModel::from_urdf_str(&text, self.tip.as_deref())
+                .with_context(|| format!("in URDF {}", p.display()));
+        }
+        match presets::by_name(&self.robot) {
+            Some(m) => Ok(m),
+            None => bail!(
+                "unknown robot `{}`: choose one of {} (see `zenarm robots`)",
+                self.robot,
+                presets::NAMES.join(", ")
+            ),
+        }
+    }
+}
+
+#[derive(Serialize)]
+struct FkReport {
+    robot: String,
+    joints_deg: Vec<f64>,
+    position_mm: [f64; 3],
+    rotation: [[f64; 3]; 3],
+    rpy_deg: [f64; 3],
+    quaternion_wxyz: [f64; 4],
+    wrist_centre_mm: Option<[f64; 3]>,
+    singularities: Option<SingularityJson>,
+    limit_violation: Option<String>,
+}
+
+#[derive(Serialize)]
+struct SingularityJson {
+    wrist: f64,
+    elbow: f64,
+    shoulder_mm: f64,
+    kinds: Vec<zenarm_kinematics::singularity::SingularityKind>,
+}
+
+fn mm(v: &nalgebra::Vector3<f64>) -> [f64; 3] {
+    [v.x * 1e3, v.y * 1e3, v.z * 1e3]
+}
+
+fn fk(robot: &RobotArgs, joints: &[f64], rad: bool, json: bool) -> Result<()> {
+    let m = robot.load()?;
+    if joints.len() != m.dof() {
+        bail!("{} has {} joints but {} values were given", m.name(), m.dof(), joints.len());
+    }
+    let q: Vec<f64> = if rad { joints.to_vec() } else { joints.iter().map(|d| d.to_radians()).collect() };
+    let t = m.fk(&q)?;
+    let r = t.rotation.matrix();
+    let rpy = rotation_to_rpy(&t.rotation).first;
+    let quat = rotation_to_quaternion(&t.rotation).first;
+    let arm = ArmStructure::detect(&m).ok();
+    let sing = if arm.is_some() { m.singularities(&q, &SingularityThresholds::default()).ok() } else { None };
+    let report = FkReport {
+        robot: m.name().into(),
+        joints_deg: q.iter().map(|v| v.to_degrees()).collect(),
+        position_mm: mm(&t.translation.vector),
+        rotation: [
+            [r[(0, 0)], r[(0, 1)], r[(0, 2)]],
+            [r[(1, 0)], r[(1, 1)], r[(1, 2)]],
+            [r[(2, 0)], r[(2, 1)], r[(2, 2)]],
+        ],
+        rpy_deg: [rpy.roll.to_degrees(), rpy.pitch.to_degrees(), rpy.yaw.to_degrees()],
+        quaternion_wxyz: [quat.w, quat.i, quat.j, quat.k],
+        wrist_centre_mm: arm.map(|a| mm(&a.wrist_centre(&t))),
+        singularities: sing.map(|s| SingularityJson {
+            wrist: s.wrist,
+            elbow: s.elbow,
+            shoulder_mm: s.shoulder_m * 1e3,
+            kinds: s.kinds,
+        }),
+        limit_violation: m.first_limit_violation(&q).map(|i| m.joints()[i].name.clone()),
+    };
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    println!("{} — flange pose", report.robot);
+    println!(
+        "  position   x {:9.3}  y {:9.3}  z {:9.3}  mm",
+        report.position_mm[0], report.position_mm[1], report.position_mm[2]
+    );
+    println!("  rpy        r {:9.3}  p {:9.3}  y {:9.3}  deg", report.rpy_deg[0], report.rpy_deg[1], report.rpy_deg[2]);
+    let qn = report.quaternion_wxyz;
+    println!("  quaternion w {:.6}  x {:.6}  y {:.6}  z {:.6}", qn[0], qn[1], qn[2], qn[3]);
+    for row in report.rotation {
+        println!("  R          [{:9.6} {:9.6} {:9.6}]", row[0], row[1], row[2]);
+    }
+    if let Some(w) = report.wrist_centre_mm {
+        println!("  wrist centre {:9.3} {:9.3} {:9.3} mm", w[0], w[1], w[2]);
+    }
+    if let Some(s) = &report.singularities {
+        let kinds = if s.kinds.is_empty() { "none".to_string() } else { format!("{:?}", s.kinds) };
+        println!("  singular: {kinds} (wrist {:.4}, elbow {:.4}, shoulder {:.1} mm)", s.wrist, s.elbow, s.shoulder_mm);
+    }
+    if let Some(j) = &report.limit_violation {
+        println!("  warning: {j} is outside its limits");
+    }
+    Ok(())
+}
+
+fn workspace(robot: &RobotArgs, p: &[f64], json: bool) -> Result<()> {
+    let m = robot.load()?;
+    let w = Workspace::of(&m).context("the workspace model needs an RX60-class arm")?;
+    let point = nalgebra::Vector3::new(p[0], p[1], p[2]) / 1e3;
+    let region = w.classify(&point, 1e-6)?;
+    let (name, distance_mm) = match region {
+        Region::Inside => ("inside".to_string(), 0.0),
+        Region::OnBorder(b) => {
+            let mut parts = vec![];
+            if b.outer_sphere {
+                parts.push("outer sphere");
+            }
+            if b.inner_sphere {
+                parts.push("inner sphere");
+            }
+            if b.inner_cylinder {
+                parts.push("inner cylinder");
+            }
+            (format!("on the border ({})", parts.join(" and ")), 0.0)
+        }
+        Region::Outside { distance } => ("outside".to_string(), distance * 1e3),
+    };
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({ "robot": m.name(), "point_mm": p, "region": name, "distance_mm": distance_mm })
+        );
+    } else if distance_mm > 0.0 {
+        println!(
+            "{}: ({}, {}, {}) mm is outside the workspace, {distance_mm:.3} mm from it",
+            m.name(),
+            p[0],
+            p[1],
+            p[2]
+        );
+    } else {
+        println!("{}: ({}, {}, {}) mm is {name}", m.name(), p[0], p[1], p[2]);
+    }
+    Ok(())
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Fk { robot, joints, rad, json } => fk(&robot, &joints, rad, json),
+        Command::Workspace { robot, point_mm, json } => workspace(&robot, &point_mm, json),
+        Command::Model { robot } => {
+            print!("{}", robot.load()?.to_toml_string()?);
+            Ok(())
+        }
+        Command::Robots => {
+            for n in presets::NAMES {
+                if let Some(m) = presets::by_name(n) {
+                    println!("{n:8} {}", m.name());
+                }
+            }
+            Ok(())
+        }
+    }
+}

@@ -1,0 +1,2 @@
+//! Placeholder; the FK benchmark is written next.
+fn main() {}

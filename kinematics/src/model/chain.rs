@@ -1,0 +1,310 @@
+//! The three chain descriptions and their compiled (precomputed) forms.
+
+use nalgebra::{Matrix3, Rotation3, Translation3, Vector3};
+
+use super::{Joint, JointKind};
+use crate::error::{KinematicsError, Result};
+use crate::rotation::skew;
+use crate::screw::Twist;
+use crate::transform::Pose;
+
+/// One link in **standard** (distal) Denavit–Hartenberg parameters.
+///
+/// # Math
+/// A_i = R_z(θ_i) · T_z(d_i) · T_x(a_i) · R_x(α_i), with θ_i = q_i + `theta_offset`
+/// for a revolute joint and d_i = `d` + q_i for a prismatic one (thesis section 2.1,
+/// written in the usual layout; the thesis's eq. 2.1 is the same product in its layout).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DhLink {
+    /// d_i: offset along z_{i−1} (m).
+    pub d: f64,
+    /// a_i: length along x_i (m).
+    pub a: f64,
+    /// α_i: twist about x_i (rad).
+    pub alpha: f64,
+    /// Constant added to the joint variable of a revolute joint (rad).
+    pub theta_offset: f64,
+}
+
+/// One link in **modified** (proximal, Craig) Denavit–Hartenberg parameters.
+///
+/// # Math
+/// A_i = R_x(α_{i−1}) · T_x(a_{i−1}) · R_z(θ_i) · T_z(d_i)   (Craig, *Introduction to
+/// Robotics*, eq. 3.6). `alpha` and `a` are those of the **previous** axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ModifiedDhLink {
+    /// α_{i−1}: twist about x_{i−1} (rad).
+    pub alpha: f64,
+    /// a_{i−1}: length along x_{i−1} (m).
+    pub a: f64,
+    /// Constant added to the joint variable of a revolute joint (rad).
+    pub theta_offset: f64,
+    /// d_i: offset along z_i (m).
+    pub d: f64,
+}
+
+/// A chain in product-of-exponentials form (the thesis's "screw method", section 2.2).
+///
+/// # Math
+/// T(q) = e^{[𝒮₁]q₁} ⋯ e^{[𝒮ₙ]qₙ} · M   (Lynch & Park eq. 4.14), every 𝒮ᵢ a unit
+/// screw in the chain's frame 0 at q = 0, M = `link_homes[n−1]` the flange at q = 0.
+/// Link frame i is e^{[𝒮₁]q₁} ⋯ e^{[𝒮ᵢ]qᵢ} · `link_homes[i]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PoeChain {
+    /// Unit screw axis of each joint at the zero configuration.
+    pub screws: Vec<Twist>,
+    /// Frame of each link at the zero configuration; the last is the flange M.
+    pub link_homes: Vec<Pose>,
+}
+
+/// A kinematic chain in one of the three descriptions.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Chain {
+    /// Standard Denavit–Hartenberg.
+    Dh(Vec<DhLink>),
+    /// Modified (Craig) Denavit–Hartenberg.
+    ModifiedDh(Vec<ModifiedDhLink>),
+    /// Product of exponentials.
+    Poe(PoeChain),
+}
+
+impl Chain {
+    /// Number of links (= joints).
+    pub fn len(&self) -> usize {
+        match self {
+            Chain::Dh(l) => l.len(),
+            Chain::ModifiedDh(l) => l.len(),
+            Chain::Poe(p) => p.screws.len(),
+        }
+    }
+
+    /// `true` for a chain without links.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The convention's name as used in model files.
+    pub fn convention(&self) -> &'static str {
+        match self {
+            Chain::Dh(_) => "dh",
+            Chain::ModifiedDh(_) => "modified-dh",
+            Chain::Poe(_) => "poe",
+        }
+    }
+}
+
+/// A DH link with cos α, sin α precomputed.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct DhC {
+    prismatic: bool,
+    d: f64,
+    a: f64,
+    ca: f64,
+    sa: f64,
+    off: f64,
+}
+
+/// A POE joint with [ω]×, [ω]×², [ω]×v and [ω]×²v precomputed.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PoeC {
+    prismatic: bool,
+    screw: Twist,
+    k: Matrix3<f64>,
+    k2: Matrix3<f64>,
+    kv: Vector3<f64>,
+    k2v: Vector3<f64>,
+}
+
+/// The compiled chain used by FK and Jacobians.
+#[derive(Debug, Clone)]
+pub(crate) enum Compiled {
+    Dh(Vec<DhC>),
+    Mdh(Vec<DhC>),
+    Poe(Vec<PoeC>, Vec<Pose>),
+}
+
+fn finite(field: String, vals: &[f64]) -> Result<()> {
+    if vals.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(KinematicsError::InvalidModel { field, message: "not finite".into() })
+    }
+}
+
+impl Compiled {
+    pub(crate) fn new(chain: &Chain, joints: &[Joint]) -> Result<Self> {
+        let prismatic = |i: usize| joints[i].kind == JointKind::Prismatic;
+        Ok(match chain {
+            Chain::Dh(links) => {
+                let mut out = Vec::with_capacity(links.len());
+                for (i, l) in links.iter().enumerate() {
+                    finite(format!("chain.links[{i}]"), &[l.d, l.a, l.alpha, l.theta_offset])?;
+                    let (sa, ca) = l.alpha.sin_cos();
+                    out.push(DhC { prismatic: prismatic(i), d: l.d, a: l.a, ca, sa, off: l.theta_offset });
+                }
+                Compiled::Dh(out)
+            }
+            Chain::ModifiedDh(links) => {
+                let mut out = Vec::with_capacity(links.len());
+                for (i, l) in links.iter().enumerate() {
+                    finite(format!("chain.links[{i}]"), &[l.d, l.a, l.alpha, l.theta_offset])?;
+                    let (sa, ca) = l.alpha.sin_cos();
+                    out.push(DhC { prismatic: prismatic(i), d: l.d, a: l.a, ca, sa, off: l.theta_offset });
+                }
+                Compiled::Mdh(out)
+            }
+            Chain::Poe(p) => {
+                if p.link_homes.len() != p.screws.len() {
+                    return Err(KinematicsError::InvalidModel {
+                        field: "chain.link_homes".into(),
+                        message: format!("{} screws but {} link frames", p.screws.len(), p.link_homes.len()),
+                    });
+                }
+                let mut out = Vec::with_capacity(p.screws.len());
+                for (i, s) in p.screws.iter().enumerate() {
+                    finite(format!("chain.screws[{i}]"), &[s.omega.x, s.omega.y, s.omega.z, s.v.x, s.v.y, s.v.z])?;
+                    let pr = prismatic(i);
+                    let (norm, what) = if pr { (s.v.norm(), "axis") } else { (s.omega.norm(), "axis") };
+                    if (norm - 1.0).abs() > 1e-9 || (pr && s.omega.norm() > 1e-12) {
+                        return Err(KinematicsError::InvalidModel {
+                            field: format!("chain.screws[{i}].{what}"),
+                            message: format!(
+                                "a {} joint needs a unit screw, got |axis| = {norm}",
+                                if pr { "prismatic" } else { "revolute" }
+                            ),
+                        });
+                    }
+                    let k = skew(&s.omega);
+                    let k2 = k * k;
+                    out.push(PoeC { prismatic: pr, screw: *s, k, k2, kv: k * s.v, k2v: k2 * s.v });
+                }
+                Compiled::Poe(out, p.link_homes.clone())
+            }
+        })
+    }
+}
+
+/// Local transform of a standard DH link.
+#[inline(always)]
+fn dh_local(l: &DhC, q: f64) -> (Matrix3<f64>, Vector3<f64>) {
+    let (theta, d) = if l.prismatic { (l.off, l.d + q) } else { (q + l.off, l.d) };
+    let (st, ct) = theta.sin_cos();
+    let r = Matrix3::new(ct, -st * l.ca, st * l.sa, st, ct * l.ca, -ct * l.sa, 0.0, l.sa, l.ca);
+    (r, Vector3::new(l.a * ct, l.a * st, d))
+}
+
+/// Local transform of a modified DH link.
+#[inline(always)]
+fn mdh_local(l: &DhC, q: f64) -> (Matrix3<f64>, Vector3<f64>) {
+    let (theta, d) = if l.prismatic { (l.off, l.d + q) } else { (q + l.off, l.d) };
+    let (st, ct) = theta.sin_cos();
+    let r = Matrix3::new(ct, -st, 0.0, st * l.ca, ct * l.ca, -l.sa, st * l.sa, ct * l.sa, l.ca);
+    (r, Vector3::new(l.a, -l.sa * d, l.ca * d))
+}
+
+/// e^{[𝒮]q} of a precompiled POE joint (Rodrigues, Lynch & Park eq. 3.51 and 3.88).
+#[inline(always)]
+fn poe_exp(j: &PoeC, q: f64) -> (Matrix3<f64>, Vector3<f64>) {
+    if j.prismatic {
+        return (Matrix3::identity(), j.screw.v * q);
+    }
+    let (s, c) = q.sin_cos();
+    let r = Matrix3::identity() + j.k * s + j.k2 * (1.0 - c);
+    let p = j.screw.v * q + j.kv * (1.0 - c) + j.k2v * (q - s);
+    (r, p)
+}
+
+/// Applies `(r, p)` on the right of the accumulated `(rt, pt)`: T ← T·A.
+#[inline(always)]
+fn mul_right(rt: &mut Matrix3<f64>, pt: &mut Vector3<f64>, r: &Matrix3<f64>, p: &Vector3<f64>) {
+    *pt += *rt * p;
+    *rt *= r;
+}
+
+fn pose(r: Matrix3<f64>, p: Vector3<f64>) -> Pose {
+    Pose::from_parts(Translation3::from(p), Rotation3::from_matrix_unchecked(r))
+}
+
+/// Visits the chain: `frame(i, T_i)` gets each link frame (chain frame 0 = `start`),
+/// `axis(i, ω_i, point_i)` each joint axis in the same frame as `start`.
+/// Returns the flange. Joint count and finiteness must have been checked.
+#[inline(always)]
+pub(crate) fn walk(
+    c: &Compiled,
+    start: &Pose,
+    q: &[f64],
+    mut frame: impl FnMut(usize, &Pose),
+    mut axis: impl FnMut(usize, &Twist),
+) -> Pose {
+    let mut rt = *start.rotation.matrix();
+    let mut pt = start.translation.vector;
+    match c {
+        Compiled::Dh(links) => {
+            for (i, (l, &qi)) in links.iter().zip(q).enumerate() {
+                // Joint i moves about (or along) z_{i−1}, through o_{i−1}.
+                let z = rt.column(2).into_owned();
+                axis(i, &if l.prismatic { Twist::prismatic(z) } else { Twist::revolute(z, pt) });
+                let (r, p) = dh_local(l, qi);
+                mul_right(&mut rt, &mut pt, &r, &p);
+                frame(i, &pose(rt, pt));
+            }
+            pose(rt, pt)
+        }
+        Compiled::Mdh(links) => {
+            for (i, (l, &qi)) in links.iter().zip(q).enumerate() {
+                let (r, p) = mdh_local(l, qi);
+                mul_right(&mut rt, &mut pt, &r, &p);
+                // Joint i moves about (or along) z_i, through o_i.
+                let z = rt.column(2).into_owned();
+                axis(i, &if l.prismatic { Twist::prismatic(z) } else { Twist::revolute(z, pt) });
+                frame(i, &pose(rt, pt));
+            }
+            pose(rt, pt)
+        }
+        Compiled::Poe(joints, homes) => {
+            for (i, (j, &qi)) in joints.iter().zip(q).enumerate() {
+                // 𝒮ᵢ in the start frame: Ad_{start·e^{[𝒮₁]q₁}⋯e^{[𝒮ᵢ₋₁]qᵢ₋₁}} 𝒮ᵢ (Lynch & Park eq. 5.11).
+                let w = rt * j.screw.omega;
+                axis(i, &Twist { omega: w, v: pt.cross(&w) + rt * j.screw.v });
+                let (r, p) = poe_exp(j, qi);
+                mul_right(&mut rt, &mut pt, &r, &p);
+                let h = &homes[i];
+                frame(i, &pose(rt * h.rotation.matrix(), pt + rt * h.translation.vector));
+            }
+            let m = homes.last().copied().unwrap_or_else(Pose::identity);
+            pose(rt * m.rotation.matrix(), pt + rt * m.translation.vector)
+        }
+    }
+}
+
+/// The flange pose only (the hot path: no callbacks, no link frames).
+#[inline]
+pub(crate) fn flange(c: &Compiled, start: &Pose, q: &[f64]) -> Pose {
+    let mut rt = *start.rotation.matrix();
+    let mut pt = start.translation.vector;
+    match c {
+        Compiled::Dh(links) => {
+            for (l, &qi) in links.iter().zip(q) {
+                let (r, p) = dh_local(l, qi);
+                mul_right(&mut rt, &mut pt, &r, &p);
+            }
+        }
+        Compiled::Mdh(links) => {
+            for (l, &qi) in links.iter().zip(q) {
+                let (r, p) = mdh_local(l, qi);
+                mul_right(&mut rt, &mut pt, &r, &p);
+            }
+        }
+        Compiled::Poe(joints, homes) => {
+            for (j, &qi) in joints.iter().zip(q) {
+                let (r, p) = poe_exp(j, qi);
+                mul_right(&mut rt, &mut pt, &r, &p);
+            }
+            if let Some(m) = homes.last() {
+                pt += rt * m.translation.vector;
+                rt *= m.rotation.matrix();
+            }
+        }
+    }
+    pose(rt, pt)
+}

@@ -1,0 +1,253 @@
+//! Built-in robots: Stäubli RX60 (the default), RX60L and Puma 560, each in
+//! standard DH, modified DH and product-of-exponentials form.
+//!
+//! The three forms of one arm are written down independently (not converted
+//! from one another) and the tests check that they give the same FK to 1e-12 m.
+//!
+//! # Stäubli RX60
+//! Geometry from the thesis's class `StaeubliRX60(290, 341, 49, 310)` and
+//! `reference/rx60.md` (manufacturer's manual D28045004E): d1 = 341 mm (base to
+//! shoulder), d2 = 49 mm (shoulder offset along the axis-2 direction), a2 = 290 mm
+//! (upper arm), d4 = 310 mm (forearm to the wrist centre). The chain ends at the
+//! **wrist centre**, like the thesis's `DK` (no flange length: the real flange is
+//! ≈ 65 mm further, unconfirmed; add it as the tool frame). At q = 0 the arm points
+//! straight up, the end frame is at (0, 49, 941) mm with identity orientation, and
+//! the joint axes are z, y, y, z, y, z (errata, "Kinematics").
+//! Joint ranges and nominal speeds: `rx60.md` ("Joints").
+//!
+//! The thesis's Table 2.1 mixes conventions (errata); the tables here were derived
+//! anew from the zero pose above and checked against the listing's `DK`.
+//!
+//! # Puma 560
+//! Standard DH parameters of Corke & Armstrong-Hélouvry (the "Robotics Toolbox"
+//! model): a2 = 431.8 mm, a3 = 20.3 mm, d3 = 150.05 mm, d4 = 431.8 mm; joint
+//! ranges from the same model. Speeds are **assumed** round values (no datasheet
+//! figure at hand): 180 °/s for J1–J3, 360 °/s for J4–J6.
+
+use std::f64::consts::FRAC_PI_2 as H;
+
+use nalgebra::{Matrix3, Rotation3, Translation3, Vector3};
+
+use super::{Chain, DhLink, Joint, JointKind, JointLimits, ModifiedDhLink, PoeChain, RobotModel};
+use crate::screw::Twist;
+use crate::transform::Pose;
+
+/// Which of the three descriptions to build.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Convention {
+    /// Standard Denavit–Hartenberg.
+    Dh,
+    /// Modified (Craig) Denavit–Hartenberg.
+    ModifiedDh,
+    /// Product of exponentials.
+    Poe,
+}
+
+/// Names accepted by [`by_name`].
+pub const NAMES: [&str; 3] = ["rx60", "rx60l", "puma560"];
+
+/// A preset by name (`rx60`, `rx60l`, `puma560`; case-insensitive), in standard DH.
+///
+/// # Example
+/// ```
+/// use zenarm_kinematics::model::presets;
+/// assert_eq!(presets::by_name("RX60").unwrap().name(), "Stäubli RX60");
+/// assert!(presets::by_name("ur5").is_none());
+/// ```
+pub fn by_name(name: &str) -> Option<RobotModel> {
+    by_name_as(name, Convention::Dh)
+}
+
+/// A preset by name in the given convention.
+pub fn by_name_as(name: &str, c: Convention) -> Option<RobotModel> {
+    match name.to_ascii_lowercase().as_str() {
+        "rx60" => Some(rx60_as(c)),
+        "rx60l" => Some(rx60l_as(c)),
+        "puma560" | "puma" => Some(puma560_as(c)),
+        _ => None,
+    }
+}
+
+fn deg(d: f64) -> f64 {
+    d.to_radians()
+}
+
+fn revolute(name: &str, min_deg: f64, max_deg: f64, speed_deg_s: f64) -> Joint {
+    Joint {
+        name: name.into(),
+        kind: JointKind::Revolute,
+        limits: JointLimits { min: deg(min_deg), max: deg(max_deg), max_speed: deg(speed_deg_s) },
+    }
+}
+
+fn trusted(name: &str, chain: Chain, joints: Vec<Joint>) -> RobotModel {
+    // Preset constants are fixed at compile time and each preset is built and checked
+    // by the unit tests below, so this error is not reachable from any input.
+    match RobotModel::new(name, chain, joints, Pose::identity(), Pose::identity()) {
+        Ok(m) => m,
+        Err(e) => unreachable!("built-in preset {name} is invalid: {e}"),
+    }
+}
+
+fn rx60_joints() -> Vec<Joint> {
+    vec![
+        revolute("J1", -160.0, 160.0, 287.0),
+        revolute("J2", -127.5, 127.5, 287.0),
+        revolute("J3", -134.5, 134.5, 319.0),
+        revolute("J4", -270.0, 270.0, 410.0),
+        revolute("J5", -109.5, 120.5, 320.0),
+        revolute("J6", -270.0, 270.0, 700.0),
+    ]
+}
+
+/// Geometry of the RX60 family in metres: (d1, d2, a2, d4).
+fn rx60_family(name: &str, d1: f64, d2: f64, a2: f64, d4: f64, c: Convention) -> RobotModel {
+    let chain = match c {
+        Convention::Dh => Chain::Dh(vec![
+            DhLink { d: d1, a: 0.0, alpha: -H, theta_offset: 0.0 },
+            DhLink { d: d2, a: a2, alpha: 0.0, theta_offset: -H },
+            DhLink { d: 0.0, a: 0.0, alpha: H, theta_offset: H },
+            DhLink { d: d4, a: 0.0, alpha: -H, theta_offset: 0.0 },
+            DhLink { d: 0.0, a: 0.0, alpha: H, theta_offset: 0.0 },
+            DhLink { d: 0.0, a: 0.0, alpha: 0.0, theta_offset: 0.0 },
+        ]),
+        Convention::ModifiedDh => Chain::ModifiedDh(vec![
+            ModifiedDhLink { alpha: 0.0, a: 0.0, theta_offset: 0.0, d: d1 },
+            ModifiedDhLink { alpha: -H, a: 0.0, theta_offset: -H, d: d2 },
+            ModifiedDhLink { alpha: 0.0, a: a2, theta_offset: H, d: 0.0 },
+            ModifiedDhLink { alpha: H, a: 0.0, theta_offset: 0.0, d: d4 },
+            ModifiedDhLink { alpha: -H, a: 0.0, theta_offset: 0.0, d: 0.0 },
+            ModifiedDhLink { alpha: H, a: 0.0, theta_offset: 0.0, d: 0.0 },
+        ]),
+        Convention::Poe => {
+            // Joint axes at zero (z, y, y, z, y, z) and a point on each.
+            let (z, y) = (Vector3::z(), Vector3::y());
+            let shoulder = Vector3::new(0.0, 0.0, d1);
+            let elbow = Vector3::new(0.0, d2, d1 + a2);
+            let wrist = Vector3::new(0.0, d2, d1 + a2 + d4);
+            let screws = vec![
+                Twist::revolute(z, Vector3::zeros()),
+                Twist::revolute(y, shoulder),
+                Twist::revolute(y, elbow),
+                Twist::revolute(z, elbow),
+                Twist::revolute(y, wrist),
+                Twist::revolute(z, wrist),
+            ];
+            // Link frames at zero: those of the thesis's DK (frame i has z along axis i).
+            let x_up = Matrix3::new(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0); // x = +z, y = +x, z = +y
+            let z_y = Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0); // x = +x, y = −z, z = +y
+            let f = |r: Matrix3<f64>, p: Vector3<f64>| {
+                Pose::from_parts(Translation3::from(p), Rotation3::from_matrix_unchecked(r))
+            };
+            let link_homes = vec![
+                f(Matrix3::identity(), shoulder),
+                f(x_up, Vector3::new(0.0, d2, d1)),
+                f(z_y, elbow),
+                f(Matrix3::identity(), elbow),
+                f(z_y, wrist),
+                f(Matrix3::identity(), wrist),
+            ];
+            Chain::Poe(PoeChain { screws, link_homes })
+        }
+    };
+    trusted(name, chain, rx60_joints())
+}
+
+/// The Stäubli RX60 (standard arm) in standard DH form — the default robot.
+///
+/// # Example
+/// ```
+/// use zenarm_kinematics::model::presets;
+/// let m = presets::rx60();
+/// assert_eq!(m.joints()[3].limits.max.to_degrees().round(), 270.0);
+/// ```
+pub fn rx60() -> RobotModel {
+    rx60_as(Convention::Dh)
+}
+
+/// The Stäubli RX60 in the given convention.
+pub fn rx60_as(c: Convention) -> RobotModel {
+    rx60_family("Stäubli RX60", 0.341, 0.049, 0.290, 0.310, c)
+}
+
+/// The Stäubli RX60L (long arm: a2 = d4 = 400 mm; `rx60.md`), standard DH.
+pub fn rx60l() -> RobotModel {
+    rx60l_as(Convention::Dh)
+}
+
+/// The Stäubli RX60L in the given convention.
+pub fn rx60l_as(c: Convention) -> RobotModel {
+    rx60_family("Stäubli RX60L", 0.341, 0.049, 0.400, 0.400, c)
+}
+
+/// The Puma 560, standard DH.
+pub fn puma560() -> RobotModel {
+    puma560_as(Convention::Dh)
+}
+
+/// The Puma 560 in the given convention.
+pub fn puma560_as(c: Convention) -> RobotModel {
+    let (a2, a3, d3, d4) = (0.4318, 0.0203, 0.15005, 0.4318);
+    let chain = match c {
+        Convention::Dh => Chain::Dh(vec![
+            DhLink { d: 0.0, a: 0.0, alpha: H, theta_offset: 0.0 },
+            DhLink { d: 0.0, a: a2, alpha: 0.0, theta_offset: 0.0 },
+            DhLink { d: d3, a: a3, alpha: -H, theta_offset: 0.0 },
+            DhLink { d: d4, a: 0.0, alpha: H, theta_offset: 0.0 },
+            DhLink { d: 0.0, a: 0.0, alpha: -H, theta_offset: 0.0 },
+            DhLink { d: 0.0, a: 0.0, alpha: 0.0, theta_offset: 0.0 },
+        ]),
+        Convention::ModifiedDh => Chain::ModifiedDh(vec![
+            ModifiedDhLink { alpha: 0.0, a: 0.0, theta_offset: 0.0, d: 0.0 },
+            ModifiedDhLink { alpha: H, a: 0.0, theta_offset: 0.0, d: 0.0 },
+            ModifiedDhLink { alpha: 0.0, a: a2, theta_offset: 0.0, d: d3 },
+            ModifiedDhLink { alpha: -H, a: a3, theta_offset: 0.0, d: d4 },
+            ModifiedDhLink { alpha: H, a: 0.0, theta_offset: 0.0, d: 0.0 },
+            ModifiedDhLink { alpha: -H, a: 0.0, theta_offset: 0.0, d: 0.0 },
+        ]),
+        Convention::Poe => {
+            // At zero the upper arm lies along +x, the forearm points up; axes z, −y, −y, z, −y, z.
+            let (z, ny) = (Vector3::z(), -Vector3::y());
+            let elbow = Vector3::new(a2, 0.0, 0.0);
+            let forearm = Vector3::new(a2 + a3, -d3, 0.0);
+            let wrist = Vector3::new(a2 + a3, -d3, d4);
+            let screws = vec![
+                Twist::revolute(z, Vector3::zeros()),
+                Twist::revolute(ny, Vector3::zeros()),
+                Twist::revolute(ny, elbow),
+                Twist::revolute(z, forearm),
+                Twist::revolute(ny, wrist),
+                Twist::revolute(z, wrist),
+            ];
+            let t = |p: Vector3<f64>| Pose::from_parts(Translation3::from(p), Rotation3::identity());
+            let link_homes = vec![t(Vector3::zeros()), t(elbow), t(forearm), t(wrist), t(wrist), t(wrist)];
+            Chain::Poe(PoeChain { screws, link_homes })
+        }
+    };
+    let joints = vec![
+        revolute("J1", -160.0, 160.0, 180.0),
+        revolute("J2", -225.0, 45.0, 180.0),
+        revolute("J3", -45.0, 225.0, 180.0),
+        revolute("J4", -110.0, 170.0, 360.0),
+        revolute("J5", -100.0, 100.0, 360.0),
+        revolute("J6", -266.0, 266.0, 360.0),
+    ];
+    trusted("Puma 560", chain, joints)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_preset_builds_in_every_convention() {
+        for name in NAMES {
+            for c in [Convention::Dh, Convention::ModifiedDh, Convention::Poe] {
+                let m = by_name_as(name, c).expect("preset exists");
+                assert_eq!(m.dof(), 6, "{name} {c:?}");
+                assert_eq!(m.chain().len(), 6);
+            }
+        }
+    }
+}
