@@ -93,15 +93,49 @@ impl Chain {
     }
 }
 
+/// The twist α of a DH link, with the right angles most arms use kept exact.
+#[derive(Debug, Clone, Copy)]
+enum Twist90 {
+    Zero,
+    PlusHalf,
+    MinusHalf,
+    General,
+}
+
 /// A DH link with cos α, sin α precomputed.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct DhC {
     prismatic: bool,
+    kind: Twist90,
     d: f64,
     a: f64,
     ca: f64,
     sa: f64,
     off: f64,
+}
+
+impl DhC {
+    fn new(prismatic: bool, d: f64, a: f64, alpha: f64, off: f64) -> Self {
+        let (sa, ca) = alpha.sin_cos();
+        let h = std::f64::consts::FRAC_PI_2;
+        let kind = if alpha == 0.0 {
+            Twist90::Zero
+        } else if alpha == h {
+            Twist90::PlusHalf
+        } else if alpha == -h {
+            Twist90::MinusHalf
+        } else {
+            Twist90::General
+        };
+        // For the exact right angles use exact cosines and sines (cos(π/2) = 6e-17 otherwise).
+        let (sa, ca) = match kind {
+            Twist90::Zero => (0.0, 1.0),
+            Twist90::PlusHalf => (1.0, 0.0),
+            Twist90::MinusHalf => (-1.0, 0.0),
+            Twist90::General => (sa, ca),
+        };
+        Self { prismatic, kind, d, a, ca, sa, off }
+    }
 }
 
 /// A POE joint with [ω]×, [ω]×², [ω]×v and [ω]×²v precomputed.
@@ -139,8 +173,7 @@ impl Compiled {
                 let mut out = Vec::with_capacity(links.len());
                 for (i, l) in links.iter().enumerate() {
                     finite(format!("chain.links[{i}]"), &[l.d, l.a, l.alpha, l.theta_offset])?;
-                    let (sa, ca) = l.alpha.sin_cos();
-                    out.push(DhC { prismatic: prismatic(i), d: l.d, a: l.a, ca, sa, off: l.theta_offset });
+                    out.push(DhC::new(prismatic(i), l.d, l.a, l.alpha, l.theta_offset));
                 }
                 Compiled::Dh(out)
             }
@@ -148,8 +181,7 @@ impl Compiled {
                 let mut out = Vec::with_capacity(links.len());
                 for (i, l) in links.iter().enumerate() {
                     finite(format!("chain.links[{i}]"), &[l.d, l.a, l.alpha, l.theta_offset])?;
-                    let (sa, ca) = l.alpha.sin_cos();
-                    out.push(DhC { prismatic: prismatic(i), d: l.d, a: l.a, ca, sa, off: l.theta_offset });
+                    out.push(DhC::new(prismatic(i), l.d, l.a, l.alpha, l.theta_offset));
                 }
                 Compiled::Mdh(out)
             }
@@ -277,25 +309,97 @@ pub(crate) fn walk(
     }
 }
 
+/// A frame as its three axis columns and origin: the form the hot path updates in place.
+struct Frame {
+    x: Vector3<f64>,
+    y: Vector3<f64>,
+    z: Vector3<f64>,
+    p: Vector3<f64>,
+}
+
+impl Frame {
+    fn of(t: &Pose) -> Self {
+        let r = t.rotation.matrix();
+        Self {
+            x: r.column(0).into_owned(),
+            y: r.column(1).into_owned(),
+            z: r.column(2).into_owned(),
+            p: t.translation.vector,
+        }
+    }
+
+    fn pose(&self) -> Pose {
+        pose(Matrix3::from_columns(&[self.x, self.y, self.z]), self.p)
+    }
+
+    /// T ← T·R_z(θ): only the x and y columns change.
+    #[inline(always)]
+    fn rot_z(&mut self, st: f64, ct: f64) {
+        let x = self.x * ct + self.y * st;
+        self.y = self.y * ct - self.x * st;
+        self.x = x;
+    }
+
+    /// T ← T·R_x(α): only the y and z columns change (a swap for α = ±π/2).
+    #[inline(always)]
+    fn rot_x(&mut self, l: &DhC) {
+        match l.kind {
+            Twist90::Zero => {}
+            Twist90::PlusHalf => {
+                let y = self.z;
+                self.z = -self.y;
+                self.y = y;
+            }
+            Twist90::MinusHalf => {
+                let y = -self.z;
+                self.z = self.y;
+                self.y = y;
+            }
+            Twist90::General => {
+                let y = self.y * l.ca + self.z * l.sa;
+                self.z = self.z * l.ca - self.y * l.sa;
+                self.y = y;
+            }
+        }
+    }
+}
+
 /// The flange pose only (the hot path: no callbacks, no link frames).
+///
+/// DH links are applied column by column — T·R_z(θ) changes two columns, T·T_z(d)T_x(a)
+/// only the origin, T·R_x(α) two columns — about 30 multiplications per link instead
+/// of the 45 of a full 3×3 product.
 #[inline]
 pub(crate) fn flange(c: &Compiled, start: &Pose, q: &[f64]) -> Pose {
-    let mut rt = *start.rotation.matrix();
-    let mut pt = start.translation.vector;
     match c {
         Compiled::Dh(links) => {
+            let mut f = Frame::of(start);
             for (l, &qi) in links.iter().zip(q) {
-                let (r, p) = dh_local(l, qi);
-                mul_right(&mut rt, &mut pt, &r, &p);
+                // A = R_z(θ) T_z(d) T_x(a) R_x(α)
+                let (theta, d) = if l.prismatic { (l.off, l.d + qi) } else { (qi + l.off, l.d) };
+                let (st, ct) = theta.sin_cos();
+                f.rot_z(st, ct);
+                f.p += f.z * d + f.x * l.a;
+                f.rot_x(l);
             }
+            f.pose()
         }
         Compiled::Mdh(links) => {
+            let mut f = Frame::of(start);
             for (l, &qi) in links.iter().zip(q) {
-                let (r, p) = mdh_local(l, qi);
-                mul_right(&mut rt, &mut pt, &r, &p);
+                // A = R_x(α) T_x(a) R_z(θ) T_z(d)
+                let (theta, d) = if l.prismatic { (l.off, l.d + qi) } else { (qi + l.off, l.d) };
+                let (st, ct) = theta.sin_cos();
+                f.rot_x(l);
+                f.p += f.x * l.a;
+                f.rot_z(st, ct);
+                f.p += f.z * d;
             }
+            f.pose()
         }
         Compiled::Poe(joints, homes) => {
+            let mut rt = *start.rotation.matrix();
+            let mut pt = start.translation.vector;
             for (j, &qi) in joints.iter().zip(q) {
                 let (r, p) = poe_exp(j, qi);
                 mul_right(&mut rt, &mut pt, &r, &p);
@@ -304,7 +408,7 @@ pub(crate) fn flange(c: &Compiled, start: &Pose, q: &[f64]) -> Pose {
                 pt += rt * m.translation.vector;
                 rt *= m.rotation.matrix();
             }
+            pose(rt, pt)
         }
     }
-    pose(rt, pt)
 }

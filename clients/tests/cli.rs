@@ -1,0 +1,123 @@
+//! The `zenarm` command line as a user runs it: every README command, and the
+//! clearest error of each command.
+
+use std::process::{Command, Output};
+
+fn zenarm(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_zenarm"))
+        .args(args)
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+        .output()
+        .expect("the zenarm binary runs")
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Every `cargo run --release -p zenarm -- …` line of the README runs and succeeds.
+#[test]
+fn readme_commands_run() {
+    let readme = include_str!("../../README.md");
+    let mut n = 0;
+    for line in readme.lines() {
+        let Some(rest) = line.trim().strip_prefix("cargo run --release -p zenarm -- ") else { continue };
+        let cmd = rest.split('#').next().unwrap_or("").trim();
+        let cmd = cmd.split('>').next().unwrap_or("").trim(); // drop a shell redirection
+        let args: Vec<&str> = cmd.split_whitespace().collect();
+        let o = zenarm(&args);
+        assert!(o.status.success(), "README command `{cmd}` failed: {}", stderr(&o));
+        assert!(!o.stdout.is_empty(), "README command `{cmd}` printed nothing");
+        n += 1;
+    }
+    assert!(n >= 4, "expected the README to show at least 4 zenarm commands, found {n}");
+}
+
+#[test]
+fn fk_prints_the_thesis_zero_pose() {
+    let o = zenarm(&["fk", "0", "0", "0", "0", "0", "0", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("JSON");
+    let p = v["position_mm"].as_array().expect("position");
+    let p: Vec<f64> = p.iter().map(|x| x.as_f64().expect("number")).collect();
+    assert!((p[0]).abs() < 1e-9 && (p[1] - 49.0).abs() < 1e-9 && (p[2] - 941.0).abs() < 1e-9, "{p:?}");
+    let kinds = v["singularities"]["kinds"].as_array().expect("kinds");
+    assert_eq!(kinds.len(), 3, "zero pose is wrist, elbow and shoulder singular");
+}
+
+#[test]
+fn fk_agrees_across_model_sources() {
+    let args = ["10", "20", "30", "40", "50", "60", "--json"];
+    let pos = |extra: &[&str]| {
+        let mut a = vec!["fk"];
+        a.extend_from_slice(extra);
+        a.extend_from_slice(&args);
+        let o = zenarm(&a);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let v: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("JSON");
+        v["position_mm"].as_array().expect("position").iter().map(|x| x.as_f64().expect("f64")).collect::<Vec<_>>()
+    };
+    let preset = pos(&[]);
+    for extra in [&["--urdf", "models/rx60.urdf"][..], &["--model", "models/rx60.toml"][..]] {
+        let other = pos(extra);
+        for (a, b) in preset.iter().zip(&other) {
+            assert!((a - b).abs() < 1e-9, "{extra:?}: {preset:?} vs {other:?}");
+        }
+    }
+}
+
+#[test]
+fn errors_say_what_is_wrong() {
+    let o = zenarm(&["fk", "0", "0", "0"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("has 6 joints but 3 values"), "{}", stderr(&o));
+
+    let o = zenarm(&["fk", "--robot", "ur5", "0", "0", "0", "0", "0", "0"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("unknown robot `ur5`") && stderr(&o).contains("zenarm robots"), "{}", stderr(&o));
+
+    let o = zenarm(&["fk", "0", "0", "0", "0", "0", "NaN"]);
+    assert!(!o.status.success(), "NaN must be refused: {}", stdout(&o));
+
+    let o = zenarm(&["fk", "--model", "no/such/file.toml", "0", "0", "0", "0", "0", "0"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("no/such/file.toml"), "{}", stderr(&o));
+
+    let o = zenarm(&["workspace", "--robot", "rx60", "1"]);
+    assert!(!o.status.success());
+}
+
+#[test]
+fn workspace_classifies_points() {
+    let o = zenarm(&["workspace", "374", "49", "320"]);
+    assert!(stdout(&o).contains("is inside"), "{}", stdout(&o));
+    let o = zenarm(&["workspace", "2000", "0", "341", "--json"]);
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("JSON");
+    assert_eq!(v["region"], "outside");
+    assert!(v["distance_mm"].as_f64().expect("distance") > 1000.0);
+    let o = zenarm(&["workspace", "0", "49", "941"]);
+    assert!(stdout(&o).contains("outer sphere") && stdout(&o).contains("inner cylinder"), "{}", stdout(&o));
+}
+
+#[test]
+fn model_round_trips_through_a_file() {
+    let o = zenarm(&["model", "--robot", "puma560"]);
+    assert!(o.status.success());
+    let dir = std::env::temp_dir().join(format!("zenarm-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let path = dir.join("puma.toml");
+    std::fs::write(&path, &o.stdout).expect("write");
+    let a = zenarm(&["fk", "--robot", "puma560", "1", "2", "3", "4", "5", "6", "--json"]);
+    let b = zenarm(&["fk", "--model", path.to_str().expect("utf-8 path"), "1", "2", "3", "4", "5", "6", "--json"]);
+    let pa: serde_json::Value = serde_json::from_str(&stdout(&a)).expect("JSON");
+    let pb: serde_json::Value = serde_json::from_str(&stdout(&b)).expect("JSON");
+    for i in 0..3 {
+        let (x, y) = (pa["position_mm"][i].as_f64().expect("f64"), pb["position_mm"][i].as_f64().expect("f64"));
+        assert!((x - y).abs() < 1e-9);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
