@@ -1,6 +1,8 @@
 //! The `zenarm` command line as a user runs it: every README command, and the
 //! clearest error of each command.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // test code: a failed expectation is a failed test
+
 use std::process::{Command, Output};
 
 fn zenarm(args: &[&str]) -> Output {

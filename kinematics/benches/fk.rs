@@ -6,6 +6,8 @@
 //! hits all alike) prints the median time per pose and the ratio zenarm / peer.
 //! `docs/performance.md` records the output.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // test code: a failed expectation is a failed test
+
 use std::hint::black_box;
 use std::time::Instant;
 

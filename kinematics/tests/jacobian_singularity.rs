@@ -1,6 +1,8 @@
 //! Jacobians against finite differences of FK; singularity distances against the
 //! RX60's closed-form identities; the workspace against FK.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // test code: a failed expectation is a failed test
+
 use std::f64::consts::PI;
 
 use nalgebra::{Matrix3, Vector3};

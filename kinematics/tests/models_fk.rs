@@ -2,6 +2,8 @@
 //! (Appendix A.3, in its own matrix layout and in millimetres), eq. 3.5, and the
 //! agreement of standard DH, modified DH, POE, URDF and TOML models of one arm.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // test code: a failed expectation is a failed test
+
 use std::f64::consts::PI;
 
 use nalgebra::{Matrix4, Vector3};

@@ -1,6 +1,8 @@
 //! Property tests of thesis section 1.1 against nalgebra and textbook identities,
 //! and tests that would catch each wrong formula of the errata.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // test code: a failed expectation is a failed test
+
 use std::f64::consts::{FRAC_PI_2, PI};
 
 use approx::assert_relative_eq;

@@ -1,5 +1,7 @@
 //! Property tests of thesis sections 1.2 (transforms) and 1.3 (screws).
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // test code: a failed expectation is a failed test
+
 use std::f64::consts::PI;
 
 use nalgebra::{Matrix4, Rotation3, Translation3, Unit, Vector3};
