@@ -17,6 +17,7 @@
 //! | [`model`] | robot models: DH, modified DH, POE; TOML and URDF loading; presets (thesis 2) |
 //! | [`fk`] | forward kinematics: flange, TCP, link frames (thesis 3) |
 //! | [`jacobian`] | space, body and geometric Jacobians, manipulability |
+//! | [`ik`] | inverse kinematics: the solver trait, closed-form and iterative solvers (thesis 4, 8) |
 //! | [`structure`] | detection of the articulated-arm-with-spherical-wrist class |
 //! | [`singularity`] | wrist / elbow / shoulder singularities with distances |
 //! | [`workspace`] | the theoretical workspace of thesis fig. 8.1 |
@@ -36,6 +37,7 @@
 
 pub mod error;
 pub mod fk;
+pub mod ik;
 pub mod jacobian;
 pub mod model;
 pub mod rotation;

@@ -110,3 +110,39 @@ impl RobotModel {
         Ok(SingularityReport { wrist, elbow, shoulder_m, kinds })
     }
 }
+
+impl RobotModel {
+    /// The named configuration (shoulder side, elbow, wrist) of joints `q`, from the
+    /// signs of the same measures as [`RobotModel::singularities`]:
+    /// shoulder `Front` ⇔ (w − c₁)·(ω₁ × ω₂) < 0, elbow `Up` ⇔ (u × f)·ω₃ > 0,
+    /// wrist `NoFlip` ⇔ (ω₄ × ω₆)·ω₅ > 0. On a singularity the sign is that of a
+    /// rounding error: any answer is as good.
+    ///
+    /// # Example
+    /// ```
+    /// use zenarm_kinematics::ik::{Configuration, Elbow, Shoulder, Wrist};
+    /// use zenarm_kinematics::model::presets;
+    /// let c = presets::rx60().configuration(&[0.0, 0.3, 1.5, 0.0, 0.5, 0.0]).unwrap();
+    /// assert_eq!(c, Configuration { shoulder: Shoulder::Front, elbow: Elbow::Up, wrist: Wrist::NoFlip });
+    /// ```
+    pub fn configuration(&self, q: &[f64]) -> Result<crate::ik::Configuration> {
+        use crate::ik::{Configuration, Elbow, Shoulder, Wrist};
+        self.check_joints(q)?;
+        let arm = ArmStructure::detect(self)?;
+        let mut s = [Twist::new(Vector3::zeros(), Vector3::zeros()); 6];
+        let flange = walk(&self.compiled, self.base(), q, |_, _| {}, |i, t| s[i] = *t);
+        let w = arm.wrist_centre(&flange);
+        let l: Vec<_> = s.iter().map(line_of).collect();
+        let perp = |v: Vector3<f64>, a: &Vector3<f64>| v - a * a.dot(&v);
+        let gamma = (w - l[0].0).dot(&l[0].1.cross(&l[1].1));
+        let u = perp(l[2].0 - l[1].0, &l[1].1);
+        let f = perp(w - l[2].0, &l[2].1);
+        let elbow = u.cross(&f).dot(&l[2].1);
+        let wrist = l[3].1.cross(&l[5].1).dot(&l[4].1);
+        Ok(Configuration {
+            shoulder: if gamma < 0.0 { Shoulder::Front } else { Shoulder::Back },
+            elbow: if elbow > 0.0 { Elbow::Up } else { Elbow::Down },
+            wrist: if wrist > 0.0 { Wrist::NoFlip } else { Wrist::Flip },
+        })
+    }
+}

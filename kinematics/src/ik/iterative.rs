@@ -1,0 +1,1 @@
+//! The iterative solver (damped least squares) — written next.

@@ -1,0 +1,310 @@
+//! Inverse kinematics: one trait, two solvers — thesis chapters 4 and 8.
+//!
+//! - [`analytic::AnalyticSolver`]: closed form for articulated arms with a spherical
+//!   wrist (RX60, Puma 560, any arm whose axis 2 crosses axis 1): kinematic decoupling,
+//!   all 8 solutions, border handling, the wrist singularity split continuously;
+//! - [`iterative::IterativeSolver`]: damped least squares for any chain.
+//!
+//! Both are pure: the answer depends only on the model they were built for and the
+//! arguments; they keep no state between calls.
+
+pub mod analytic;
+// pub mod iterative;
+pub(crate) mod subproblems;
+
+use std::f64::consts::TAU;
+
+use crate::model::RobotModel;
+use crate::transform::Pose;
+
+/// Which frame the target pose is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TargetFrame {
+    /// The flange (end of the chain).
+    #[default]
+    Flange,
+    /// The tool centre point (flange · tool).
+    Tcp,
+}
+
+/// Options of a solve.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IkOptions {
+    /// Frame of the target.
+    pub frame: TargetFrame,
+    /// Per-joint weights of the distance used to choose a solution (default: all 1).
+    pub weights: Option<Vec<f64>>,
+    /// Only choose a solution with the same shoulder/elbow/wrist configuration as the
+    /// current joints (for paths: never flip mid-path).
+    pub keep_configuration: bool,
+    /// Outside the workspace, answer for the nearest reachable point (status
+    /// `Approximate`) instead of `Unreachable`.
+    pub nearest_reachable: bool,
+    /// Position tolerance for `Exact` (m).
+    pub position_tolerance: f64,
+    /// Orientation tolerance for `Exact` (rad).
+    pub orientation_tolerance: f64,
+    /// Time budget of iterative solvers, including restarts (s).
+    pub time_budget_s: f64,
+    /// Seed of the iterative solver's random restarts (the result is a function of it).
+    pub seed: u64,
+}
+
+impl Default for IkOptions {
+    fn default() -> Self {
+        Self {
+            frame: TargetFrame::Flange,
+            weights: None,
+            keep_configuration: false,
+            nearest_reachable: false,
+            position_tolerance: 1e-9,
+            orientation_tolerance: 1e-9,
+            time_budget_s: 0.005,
+            seed: 1,
+        }
+    }
+}
+
+/// Side of the shoulder: sign of the wrist centre's distance from the plane of axes 1
+/// and 2, along ω₂ × ω₁ (on the RX60: `Front` when p_x cos θ1 + p_y sin θ1 > 0, eq. 4.33).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Shoulder {
+    /// Wrist centre in front of axis 1 ("righty" on the RX60).
+    Front,
+    /// Wrist centre behind axis 1 ("lefty").
+    Back,
+}
+
+/// Elbow: sign of (u × f)·ω₃ for upper arm u and forearm f (on the RX60: sin θ3 > 0 is `Up`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Elbow {
+    /// Elbow up.
+    Up,
+    /// Elbow down.
+    Down,
+}
+
+/// Wrist: sign of (ω₄ × ω₆)·ω₅ (on the RX60: sin θ5 > 0 is `NoFlip`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Wrist {
+    /// θ5 > 0.
+    NoFlip,
+    /// θ5 < 0.
+    Flip,
+}
+
+/// A named arm configuration (one of 8).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+pub struct Configuration {
+    /// Shoulder side.
+    pub shoulder: Shoulder,
+    /// Elbow.
+    pub elbow: Elbow,
+    /// Wrist.
+    pub wrist: Wrist,
+}
+
+impl std::fmt::Display for Configuration {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let s = match self.shoulder {
+            Shoulder::Front => "front",
+            Shoulder::Back => "back",
+        };
+        let e = match self.elbow {
+            Elbow::Up => "up",
+            Elbow::Down => "down",
+        };
+        let w = match self.wrist {
+            Wrist::NoFlip => "noflip",
+            Wrist::Flip => "flip",
+        };
+        write!(f, "{s}/{e}/{w}")
+    }
+}
+
+/// One IK solution.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IkSolution {
+    /// Joint values (rad / m), each moved by whole turns to the one nearest the current
+    /// joints that lies within the limits when there is one.
+    pub joints: Vec<f64>,
+    /// The named configuration (closed-form solver).
+    pub configuration: Option<Configuration>,
+    /// All joints within their limits.
+    pub within_limits: bool,
+    /// ‖p_FK(q) − p_target‖ (m).
+    pub position_error: f64,
+    /// Rotation angle between FK(q) and the target (rad).
+    pub orientation_error: f64,
+}
+
+/// Why no solution was chosen although solutions exist.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Rejection {
+    /// Every solution leaves a joint range.
+    JointLimits,
+    /// No solution within limits has the current configuration (keep-configuration mode).
+    Configuration,
+}
+
+/// The outcome of a solve.
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum IkStatus {
+    /// Solutions reach the target within tolerance.
+    Exact,
+    /// The best answer misses the target (nearest reachable point, or an iterative
+    /// solver out of time) by these residuals.
+    Approximate {
+        /// Position residual (m).
+        position_error: f64,
+        /// Orientation residual (rad).
+        orientation_error: f64,
+    },
+    /// The target is outside the workspace by `distance` (m); no solution is returned.
+    Unreachable {
+        /// Distance from the workspace (m).
+        distance: f64,
+    },
+    /// Solutions exist but none may be chosen.
+    NoAdmissible(Rejection),
+    /// The request itself is malformed.
+    InvalidInput(String),
+}
+
+/// Everything a solve returns.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IkResult {
+    /// Name of the solver that answered.
+    pub solver: &'static str,
+    /// All solutions found.
+    pub solutions: Vec<IkSolution>,
+    /// Index of the chosen one in `solutions`.
+    pub chosen: Option<usize>,
+    /// Outcome.
+    pub status: IkStatus,
+    /// Iterations used (iterative solvers; 0 for closed form).
+    pub iterations: u32,
+}
+
+impl IkResult {
+    /// The chosen joints, if any.
+    pub fn chosen_joints(&self) -> Option<&[f64]> {
+        self.chosen.and_then(|i| self.solutions.get(i)).map(|s| s.joints.as_slice())
+    }
+
+    pub(crate) fn invalid(solver: &'static str, why: impl Into<String>) -> Self {
+        Self { solver, solutions: vec![], chosen: None, status: IkStatus::InvalidInput(why.into()), iterations: 0 }
+    }
+}
+
+/// An IK solver for one robot model.
+pub trait IkSolver: Send + Sync {
+    /// The solver's name (`analytic`, `jacobian`).
+    fn name(&self) -> &'static str;
+    /// The model it solves for.
+    fn model(&self) -> &RobotModel;
+    /// Solves for `target`, choosing the solution nearest `current`.
+    fn solve(&self, target: &Pose, current: &[f64], options: &IkOptions) -> IkResult;
+}
+
+/// Checks the inputs every solver needs; returns the flange target.
+pub(crate) fn validate(model: &RobotModel, target: &Pose, current: &[f64], o: &IkOptions) -> Result<Pose, String> {
+    let t = target.translation.vector;
+    if !(t.iter().all(|v| v.is_finite()) && target.rotation.matrix().iter().all(|v| v.is_finite())) {
+        return Err("target pose is not finite".into());
+    }
+    let r = target.rotation.matrix();
+    let ortho = (r * r.transpose() - nalgebra::Matrix3::identity()).abs().max();
+    if ortho > 1e-9 || (r.determinant() - 1.0).abs() > 1e-9 {
+        return Err(format!("target rotation is not a rotation (max |R·Rᵀ − I| = {ortho:.2e})"));
+    }
+    if current.len() != model.dof() {
+        return Err(format!("expected {} current joint values, got {}", model.dof(), current.len()));
+    }
+    if !current.iter().all(|v| v.is_finite()) {
+        return Err("current joints are not finite".into());
+    }
+    if let Some(w) = &o.weights {
+        if w.len() != model.dof() || !w.iter().all(|v| v.is_finite() && *v >= 0.0) {
+            return Err(format!("weights must be {} finite values ≥ 0", model.dof()));
+        }
+    }
+    if !(o.position_tolerance > 0.0 && o.orientation_tolerance > 0.0 && o.time_budget_s >= 0.0) {
+        return Err("tolerances must be > 0 and the time budget ≥ 0".into());
+    }
+    Ok(match o.frame {
+        TargetFrame::Flange => *target,
+        TargetFrame::Tcp => target * model.tool().inverse(),
+    })
+}
+
+/// Moves each joint by whole turns to the value nearest `current` within its limits
+/// (joints with a range over ±180°, such as J4 and J6 of the RX60, have two or more
+/// candidates). Returns whether all joints fit their limits.
+pub(crate) fn nearest_turns(model: &RobotModel, q: &mut [f64], current: &[f64]) -> bool {
+    let mut ok = true;
+    for ((v, c), j) in q.iter_mut().zip(current).zip(model.joints()) {
+        if j.kind != crate::model::JointKind::Revolute {
+            ok &= j.limits.contains(*v);
+            continue;
+        }
+        // The representative nearest to the current value…
+        let base = *v + ((c - *v) / TAU).round() * TAU;
+        let mut best: Option<f64> = None;
+        for k in -2..=2 {
+            let cand = base + k as f64 * TAU;
+            if j.limits.contains(cand) && best.is_none_or(|b| (cand - c).abs() < (b - c).abs()) {
+                best = Some(cand);
+            }
+        }
+        match best {
+            Some(b) => *v = b,
+            None => {
+                *v = base;
+                ok = false;
+            }
+        }
+    }
+    ok
+}
+
+/// Chooses among solutions: within limits, same configuration when asked, nearest in
+/// the weighted joint distance Σ wᵢ (qᵢ − cᵢ)² (thesis listing 8.4, appendix version).
+pub(crate) fn choose(
+    solutions: &[IkSolution],
+    current: &[f64],
+    current_config: Option<Configuration>,
+    o: &IkOptions,
+) -> Result<usize, Rejection> {
+    let w = |i: usize| o.weights.as_ref().map_or(1.0, |w| w[i]);
+    let mut best: Option<(usize, f64)> = None;
+    let mut any_in_limits = false;
+    for (k, s) in solutions.iter().enumerate() {
+        if !s.within_limits {
+            continue;
+        }
+        any_in_limits = true;
+        if o.keep_configuration {
+            if let (Some(a), Some(b)) = (current_config, s.configuration) {
+                if a != b {
+                    continue;
+                }
+            }
+        }
+        let d: f64 = s.joints.iter().zip(current).enumerate().map(|(i, (q, c))| w(i) * (q - c) * (q - c)).sum();
+        if best.is_none_or(|(_, bd)| d < bd) {
+            best = Some((k, d));
+        }
+    }
+    match best {
+        Some((k, _)) => Ok(k),
+        None if any_in_limits => Err(Rejection::Configuration),
+        None => Err(Rejection::JointLimits),
+    }
+}

@@ -1,0 +1,155 @@
+//! Paden–Kahan subproblems: the geometric building blocks of the closed-form IK
+//! (Murray, Li & Sastry, *A Mathematical Introduction to Robotic Manipulation*, 3.3.2).
+//!
+//! Each rotates points about an axis ω (unit) through a point r.
+
+use nalgebra::Vector3;
+
+/// The part of `v` perpendicular to unit `w`.
+#[inline]
+pub(crate) fn perp(v: &Vector3<f64>, w: &Vector3<f64>) -> Vector3<f64> {
+    v - w * w.dot(v)
+}
+
+/// Rodrigues rotation of vector `v` about unit axis `w` by `theta` (thesis eq. 1.51).
+#[inline]
+pub(crate) fn rotate(w: &Vector3<f64>, theta: f64, v: &Vector3<f64>) -> Vector3<f64> {
+    let (s, c) = theta.sin_cos();
+    v * c + w.cross(v) * s + w * (w.dot(v) * (1.0 - c))
+}
+
+/// Subproblem 1: the angle θ about `w` that turns vector `u` onto the direction of `v`
+/// (both measured from a point of the axis).
+///
+/// # Math
+/// θ = atan2(ω · (u′ × v′), u′ · v′) with u′, v′ the parts ⟂ ω (Murray et al. eq. 3.35).
+/// Least-squares exact when ‖u′‖ ≠ ‖v′‖; returns `None` when u′ or v′ vanishes
+/// (the angle is then arbitrary — the singular case).
+#[inline]
+pub(crate) fn sp1(w: &Vector3<f64>, u: &Vector3<f64>, v: &Vector3<f64>, eps: f64) -> Option<f64> {
+    let (up, vp) = (perp(u, w), perp(v, w));
+    if up.norm_squared() < eps * eps || vp.norm_squared() < eps * eps {
+        return None;
+    }
+    Some(w.dot(&up.cross(&vp)).atan2(up.dot(&vp)))
+}
+
+/// Result of subproblem 3: two angles, and by how much the distance had to be clamped
+/// (0 when the distance is reachable).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Sp3 {
+    pub(crate) angles: [f64; 2],
+    #[allow(dead_code)] // kept for the border diagnostics of the docs
+    pub(crate) clamped: f64,
+}
+
+/// Subproblem 3: the angles θ about (ω, r) that bring point `p` to distance `delta`
+/// from point `q`.
+///
+/// # Math
+/// u = p − r, v = q − r, u′, v′ their parts ⟂ ω, δ′² = δ² − (ω·(p − q))²;
+/// θ = θ₀ ± arccos((‖u′‖² + ‖v′‖² − δ′²) / (2‖u′‖‖v′‖)), θ₀ = atan2(ω·(u′ × v′), u′·v′)
+/// (Murray et al. eq. 3.41, the law of cosines). When the argument leaves [−1, 1] the
+/// distance is out of reach: it is clamped (the nearest reachable distance) and
+/// `clamped` says by how much the cosine was moved.
+pub(crate) fn sp3(w: &Vector3<f64>, r: &Vector3<f64>, p: &Vector3<f64>, q: &Vector3<f64>, delta: f64) -> Option<Sp3> {
+    let (u, v) = (p - r, q - r);
+    let (up, vp) = (perp(&u, w), perp(&v, w));
+    let (nu, nv) = (up.norm(), vp.norm());
+    if nu < 1e-15 || nv < 1e-15 {
+        return None;
+    }
+    let h = w.dot(&(p - q));
+    let d2 = delta * delta - h * h;
+    let theta0 = w.dot(&up.cross(&vp)).atan2(up.dot(&vp));
+    let c = (nu * nu + nv * nv - d2) / (2.0 * nu * nv);
+    let cc = c.clamp(-1.0, 1.0);
+    let phi = cc.acos();
+    Some(Sp3 { angles: [theta0 - phi, theta0 + phi], clamped: (c - cc).abs() })
+}
+
+/// Result of subproblem 2: up to two (θ1, θ2) pairs, and the clamping of γ².
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Sp2 {
+    pub(crate) pairs: [(f64, f64); 2],
+    #[allow(dead_code)] // kept for the border diagnostics of the docs
+    pub(crate) clamped: f64,
+}
+
+/// Subproblem 2 for perpendicular axes ω1 ⟂ ω2 meeting at `r`: the angles with
+/// e^{[ξ₁]θ₁} e^{[ξ₂]θ₂} p = q.
+///
+/// # Math
+/// The intermediate point c = e^{[ξ₂]θ₂}p = e^{−[ξ₁]θ₁}q has c − r = α ω₁ + β ω₂ + γ (ω₁ × ω₂)
+/// with α = ω₁·v, β = ω₂·u, γ² = ‖u‖² − α² − β² (Murray et al. eq. 3.38–3.40 with
+/// ω₁·ω₂ = 0), u = p − r, v = q − r. γ² < 0 means q is out of reach (on the RX60: inside
+/// the inner cylinder); it is clamped to 0 and `clamped` is the (length) deficit.
+/// Then θ₂ turns u onto c − r about ω₂ and θ₁ turns c − r onto v about ω₁ (subproblem 1).
+pub(crate) fn sp2_perpendicular(
+    w1: &Vector3<f64>,
+    w2: &Vector3<f64>,
+    r: &Vector3<f64>,
+    p: &Vector3<f64>,
+    q: &Vector3<f64>,
+) -> Option<Sp2> {
+    let (u, v) = (p - r, q - r);
+    let alpha = w1.dot(&v);
+    let beta = w2.dot(&u);
+    let g2 = u.norm_squared() - alpha * alpha - beta * beta;
+    let clamped = if g2 < 0.0 { (-g2).sqrt() } else { 0.0 };
+    let gamma = g2.max(0.0).sqrt();
+    let n = w1.cross(w2);
+    let mut pairs = [(0.0, 0.0); 2];
+    for (k, g) in [gamma, -gamma].into_iter().enumerate() {
+        let z = w1 * alpha + w2 * beta + n * g;
+        // θ2: u → z about ω2; θ1: z → v about ω1. Degenerate (z on an axis) → 0 by convention.
+        let t2 = sp1(w2, &u, &z, 1e-15).unwrap_or(0.0);
+        let t1 = sp1(w1, &z, &v, 1e-15).unwrap_or(0.0);
+        pairs[k] = (t1, t2);
+    }
+    Some(Sp2 { pairs, clamped })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sp1_recovers_a_rotation() {
+        let w = Vector3::new(1.0, 2.0, 2.0) / 3.0;
+        let u = Vector3::new(0.3, -0.4, 1.0);
+        for t in [-3.0, -1.0, 0.0, 0.5, 3.1] {
+            let v = rotate(&w, t, &u);
+            let got = sp1(&w, &u, &v, 1e-12).unwrap();
+            assert!(crate::rotation::wrap_angle(got - t).abs() < 1e-12);
+        }
+        assert!(sp1(&w, &(w * 2.0), &u, 1e-12).is_none());
+    }
+
+    #[test]
+    fn sp3_reaches_the_distance() {
+        let (w, r) = (Vector3::z(), Vector3::new(1.0, 0.0, 0.0));
+        let (p, q) = (Vector3::new(2.0, 0.0, 0.5), Vector3::new(-1.0, 0.5, 0.0));
+        let s = sp3(&w, &r, &p, &q, 2.0).unwrap();
+        assert_eq!(s.clamped, 0.0);
+        for t in s.angles {
+            let pt = r + rotate(&w, t, &(p - r));
+            assert!(((pt - q).norm() - 2.0).abs() < 1e-12);
+        }
+        assert!(sp3(&w, &r, &p, &q, 10.0).unwrap().clamped > 0.0);
+    }
+
+    #[test]
+    fn sp2_solves_two_rotations() {
+        let (w1, w2, r) = (Vector3::z(), Vector3::y(), Vector3::new(0.0, 0.0, 0.3));
+        let p = Vector3::new(0.1, 0.05, 0.9);
+        let (t1, t2) = (0.7, -0.4);
+        let q = r + rotate(&w1, t1, &rotate(&w2, t2, &(p - r)));
+        let s = sp2_perpendicular(&w1, &w2, &r, &p, &q).unwrap();
+        assert_eq!(s.clamped, 0.0);
+        for (a, b) in s.pairs {
+            let got = r + rotate(&w1, a, &rotate(&w2, b, &(p - r)));
+            assert!((got - q).norm() < 1e-12);
+        }
+    }
+}
