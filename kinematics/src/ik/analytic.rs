@@ -22,7 +22,7 @@
 //! DH, modified DH, POE and URDF descriptions all work: nothing depends on frame
 //! conventions, joint offsets or axis signs.
 
-use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
+use nalgebra::{Matrix3, Vector3};
 
 use super::subproblems::{perp, rotate, sp1, sp2_perpendicular, sp3};
 use super::{
@@ -32,10 +32,10 @@ use super::{
 use crate::error::{KinematicsError, Result};
 use crate::model::RobotModel;
 use crate::model::chain::walk;
-use crate::rotation::wrap_angle;
+use crate::rotation::{skew, wrap_angle};
 use crate::screw::Twist;
 use crate::structure::{ArmStructure, STRUCTURE_TOL, line_of};
-use crate::transform::{Pose, pose_distance};
+use crate::transform::Pose;
 use crate::workspace::{Region, Workspace};
 
 /// Below this |sin θ5| the wrist is treated as exactly singular (the split of θ4 + θ6
@@ -54,6 +54,8 @@ pub struct AnalyticSolver {
     wrist_in_flange: Vector3<f64>,
     upper_arm: Vector3<f64>,
     workspace: Workspace,
+    k: [Matrix3<f64>; 6],
+    k2: [Matrix3<f64>; 6],
 }
 
 impl AnalyticSolver {
@@ -91,7 +93,10 @@ impl AnalyticSolver {
             return Err(fail("axis 5 must be perpendicular to axes 4 and 6"));
         }
         let p0 = arm.wrist_centre(&t0);
+        let k = w.map(|a| skew(&a));
         Ok(Self {
+            k2: k.map(|m| m * m),
+            k,
             upper_arm: perp(&(r[2] - arm.shoulder), &w[1]),
             workspace: Workspace::of(&model)?,
             shoulder: arm.shoulder,
@@ -104,8 +109,11 @@ impl AnalyticSolver {
         })
     }
 
+    /// Rot(ωᵢ, θ) by Rodrigues' formula (thesis eq. 1.51) with [ωᵢ]× precomputed.
+    #[inline]
     fn rot(&self, i: usize, theta: f64) -> Matrix3<f64> {
-        *Rotation3::from_axis_angle(&Unit::new_unchecked(self.w[i]), theta).matrix()
+        let (s, c) = theta.sin_cos();
+        Matrix3::identity() + self.k[i] * s + self.k2[i] * (1.0 - c)
     }
 
     /// All 8 raw solutions (before turns and limits) for flange rotation `rt` and wrist
@@ -192,7 +200,7 @@ impl IkSolver for AnalyticSolver {
         for (mut q, configuration) in self.raw(flange.rotation.matrix(), &wc, current) {
             let within_limits = nearest_turns(&self.model, &mut q, current);
             let (position_error, orientation_error) = match self.model.fk(&q) {
-                Ok(t) => pose_distance(&t, &flange),
+                Ok(t) => residual(&t, &flange),
                 Err(_) => (f64::INFINITY, f64::INFINITY),
             };
             solutions.push(IkSolution {
@@ -220,4 +228,15 @@ impl IkSolver for AnalyticSolver {
         };
         IkResult { solver: self.name(), solutions, chosen, status, iterations: 0 }
     }
+}
+
+/// Position and orientation residual of `a` against `b`: ‖p_a − p_b‖ and the angle of
+/// R_aᵀR_b as atan2(sin, cos) with sin from the skew part (accurate near 0, unlike arccos
+/// of the trace, eq. 1.55).
+#[inline]
+fn residual(a: &Pose, b: &Pose) -> (f64, f64) {
+    let m = a.rotation.matrix().transpose() * b.rotation.matrix();
+    let s = 0.5 * Vector3::new(m[(2, 1)] - m[(1, 2)], m[(0, 2)] - m[(2, 0)], m[(1, 0)] - m[(0, 1)]).norm();
+    let c = 0.5 * (m.trace() - 1.0);
+    ((a.translation.vector - b.translation.vector).norm(), s.atan2(c))
 }

@@ -3,13 +3,12 @@
 //! - [`analytic::AnalyticSolver`]: closed form for articulated arms with a spherical
 //!   wrist (RX60, Puma 560, any arm whose axis 2 crosses axis 1): kinematic decoupling,
 //!   all 8 solutions, border handling, the wrist singularity split continuously;
-//! - [`iterative::IterativeSolver`]: damped least squares for any chain.
+//! - an iterative damped-least-squares solver for any chain is the next step (not built yet).
 //!
 //! Both are pure: the answer depends only on the model they were built for and the
 //! arguments; they keep no state between calls.
 
 pub mod analytic;
-// pub mod iterative;
 pub(crate) mod subproblems;
 
 use std::f64::consts::TAU;

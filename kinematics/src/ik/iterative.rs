@@ -1,1 +1,0 @@
-//! The iterative solver (damped least squares) — written next.
