@@ -13,48 +13,13 @@ use std::time::Instant;
 
 use criterion::{Criterion, criterion_group};
 use rs_opw_kinematics::kinematic_traits::Kinematics;
-use rs_opw_kinematics::kinematics_impl::OPWKinematics;
-use rs_opw_kinematics::parameters::opw_kinematics::Parameters;
 use zenarm_kinematics::model::presets::{self, Convention};
 use zenarm_kinematics::transform::to_isometry;
 
+mod common;
+use common::{configurations, median, opw_rx60};
+
 const N: usize = 10_000;
-
-/// Deterministic configurations within the RX60's joint ranges (xorshift64*).
-fn configurations() -> Vec<[f64; 6]> {
-    let m = presets::rx60();
-    let mut s: u64 = 0x9E37_79B9_7F4A_7C15;
-    let mut next = move || {
-        s ^= s >> 12;
-        s ^= s << 25;
-        s ^= s >> 27;
-        (s.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
-    };
-    (0..N)
-        .map(|_| {
-            let mut q = [0.0; 6];
-            for (i, j) in m.joints().iter().enumerate() {
-                q[i] = j.limits.min + next() * j.limits.span();
-            }
-            q
-        })
-        .collect()
-}
-
-fn opw_rx60() -> OPWKinematics {
-    OPWKinematics::new(Parameters {
-        a1: 0.0,
-        a2: 0.0,
-        b: 0.049,
-        c1: 0.341,
-        c2: 0.290,
-        c3: 0.310,
-        c4: 0.0,
-        offsets: [0.0; 6],
-        sign_corrections: [1; 6],
-        dof: 6,
-    })
-}
 
 fn k_rx60() -> k::SerialChain<f64> {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/rx60.urdf");
@@ -122,7 +87,7 @@ fn variants() -> Vec<Variant> {
 }
 
 fn bench_fk(c: &mut Criterion) {
-    let qs = configurations();
+    let qs = configurations(N, 0x9E37_79B9_7F4A_7C15);
     check_agreement(&qs);
     let mut g = c.benchmark_group("fk_rx60_10k");
     for (name, f) in variants() {
@@ -139,14 +104,9 @@ fn bench_fk(c: &mut Criterion) {
     g.finish();
 }
 
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[v.len() / 2]
-}
-
 /// Interleaved rounds: each round times every variant once over the 10k set.
 fn summary() {
-    let qs = configurations();
+    let qs = configurations(N, 0x9E37_79B9_7F4A_7C15);
     let vs = variants();
     let rounds = 101;
     let mut t = vec![Vec::with_capacity(rounds); vs.len()];

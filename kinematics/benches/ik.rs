@@ -8,34 +8,15 @@ use std::time::Instant;
 
 use rs_opw_kinematics::glam::{DQuat, DVec3};
 use rs_opw_kinematics::kinematic_traits::{Kinematics, Pose as OpwPose};
-use rs_opw_kinematics::kinematics_impl::OPWKinematics;
-use rs_opw_kinematics::parameters::opw_kinematics::Parameters;
 use zenarm_kinematics::ik::{IkOptions, IkSolver, analytic::AnalyticSolver};
 use zenarm_kinematics::model::presets;
 use zenarm_kinematics::rotation::wrap_angle;
 use zenarm_kinematics::transform::{Pose, to_isometry};
 
-const N: usize = 10_000;
+mod common;
+use common::{configurations, median, opw_rx60};
 
-fn configurations() -> Vec<[f64; 6]> {
-    let m = presets::rx60();
-    let mut s: u64 = 0x1234_5678_9ABC_DEF1;
-    let mut next = move || {
-        s ^= s >> 12;
-        s ^= s << 25;
-        s ^= s >> 27;
-        (s.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
-    };
-    (0..N)
-        .map(|_| {
-            let mut q = [0.0; 6];
-            for (i, j) in m.joints().iter().enumerate() {
-                q[i] = j.limits.min + next() * j.limits.span();
-            }
-            q
-        })
-        .collect()
-}
+const N: usize = 10_000;
 
 fn opw_pose(p: &Pose) -> OpwPose {
     let iso = to_isometry(p);
@@ -43,27 +24,11 @@ fn opw_pose(p: &Pose) -> OpwPose {
     OpwPose::from_parts(DVec3::new(t.x, t.y, t.z), DQuat::from_xyzw(q.i, q.j, q.k, q.w))
 }
 
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[v.len() / 2]
-}
-
 fn main() {
     let m = presets::rx60();
     let ours = AnalyticSolver::new(m.clone()).unwrap();
-    let opw = OPWKinematics::new(Parameters {
-        a1: 0.0,
-        a2: 0.0,
-        b: 0.049,
-        c1: 0.341,
-        c2: 0.290,
-        c3: 0.310,
-        c4: 0.0,
-        offsets: [0.0; 6],
-        sign_corrections: [1; 6],
-        dof: 6,
-    });
-    let qs = configurations();
+    let opw = opw_rx60();
+    let qs = configurations(N, 0x1234_5678_9ABC_DEF1);
     let targets: Vec<Pose> = qs.iter().map(|q| m.fk(q).unwrap()).collect();
     let opw_targets: Vec<OpwPose> = targets.iter().map(opw_pose).collect();
     let o = IkOptions::default();

@@ -85,18 +85,8 @@ impl RobotModel {
     /// assert!(r.is_regular());
     /// ```
     pub fn singularities(&self, q: &[f64], th: &SingularityThresholds) -> Result<SingularityReport> {
-        self.check_joints(q)?;
-        let arm = ArmStructure::detect(self)?;
-        let mut s = [Twist::new(Vector3::zeros(), Vector3::zeros()); 6];
-        let flange = walk(&self.compiled, self.base(), q, |_, _| {}, |i, t| s[i] = *t);
-        let w = arm.wrist_centre(&flange);
-        let l: Vec<_> = s.iter().map(line_of).collect();
-        let perp = |v: Vector3<f64>, a: &Vector3<f64>| v - a * a.dot(&v);
-        let wrist = l[3].1.cross(&l[5].1).norm();
-        let u = perp(l[2].0 - l[1].0, &l[1].1);
-        let f = perp(w - l[2].0, &l[2].1);
-        let elbow = (u.cross(&f).dot(&l[2].1) / (u.norm() * f.norm())).abs();
-        let shoulder_m = (w - l[0].0).dot(&l[0].1.cross(&l[1].1)).abs();
+        let m = self.signed_measures(q)?;
+        let (wrist, elbow, shoulder_m) = (m.wrist_norm, m.elbow.abs(), m.shoulder.abs());
         let mut kinds = Vec::new();
         if wrist < th.wrist {
             kinds.push(SingularityKind::Wrist);
@@ -127,6 +117,16 @@ impl RobotModel {
     /// ```
     pub fn configuration(&self, q: &[f64]) -> Result<crate::ik::Configuration> {
         use crate::ik::{Configuration, Elbow, Shoulder, Wrist};
+        let m = self.signed_measures(q)?;
+        Ok(Configuration {
+            shoulder: if m.shoulder < 0.0 { Shoulder::Front } else { Shoulder::Back },
+            elbow: if m.elbow > 0.0 { Elbow::Up } else { Elbow::Down },
+            wrist: if m.wrist > 0.0 { Wrist::NoFlip } else { Wrist::Flip },
+        })
+    }
+
+    /// The signed shoulder, elbow and wrist measures at `q` (see [`RobotModel::singularities`]).
+    fn signed_measures(&self, q: &[f64]) -> Result<Measures> {
         self.check_joints(q)?;
         let arm = ArmStructure::detect(self)?;
         let mut s = [Twist::new(Vector3::zeros(), Vector3::zeros()); 6];
@@ -134,15 +134,26 @@ impl RobotModel {
         let w = arm.wrist_centre(&flange);
         let l: Vec<_> = s.iter().map(line_of).collect();
         let perp = |v: Vector3<f64>, a: &Vector3<f64>| v - a * a.dot(&v);
-        let gamma = (w - l[0].0).dot(&l[0].1.cross(&l[1].1));
         let u = perp(l[2].0 - l[1].0, &l[1].1);
         let f = perp(w - l[2].0, &l[2].1);
-        let elbow = u.cross(&f).dot(&l[2].1);
-        let wrist = l[3].1.cross(&l[5].1).dot(&l[4].1);
-        Ok(Configuration {
-            shoulder: if gamma < 0.0 { Shoulder::Front } else { Shoulder::Back },
-            elbow: if elbow > 0.0 { Elbow::Up } else { Elbow::Down },
-            wrist: if wrist > 0.0 { Wrist::NoFlip } else { Wrist::Flip },
+        let w46 = l[3].1.cross(&l[5].1);
+        Ok(Measures {
+            shoulder: (w - l[0].0).dot(&l[0].1.cross(&l[1].1)),
+            elbow: u.cross(&f).dot(&l[2].1) / (u.norm() * f.norm()),
+            wrist: w46.dot(&l[4].1),
+            wrist_norm: w46.norm(),
         })
     }
+}
+
+/// Signed distances to the three singularities.
+struct Measures {
+    /// (w − c₁)·(ω₁ × ω₂), metres.
+    shoulder: f64,
+    /// (u × f)·ω₃ / (‖u‖‖f‖).
+    elbow: f64,
+    /// (ω₄ × ω₆)·ω₅.
+    wrist: f64,
+    /// ‖ω₄ × ω₆‖.
+    wrist_norm: f64,
 }

@@ -1,0 +1,48 @@
+//! Shared by the benchmarks: the test set and the peer's RX60 parameters.
+
+use rs_opw_kinematics::kinematics_impl::OPWKinematics;
+use rs_opw_kinematics::parameters::opw_kinematics::Parameters;
+use zenarm_kinematics::model::presets;
+
+/// `n` deterministic RX60 configurations, uniform within the joint ranges (xorshift64*).
+pub fn configurations(n: usize, seed: u64) -> Vec<[f64; 6]> {
+    let m = presets::rx60();
+    let mut s = seed;
+    let mut next = move || {
+        s ^= s >> 12;
+        s ^= s << 25;
+        s ^= s >> 27;
+        (s.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+    };
+    (0..n)
+        .map(|_| {
+            let mut q = [0.0; 6];
+            for (i, j) in m.joints().iter().enumerate() {
+                q[i] = j.limits.min + next() * j.limits.span();
+            }
+            q
+        })
+        .collect()
+}
+
+/// The RX60 in rs-opw-kinematics' OPW parameters (metres; signs checked against our FK).
+pub fn opw_rx60() -> OPWKinematics {
+    OPWKinematics::new(Parameters {
+        a1: 0.0,
+        a2: 0.0,
+        b: 0.049,
+        c1: 0.341,
+        c2: 0.290,
+        c3: 0.310,
+        c4: 0.0,
+        offsets: [0.0; 6],
+        sign_corrections: [1; 6],
+        dof: 6,
+    })
+}
+
+/// Median of a sample (sorts it).
+pub fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
