@@ -56,6 +56,23 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Inverse kinematics (closed form): every joint solution of a flange pose.
+    Ik {
+        #[command(flatten)]
+        robot: RobotArgs,
+        /// x y z (mm) and roll pitch yaw (degrees; R = R_z(yaw) R_y(pitch) R_x(roll)).
+        #[arg(allow_negative_numbers = true, num_args = 6, required = true)]
+        pose: Vec<f64>,
+        /// Current joints (degrees), comma-separated; the nearest solution is chosen.
+        #[arg(long, allow_negative_numbers = true, value_delimiter = ',')]
+        current: Option<Vec<f64>>,
+        /// Outside the workspace, solve for the nearest reachable point.
+        #[arg(long)]
+        nearest: bool,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
     /// Print a robot model as a TOML model file.
     Model {
         #[command(flatten)]
@@ -229,11 +246,79 @@ fn workspace(robot: &RobotArgs, p: &[f64], json: bool) -> Result<()> {
     Ok(())
 }
 
+fn ik(robot: &RobotArgs, pose: &[f64], current: Option<&[f64]>, nearest: bool, json: bool) -> Result<()> {
+    use zenarm_kinematics::ik::{IkOptions, IkSolver, IkStatus, analytic::AnalyticSolver};
+    use zenarm_kinematics::rotation::{RollPitchYaw, rpy_to_rotation};
+    let m = robot.load()?;
+    let solver = AnalyticSolver::new(m).context("the closed-form solver needs an arm with a spherical wrist")?;
+    let cur: Vec<f64> = match current {
+        Some(c) => c.iter().map(|d| d.to_radians()).collect(),
+        None => vec![0.0; solver.model().dof()],
+    };
+    let [x, y, z, r, p, yaw] = [pose[0], pose[1], pose[2], pose[3], pose[4], pose[5]];
+    let rot = rpy_to_rotation(RollPitchYaw { roll: r.to_radians(), pitch: p.to_radians(), yaw: yaw.to_radians() });
+    let target = zenarm_kinematics::Pose::from_parts(nalgebra::Translation3::new(x / 1e3, y / 1e3, z / 1e3), rot);
+    let opts = IkOptions { nearest_reachable: nearest, ..Default::default() };
+    let start = std::time::Instant::now();
+    let res = solver.solve(&target, &cur, &opts);
+    let micros = start.elapsed().as_secs_f64() * 1e6;
+    let status = match &res.status {
+        IkStatus::Exact => "exact".to_string(),
+        IkStatus::Approximate { position_error, orientation_error } => {
+            format!("approximate (misses by {:.3} mm, {:.4}°)", position_error * 1e3, orientation_error.to_degrees())
+        }
+        IkStatus::Unreachable { distance } => {
+            format!("unreachable: {:.3} mm outside the workspace (try --nearest)", distance * 1e3)
+        }
+        IkStatus::NoAdmissible(r) => format!("no admissible solution ({r:?})"),
+        IkStatus::InvalidInput(e) => format!("invalid input: {e}"),
+        other => format!("{other:?}"),
+    };
+    if json {
+        let sols: Vec<_> = res
+            .solutions
+            .iter()
+            .map(|s| {
+                serde_json::json!({
+                    "joints_deg": s.joints.iter().map(|v| v.to_degrees()).collect::<Vec<_>>(),
+                    "configuration": s.configuration.map(|c| c.to_string()),
+                    "within_limits": s.within_limits,
+                    "position_error_m": s.position_error,
+                    "orientation_error_rad": s.orientation_error,
+                })
+            })
+            .collect();
+        println!(
+            "{}",
+            serde_json::json!({ "solver": res.solver, "status": status, "chosen": res.chosen, "solutions": sols, "solve_time_us": micros })
+        );
+    } else {
+        println!(
+            "{} — solver {}: {status}, {} solutions in {micros:.1} µs",
+            solver.model().name(),
+            res.solver,
+            res.solutions.len()
+        );
+        for (i, s) in res.solutions.iter().enumerate() {
+            let mark = if res.chosen == Some(i) { "→" } else { " " };
+            let q: Vec<String> = s.joints.iter().map(|v| format!("{:8.3}", v.to_degrees())).collect();
+            let cfg = s.configuration.map(|c| c.to_string()).unwrap_or_default();
+            let lim = if s.within_limits { "" } else { "  (outside limits)" };
+            println!("{mark} {cfg:18} {}{lim}", q.join(" "));
+        }
+    }
+    if matches!(res.status, IkStatus::InvalidInput(_) | IkStatus::Unreachable { .. }) {
+        bail!("{status}");
+    }
+    Ok(())
+}
+
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
         Command::Fk { robot, joints, rad, json } => fk(&robot, &joints, rad, json),
         Command::Workspace { robot, point_mm, json } => workspace(&robot, &point_mm, json),
+        Command::Ik { robot, pose, current, nearest, json } => ik(&robot, &pose, current.as_deref(), nearest, json),
         Command::Model { robot } => {
             print!("{}", robot.load()?.to_toml_string()?);
             Ok(())

@@ -123,3 +123,29 @@ fn model_round_trips_through_a_file() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn ik_returns_all_solutions_and_round_trips_fk() {
+    let o = zenarm(&["fk", "10", "20", "30", "40", "50", "60", "--json"]);
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("JSON");
+    let p: Vec<String> = (0..3).map(|i| v["position_mm"][i].as_f64().expect("f64").to_string()).collect();
+    let a: Vec<String> = (0..3).map(|i| v["rpy_deg"][i].as_f64().expect("f64").to_string()).collect();
+    let args = ["ik", &p[0], &p[1], &p[2], &a[0], &a[1], &a[2], "--current", "10,20,30,40,50,60", "--json"];
+    let o = zenarm(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("JSON");
+    assert_eq!(r["status"], "exact");
+    assert_eq!(r["solutions"].as_array().expect("array").len(), 8);
+    let chosen = r["chosen"].as_u64().expect("chosen") as usize;
+    let q = r["solutions"][chosen]["joints_deg"].as_array().expect("joints");
+    for (got, want) in q.iter().zip([10.0, 20.0, 30.0, 40.0, 50.0, 60.0]) {
+        assert!((got.as_f64().expect("f64") - want).abs() < 1e-6, "{q:?}");
+    }
+    // Far outside: a clear error that says what to try.
+    let o = zenarm(&["ik", "2000", "0", "0", "0", "0", "0"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("outside the workspace") && stderr(&o).contains("--nearest"), "{}", stderr(&o));
+    let o = zenarm(&["ik", "2000", "0", "0", "0", "0", "0", "--nearest", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("approximate"));
+}

@@ -128,10 +128,12 @@ proptest! {
         let w = Workspace::of(&presets::rx60()).unwrap();
         let d = Vector3::from(dir);
         prop_assume!(d.norm() > 0.1);
-        // A point beyond the outer sphere, radially out from the shoulder and not over the cylinder.
+        // A point beyond the outer sphere, radially out from the shoulder…
         let p = w.centre + d.normalize() * (w.outer_radius + extra);
         let rho = (p - w.centre - w.axis * w.axis.dot(&(p - w.centre))).norm();
-        prop_assume!(rho > w.cylinder_radius + 1e-3);
+        // …and whose radial projection onto the sphere is outside the cylinder too
+        // (otherwise the nearest reachable point is on the sphere–cylinder rim, farther away).
+        prop_assume!(rho * w.outer_radius / (w.outer_radius + extra) > w.cylinder_radius + 1e-3);
         let Region::Outside { distance } = w.classify(&p, 1e-9).unwrap() else { return Err(TestCaseError::fail("not outside")) };
         prop_assert!((distance - extra).abs() <= 1e-12);
         let n = w.nearest_reachable(&p).unwrap();
@@ -171,4 +173,20 @@ fn structure_detection_refuses_other_arms() {
     assert!(m.singularities(&[0.0, 0.0], &SingularityThresholds::default()).is_err());
     // The generic measure still works.
     assert!(m.min_singular_value(&[0.0, 0.5]).unwrap() > 0.0);
+}
+
+#[test]
+fn outside_above_the_cylinder_is_farther_than_radially() {
+    // The case proptest found: nearly straight up, 0.89 m past the sphere. The radial
+    // projection lies inside the forbidden cylinder, so the nearest point is on the rim.
+    let w = Workspace::of(&presets::rx60()).unwrap();
+    let d = Vector3::new(0.0, -0.04227909758687567, 0.926589209465648).normalize();
+    let extra = 0.8948089940890317;
+    let p = w.centre + d * (w.outer_radius + extra);
+    let Region::Outside { distance } = w.classify(&p, 1e-9).unwrap() else { panic!() };
+    assert!(distance > extra);
+    let n = w.nearest_reachable(&p).unwrap();
+    assert!(((n - p).norm() - distance).abs() < 1e-12);
+    let rho = (n - w.centre - w.axis * w.axis.dot(&(n - w.centre))).norm();
+    assert!((rho - w.cylinder_radius).abs() < 1e-12 && ((n - w.centre).norm() - w.outer_radius).abs() < 1e-12);
 }
