@@ -129,3 +129,21 @@ impl RobotModel {
         Ok(sv.iter().take(n).copied().fold(f64::INFINITY, f64::min))
     }
 }
+
+impl RobotModel {
+    /// Fills `j` (6 × dof) with the geometric Jacobian (rows ṗ, ω) of the flange or the
+    /// TCP and returns that pose, without allocating. `q` must have been checked.
+    pub(crate) fn geometric_into(&self, q: &[f64], tcp: bool, j: &mut Matrix6xX<f64>) -> Pose {
+        let flange = chain::walk(&self.compiled, self.base(), q, |_, _| {}, |i, s| j.set_column(i, &s.to_vector()));
+        let end = if tcp { flange * self.tool() } else { flange };
+        let pe = end.translation.vector;
+        for i in 0..j.ncols() {
+            let w = nalgebra::Vector3::new(j[(0, i)], j[(1, i)], j[(2, i)]);
+            let v = nalgebra::Vector3::new(j[(3, i)], j[(4, i)], j[(5, i)]);
+            let ve = v + w.cross(&pe);
+            j.fixed_view_mut::<3, 1>(0, i).copy_from(&ve);
+            j.fixed_view_mut::<3, 1>(3, i).copy_from(&w);
+        }
+        end
+    }
+}

@@ -1,4 +1,6 @@
 //! Shared by the benchmarks: the test set and the peer's RX60 parameters.
+//! (Each bench uses a part of it.)
+#![allow(dead_code)]
 
 use rs_opw_kinematics::kinematics_impl::OPWKinematics;
 use rs_opw_kinematics::parameters::opw_kinematics::Parameters;

@@ -24,10 +24,10 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::subproblems::{perp, rotate, sp1, sp2_perpendicular, sp3};
+use super::subproblems::{perp, rotate, sp2_perpendicular, sp3};
 use super::{
-    Configuration, Elbow, IkOptions, IkResult, IkSolution, IkSolver, IkStatus, Shoulder, Wrist, choose, nearest_turns,
-    validate,
+    Configuration, Elbow, IkOptions, IkResult, IkSolution, IkSolver, IkStatus, Joints, Shoulder, Wrist, choose,
+    nearest_turns, validate,
 };
 use crate::error::{KinematicsError, Result};
 use crate::model::RobotModel;
@@ -56,6 +56,11 @@ pub struct AnalyticSolver {
     workspace: Workspace,
     k: [Matrix3<f64>; 6],
     k2: [Matrix3<f64>; 6],
+    basis: Matrix3<f64>,
+    k2b: Matrix3<f64>,
+    k22b: Matrix3<f64>,
+    s23: f64,
+    s6: f64,
 }
 
 impl AnalyticSolver {
@@ -94,7 +99,13 @@ impl AnalyticSolver {
         }
         let p0 = arm.wrist_centre(&t0);
         let k = w.map(|a| skew(&a));
+        let basis = Matrix3::from_columns(&[w[4].cross(&w[3]), w[4], w[3]]);
         Ok(Self {
+            k2b: k[1] * basis,
+            k22b: k[1] * k[1] * basis,
+            basis,
+            s23: w[1].dot(&w[2]).signum(),
+            s6: w[3].dot(&w[5]).signum(),
             k2: k.map(|m| m * m),
             k,
             upper_arm: perp(&(r[2] - arm.shoulder), &w[1]),
@@ -116,49 +127,77 @@ impl AnalyticSolver {
         Matrix3::identity() + self.k[i] * s + self.k2[i] * (1.0 - c)
     }
 
+    /// Rot(ω₂, θ)·B for the wrist basis B (Rodrigues with [ω₂]×B and [ω₂]×²B precomputed).
+    #[inline]
+    fn rot2_basis(&self, theta: f64) -> Matrix3<f64> {
+        let (s, c) = theta.sin_cos();
+        self.basis + self.k2b * s + self.k22b * (1.0 - c)
+    }
+
     /// All 8 raw solutions (before turns and limits) for flange rotation `rt` and wrist
-    /// centre `wc`, with their configurations.
-    fn raw(&self, rt: &Matrix3<f64>, wc: &Vector3<f64>, current: &[f64]) -> Vec<([f64; 6], Configuration)> {
+    /// centre `wc`, with their configurations; returns how many were written.
+    ///
+    /// Wrist (section 4 of `docs/kinematics.md`): in the basis B = [ω₅ × ω₄, ω₅, ω₄] the
+    /// wrist rotation is R′ = Bᵀ R_w B = R_z(θ4) R_y(θ5) R_z(σ₆θ6) (σ₆ = ω₄·ω₆ = ±1), a ZYZ
+    /// Euler matrix: θ5 = atan2(√(r′13² + r′23²), r′33), θ4 = atan2(r′23, r′13), and
+    /// σ₆θ6 = atan2(m21, m22) from m = R_z(θ4)ᵀR′ = R_y(θ5)R_z(σ₆θ6), which stays exact
+    /// however ill-determined θ4 is near θ5 = 0. The flip is (θ4 + π, −θ5, θ6 + π).
+    /// Since ω₂ ∥ ω₃, Rot(ω₂,θ2)Rot(ω₃,θ3) = Rot(ω₂, θ2 + σ₂₃θ3).
+    fn raw(&self, rt: &Matrix3<f64>, wc: &Vector3<f64>, current: &[f64], out: &mut [Raw; 8]) -> usize {
+        use std::f64::consts::PI;
         let w = &self.w;
-        let mut out = Vec::with_capacity(8);
+        let mut n = 0;
         let delta = (wc - self.shoulder).norm();
-        let Some(s3) = sp3(&w[2], &self.r[2], &self.p0, &self.shoulder, delta) else { return out };
+        let Some(s3) = sp3(&w[2], &self.r[2], &self.p0, &self.shoulder, delta) else { return 0 };
+        // M = R · R₀ᵀ · B, so that R′ = (R₁₂₃B)ᵀ M.
+        let m = rt * self.r0.transpose() * self.basis;
+        let d0 = self.p0 - self.r[2];
         for t3 in s3.angles {
-            let f = perp(&rotate(&w[2], t3, &(self.p0 - self.r[2])), &w[2]);
+            let rd = rotate(&w[2], t3, &d0);
+            let f = perp(&rd, &w[2]);
             let elbow = if self.upper_arm.cross(&f).dot(&w[2]) > 0.0 { Elbow::Up } else { Elbow::Down };
-            let p1 = self.r[2] + rotate(&w[2], t3, &(self.p0 - self.r[2]));
+            let p1 = self.r[2] + rd;
             let Some(s2) = sp2_perpendicular(&w[0], &w[1], &self.shoulder, &p1, wc) else { continue };
             for (k, (t1, t2)) in s2.pairs.into_iter().enumerate() {
                 // Branch 0 has γ ≥ 0, branch 1 γ ≤ 0; Front ⇔ γ < 0.
                 let shoulder = if k == 1 { Shoulder::Front } else { Shoulder::Back };
-                let r123 = self.rot(0, t1) * self.rot(1, t2) * self.rot(2, t3);
-                let rw = r123.transpose() * rt * self.r0.transpose();
-                let wv = rw * w[5];
-                let beta = w[3].cross(&wv).norm().atan2(w[3].dot(&wv) * w[3].dot(&w[5]).signum());
-                for t5 in [beta, -beta] {
-                    let v1 = rotate(&w[4], t5, &w[5]);
-                    let wrist = if w[3].cross(&v1).dot(&w[4]) > 0.0 { Wrist::NoFlip } else { Wrist::Flip };
-                    let (t4, t6) = match sp1(&w[3], &v1, &wv, WRIST_SINGULAR_EPS) {
-                        Some(t4) => {
-                            let r6 = (self.rot(3, t4) * self.rot(4, t5)).transpose() * rw;
-                            (t4, sp1(&w[5], &w[4], &(r6 * w[4]), 1e-15).unwrap_or(0.0))
-                        }
-                        None => {
-                            // Rot(ω₅,θ₅)ω₆ = σω₄: R_w = Rot(ω₄, θ4 + σθ6)·Rot(ω₅,θ₅).
-                            let sigma = w[3].dot(&v1).signum();
-                            let m = rw * self.rot(4, t5).transpose();
-                            let sum = sp1(&w[3], &w[4], &(m * w[4]), 1e-15).unwrap_or(0.0);
-                            let e = wrap_angle(sum - (current[3] + sigma * current[5]));
-                            (current[3] + e / 2.0, current[5] + sigma * e / 2.0)
-                        }
+                let rp = (self.rot(0, t1) * self.rot2_basis(t2 + self.s23 * t3)).transpose() * m;
+                let st = (rp[(0, 2)] * rp[(0, 2)] + rp[(1, 2)] * rp[(1, 2)]).sqrt();
+                let (noflip, flip) =
+                    if self.s6 > 0.0 { (Wrist::NoFlip, Wrist::Flip) } else { (Wrist::Flip, Wrist::NoFlip) };
+                if st < WRIST_SINGULAR_EPS {
+                    // Axes 4 and 6 in line: only θ4 + σθ6 is defined; split it from the current joints.
+                    let (t5, sum, sigma) = if rp[(2, 2)] > 0.0 {
+                        (0.0, rp[(1, 0)].atan2(rp[(0, 0)]), self.s6)
+                    } else {
+                        (PI, (-rp[(1, 0)]).atan2(rp[(1, 1)]), -self.s6)
                     };
-                    out.push(([t1, t2, t3, t4, t5, t6], Configuration { shoulder, elbow, wrist }));
+                    let e = wrap_angle(sum - (current[3] + sigma * current[5]));
+                    let q = [t1, t2, t3, current[3] + e / 2.0, t5, current[5] + sigma * e / 2.0];
+                    for wrist in [noflip, flip] {
+                        out[n] = (q, Configuration { shoulder, elbow, wrist });
+                        n += 1;
+                    }
+                } else {
+                    let t5 = st.atan2(rp[(2, 2)]);
+                    let t4 = rp[(1, 2)].atan2(rp[(0, 2)]);
+                    let (s4, c4) = t4.sin_cos();
+                    let psi = (c4 * rp[(1, 0)] - s4 * rp[(0, 0)]).atan2(c4 * rp[(1, 1)] - s4 * rp[(0, 1)]);
+                    out[n] = ([t1, t2, t3, t4, t5, self.s6 * psi], Configuration { shoulder, elbow, wrist: noflip });
+                    out[n + 1] = (
+                        [t1, t2, t3, t4 + PI, -t5, self.s6 * (psi + PI)],
+                        Configuration { shoulder, elbow, wrist: flip },
+                    );
+                    n += 2;
                 }
             }
         }
-        out
+        n
     }
 }
+
+/// One raw solution and its configuration.
+type Raw = ([f64; 6], Configuration);
 
 impl IkSolver for AnalyticSolver {
     fn name(&self) -> &'static str {
@@ -197,14 +236,17 @@ impl IkSolver for AnalyticSolver {
             Err(e) => return IkResult::invalid(self.name(), e.to_string()),
         }
         let mut solutions = Vec::with_capacity(8);
-        for (mut q, configuration) in self.raw(flange.rotation.matrix(), &wc, current) {
+        let mut raw =
+            [([0.0; 6], Configuration { shoulder: Shoulder::Front, elbow: Elbow::Up, wrist: Wrist::NoFlip }); 8];
+        let n = self.raw(flange.rotation.matrix(), &wc, current, &mut raw);
+        for &(mut q, configuration) in &raw[..n] {
             let within_limits = nearest_turns(&self.model, &mut q, current);
             let (position_error, orientation_error) = match self.model.fk(&q) {
                 Ok(t) => residual(&t, &flange),
                 Err(_) => (f64::INFINITY, f64::INFINITY),
             };
             solutions.push(IkSolution {
-                joints: q.to_vec(),
+                joints: Joints::from_slice(&q),
                 configuration: Some(configuration),
                 within_limits,
                 position_error,
@@ -238,5 +280,7 @@ fn residual(a: &Pose, b: &Pose) -> (f64, f64) {
     let m = a.rotation.matrix().transpose() * b.rotation.matrix();
     let s = 0.5 * Vector3::new(m[(2, 1)] - m[(1, 2)], m[(0, 2)] - m[(2, 0)], m[(1, 0)] - m[(0, 1)]).norm();
     let c = 0.5 * (m.trace() - 1.0);
-    ((a.translation.vector - b.translation.vector).norm(), s.atan2(c))
+    // Small angles (the usual case): ϑ = asin s = s + s³/6 + …, exact to 1e-13 for s < 1e-3.
+    let angle = if c > 0.0 && s < 1e-3 { s + s * s * s / 6.0 } else { s.atan2(c) };
+    ((a.translation.vector - b.translation.vector).norm(), angle)
 }

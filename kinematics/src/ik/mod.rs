@@ -3,12 +3,13 @@
 //! - [`analytic::AnalyticSolver`]: closed form for articulated arms with a spherical
 //!   wrist (RX60, Puma 560, any arm whose axis 2 crosses axis 1): kinematic decoupling,
 //!   all 8 solutions, border handling, the wrist singularity split continuously;
-//! - an iterative damped-least-squares solver for any chain is the next step (not built yet).
+//! - [`iterative::IterativeSolver`]: damped least squares (Levenberg–Marquardt) for any chain.
 //!
 //! Both are pure: the answer depends only on the model they were built for and the
 //! arguments; they keep no state between calls.
 
 pub mod analytic;
+pub mod iterative;
 pub(crate) mod subproblems;
 
 use std::f64::consts::TAU;
@@ -125,12 +126,15 @@ impl std::fmt::Display for Configuration {
     }
 }
 
+/// Joint values of one solution: inline for up to 6 joints (no allocation on the hot path).
+pub type Joints = smallvec::SmallVec<[f64; 6]>;
+
 /// One IK solution.
 #[derive(Debug, Clone, PartialEq)]
 pub struct IkSolution {
     /// Joint values (rad / m), each moved by whole turns to the one nearest the current
     /// joints that lies within the limits when there is one.
-    pub joints: Vec<f64>,
+    pub joints: Joints,
     /// The named configuration (closed-form solver).
     pub configuration: Option<Configuration>,
     /// All joints within their limits.
@@ -254,7 +258,13 @@ pub(crate) fn nearest_turns(model: &RobotModel, q: &mut [f64], current: &[f64]) 
             continue;
         }
         // The representative nearest to the current value…
-        let base = *v + ((c - *v) / TAU).round() * TAU;
+        let diff = c - *v;
+        let base = if diff.abs() <= std::f64::consts::PI { *v } else { *v + (diff / TAU).round() * TAU };
+        if j.limits.contains(base) {
+            *v = base; // …is within limits: nothing nearer exists.
+            continue;
+        }
+        // …otherwise the nearest of the other turns that is within limits.
         let mut best: Option<f64> = None;
         for k in -2..=2 {
             let cand = base + k as f64 * TAU;
