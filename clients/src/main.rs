@@ -66,9 +66,12 @@ enum Command {
         /// Current joints (degrees), comma-separated; the nearest solution is chosen.
         #[arg(long, allow_negative_numbers = true, value_delimiter = ',')]
         current: Option<Vec<f64>>,
-        /// Outside the workspace, solve for the nearest reachable point.
+        /// Outside the workspace, solve for the nearest reachable point (analytic solver).
         #[arg(long)]
         nearest: bool,
+        /// Solver: analytic (closed form), jacobian (iterative), or all (side by side).
+        #[arg(long, default_value = "analytic", value_parser = ["analytic", "jacobian", "all"])]
+        solver: String,
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
@@ -246,69 +249,94 @@ fn workspace(robot: &RobotArgs, p: &[f64], json: bool) -> Result<()> {
     Ok(())
 }
 
-fn ik(robot: &RobotArgs, pose: &[f64], current: Option<&[f64]>, nearest: bool, json: bool) -> Result<()> {
-    use zenarm_kinematics::ik::{IkOptions, IkSolver, IkStatus, analytic::AnalyticSolver};
+fn ik(robot: &RobotArgs, pose: &[f64], current: Option<&[f64]>, nearest: bool, which: &str, json: bool) -> Result<()> {
+    use zenarm_kinematics::ik::{IkOptions, IkSolver, IkStatus, analytic::AnalyticSolver, iterative::IterativeSolver};
     use zenarm_kinematics::rotation::{RollPitchYaw, rpy_to_rotation};
     let m = robot.load()?;
-    let solver = AnalyticSolver::new(m).context("the closed-form solver needs an arm with a spherical wrist")?;
+    let mut solvers: Vec<Box<dyn IkSolver>> = Vec::new();
+    if which == "analytic" || which == "all" {
+        match AnalyticSolver::new(m.clone()) {
+            Ok(s) => solvers.push(Box::new(s)),
+            Err(e) if which == "all" => eprintln!("analytic solver skipped: {e}"),
+            Err(e) => bail!("the closed-form solver needs an arm with a spherical wrist ({e}); try --solver jacobian"),
+        }
+    }
+    if which == "jacobian" || which == "all" {
+        solvers.push(Box::new(IterativeSolver::new(m.clone())));
+    }
     let cur: Vec<f64> = match current {
-        Some(c) => c.iter().map(|d| d.to_radians()).collect(),
-        None => vec![0.0; solver.model().dof()],
+        Some(c) if c.len() == m.dof() => c.iter().map(|d| d.to_radians()).collect(),
+        Some(c) => bail!("--current has {} values but {} has {} joints", c.len(), m.name(), m.dof()),
+        None => vec![0.0; m.dof()],
     };
     let [x, y, z, r, p, yaw] = [pose[0], pose[1], pose[2], pose[3], pose[4], pose[5]];
     let rot = rpy_to_rotation(RollPitchYaw { roll: r.to_radians(), pitch: p.to_radians(), yaw: yaw.to_radians() });
     let target = zenarm_kinematics::Pose::from_parts(nalgebra::Translation3::new(x / 1e3, y / 1e3, z / 1e3), rot);
     let opts = IkOptions { nearest_reachable: nearest, ..Default::default() };
-    let start = std::time::Instant::now();
-    let res = solver.solve(&target, &cur, &opts);
-    let micros = start.elapsed().as_secs_f64() * 1e6;
-    let status = match &res.status {
-        IkStatus::Exact => "exact".to_string(),
-        IkStatus::Approximate { position_error, orientation_error } => {
-            format!("approximate (misses by {:.3} mm, {:.4}°)", position_error * 1e3, orientation_error.to_degrees())
+    let mut reports = Vec::new();
+    let mut failure = None;
+    for solver in &solvers {
+        let start = std::time::Instant::now();
+        let res = solver.solve(&target, &cur, &opts);
+        let micros = start.elapsed().as_secs_f64() * 1e6;
+        let status = match &res.status {
+            IkStatus::Exact => "exact".to_string(),
+            IkStatus::Approximate { position_error, orientation_error } => format!(
+                "approximate (misses by {:.3} mm, {:.4}°)",
+                position_error * 1e3,
+                orientation_error.to_degrees()
+            ),
+            IkStatus::Unreachable { distance } => {
+                format!("unreachable: {:.3} mm outside the workspace (try --nearest)", distance * 1e3)
+            }
+            IkStatus::NoAdmissible(r) => format!("no admissible solution ({r:?})"),
+            IkStatus::InvalidInput(e) => format!("invalid input: {e}"),
+            other => format!("{other:?}"),
+        };
+        if matches!(res.status, IkStatus::InvalidInput(_) | IkStatus::Unreachable { .. }) {
+            failure = Some(status.clone());
         }
-        IkStatus::Unreachable { distance } => {
-            format!("unreachable: {:.3} mm outside the workspace (try --nearest)", distance * 1e3)
-        }
-        IkStatus::NoAdmissible(r) => format!("no admissible solution ({r:?})"),
-        IkStatus::InvalidInput(e) => format!("invalid input: {e}"),
-        other => format!("{other:?}"),
-    };
-    if json {
-        let sols: Vec<_> = res
-            .solutions
-            .iter()
-            .map(|s| {
-                serde_json::json!({
-                    "joints_deg": s.joints.iter().map(|v| v.to_degrees()).collect::<Vec<_>>(),
-                    "configuration": s.configuration.map(|c| c.to_string()),
-                    "within_limits": s.within_limits,
-                    "position_error_m": s.position_error,
-                    "orientation_error_rad": s.orientation_error,
+        if json {
+            let sols: Vec<_> = res
+                .solutions
+                .iter()
+                .map(|s| {
+                    serde_json::json!({
+                        "joints_deg": s.joints.iter().map(|v| v.to_degrees()).collect::<Vec<_>>(),
+                        "configuration": s.configuration.map(|c| c.to_string()),
+                        "within_limits": s.within_limits,
+                        "position_error_m": s.position_error,
+                        "orientation_error_rad": s.orientation_error,
+                    })
                 })
-            })
-            .collect();
-        println!(
-            "{}",
-            serde_json::json!({ "solver": res.solver, "status": status, "chosen": res.chosen, "solutions": sols, "solve_time_us": micros })
-        );
-    } else {
-        println!(
-            "{} — solver {}: {status}, {} solutions in {micros:.1} µs",
-            solver.model().name(),
-            res.solver,
-            res.solutions.len()
-        );
-        for (i, s) in res.solutions.iter().enumerate() {
-            let mark = if res.chosen == Some(i) { "→" } else { " " };
-            let q: Vec<String> = s.joints.iter().map(|v| format!("{:8.3}", v.to_degrees())).collect();
-            let cfg = s.configuration.map(|c| c.to_string()).unwrap_or_default();
-            let lim = if s.within_limits { "" } else { "  (outside limits)" };
-            println!("{mark} {cfg:18} {}{lim}", q.join(" "));
+                .collect();
+            reports.push(serde_json::json!({
+                "solver": res.solver, "status": status, "chosen": res.chosen, "solutions": sols,
+                "iterations": res.iterations, "solve_time_us": micros
+            }));
+        } else {
+            println!(
+                "{} — solver {}: {status}, {} solution(s) in {micros:.1} µs{}",
+                m.name(),
+                res.solver,
+                res.solutions.len(),
+                if res.iterations > 0 { format!(", {} iterations", res.iterations) } else { String::new() }
+            );
+            for (i, s) in res.solutions.iter().enumerate() {
+                let mark = if res.chosen == Some(i) { "→" } else { " " };
+                let q: Vec<String> = s.joints.iter().map(|v| format!("{:8.3}", v.to_degrees())).collect();
+                let cfg = s.configuration.map(|c| c.to_string()).unwrap_or_default();
+                let lim = if s.within_limits { "" } else { "  (outside limits)" };
+                println!("{mark} {cfg:18} {}{lim}", q.join(" "));
+            }
         }
     }
-    if matches!(res.status, IkStatus::InvalidInput(_) | IkStatus::Unreachable { .. }) {
-        bail!("{status}");
+    if json {
+        let out = if reports.len() == 1 { reports.remove(0) } else { serde_json::Value::Array(reports) };
+        println!("{out}");
+    }
+    if let Some(f) = failure {
+        bail!("{f}");
     }
     Ok(())
 }
@@ -318,7 +346,9 @@ fn main() -> Result<()> {
     match cli.command {
         Command::Fk { robot, joints, rad, json } => fk(&robot, &joints, rad, json),
         Command::Workspace { robot, point_mm, json } => workspace(&robot, &point_mm, json),
-        Command::Ik { robot, pose, current, nearest, json } => ik(&robot, &pose, current.as_deref(), nearest, json),
+        Command::Ik { robot, pose, current, nearest, solver, json } => {
+            ik(&robot, &pose, current.as_deref(), nearest, &solver, json)
+        }
         Command::Model { robot } => {
             print!("{}", robot.load()?.to_toml_string()?);
             Ok(())

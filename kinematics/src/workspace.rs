@@ -101,13 +101,13 @@ impl Workspace {
     fn nearest_2d(&self, rho: f64, h: f64) -> ((f64, f64), f64) {
         let (rr, ri, b) = (self.outer_radius, self.inner_radius, self.cylinder_radius);
         let inside = |x: f64, y: f64| {
-            let r = x.hypot(y);
+            let r = (x * x + y * y).sqrt();
             x >= b - 1e-15 && r <= rr + 1e-15 && r >= ri - 1e-15
         };
         if inside(rho, h) {
             return ((rho, h), 0.0);
         }
-        let r = rho.hypot(h);
+        let r = (rho * rho + h * h).sqrt();
         let mut cands: Vec<(f64, f64)> = Vec::with_capacity(8);
         if r > 0.0 {
             cands.push((rho * rr / r, h * rr / r));
@@ -145,7 +145,7 @@ impl Workspace {
     pub fn classify(&self, p: &Vector3<f64>, tol: f64) -> Result<Region> {
         ensure_finite(p.as_slice(), "point")?;
         let (rho, h) = self.half_plane(p);
-        let r = rho.hypot(h);
+        let r = (rho * rho + h * h).sqrt();
         let border = Border {
             outer_sphere: (r - self.outer_radius).abs() <= tol,
             inner_sphere: (r - self.inner_radius).abs() <= tol,

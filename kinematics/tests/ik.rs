@@ -11,7 +11,7 @@ use zenarm_kinematics::ik::{IkOptions, IkSolver, IkStatus, Rejection, analytic::
 use zenarm_kinematics::model::RobotModel;
 use zenarm_kinematics::model::presets::{self, Convention};
 use zenarm_kinematics::rotation::wrap_angle;
-use zenarm_kinematics::transform::Pose;
+use zenarm_kinematics::transform::{Pose, pose_distance};
 
 /// xorshift64* in [0, 1).
 struct Rng(u64);
@@ -49,8 +49,11 @@ fn check_random_poses(model: RobotModel, n: usize, seed: u64) {
         assert_eq!(r.status, IkStatus::Exact, "{name} {q:?}");
         assert_eq!(r.solutions.len(), 8);
         for s in &r.solutions {
-            worst_p = worst_p.max(s.position_error);
-            worst_r = worst_r.max(s.orientation_error);
+            // FK of the returned joints, computed here, not the solver's own residual.
+            let (dp, dr) = pose_distance(&m.fk(&s.joints).unwrap(), &target);
+            worst_p = worst_p.max(dp);
+            worst_r = worst_r.max(dr);
+            assert!((dp - s.position_error).abs() <= 1e-12, "the solver's residual is FK's");
         }
         // Among the solutions to 1e-6 rad — or, where the pose cannot tell joints apart
         // that finely (σ_min of the Jacobian below 1e-6, next to a singularity), a
@@ -130,7 +133,8 @@ fn wrist_singularity_returns_the_full_set_continuously() {
     assert_eq!(r.status, IkStatus::Exact);
     assert_eq!(r.solutions.len(), 8, "rs-opw-kinematics returns 6 here");
     for s in &r.solutions {
-        assert!(s.position_error <= 1e-10 && s.orientation_error <= 1e-9, "{s:?}");
+        let (dp, dr) = pose_distance(&m.fk(&s.joints).unwrap(), &target);
+        assert!(dp <= 1e-10 && dr <= 1e-9, "{s:?}");
     }
     let c = r.chosen_joints().unwrap();
     // Sum kept (0.5), split equally from the current (1.0, 0.2): Δ = 0.5 − 1.2 = −0.7 → −0.35 each.
@@ -160,8 +164,10 @@ fn near_wrist_singularity_is_exact() {
         let q = [0.3, 0.4, 1.1, 0.7, t5, -0.2];
         let r = solver.solve(&m.fk(&q).unwrap(), &q, &IkOptions::default());
         assert_eq!(r.solutions.len(), 8);
+        let target = m.fk(&q).unwrap();
         for s in &r.solutions {
-            assert!(s.position_error <= 1e-10 && s.orientation_error <= 1e-9, "θ5 = {t5}: {s:?}");
+            let (dp, dr) = pose_distance(&m.fk(&s.joints).unwrap(), &target);
+            assert!(dp <= 1e-10 && dr <= 1e-9, "θ5 = {t5}: {s:?}");
         }
     }
 }
@@ -250,4 +256,72 @@ fn bad_input_is_a_typed_status() {
     // A non-unit quaternion cannot even become a pose: the constructor refuses it.
     assert!(zenarm_kinematics::rotation::unit_quaternion(0.9, 0.1, 0.0, 0.0).is_err());
     let _ = PI;
+}
+
+/// Solves a Cartesian path point by point, each point seeded with the previous answer,
+/// and checks: every point exact, the configuration never changes, and no joint moves
+/// more between samples than its speed limit allows at `speed` (m/s) along the path.
+fn follow(solver: &dyn IkSolver, points: &[Pose], start: &[f64], spacing_m: f64, speed: f64, keep: bool) {
+    let m = solver.model();
+    let dt = spacing_m / speed;
+    let o = IkOptions {
+        keep_configuration: keep,
+        position_tolerance: 1e-6,
+        orientation_tolerance: 1e-6,
+        ..Default::default()
+    };
+    let first = solver.solve(&points[0], start, &o);
+    let mut cur: Vec<f64> = first.chosen_joints().expect("start point solvable").to_vec();
+    let cfg = m.configuration(&cur).unwrap();
+    for (k, p) in points.iter().enumerate().skip(1) {
+        let r = solver.solve(p, &cur, &o);
+        assert_eq!(r.status, IkStatus::Exact, "{} point {k}", solver.name());
+        let q = r.chosen_joints().unwrap();
+        assert_eq!(m.configuration(q).unwrap(), cfg, "{}: configuration flipped at point {k}", solver.name());
+        for (i, (a, b)) in q.iter().zip(&cur).enumerate() {
+            let limit = m.joints()[i].limits.max_speed * dt;
+            assert!(
+                (a - b).abs() <= limit,
+                "{}: J{} moved {:.4} rad > {limit:.4} at point {k}",
+                solver.name(),
+                i + 1,
+                (a - b).abs()
+            );
+        }
+        cur = q.to_vec();
+    }
+}
+
+fn tool_down() -> nalgebra::Rotation3<f64> {
+    nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), PI)
+}
+
+#[test]
+fn paths_never_flip_or_exceed_joint_speeds() {
+    let m = presets::rx60();
+    let analytic = AnalyticSolver::new(m.clone()).unwrap();
+    let iterative = zenarm_kinematics::ik::iterative::IterativeSolver::new(m.clone());
+    let start = [0.0, 0.5, 1.6, 0.0, 1.0, 0.0];
+    // A straight line 400 mm long at 1 mm spacing, tool pointing down.
+    let line: Vec<Pose> = (0..=400)
+        .map(|i| Pose::from_parts(nalgebra::Translation3::new(0.35, -0.2 + i as f64 * 1e-3, 0.35), tool_down()))
+        .collect();
+    // The thesis's circle (Appendix A.1): radius 50 mm about (374, 49, 320) mm, 1 mm spacing.
+    let n = (2.0 * PI * 50.0).ceil() as usize;
+    let circle: Vec<Pose> = (0..=n)
+        .map(|i| {
+            let a = i as f64 / n as f64 * 2.0 * PI;
+            Pose::from_parts(
+                nalgebra::Translation3::new(0.374 + 0.05 * a.cos(), 0.049 + 0.05 * a.sin(), 0.320),
+                tool_down(),
+            )
+        })
+        .collect();
+    for solver in [&analytic as &dyn IkSolver, &iterative as &dyn IkSolver] {
+        for keep in [true, false] {
+            // 250 mm/s: the T1 limit of the controller.
+            follow(solver, &line, &start, 1e-3, 0.25, keep);
+            follow(solver, &circle, &start, 1e-3, 0.25, keep);
+        }
+    }
 }

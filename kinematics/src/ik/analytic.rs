@@ -24,14 +24,14 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::subproblems::{perp, rotate, sp2_perpendicular, sp3};
+use super::subproblems::{Angle, perp, rotate_sc, sp2_perpendicular, sp3};
 use super::{
     Configuration, Elbow, IkOptions, IkResult, IkSolution, IkSolver, IkStatus, Joints, Shoulder, Wrist, choose,
     nearest_turns, validate,
 };
 use crate::error::{KinematicsError, Result};
 use crate::model::RobotModel;
-use crate::model::chain::walk;
+use crate::model::chain::{advance_sc, finish_partial, start_at, walk};
 use crate::rotation::{skew, wrap_angle};
 use crate::screw::Twist;
 use crate::structure::{ArmStructure, STRUCTURE_TOL, line_of};
@@ -120,17 +120,15 @@ impl AnalyticSolver {
         })
     }
 
-    /// Rot(ωᵢ, θ) by Rodrigues' formula (thesis eq. 1.51) with [ωᵢ]× precomputed.
+    /// Rot(ωᵢ, θ) from (sin θ, cos θ), Rodrigues' formula (thesis eq. 1.51) with [ωᵢ]× precomputed.
     #[inline]
-    fn rot(&self, i: usize, theta: f64) -> Matrix3<f64> {
-        let (s, c) = theta.sin_cos();
+    fn rot(&self, i: usize, (s, c): (f64, f64)) -> Matrix3<f64> {
         Matrix3::identity() + self.k[i] * s + self.k2[i] * (1.0 - c)
     }
 
-    /// Rot(ω₂, θ)·B for the wrist basis B (Rodrigues with [ω₂]×B and [ω₂]×²B precomputed).
+    /// Rot(ω₂, θ)·B for the wrist basis B, from (sin θ, cos θ).
     #[inline]
-    fn rot2_basis(&self, theta: f64) -> Matrix3<f64> {
-        let (s, c) = theta.sin_cos();
+    fn rot2_basis(&self, (s, c): (f64, f64)) -> Matrix3<f64> {
         self.basis + self.k2b * s + self.k22b * (1.0 - c)
     }
 
@@ -153,15 +151,20 @@ impl AnalyticSolver {
         let m = rt * self.r0.transpose() * self.basis;
         let d0 = self.p0 - self.r[2];
         for t3 in s3.angles {
-            let rd = rotate(&w[2], t3, &d0);
+            let sc3 = t3.sin_cos();
+            let rd = rotate_sc(&w[2], sc3, &d0);
             let f = perp(&rd, &w[2]);
             let elbow = if self.upper_arm.cross(&f).dot(&w[2]) > 0.0 { Elbow::Up } else { Elbow::Down };
             let p1 = self.r[2] + rd;
             let Some(s2) = sp2_perpendicular(&w[0], &w[1], &self.shoulder, &p1, wc) else { continue };
-            for (k, (t1, t2)) in s2.pairs.into_iter().enumerate() {
+            for (k, (a1, a2)) in s2.pairs.into_iter().enumerate() {
                 // Branch 0 has γ ≥ 0, branch 1 γ ≤ 0; Front ⇔ γ < 0.
                 let shoulder = if k == 1 { Shoulder::Front } else { Shoulder::Back };
-                let rp = (self.rot(0, t1) * self.rot2_basis(t2 + self.s23 * t3)).transpose() * m;
+                let (t1, t2, sc1, sc2) = (a1.theta, a2.theta, a1.sc, a2.sc);
+                // sin, cos of θ2 + σ₂₃θ3 by the angle-sum formulas.
+                let (s3s, c3) = (self.s23 * sc3.0, sc3.1);
+                let sc23 = (sc2.0 * c3 + sc2.1 * s3s, sc2.1 * c3 - sc2.0 * s3s);
+                let rp = (self.rot(0, sc1) * self.rot2_basis(sc23)).transpose() * m;
                 let st = (rp[(0, 2)] * rp[(0, 2)] + rp[(1, 2)] * rp[(1, 2)]).sqrt();
                 let (noflip, flip) =
                     if self.s6 > 0.0 { (Wrist::NoFlip, Wrist::Flip) } else { (Wrist::Flip, Wrist::NoFlip) };
@@ -173,19 +176,29 @@ impl AnalyticSolver {
                         (PI, (-rp[(1, 0)]).atan2(rp[(1, 1)]), -self.s6)
                     };
                     let e = wrap_angle(sum - (current[3] + sigma * current[5]));
-                    let q = [t1, t2, t3, current[3] + e / 2.0, t5, current[5] + sigma * e / 2.0];
+                    let (t4, t6) = (current[3] + e / 2.0, current[5] + sigma * e / 2.0);
+                    let q = [t1, t2, t3, t4, t5, t6];
+                    let sc = [sc1, sc2, sc3, t4.sin_cos(), t5.sin_cos(), t6.sin_cos()];
                     for wrist in [noflip, flip] {
-                        out[n] = (q, Configuration { shoulder, elbow, wrist });
+                        out[n] = (q, sc, Configuration { shoulder, elbow, wrist });
                         n += 1;
                     }
                 } else {
-                    let t5 = st.atan2(rp[(2, 2)]);
-                    let t4 = rp[(1, 2)].atan2(rp[(0, 2)]);
-                    let (s4, c4) = t4.sin_cos();
-                    let psi = (c4 * rp[(1, 0)] - s4 * rp[(0, 0)]).atan2(c4 * rp[(1, 1)] - s4 * rp[(0, 1)]);
-                    out[n] = ([t1, t2, t3, t4, t5, self.s6 * psi], Configuration { shoulder, elbow, wrist: noflip });
+                    let a5 = Angle::atan2(st, rp[(2, 2)]);
+                    let a4 = Angle::atan2(rp[(1, 2)], rp[(0, 2)]);
+                    let (t5, t4, (s4, c4), (s5, c5)) = (a5.theta, a4.theta, a4.sc, a5.sc);
+                    let ap = Angle::atan2(c4 * rp[(1, 0)] - s4 * rp[(0, 0)], c4 * rp[(1, 1)] - s4 * rp[(0, 1)]);
+                    let (psi, (sp, cp)) = (ap.theta, ap.sc);
+                    let sg = self.s6;
+                    out[n] = (
+                        [t1, t2, t3, t4, t5, sg * psi],
+                        [sc1, sc2, sc3, (s4, c4), (s5, c5), (sg * sp, cp)],
+                        Configuration { shoulder, elbow, wrist: noflip },
+                    );
+                    // The flip (θ4 + π, −θ5, θ6 + π): sin/cos by sin(x + π) = −sin x, cos(x + π) = −cos x.
                     out[n + 1] = (
-                        [t1, t2, t3, t4 + PI, -t5, self.s6 * (psi + PI)],
+                        [t1, t2, t3, t4 + PI, -t5, sg * (psi + PI)],
+                        [sc1, sc2, sc3, (-s4, -c4), (-s5, c5), (-sg * sp, -cp)],
                         Configuration { shoulder, elbow, wrist: flip },
                     );
                     n += 2;
@@ -197,7 +210,7 @@ impl AnalyticSolver {
 }
 
 /// One raw solution and its configuration.
-type Raw = ([f64; 6], Configuration);
+type Raw = ([f64; 6], [(f64, f64); 6], Configuration);
 
 impl IkSolver for AnalyticSolver {
     fn name(&self) -> &'static str {
@@ -236,15 +249,33 @@ impl IkSolver for AnalyticSolver {
             Err(e) => return IkResult::invalid(self.name(), e.to_string()),
         }
         let mut solutions = Vec::with_capacity(8);
-        let mut raw =
-            [([0.0; 6], Configuration { shoulder: Shoulder::Front, elbow: Elbow::Up, wrist: Wrist::NoFlip }); 8];
+        let blank = Configuration { shoulder: Shoulder::Front, elbow: Elbow::Up, wrist: Wrist::NoFlip };
+        let mut raw = [([0.0; 6], [(0.0, 1.0); 6], blank); 8];
         let n = self.raw(flange.rotation.matrix(), &wc, current, &mut raw);
-        for &(mut q, configuration) in &raw[..n] {
-            let within_limits = nearest_turns(&self.model, &mut q, current);
-            let (position_error, orientation_error) = match self.model.fk(&q) {
-                Ok(t) => residual(&t, &flange),
-                Err(_) => (f64::INFINITY, f64::INFINITY),
+        let c = &self.model.compiled;
+        let mut arm = None;
+        for (k, &(mut q, sc, configuration)) in raw[..n].iter().enumerate() {
+            // Check each solution with the model's own FK (the chain product, independent of
+            // the subproblem algebra), reusing the sines and cosines already computed; the two
+            // wrist solutions of one arm solution (k even, k odd) share links 1–3.
+            let (position_error, orientation_error) = if q.iter().all(|v| v.is_finite()) {
+                if k % 2 == 0 {
+                    let mut p = start_at(self.model.base());
+                    advance_sc(c, &mut p, &q, &sc, 0..3);
+                    arm = Some(p);
+                }
+                match &arm {
+                    Some(p) => {
+                        let mut w = p.clone();
+                        advance_sc(c, &mut w, &q, &sc, 3..6);
+                        residual(&finish_partial(c, w), &flange)
+                    }
+                    None => (f64::INFINITY, f64::INFINITY),
+                }
+            } else {
+                (f64::INFINITY, f64::INFINITY)
             };
+            let within_limits = nearest_turns(&self.model, &mut q, current);
             solutions.push(IkSolution {
                 joints: Joints::from_slice(&q),
                 configuration: Some(configuration),

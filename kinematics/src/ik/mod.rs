@@ -275,7 +275,11 @@ pub(crate) fn nearest_turns(model: &RobotModel, q: &mut [f64], current: &[f64]) 
         match best {
             Some(b) => *v = b,
             None => {
-                *v = base;
+                // No turn fits: report the one that violates the range least.
+                let outside = |x: f64| (j.limits.min - x).max(x - j.limits.max).max(0.0);
+                *v = (-2..=2)
+                    .map(|k| base + k as f64 * TAU)
+                    .fold(base, |b, x| if outside(x) < outside(b) { x } else { b });
                 ok = false;
             }
         }

@@ -12,9 +12,15 @@ pub(crate) fn perp(v: &Vector3<f64>, w: &Vector3<f64>) -> Vector3<f64> {
 }
 
 /// Rodrigues rotation of vector `v` about unit axis `w` by `theta` (thesis eq. 1.51).
-#[inline]
+#[cfg(test)]
 pub(crate) fn rotate(w: &Vector3<f64>, theta: f64, v: &Vector3<f64>) -> Vector3<f64> {
-    let (s, c) = theta.sin_cos();
+    rotate_sc(w, theta.sin_cos(), v)
+}
+
+/// Rodrigues rotation of vector `v` about unit axis `w` by the angle whose (sin, cos)
+/// are given (thesis eq. 1.51).
+#[inline]
+pub(crate) fn rotate_sc(w: &Vector3<f64>, (s, c): (f64, f64), v: &Vector3<f64>) -> Vector3<f64> {
     v * c + w.cross(v) * s + w * (w.dot(v) * (1.0 - c))
 }
 
@@ -25,13 +31,37 @@ pub(crate) fn rotate(w: &Vector3<f64>, theta: f64, v: &Vector3<f64>) -> Vector3<
 /// θ = atan2(ω · (u′ × v′), u′ · v′) with u′, v′ the parts ⟂ ω (Murray et al. eq. 3.35).
 /// Least-squares exact when ‖u′‖ ≠ ‖v′‖; returns `None` when u′ or v′ vanishes
 /// (the angle is then arbitrary — the singular case).
-#[inline]
+#[cfg(test)]
 pub(crate) fn sp1(w: &Vector3<f64>, u: &Vector3<f64>, v: &Vector3<f64>, eps: f64) -> Option<f64> {
+    sp1_angle(w, u, v, eps).map(|a| a.theta)
+}
+
+/// An angle with its sine and cosine, as atan2 finds it: θ = atan2(y, x),
+/// (sin θ, cos θ) = (y, x)/√(x² + y²) — no trigonometric call needed.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Angle {
+    pub(crate) theta: f64,
+    pub(crate) sc: (f64, f64),
+}
+
+impl Angle {
+    #[inline]
+    pub(crate) fn atan2(y: f64, x: f64) -> Self {
+        let n = (x * x + y * y).sqrt();
+        if n > 0.0 { Self { theta: y.atan2(x), sc: (y / n, x / n) } } else { Self::ZERO }
+    }
+
+    pub(crate) const ZERO: Self = Self { theta: 0.0, sc: (0.0, 1.0) };
+}
+
+/// [`sp1`] returning the angle with its sine and cosine.
+#[inline]
+pub(crate) fn sp1_angle(w: &Vector3<f64>, u: &Vector3<f64>, v: &Vector3<f64>, eps: f64) -> Option<Angle> {
     let (up, vp) = (perp(u, w), perp(v, w));
     if up.norm_squared() < eps * eps || vp.norm_squared() < eps * eps {
         return None;
     }
-    Some(w.dot(&up.cross(&vp)).atan2(up.dot(&vp)))
+    Some(Angle::atan2(w.dot(&up.cross(&vp)), up.dot(&vp)))
 }
 
 /// Result of subproblem 3: two angles, and by how much the distance had to be clamped
@@ -71,7 +101,7 @@ pub(crate) fn sp3(w: &Vector3<f64>, r: &Vector3<f64>, p: &Vector3<f64>, q: &Vect
 /// Result of subproblem 2: up to two (θ1, θ2) pairs, and the clamping of γ².
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Sp2 {
-    pub(crate) pairs: [(f64, f64); 2],
+    pub(crate) pairs: [(Angle, Angle); 2],
     #[allow(dead_code)] // kept for the border diagnostics of the docs
     pub(crate) clamped: f64,
 }
@@ -99,12 +129,12 @@ pub(crate) fn sp2_perpendicular(
     let clamped = if g2 < 0.0 { (-g2).sqrt() } else { 0.0 };
     let gamma = g2.max(0.0).sqrt();
     let n = w1.cross(w2);
-    let mut pairs = [(0.0, 0.0); 2];
+    let mut pairs = [(Angle::ZERO, Angle::ZERO); 2];
     for (k, g) in [gamma, -gamma].into_iter().enumerate() {
         let z = w1 * alpha + w2 * beta + n * g;
         // θ2: u → z about ω2; θ1: z → v about ω1. Degenerate (z on an axis) → 0 by convention.
-        let t2 = sp1(w2, &u, &z, 1e-15).unwrap_or(0.0);
-        let t1 = sp1(w1, &z, &v, 1e-15).unwrap_or(0.0);
+        let t2 = sp1_angle(w2, &u, &z, 1e-15).unwrap_or(Angle::ZERO);
+        let t1 = sp1_angle(w1, &z, &v, 1e-15).unwrap_or(Angle::ZERO);
         pairs[k] = (t1, t2);
     }
     Some(Sp2 { pairs, clamped })
@@ -148,6 +178,7 @@ mod tests {
         let s = sp2_perpendicular(&w1, &w2, &r, &p, &q).unwrap();
         assert_eq!(s.clamped, 0.0);
         for (a, b) in s.pairs {
+            let (a, b) = (a.theta, b.theta);
             let got = r + rotate(&w1, a, &rotate(&w2, b, &(p - r)));
             assert!((got - q).norm() < 1e-12);
         }

@@ -112,6 +112,9 @@ pub(crate) struct DhC {
     ca: f64,
     sa: f64,
     off: f64,
+    /// sin and cos of `off`, for FK from precomputed sin/cos of the joint values.
+    so: f64,
+    co: f64,
 }
 
 impl DhC {
@@ -134,7 +137,8 @@ impl DhC {
             Twist90::MinusHalf => (-1.0, 0.0),
             Twist90::General => (sa, ca),
         };
-        Self { prismatic, kind, d, a, ca, sa, off }
+        let (so, co) = off.sin_cos();
+        Self { prismatic, kind, d, a, ca, sa, off, so, co }
     }
 }
 
@@ -310,6 +314,7 @@ pub(crate) fn walk(
 }
 
 /// A frame as its three axis columns and origin: the form the hot path updates in place.
+#[derive(Clone, Copy)]
 struct Frame {
     x: Vector3<f64>,
     y: Vector3<f64>,
@@ -330,6 +335,15 @@ impl Frame {
 
     fn pose(&self) -> Pose {
         pose(Matrix3::from_columns(&[self.x, self.y, self.z]), self.p)
+    }
+
+    /// T ← T·(r, p) for a general link transform.
+    #[inline(always)]
+    fn mul_right(&mut self, r: &Matrix3<f64>, p: &Vector3<f64>) {
+        self.p += self.x * p.x + self.y * p.y + self.z * p.z;
+        let col = |k: usize| self.x * r[(0, k)] + self.y * r[(1, k)] + self.z * r[(2, k)];
+        let (x, y, z) = (col(0), col(1), col(2));
+        (self.x, self.y, self.z) = (x, y, z);
     }
 
     /// T ← T·R_z(θ): only the x and y columns change.
@@ -371,44 +385,99 @@ impl Frame {
 /// of the 45 of a full 3×3 product.
 #[inline]
 pub(crate) fn flange(c: &Compiled, start: &Pose, q: &[f64]) -> Pose {
+    let mut f = Frame::of(start);
+    advance(c, &mut f, q, 0..q.len(), |_, qi, off, _, _| (qi + off).sin_cos());
+    finish(c, f)
+}
+
+/// A partly evaluated chain: the frame after the first links (see [`advance_sc`]).
+#[derive(Clone)]
+pub(crate) struct Partial(Frame);
+
+/// Starts a chain evaluation at the base.
+pub(crate) fn start_at(start: &Pose) -> Partial {
+    Partial(Frame::of(start))
+}
+
+/// Applies links `range` to a partial evaluation, from joint values whose sines and
+/// cosines are already known (`sc[i] = (sin qᵢ, cos qᵢ)` for revolute joints). Used by the
+/// closed-form IK to check its solutions without recomputing them, sharing the first links
+/// between solutions that share those joints.
+#[inline]
+pub(crate) fn advance_sc(c: &Compiled, p: &mut Partial, q: &[f64], sc: &[(f64, f64)], range: std::ops::Range<usize>) {
+    // sin(q + θ₀) = sin q cos θ₀ + cos q sin θ₀, cos(q + θ₀) = cos q cos θ₀ − sin q sin θ₀.
+    advance(c, &mut p.0, q, range, |i, _, _, so, co| {
+        let (s, c) = sc[i];
+        (s * co + c * so, c * co - s * so)
+    });
+}
+
+/// The flange pose of a fully advanced evaluation.
+pub(crate) fn finish_partial(c: &Compiled, p: Partial) -> Pose {
+    finish(c, p.0)
+}
+
+/// Applies links `range`; `trig(i, qᵢ, θ₀, sin θ₀, cos θ₀)` gives (sin, cos) of θᵢ = qᵢ + θ₀.
+#[inline(always)]
+fn advance(
+    c: &Compiled,
+    f: &mut Frame,
+    q: &[f64],
+    range: std::ops::Range<usize>,
+    trig: impl Fn(usize, f64, f64, f64, f64) -> (f64, f64),
+) {
     match c {
         Compiled::Dh(links) => {
-            let mut f = Frame::of(start);
-            for (l, &qi) in links.iter().zip(q) {
+            let o = range.start;
+            for (k, (l, &qi)) in links[range.clone()].iter().zip(&q[range]).enumerate() {
+                let i = o + k;
                 // A = R_z(θ) T_z(d) T_x(a) R_x(α)
-                let (theta, d) = if l.prismatic { (l.off, l.d + qi) } else { (qi + l.off, l.d) };
-                let (st, ct) = theta.sin_cos();
+                let ((st, ct), d) =
+                    if l.prismatic { ((l.so, l.co), l.d + qi) } else { (trig(i, qi, l.off, l.so, l.co), l.d) };
                 f.rot_z(st, ct);
                 f.p += f.z * d + f.x * l.a;
                 f.rot_x(l);
             }
-            f.pose()
         }
         Compiled::Mdh(links) => {
-            let mut f = Frame::of(start);
-            for (l, &qi) in links.iter().zip(q) {
+            let o = range.start;
+            for (k, (l, &qi)) in links[range.clone()].iter().zip(&q[range]).enumerate() {
+                let i = o + k;
                 // A = R_x(α) T_x(a) R_z(θ) T_z(d)
-                let (theta, d) = if l.prismatic { (l.off, l.d + qi) } else { (qi + l.off, l.d) };
-                let (st, ct) = theta.sin_cos();
+                let ((st, ct), d) =
+                    if l.prismatic { ((l.so, l.co), l.d + qi) } else { (trig(i, qi, l.off, l.so, l.co), l.d) };
                 f.rot_x(l);
                 f.p += f.x * l.a;
                 f.rot_z(st, ct);
                 f.p += f.z * d;
             }
-            f.pose()
         }
-        Compiled::Poe(joints, homes) => {
-            let mut rt = *start.rotation.matrix();
-            let mut pt = start.translation.vector;
-            for (j, &qi) in joints.iter().zip(q) {
-                let (r, p) = poe_exp(j, qi);
-                mul_right(&mut rt, &mut pt, &r, &p);
+        Compiled::Poe(joints, _) => {
+            let o = range.start;
+            for (k, (j, &qi)) in joints[range.clone()].iter().zip(&q[range]).enumerate() {
+                let i = o + k;
+                let (r, p) = if j.prismatic {
+                    (Matrix3::identity(), j.screw.v * qi)
+                } else {
+                    let (s, c) = trig(i, qi, 0.0, 0.0, 1.0);
+                    (
+                        Matrix3::identity() + j.k * s + j.k2 * (1.0 - c),
+                        j.screw.v * qi + j.kv * (1.0 - c) + j.k2v * (qi - s),
+                    )
+                };
+                f.mul_right(&r, &p);
             }
-            if let Some(m) = homes.last() {
-                pt += rt * m.translation.vector;
-                rt *= m.rotation.matrix();
-            }
-            pose(rt, pt)
         }
     }
+}
+
+/// The pose of an evaluated frame (POE chains end with the home flange M).
+#[inline(always)]
+fn finish(c: &Compiled, mut f: Frame) -> Pose {
+    if let Compiled::Poe(_, homes) = c {
+        if let Some(m) = homes.last() {
+            f.mul_right(m.rotation.matrix(), &m.translation.vector);
+        }
+    }
+    f.pose()
 }
