@@ -131,6 +131,28 @@ impl RobotModel {
 }
 
 impl RobotModel {
+    /// [`RobotModel::jacobian_geometric`] of the TCP into a preallocated 6 × dof matrix
+    /// (no allocation: for control loops); returns the TCP pose.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::Matrix6xX;
+    /// use zenarm_kinematics::model::presets;
+    /// let m = presets::rx60();
+    /// let mut j = Matrix6xX::zeros(6);
+    /// let q = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6];
+    /// m.jacobian_geometric_into(&q, &mut j).unwrap();
+    /// assert_eq!(j, m.jacobian_geometric(&q).unwrap());
+    /// assert!(m.jacobian_geometric_into(&q, &mut Matrix6xX::zeros(5)).is_err());
+    /// ```
+    pub fn jacobian_geometric_into(&self, q: &[f64], j: &mut Matrix6xX<f64>) -> Result<Pose> {
+        self.check_joints(q)?;
+        if j.ncols() != self.dof() {
+            return Err(crate::KinematicsError::JointCount { expected: self.dof(), got: j.ncols() });
+        }
+        Ok(self.geometric_into(q, true, j))
+    }
+
     /// Fills `j` (6 × dof) with the geometric Jacobian (rows ṗ, ω) of the flange or the
     /// TCP and returns that pose, without allocating. `q` must have been checked.
     pub(crate) fn geometric_into(&self, q: &[f64], tcp: bool, j: &mut Matrix6xX<f64>) -> Pose {

@@ -1,0 +1,84 @@
+//! Errors of the controller core.
+
+use thiserror::Error;
+
+use crate::group::GroupState;
+use crate::safety::StopCause;
+
+/// Why a command was refused. A refused command changes nothing.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum CommandError {
+    /// The group is in a state where the command is not allowed.
+    #[error("`{command}` is not allowed while the robot is {state:?}{hint}")]
+    WrongState {
+        /// The command.
+        command: &'static str,
+        /// The group state.
+        state: GroupState,
+        /// What to do next (starts with ": " when present).
+        hint: &'static str,
+    },
+    /// A numeric argument is NaN or infinite.
+    #[error("{what} is not finite")]
+    NotFinite {
+        /// Which argument.
+        what: &'static str,
+    },
+    /// A joint value lies outside the joint's range.
+    #[error("joint {joint} target {value_deg:.3}° is outside its range [{min_deg:.3}°, {max_deg:.3}°]")]
+    OutOfRange {
+        /// Joint number, from 1.
+        joint: usize,
+        /// The value (degrees).
+        value_deg: f64,
+        /// Range start.
+        min_deg: f64,
+        /// Range end.
+        max_deg: f64,
+    },
+    /// A joint vector has the wrong length.
+    #[error("expected {expected} joint values, got {got}")]
+    JointCount {
+        /// Joints of the robot.
+        expected: usize,
+        /// Values given.
+        got: usize,
+    },
+    /// A fraction or factor is outside (0, 1].
+    #[error("{what} must be in (0, 1], got {value}")]
+    BadFraction {
+        /// Which argument.
+        what: &'static str,
+        /// The value.
+        value: f64,
+    },
+    /// A stop cause is still active, so the reset cannot clear it.
+    #[error("cannot reset: {0} is still active")]
+    CauseActive(StopCause),
+    /// The mode's conditions are not met (e.g. AUTO with the door open).
+    #[error("cannot switch to {mode}: {reason}")]
+    ModeRefused {
+        /// The mode asked for.
+        mode: &'static str,
+        /// Why not.
+        reason: &'static str,
+    },
+}
+
+/// A configuration error names the field.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum ConfigError {
+    /// The TOML text does not parse (the message names the field and position).
+    #[error("controller config: {0}")]
+    Parse(String),
+    /// A field has a value that cannot work.
+    #[error("controller config: `{field}`: {message}")]
+    Invalid {
+        /// The field path.
+        field: String,
+        /// What is wrong.
+        message: String,
+    },
+}
