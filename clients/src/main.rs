@@ -6,6 +6,8 @@
 
 use std::path::PathBuf;
 
+mod sim;
+
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use serde::Serialize;
@@ -83,6 +85,12 @@ enum Command {
     },
     /// List the built-in robots.
     Robots,
+    /// Run the controller on the simulated RX60 in real time through the thesis's circle test.
+    Sim {
+        /// Print the result as JSON.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Args)]
@@ -353,6 +361,7 @@ fn main() -> Result<()> {
             print!("{}", robot.load()?.to_toml_string()?);
             Ok(())
         }
+        Command::Sim { json } => sim::run(json),
         Command::Robots => {
             for n in presets::NAMES {
                 if let Some(m) = presets::by_name(n) {

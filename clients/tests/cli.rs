@@ -30,13 +30,23 @@ fn readme_commands_run() {
         let Some(rest) = line.trim().strip_prefix("cargo run --release -p zenarm -- ") else { continue };
         let cmd = rest.split('#').next().unwrap_or("").trim();
         let cmd = cmd.split('>').next().unwrap_or("").trim(); // drop a shell redirection
-        let args: Vec<&str> = cmd.split_whitespace().collect();
+        let mut args: Vec<&str> = cmd.split_whitespace().collect();
+        let sim = args.first() == Some(&"sim");
+        if sim {
+            args.push("--json"); // the main job: check its result too
+        }
         let o = zenarm(&args);
         assert!(o.status.success(), "README command `{cmd}` failed: {}", stderr(&o));
         assert!(!o.stdout.is_empty(), "README command `{cmd}` printed nothing");
+        if sim {
+            let v: serde_json::Value = serde_json::from_str(stdout(&o).trim()).expect("sim --json prints JSON");
+            let err = v["radius_error_max_mm"].as_f64().expect("radius error");
+            assert!(err <= 0.5, "the thesis circle was drawn with radius error {err} mm");
+            assert!(v["samples"].as_u64().expect("samples") > 5_000, "{v}");
+        }
         n += 1;
     }
-    assert!(n >= 4, "expected the README to show at least 4 zenarm commands, found {n}");
+    assert!(n >= 6, "expected the README to show at least 6 zenarm commands, found {n}");
 }
 
 #[test]

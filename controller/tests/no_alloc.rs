@@ -1,0 +1,66 @@
+//! "Nothing in the loop allocates": a counting global allocator watches 10 000 cycles of
+//! a streaming T1 motion (supervision, interpolation, Jacobian, FK) and a stop.
+
+#![allow(unsafe_code, clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // test code
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use zenarm_controller::config::ControllerConfig;
+use zenarm_controller::group::GroupState;
+use zenarm_controller::motion::SetpointSource;
+use zenarm_controller::safety::{Mode, SafetyInputs};
+use zenarm_controller::sim;
+
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+// SAFETY: forwards to the system allocator unchanged; only counts calls.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: same layout contract as the caller's.
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        // SAFETY: `p` came from `alloc` above with this layout.
+        unsafe { System.dealloc(p, l) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn the_control_cycle_does_not_allocate() {
+    let mut c = sim::rx60(ControllerConfig::default(), sim::START_JOINTS).unwrap();
+    let p = 1_000_000;
+    let mut t = 0;
+    c.set_safety_inputs(SafetyInputs::all_clear(), t);
+    c.power(true, t).unwrap();
+    let mut homing = false;
+    while !(c.group_state() == GroupState::Standby && homing && c.snapshot().homed) {
+        t += p;
+        c.set_safety_inputs(SafetyInputs::all_clear(), t);
+        c.step(t);
+        if c.group_state() == GroupState::Standby && !homing {
+            c.home(t).unwrap();
+            homing = true;
+        }
+    }
+    c.set_mode(Mode::T1, t).unwrap();
+    let mut q = sim::START_JOINTS;
+    let before = ALLOCS.load(Ordering::Relaxed);
+    for i in 0..10_000u64 {
+        t += p;
+        c.set_safety_inputs(SafetyInputs::all_clear(), t);
+        if i % 20 == 0 && i < 8_000 {
+            q[0] += 0.002;
+            c.stream_setpoint(&q, None, SetpointSource::Client, t).unwrap();
+        }
+        c.step(t); // the stream stops at 8 s: the watchdog stop runs in here too
+    }
+    let after = ALLOCS.load(Ordering::Relaxed);
+    assert_eq!(after - before, 0, "{} allocations in 10 000 cycles", after - before);
+    assert!(c.stop_log().count() >= 1, "the watchdog stop happened inside the measured cycles");
+}
