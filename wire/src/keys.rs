@@ -1,0 +1,100 @@
+//! Key expressions. Everything of one robot lives under `zenarm/<robot>/`.
+//!
+//! | key | kind | what |
+//! |---|---|---|
+//! | `zenarm/<robot>/state` | publication | controller state (`StateMsg`) |
+//! | `zenarm/<robot>/cmd/<verb>` | queryable | commands, answered ok or a typed error |
+//! | `zenarm/<robot>/stream/joints` | publication by the control holder | joint set-points |
+//! | `zenarm/<robot>/stream/pose` | publication by the control holder | Cartesian set-points |
+//! | `zenarm/<robot>/io/safety` | publication | safety inputs (and their heartbeat) |
+//! | `zenarm/<robot>/kin/<solver>/fk` | queryable | forward kinematics |
+//! | `zenarm/<robot>/kin/<solver>/ik` | queryable | inverse kinematics, all solutions |
+//! | `zenarm/<robot>/kin/<solver>/ik_batch` | queryable | many poses in one request |
+//! | `zenarm/<robot>/alive/<node>` | liveliness token | who is up |
+//!
+//! Ask every solver at once with `zenarm/<robot>/kin/*/ik`.
+
+/// The root of all keys.
+pub const ROOT: &str = "zenarm";
+
+/// Checks a robot, solver or node name: non-empty ASCII letters, digits, `-`, `_`
+/// (so it is one key-expression chunk without wildcards).
+///
+/// # Example
+/// ```
+/// use zenarm_wire::keys::valid_name;
+/// assert!(valid_name("rx60"));
+/// assert!(!valid_name("a/b") && !valid_name("*") && !valid_name(""));
+/// ```
+pub fn valid_name(s: &str) -> bool {
+    !s.is_empty() && s.len() <= 64 && s.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_')
+}
+
+/// The kinematics queryables a solver serves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum KinService {
+    /// Forward kinematics.
+    Fk,
+    /// Inverse kinematics of one pose.
+    Ik,
+    /// Inverse kinematics of many poses.
+    IkBatch,
+}
+
+impl KinService {
+    fn chunk(self) -> &'static str {
+        match self {
+            KinService::Fk => "fk",
+            KinService::Ik => "ik",
+            KinService::IkBatch => "ik_batch",
+        }
+    }
+}
+
+/// `zenarm/<robot>/kin/<solver>/<service>`; `solver = "*"` addresses every solver.
+///
+/// # Example
+/// ```
+/// use zenarm_wire::keys::{kin, KinService};
+/// assert_eq!(kin("rx60", "analytic", KinService::Ik), "zenarm/rx60/kin/analytic/ik");
+/// assert_eq!(kin("rx60", "*", KinService::Fk), "zenarm/rx60/kin/*/fk");
+/// ```
+pub fn kin(robot: &str, solver: &str, service: KinService) -> String {
+    format!("{ROOT}/{robot}/kin/{solver}/{}", service.chunk())
+}
+
+/// The solver name in a kinematics key (`zenarm/<robot>/kin/<solver>/…`).
+///
+/// # Example
+/// ```
+/// use zenarm_wire::keys::solver_of;
+/// assert_eq!(solver_of("zenarm/rx60/kin/jacobian/ik"), Some("jacobian"));
+/// assert_eq!(solver_of("zenarm/rx60/state"), None);
+/// ```
+pub fn solver_of(key: &str) -> Option<&str> {
+    let mut it = key.split('/');
+    match (it.next(), it.next(), it.next(), it.next()) {
+        (Some(ROOT), Some(_), Some("kin"), Some(s)) => Some(s),
+        _ => None,
+    }
+}
+
+/// `zenarm/<robot>/state`.
+pub fn state(robot: &str) -> String {
+    format!("{ROOT}/{robot}/state")
+}
+
+/// `zenarm/<robot>/cmd/<verb>`.
+pub fn cmd(robot: &str, verb: &str) -> String {
+    format!("{ROOT}/{robot}/cmd/{verb}")
+}
+
+/// `zenarm/<robot>/alive/<node>`.
+pub fn alive(robot: &str, node: &str) -> String {
+    format!("{ROOT}/{robot}/alive/{node}")
+}
+
+/// `zenarm/<robot>/alive/*`: every node's liveliness token.
+pub fn alive_all(robot: &str) -> String {
+    format!("{ROOT}/{robot}/alive/*")
+}

@@ -1,0 +1,23 @@
+//! # zenarm-wire
+//!
+//! The wire of zenarm: every key expression, every message and the codec, in one crate
+//! at the bottom of the dependency graph (no zenoh session logic here, so the bridge and
+//! the nodes share it without importing each other). `docs/protocol.md` describes it for
+//! users of other languages.
+//!
+//! Messages are JSON (encoding `application/json`, with the message type and version
+//! as the encoding's schema suffix, e.g. `application/json;zenarm.IkRequest.v1`), so a
+//! Python client needs nothing beyond `eclipse-zenoh` and the standard library.
+//!
+//! # Layout
+//! | module | what |
+//! |---|---|
+//! | [`keys`] | key expressions under `zenarm/<robot>/…` |
+//! | [`msg`] | the messages (versioned serde structs, unknown fields rejected) |
+//! | [`codec`] | bytes ↔ messages with typed errors; the encoding each message declares |
+
+pub mod codec;
+pub mod keys;
+pub mod msg;
+
+pub use codec::{DecodeError, Message};

@@ -1,0 +1,361 @@
+//! The messages. Every message carries `v` (its version); unknown fields are rejected.
+//! Units: metres, radians, seconds unless a field name says otherwise.
+
+use serde::{Deserialize, Serialize};
+use zenarm_kinematics::ik::{IkOptions, IkResult, IkStatus, Rejection, TargetFrame};
+use zenarm_kinematics::rotation::unit_quaternion;
+use zenarm_kinematics::transform::{Pose, from_isometry, to_isometry};
+
+use crate::codec::{DecodeError, Message};
+
+/// The version of every message defined here.
+pub const VERSION: u32 = 1;
+
+/// Most poses in one batch request (a larger request is refused, not queued).
+pub const MAX_BATCH: usize = 10_000;
+
+fn v1() -> u32 {
+    VERSION
+}
+
+/// A pose: position (m) and unit quaternion (w, x, y, z).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseMsg {
+    /// Position (m).
+    pub position_m: [f64; 3],
+    /// Orientation as a unit quaternion, w first.
+    pub quaternion_wxyz: [f64; 4],
+}
+
+impl PoseMsg {
+    /// The message of a pose.
+    pub fn from_pose(p: &Pose) -> Self {
+        let iso = to_isometry(p);
+        let t = iso.translation.vector;
+        let q = iso.rotation;
+        Self { position_m: [t.x, t.y, t.z], quaternion_wxyz: [q.w, q.i, q.j, q.k] }
+    }
+
+    /// The pose, checking that every number is finite and the quaternion has unit norm
+    /// (within 1e-6; it is then normalised).
+    ///
+    /// # Example
+    /// ```
+    /// use zenarm_wire::msg::PoseMsg;
+    /// let ok = PoseMsg { position_m: [0.3, 0.0, 0.5], quaternion_wxyz: [1.0, 0.0, 0.0, 0.0] };
+    /// assert!(ok.to_pose().is_ok());
+    /// let bad = PoseMsg { quaternion_wxyz: [0.9, 0.1, 0.0, 0.0], ..ok };
+    /// assert!(bad.to_pose().unwrap_err().to_string().contains("unit"));
+    /// ```
+    pub fn to_pose(&self) -> Result<Pose, DecodeError> {
+        if !self.position_m.iter().all(|v| v.is_finite()) {
+            return Err(DecodeError::Invalid { field: "position_m".into(), message: "not finite".into() });
+        }
+        let [w, x, y, z] = self.quaternion_wxyz;
+        let n = (w * w + x * x + y * y + z * z).sqrt();
+        if !n.is_finite() || (n - 1.0).abs() > 1e-6 {
+            return Err(DecodeError::Invalid {
+                field: "quaternion_wxyz".into(),
+                message: format!("must be a unit quaternion (norm {n})"),
+            });
+        }
+        let q = unit_quaternion(w / n, x / n, y / n, z / n)
+            .map_err(|e| DecodeError::Invalid { field: "quaternion_wxyz".into(), message: e.to_string() })?;
+        let [px, py, pz] = self.position_m;
+        Ok(from_isometry(&nalgebra::Isometry3::from_parts(nalgebra::Translation3::new(px, py, pz), q)))
+    }
+}
+
+/// `kin/<solver>/fk` request.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FkRequest {
+    /// Version.
+    #[serde(default = "v1")]
+    pub v: u32,
+    /// Joint values (rad / m).
+    pub joints: Vec<f64>,
+}
+
+/// `kin/<solver>/fk` reply.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FkReply {
+    /// Version.
+    pub v: u32,
+    /// The node's solver name.
+    pub solver: String,
+    /// Flange pose.
+    pub flange: PoseMsg,
+    /// TCP pose (flange · tool).
+    pub tcp: PoseMsg,
+    /// Time spent computing (µs).
+    pub time_us: f64,
+}
+
+/// Options of an IK request (every field optional).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IkOptionsMsg {
+    /// `flange` (default) or `tcp`.
+    pub frame: Option<TargetFrame>,
+    /// Never change shoulder/elbow/wrist configuration from `current`.
+    pub keep_configuration: bool,
+    /// Outside the workspace, answer for the nearest reachable point.
+    pub nearest_reachable: bool,
+    /// Per-joint weights of the selection distance.
+    pub weights: Option<Vec<f64>>,
+    /// Position tolerance (m).
+    pub position_tolerance_m: Option<f64>,
+    /// Orientation tolerance (rad).
+    pub orientation_tolerance_rad: Option<f64>,
+    /// Time budget of iterative solvers (ms).
+    pub time_budget_ms: Option<f64>,
+    /// Seed of the iterative solver's restarts.
+    pub seed: Option<u64>,
+}
+
+impl IkOptionsMsg {
+    /// The library's options.
+    pub fn to_options(&self) -> IkOptions {
+        let d = IkOptions::default();
+        IkOptions {
+            frame: self.frame.unwrap_or(d.frame),
+            weights: self.weights.clone(),
+            keep_configuration: self.keep_configuration,
+            nearest_reachable: self.nearest_reachable,
+            position_tolerance: self.position_tolerance_m.unwrap_or(d.position_tolerance),
+            orientation_tolerance: self.orientation_tolerance_rad.unwrap_or(d.orientation_tolerance),
+            time_budget_s: self.time_budget_ms.map_or(d.time_budget_s, |ms| ms * 1e-3),
+            seed: self.seed.unwrap_or(d.seed),
+        }
+    }
+}
+
+/// `kin/<solver>/ik` request.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IkRequest {
+    /// Version.
+    #[serde(default = "v1")]
+    pub v: u32,
+    /// Target pose.
+    pub pose: PoseMsg,
+    /// The current joints (the selection picks the solution nearest them).
+    pub current: Vec<f64>,
+    /// Options.
+    #[serde(default)]
+    pub options: IkOptionsMsg,
+}
+
+/// The outcome of an IK solve.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum IkStatusMsg {
+    /// Within tolerance.
+    Exact,
+    /// Misses by these residuals.
+    Approximate {
+        /// Position residual (m).
+        position_error_m: f64,
+        /// Orientation residual (rad).
+        orientation_error_rad: f64,
+    },
+    /// Outside the workspace.
+    Unreachable {
+        /// Distance from the workspace (m).
+        distance_m: f64,
+    },
+    /// Solutions exist but none may be chosen.
+    NoAdmissible {
+        /// `joint-limits` or `configuration`.
+        reason: Rejection,
+    },
+    /// The request was malformed.
+    InvalidInput {
+        /// What was wrong.
+        message: String,
+    },
+}
+
+impl IkStatusMsg {
+    /// The message of a status.
+    pub fn from_status(s: &IkStatus) -> Self {
+        match s {
+            IkStatus::Exact => Self::Exact,
+            IkStatus::Approximate { position_error, orientation_error } => {
+                Self::Approximate { position_error_m: *position_error, orientation_error_rad: *orientation_error }
+            }
+            IkStatus::Unreachable { distance } => Self::Unreachable { distance_m: *distance },
+            IkStatus::NoAdmissible(r) => Self::NoAdmissible { reason: *r },
+            IkStatus::InvalidInput(m) => Self::InvalidInput { message: m.clone() },
+            other => Self::InvalidInput { message: format!("{other:?}") },
+        }
+    }
+}
+
+/// One solution.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolutionMsg {
+    /// Joint values.
+    pub joints: Vec<f64>,
+    /// Named configuration, e.g. `front/up/noflip`.
+    pub configuration: Option<String>,
+    /// All joints within limits.
+    pub within_limits: bool,
+    /// FK position residual (m).
+    pub position_error_m: f64,
+    /// FK orientation residual (rad).
+    pub orientation_error_rad: f64,
+}
+
+/// `kin/<solver>/ik` reply.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IkReply {
+    /// Version.
+    pub v: u32,
+    /// The node's solver name.
+    pub solver: String,
+    /// Outcome.
+    pub status: IkStatusMsg,
+    /// All solutions found.
+    pub solutions: Vec<SolutionMsg>,
+    /// Index of the chosen one.
+    pub chosen: Option<usize>,
+    /// Iterations (iterative solvers).
+    pub iterations: u32,
+    /// Solve time (µs).
+    pub time_us: f64,
+}
+
+impl IkReply {
+    /// The reply of a library result.
+    pub fn from_result(r: &IkResult, time_us: f64) -> Self {
+        Self {
+            v: VERSION,
+            solver: r.solver.to_string(),
+            status: IkStatusMsg::from_status(&r.status),
+            solutions: r
+                .solutions
+                .iter()
+                .map(|s| SolutionMsg {
+                    joints: s.joints.to_vec(),
+                    configuration: s.configuration.map(|c| c.to_string()),
+                    within_limits: s.within_limits,
+                    position_error_m: s.position_error,
+                    orientation_error_rad: s.orientation_error,
+                })
+                .collect(),
+            chosen: r.chosen,
+            iterations: r.iterations,
+            time_us,
+        }
+    }
+
+    /// The chosen joints.
+    pub fn chosen_joints(&self) -> Option<&[f64]> {
+        self.chosen.and_then(|i| self.solutions.get(i)).map(|s| s.joints.as_slice())
+    }
+}
+
+/// `kin/<solver>/ik_batch` request: many poses, solved in order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IkBatchRequest {
+    /// Version.
+    #[serde(default = "v1")]
+    pub v: u32,
+    /// Target poses (at most [`MAX_BATCH`]).
+    pub poses: Vec<PoseMsg>,
+    /// Joints to start from.
+    pub seed: Vec<f64>,
+    /// When true (default), each pose is seeded with the previous pose's answer — a path.
+    #[serde(default = "yes")]
+    pub chain: bool,
+    /// Options for every pose.
+    #[serde(default)]
+    pub options: IkOptionsMsg,
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// One pose of a batch: its status and the chosen joints.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IkBatchItem {
+    /// Outcome.
+    pub status: IkStatusMsg,
+    /// The chosen joints, if any.
+    pub joints: Option<Vec<f64>>,
+}
+
+/// `kin/<solver>/ik_batch` reply.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IkBatchReply {
+    /// Version.
+    pub v: u32,
+    /// The node's solver name.
+    pub solver: String,
+    /// One item per pose, in order.
+    pub results: Vec<IkBatchItem>,
+    /// Total solve time (µs).
+    pub time_us: f64,
+}
+
+/// What kind of error a reply reports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ErrorCode {
+    /// The payload could not be decoded.
+    Malformed,
+    /// The message version is not supported.
+    WrongVersion,
+    /// A value is out of range, not finite, or inconsistent.
+    InvalidValue,
+    /// The request is too large.
+    TooLarge,
+}
+
+/// An error reply (sent with zenoh's `reply_err`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ErrorReply {
+    /// Version.
+    pub v: u32,
+    /// Kind of error.
+    pub code: ErrorCode,
+    /// What was wrong, for people.
+    pub message: String,
+}
+
+impl ErrorReply {
+    /// The error reply of a decode error.
+    pub fn from_decode(e: &DecodeError) -> Self {
+        let code = match e {
+            DecodeError::TooLarge { .. } => ErrorCode::TooLarge,
+            DecodeError::Malformed { .. } => ErrorCode::Malformed,
+            DecodeError::WrongVersion { .. } => ErrorCode::WrongVersion,
+            DecodeError::Invalid { .. } => ErrorCode::InvalidValue,
+        };
+        Self { v: VERSION, code, message: e.to_string() }
+    }
+}
+
+macro_rules! message {
+    ($($t:ident),*) => {$(
+        impl Message for $t {
+            const NAME: &'static str = stringify!($t);
+            fn version(&self) -> u32 {
+                self.v
+            }
+        }
+    )*};
+}
+
+message!(FkRequest, FkReply, IkRequest, IkReply, IkBatchRequest, IkBatchReply, ErrorReply);
