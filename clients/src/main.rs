@@ -85,6 +85,26 @@ enum Command {
     },
     /// List the built-in robots.
     Robots,
+    /// Run a kinematics node: FK, IK and batch IK queryables on zenoh (until Ctrl-C).
+    Kinematics {
+        #[command(flatten)]
+        robot: RobotArgs,
+        /// Solver: analytic (closed form) or jacobian (iterative).
+        #[arg(long, default_value = "analytic", value_parser = ["analytic", "jacobian"])]
+        solver: String,
+        /// Robot name in the key expressions (default: the --robot preset's name).
+        #[arg(long)]
+        name: Option<String>,
+        /// zenoh endpoints to listen on (default tcp/127.0.0.1:7447; loopback only).
+        #[arg(long)]
+        listen: Vec<String>,
+        /// zenoh endpoints to connect to (e.g. the controller PC: tcp/192.168.0.10:7447).
+        #[arg(long)]
+        connect: Vec<String>,
+        /// A zenoh configuration file instead of --listen/--connect.
+        #[arg(long)]
+        zenoh_config: Option<PathBuf>,
+    },
     /// Run the controller on the simulated RX60 in real time through the thesis's circle test.
     Sim {
         /// Print the result as JSON.
@@ -349,6 +369,44 @@ fn ik(robot: &RobotArgs, pose: &[f64], current: Option<&[f64]>, nearest: bool, w
     Ok(())
 }
 
+fn kinematics_node(
+    robot: &RobotArgs,
+    solver: &str,
+    name: Option<String>,
+    listen: Vec<String>,
+    connect: Vec<String>,
+    zenoh_config: Option<PathBuf>,
+) -> Result<()> {
+    use zenarm_nodes::kinematics_node::{self, SolverKind};
+    use zenarm_nodes::net::{DEFAULT_LISTEN, NetConfig};
+    let model = robot.load()?;
+    let key_name = name.unwrap_or_else(|| robot.robot.to_ascii_lowercase());
+    if !zenarm_wire::keys::valid_name(&key_name) {
+        bail!("robot name `{key_name}` is not a key-expression chunk: use letters, digits, - and _ (set --name)");
+    }
+    let kind = SolverKind::parse(solver).context("unknown solver")?;
+    let solver = kind.build(model)?;
+    let listen = if listen.is_empty() && zenoh_config.is_none() { vec![DEFAULT_LISTEN.to_string()] } else { listen };
+    let net = NetConfig { listen: listen.clone(), connect: connect.clone(), config_file: zenoh_config.clone() };
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    rt.block_on(async move {
+        let session = zenoh::open(net.to_zenoh()?).await.map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+        let name = solver.name();
+        match &zenoh_config {
+            Some(p) => println!("kinematics node `{name}` for {key_name}, zenoh config {}", p.display()),
+            None => {
+                println!("kinematics node `{name}` for {key_name}: listening on {listen:?}, connecting to {connect:?}")
+            }
+        }
+        println!("  ask zenarm/{key_name}/kin/{name}/ik (or kin/*/ik for every solver); Ctrl-C stops");
+        kinematics_node::run(session, &key_name, solver, async {
+            let _ = tokio::signal::ctrl_c().await;
+        })
+        .await?;
+        Ok(())
+    })
+}
+
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
@@ -362,6 +420,9 @@ fn main() -> Result<()> {
             Ok(())
         }
         Command::Sim { json } => sim::run(json),
+        Command::Kinematics { robot, solver, name, listen, connect, zenoh_config } => {
+            kinematics_node(&robot, &solver, name, listen, connect, zenoh_config)
+        }
         Command::Robots => {
             for n in presets::NAMES {
                 if let Some(m) = presets::by_name(n) {

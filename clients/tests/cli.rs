@@ -31,6 +31,11 @@ fn readme_commands_run() {
         let cmd = rest.split('#').next().unwrap_or("").trim();
         let cmd = cmd.split('>').next().unwrap_or("").trim(); // drop a shell redirection
         let mut args: Vec<&str> = cmd.split_whitespace().collect();
+        if args.first() == Some(&"kinematics") {
+            // A node runs until Ctrl-C: `kinematics_node_process_answers_over_zenoh` runs it.
+            n += 1;
+            continue;
+        }
         let sim = args.first() == Some(&"sim");
         if sim {
             args.push("--json"); // the main job: check its result too
@@ -158,4 +163,59 @@ fn ik_returns_all_solutions_and_round_trips_fk() {
     let o = zenarm(&["ik", "2000", "0", "0", "0", "0", "0", "--nearest", "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stdout(&o).contains("approximate"));
+}
+
+/// `zenarm kinematics` as a separate process, asked over zenoh on loopback.
+#[test]
+fn kinematics_node_process_answers_over_zenoh() {
+    use zenarm_wire::codec::{decode, encode};
+    use zenarm_wire::keys::{KinService, kin};
+    use zenarm_wire::msg::*;
+    let port = zenarm_nodes::net::free_loopback_port().expect("port");
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_zenarm"))
+        .args(["kinematics", "--solver", "jacobian", "--listen", &endpoint])
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .expect("spawn the node");
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().expect("runtime");
+    let result = rt.block_on(async {
+        let cfg = zenarm_nodes::net::NetConfig::connect_to(endpoint.clone()).to_zenoh().expect("config");
+        // The node needs a moment to listen: retry opening the session.
+        let mut session = None;
+        for _ in 0..100 {
+            if let Ok(s) = zenoh::open(cfg.clone()).await {
+                session = Some(s);
+                break;
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+        }
+        let s = session.expect("connected to the node");
+        let m = zenarm_kinematics::model::presets::rx60();
+        let q = vec![0.3, 0.4, 1.1, 0.2, 0.7, -0.1];
+        let req = IkRequest {
+            v: VERSION,
+            pose: PoseMsg::from_pose(&m.fk(&q).expect("fk")),
+            current: q.iter().map(|v| v + 0.01).collect(),
+            options: IkOptionsMsg::default(),
+        };
+        for _ in 0..100 {
+            let replies = s
+                .get(kin("rx60", "jacobian", KinService::Ik))
+                .payload(encode(&req))
+                .timeout(std::time::Duration::from_secs(2))
+                .await
+                .expect("get");
+            if let Ok(r) = replies.recv_async().await {
+                let bytes = r.result().expect("ok reply").payload().to_bytes().into_owned();
+                return decode::<IkReply>(&bytes).expect("an IkReply");
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+        }
+        panic!("no reply from the node");
+    });
+    let _ = child.kill();
+    let _ = child.wait();
+    assert_eq!(result.solver, "jacobian");
+    assert_eq!(result.status, IkStatusMsg::Exact);
 }

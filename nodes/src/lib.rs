@@ -1,0 +1,35 @@
+//! # zenarm-nodes
+//!
+//! The zenoh nodes of zenarm — thin shells: they decode a request with `zenarm-wire`,
+//! call the library, and encode the reply. Session, sockets and shutdown are handed in,
+//! so the tests run real zenoh sessions on loopback with free ports.
+//!
+//! # Layout
+//! | module | what |
+//! |---|---|
+//! | [`net`] | zenoh configuration: peer mode, multicast scouting off, loopback by default |
+//! | [`kinematics_node`] | the kinematics node: fk, ik, ik_batch queryables and its liveliness token |
+
+pub mod kinematics_node;
+pub mod net;
+
+/// Errors of the nodes.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum NodeError {
+    /// zenoh refused something (open, declare, config).
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+    /// A name is not a valid key-expression chunk.
+    #[error("invalid name `{0}`: use letters, digits, `-` and `_`")]
+    Name(String),
+    /// The robot model does not fit the solver.
+    #[error("model: {0}")]
+    Model(String),
+}
+
+impl From<zenoh::Error> for NodeError {
+    fn from(e: zenoh::Error) -> Self {
+        NodeError::Zenoh(e.to_string())
+    }
+}

@@ -1,0 +1,189 @@
+//! The kinematics node over real zenoh sessions on loopback (free ports, multicast
+//! scouting off): FK, IK, batch IK, asking one solver by name or all at once, the
+//! liveliness tokens, and malformed requests answered with typed errors.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // test code
+
+use std::time::Duration;
+
+use zenarm_kinematics::model::presets;
+use zenarm_nodes::kinematics_node::{self, SolverKind};
+use zenarm_nodes::net::{NetConfig, free_loopback_port};
+use zenarm_wire::codec::{decode, encode};
+use zenarm_wire::keys::{self, KinService};
+use zenarm_wire::msg::*;
+use zenoh::query::{ConsolidationMode, QueryTarget};
+
+struct Net {
+    client: zenoh::Session,
+    stop: tokio::sync::watch::Sender<bool>,
+}
+
+async fn start() -> Net {
+    let port = free_loopback_port().unwrap();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let node_cfg = NetConfig { listen: vec![endpoint.clone()], connect: vec![], config_file: None };
+    let node = zenoh::open(node_cfg.to_zenoh().unwrap()).await.unwrap();
+    let (stop, rx) = tokio::sync::watch::channel(false);
+    for kind in [SolverKind::Analytic, SolverKind::Jacobian] {
+        let s = node.clone();
+        let mut rx = rx.clone();
+        let solver = kind.build(presets::rx60()).unwrap();
+        tokio::spawn(async move {
+            kinematics_node::run(s, "rx60", solver, async move {
+                let _ = rx.changed().await;
+            })
+            .await
+            .unwrap();
+        });
+    }
+    let client = zenoh::open(NetConfig::connect_to(endpoint).to_zenoh().unwrap()).await.unwrap();
+    // Wait until both nodes are visible.
+    for _ in 0..100 {
+        let replies = client.liveliness().get(keys::alive_all("rx60")).await.unwrap();
+        let mut n = 0;
+        while let Ok(r) = replies.recv_async().await {
+            if r.result().is_ok() {
+                n += 1;
+            }
+        }
+        if n == 2 {
+            return Net { client, stop };
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    panic!("kinematics nodes did not come up");
+}
+
+async fn ask(client: &zenoh::Session, key: &str, payload: Vec<u8>) -> Vec<Result<Vec<u8>, Vec<u8>>> {
+    let replies = client
+        .get(key)
+        .payload(payload)
+        .target(QueryTarget::All)
+        .consolidation(ConsolidationMode::None)
+        .timeout(Duration::from_secs(5))
+        .await
+        .unwrap();
+    let mut out = Vec::new();
+    while let Ok(r) = replies.recv_async().await {
+        out.push(match r.result() {
+            Ok(s) => Ok(s.payload().to_bytes().into_owned()),
+            Err(e) => Err(e.payload().to_bytes().into_owned()),
+        });
+    }
+    out
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn remote_fk_and_ik_answer_like_the_library() {
+    let net = start().await;
+    let m = presets::rx60();
+    let q = vec![0.2, 0.3, 1.2, -0.4, 0.8, 0.1];
+    // FK.
+    let out = ask(
+        &net.client,
+        &keys::kin("rx60", "analytic", KinService::Fk),
+        encode(&FkRequest { v: VERSION, joints: q.clone() }),
+    )
+    .await;
+    assert_eq!(out.len(), 1);
+    let fk: FkReply = decode(out[0].as_ref().unwrap()).unwrap();
+    let local = m.fk(&q).unwrap().translation.vector;
+    for i in 0..3 {
+        assert!((fk.flange.position_m[i] - local[i]).abs() < 1e-15);
+    }
+    // IK of that pose, from the closed-form node by name.
+    let req = IkRequest { v: VERSION, pose: fk.flange, current: q.clone(), options: IkOptionsMsg::default() };
+    let out = ask(&net.client, &keys::kin("rx60", "analytic", KinService::Ik), encode(&req)).await;
+    let r: IkReply = decode(out[0].as_ref().unwrap()).unwrap();
+    assert_eq!((r.solver.as_str(), &r.status, r.solutions.len()), ("analytic", &IkStatusMsg::Exact, 8));
+    for (a, b) in r.chosen_joints().unwrap().iter().zip(&q) {
+        assert!((a - b).abs() < 1e-9);
+    }
+    assert!(r.time_us > 0.0);
+    // All solvers at once, side by side.
+    let out = ask(&net.client, &keys::kin("rx60", "*", KinService::Ik), encode(&req)).await;
+    let mut names: Vec<String> = out.iter().map(|o| decode::<IkReply>(o.as_ref().unwrap()).unwrap().solver).collect();
+    names.sort();
+    assert_eq!(names, ["analytic", "jacobian"]);
+    let _ = net.stop.send(true);
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn batch_ik_solves_a_path() {
+    let net = start().await;
+    let m = presets::rx60();
+    let mut q = vec![0.0, 0.5, 1.5, 0.0, 0.8, 0.0];
+    let mut poses = Vec::new();
+    for _ in 0..500 {
+        q[0] += 0.002;
+        q[1] += 0.001;
+        poses.push(PoseMsg::from_pose(&m.fk(&q).unwrap()));
+    }
+    let req = IkBatchRequest {
+        v: VERSION,
+        poses,
+        seed: vec![0.0, 0.5, 1.5, 0.0, 0.8, 0.0],
+        chain: true,
+        options: IkOptionsMsg::default(),
+    };
+    for solver in ["analytic", "jacobian"] {
+        let out = ask(&net.client, &keys::kin("rx60", solver, KinService::IkBatch), encode(&req)).await;
+        let r: IkBatchReply = decode(out[0].as_ref().unwrap()).unwrap();
+        assert_eq!(r.results.len(), 500);
+        assert!(r.results.iter().all(|i| i.status == IkStatusMsg::Exact && i.joints.is_some()), "{solver}");
+        let last = r.results[499].joints.as_ref().unwrap();
+        for (a, b) in last.iter().zip(&q) {
+            assert!((a - b).abs() < 1e-6, "{solver}: {last:?} vs {q:?}");
+        }
+    }
+    let _ = net.stop.send(true);
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn malformed_requests_get_typed_error_replies_and_the_node_keeps_serving() {
+    let net = start().await;
+    let key = keys::kin("rx60", "analytic", KinService::Ik);
+    let pose = r#"{"position_m":[0.3,0.0,0.5],"quaternion_wxyz":[1,0,0,0]}"#;
+    let cases: Vec<(Vec<u8>, ErrorCode)> = vec![
+        (b"".to_vec(), ErrorCode::Malformed),
+        (b"\xff\xfe".to_vec(), ErrorCode::Malformed),
+        (b"{\"v\":1,\"pose\":".to_vec(), ErrorCode::Malformed),
+        (format!(r#"{{"v":2,"pose":{pose},"current":[0,0,0,0,0,0]}}"#).into_bytes(), ErrorCode::WrongVersion),
+        (format!(r#"{{"v":1,"pose":{pose},"current":[0,0,0]}}"#).into_bytes(), ErrorCode::InvalidValue),
+        (format!(r#"{{"v":1,"pose":{pose},"current":[0,0,0,0,0,null]}}"#).into_bytes(), ErrorCode::Malformed),
+        (
+            br#"{"v":1,"pose":{"position_m":[0,0,0],"quaternion_wxyz":[0.5,0,0,0]},"current":[0,0,0,0,0,0]}"#.to_vec(),
+            ErrorCode::InvalidValue,
+        ),
+        (format!(r#"{{"v":1,"pose":{pose},"current":[0,0,0,0,0,0],"turbo":true}}"#).into_bytes(), ErrorCode::Malformed),
+    ];
+    for (payload, code) in cases {
+        let out = ask(&net.client, &key, payload.clone()).await;
+        assert_eq!(out.len(), 1, "{:?}", String::from_utf8_lossy(&payload));
+        let e: ErrorReply = decode(out[0].as_ref().expect_err("an error reply")).unwrap();
+        assert_eq!(e.code, code, "{}: {}", String::from_utf8_lossy(&payload), e.message);
+    }
+    // A pose 1 km away is a valid request with an `unreachable` answer.
+    let far = IkRequest {
+        v: VERSION,
+        pose: PoseMsg { position_m: [1000.0, 0.0, 0.0], quaternion_wxyz: [1.0, 0.0, 0.0, 0.0] },
+        current: vec![0.0; 6],
+        options: IkOptionsMsg::default(),
+    };
+    let out = ask(&net.client, &key, encode(&far)).await;
+    let r: IkReply = decode(out[0].as_ref().unwrap()).unwrap();
+    assert!(matches!(r.status, IkStatusMsg::Unreachable { distance_m } if distance_m > 999.0));
+    // An oversized batch is refused, not queued.
+    let big = IkBatchRequest {
+        v: VERSION,
+        poses: vec![PoseMsg { position_m: [0.3, 0.0, 0.5], quaternion_wxyz: [1.0, 0.0, 0.0, 0.0] }; MAX_BATCH + 1],
+        seed: vec![0.0; 6],
+        chain: true,
+        options: IkOptionsMsg::default(),
+    };
+    let out = ask(&net.client, &keys::kin("rx60", "analytic", KinService::IkBatch), encode(&big)).await;
+    let e: ErrorReply = decode(out[0].as_ref().expect_err("refused")).unwrap();
+    assert_eq!(e.code, ErrorCode::InvalidValue);
+    let _ = net.stop.send(true);
+}
