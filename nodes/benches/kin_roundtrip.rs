@@ -1,0 +1,116 @@
+//! Kinematics over zenoh, in one run on loopback (two sessions, TCP): a raw get/reply of
+//! a 48-byte payload against an IK request through the kinematics node (overhead ratio at
+//! p50), and batch IK throughput (solutions per second).
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // bench code
+
+use std::time::{Duration, Instant};
+
+use zenarm_kinematics::model::presets;
+use zenarm_nodes::kinematics_node::{self, SolverKind};
+use zenarm_nodes::net::{NetConfig, free_loopback_port};
+use zenarm_wire::codec::{decode, encode};
+use zenarm_wire::keys::{KinService, kin};
+use zenarm_wire::msg::*;
+
+const N: usize = 3000;
+
+fn pct(v: &mut [f64], p: f64) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+async fn round_trip(client: &zenoh::Session, key: &str, payload: &[u8]) -> f64 {
+    let t0 = Instant::now();
+    let replies = client.get(key).payload(payload.to_vec()).timeout(Duration::from_secs(5)).await.unwrap();
+    let r = replies.recv_async().await.unwrap();
+    let _ = r.result().unwrap().payload().to_bytes();
+    t0.elapsed().as_secs_f64() * 1e6
+}
+
+#[tokio::main(flavor = "multi_thread", worker_threads = 2)]
+async fn main() {
+    let port = free_loopback_port().unwrap();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let node =
+        zenoh::open(NetConfig { listen: vec![ep.clone()], connect: vec![], config_file: None }.to_zenoh().unwrap())
+            .await
+            .unwrap();
+    // The raw baseline: a queryable that answers 48 bytes.
+    let raw = node.declare_queryable("bench/raw").await.unwrap();
+    tokio::spawn(async move {
+        while let Ok(q) = raw.recv_async().await {
+            let _ = q.reply("bench/raw", vec![7u8; 48]).await;
+        }
+    });
+    let solver = SolverKind::Analytic.build(presets::rx60()).unwrap();
+    let n2 = node.clone();
+    tokio::spawn(async move {
+        kinematics_node::run(n2, "rx60", solver, std::future::pending()).await.unwrap();
+    });
+    let client = zenoh::open(NetConfig::connect_to(ep).to_zenoh().unwrap()).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(500)).await;
+
+    let m = presets::rx60();
+    let q = [0.2, 0.4, 1.2, 0.1, 0.7, -0.2];
+    let req = encode(&IkRequest {
+        v: VERSION,
+        pose: PoseMsg::from_pose(&m.fk(&q).unwrap()),
+        current: q.to_vec(),
+        options: IkOptionsMsg::default(),
+    });
+    let ik_key = kin("rx60", "analytic", KinService::Ik);
+    let (mut a, mut b) = (Vec::with_capacity(N), Vec::with_capacity(N));
+    for _ in 0..200 {
+        round_trip(&client, "bench/raw", &[1u8; 48]).await;
+        round_trip(&client, &ik_key, &req).await;
+    }
+    for _ in 0..N {
+        a.push(round_trip(&client, "bench/raw", &[1u8; 48]).await);
+        b.push(round_trip(&client, &ik_key, &req).await);
+    }
+    let (a50, a99, b50, b99) = (pct(&mut a, 0.5), pct(&mut a, 0.99), pct(&mut b, 0.5), pct(&mut b, 0.99));
+    println!("\nzenoh get/reply on loopback (TCP, two sessions in one process), {N} interleaved round trips each");
+    println!("| request | p50 µs | p99 µs | ratio at p50 |");
+    println!("|---|---:|---:|---:|");
+    println!("| raw get/reply, 48 B | {a50:.0} | {a99:.0} | 1.00 |");
+    println!(
+        "| IK through the kinematics node (analytic, 8 solutions, {} B request) | {b50:.0} | {b99:.0} | {:.2} |",
+        req.len(),
+        b50 / a50
+    );
+
+    // Batch throughput: a 10 000-pose path in one request.
+    let mut qq = [0.0, 0.5, 1.5, 0.0, 0.8, 0.0];
+    let poses: Vec<PoseMsg> = (0..MAX_BATCH)
+        .map(|_| {
+            qq[0] += 0.0002;
+            qq[2] -= 0.0001;
+            PoseMsg::from_pose(&m.fk(&qq).unwrap())
+        })
+        .collect();
+    let batch = encode(&IkBatchRequest {
+        v: VERSION,
+        poses,
+        seed: vec![0.0, 0.5, 1.5, 0.0, 0.8, 0.0],
+        chain: true,
+        options: IkOptionsMsg::default(),
+    });
+    let key = kin("rx60", "analytic", KinService::IkBatch);
+    let mut rates = Vec::new();
+    for _ in 0..7 {
+        let t0 = Instant::now();
+        let replies = client.get(&key).payload(batch.clone()).timeout(Duration::from_secs(30)).await.unwrap();
+        let r = replies.recv_async().await.unwrap();
+        let rep: IkBatchReply = decode(&r.result().unwrap().payload().to_bytes()).unwrap();
+        let dt = t0.elapsed().as_secs_f64();
+        assert!(rep.results.iter().all(|i| i.status == IkStatusMsg::Exact));
+        rates.push(rep.results.len() as f64 / dt);
+    }
+    let med = pct(&mut rates, 0.5);
+    println!(
+        "\nbatch IK: {MAX_BATCH} poses per request ({} kB), median of 7: {:.0} solutions/s end to end (encode, network, solve, reply, decode)",
+        batch.len() / 1024,
+        med
+    );
+}
