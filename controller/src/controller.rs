@@ -368,6 +368,14 @@ impl<D: Drive> Controller<D> {
         }
     }
 
+    /// A stop demanded from outside the cycle's own supervision (e.g. the node's control
+    /// lease lapsed). Ignored while nothing is powered.
+    pub fn external_stop(&mut self, cause: StopCause, now_ns: u64) {
+        if !matches!(self.group, GroupState::Disabled | GroupState::ErrorStop) {
+            self.begin_stop(cause, now_ns);
+        }
+    }
+
     /// Clears a latched stop once its cause is gone; motion never resumes by itself.
     pub fn reset(&mut self, now_ns: u64) -> Result<(), CommandError> {
         if self.stop.is_some() {

@@ -103,6 +103,8 @@ pub enum StopCause {
         /// Which fault.
         fault: crate::drive::DriveFault,
     },
+    /// The control lease of the client driving the robot lapsed (no heartbeat).
+    LeaseExpired,
     /// The stop command.
     UserStop,
 }
@@ -127,9 +129,13 @@ impl StopCause {
             | SafetyIoSilent
             | TcpSpeed
             | FollowingError { .. } => StopCategory::Cat1,
-            EnablingReleased | SetpointWatchdog | IkPipelineWatchdog | SoftLimit { .. } | Workspace | UserStop => {
-                StopCategory::Cat2
-            }
+            EnablingReleased
+            | SetpointWatchdog
+            | IkPipelineWatchdog
+            | SoftLimit { .. }
+            | Workspace
+            | LeaseExpired
+            | UserStop => StopCategory::Cat2,
         }
     }
 
@@ -156,6 +162,7 @@ impl StopCause {
             TcpSpeed => "TCP too fast for the mode".into(),
             FollowingError { joint } => format!("joint {joint} does not follow"),
             DriveFault { joint, fault } => format!("drive {joint}: {fault:?} fault"),
+            LeaseExpired => "control lease expired".into(),
             UserStop => "stop command".into(),
         }
     }

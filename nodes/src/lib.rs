@@ -8,8 +8,10 @@
 //! | module | what |
 //! |---|---|
 //! | [`net`] | zenoh configuration: peer mode, multicast scouting off, loopback by default |
+//! | [`controller_node`] | the controller node: state, commands, control lease |
 //! | [`kinematics_node`] | the kinematics node: fk, ik, ik_batch queryables and its liveliness token |
 
+pub mod controller_node;
 pub mod kinematics_node;
 pub mod net;
 

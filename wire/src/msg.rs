@@ -359,3 +359,140 @@ macro_rules! message {
 }
 
 message!(FkRequest, FkReply, IkRequest, IkReply, IkBatchRequest, IkBatchReply, ErrorReply);
+
+/// `cmd/lease` request: acquire, renew (heartbeat) or release the single point of control.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LeaseRequest {
+    /// Version.
+    #[serde(default = "v1")]
+    pub v: u32,
+    /// `acquire`, `heartbeat` or `release`.
+    pub action: LeaseAction,
+    /// Who asks (shown to others as "controlled by …").
+    pub client: String,
+    /// The lease id (heartbeat, release).
+    #[serde(default)]
+    pub lease: Option<u64>,
+    /// How long the lease lives without a heartbeat (ms; default 500, at most 5000).
+    #[serde(default)]
+    pub ttl_ms: Option<f64>,
+}
+
+/// Lease actions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LeaseAction {
+    /// Take control.
+    Acquire,
+    /// Keep it.
+    Heartbeat,
+    /// Give it back.
+    Release,
+}
+
+/// `cmd/lease` reply.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LeaseReply {
+    /// Version.
+    pub v: u32,
+    /// The lease id to send with commands.
+    pub lease: u64,
+    /// The holder.
+    pub holder: String,
+    /// Time to live (ms).
+    pub ttl_ms: f64,
+}
+
+/// `cmd/<verb>` request. Fields beyond `lease` are those the verb needs:
+/// `power {on}`, `home`, `reset`, `mode {mode: "t1"|"auto"}`,
+/// `move_joint {target, speed_fraction}`, `stop`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CommandRequest {
+    /// Version.
+    #[serde(default = "v1")]
+    pub v: u32,
+    /// The lease id of the control holder (`stop` is accepted from anyone).
+    #[serde(default)]
+    pub lease: Option<u64>,
+    /// `power`: on or off.
+    #[serde(default)]
+    pub on: Option<bool>,
+    /// `mode`: `t1` or `auto`.
+    #[serde(default)]
+    pub mode: Option<String>,
+    /// `move_joint`: target joints (rad).
+    #[serde(default)]
+    pub target: Option<Vec<f64>>,
+    /// `move_joint`: fraction of the joint speeds, (0, 1].
+    #[serde(default)]
+    pub speed_fraction: Option<f64>,
+}
+
+impl Default for CommandRequest {
+    fn default() -> Self {
+        Self { v: VERSION, lease: None, on: None, mode: None, target: None, speed_fraction: None }
+    }
+}
+
+/// `cmd/<verb>` reply: ok, or an error with a code and a message saying what to do.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CommandReply {
+    /// Version.
+    pub v: u32,
+    /// Accepted.
+    pub ok: bool,
+    /// Error code (`not-holder`, `refused`, `malformed`, `unknown-verb`, …).
+    pub code: Option<String>,
+    /// For people.
+    pub message: Option<String>,
+}
+
+impl CommandReply {
+    /// Accepted.
+    pub fn ok() -> Self {
+        Self { v: VERSION, ok: true, code: None, message: None }
+    }
+
+    /// Refused.
+    pub fn err(code: &str, message: impl Into<String>) -> Self {
+        Self { v: VERSION, ok: false, code: Some(code.into()), message: Some(message.into()) }
+    }
+}
+
+/// `state` publication: the controller's snapshot plus who holds control.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StateMsg {
+    /// Version.
+    pub v: u32,
+    /// The control holder, if any.
+    pub holder: Option<String>,
+    /// The controller snapshot (group, axes, mode, joints, velocities, reference,
+    /// following errors, power, brakes, TCP, stop causes) as an object.
+    pub state: serde_json::Value,
+    /// The stop causes so far (time in ns, cause), oldest first.
+    pub stops: Vec<(u64, serde_json::Value)>,
+}
+
+/// `io/safety` publication: the safety inputs (each message is also the heartbeat).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SafetyIoMsg {
+    /// Version.
+    #[serde(default = "v1")]
+    pub v: u32,
+    /// An emergency stop is pressed.
+    pub estop_pressed: bool,
+    /// `released`, `enabled` or `panic`.
+    pub enabling: String,
+    /// Light curtain clear.
+    pub light_curtain_clear: bool,
+    /// Cage door closed.
+    pub door_closed: bool,
+}
+
+message!(LeaseRequest, LeaseReply, CommandRequest, CommandReply, StateMsg, SafetyIoMsg);

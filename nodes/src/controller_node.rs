@@ -1,0 +1,299 @@
+//! The controller node: the controller core (simulated RX60) in its fixed-rate thread,
+//! behind zenoh.
+//!
+//! - `zenarm/<robot>/state`: [`StateMsg`] at `state_rate_hz`;
+//! - `zenarm/<robot>/cmd/<verb>`: [`CommandRequest`] → [`CommandReply`] for `power`, `home`,
+//!   `reset`, `mode`, `move_joint`, `stop`; `cmd/lease`: [`LeaseRequest`] → [`LeaseReply`];
+//! - `zenarm/<robot>/io/safety`: [`SafetyIoMsg`] (the simulated safety I/O's state);
+//! - liveliness token `zenarm/<robot>/alive/controller`.
+//!
+//! **Single point of control** (ISO 10218-1): motion commands need the lease of the one
+//! client holding control; others get "controlled by <holder>". A lease that is not
+//! renewed within its time to live stops the robot in a controlled way (category 2,
+//! cause `lease-expired`). `stop` is accepted from anyone.
+//!
+//! The control thread never waits on the network: commands reach it through a channel it
+//! polls without blocking, and it hands out its state through a slot it only `try_lock`s.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use tokio::sync::oneshot;
+use zenarm_controller::config::ControllerConfig;
+use zenarm_controller::controller::Snapshot;
+use zenarm_controller::rt::{run_fixed_rate, setup_realtime};
+use zenarm_controller::safety::{Enabling, Mode, SafetyInputs, StopCause};
+use zenarm_controller::sim;
+use zenarm_wire::codec::{Message, decode, encode, encoding_of};
+use zenarm_wire::keys;
+use zenarm_wire::msg::*;
+use zenoh::Session;
+use zenoh::bytes::Encoding;
+use zenoh::query::Query;
+
+use crate::NodeError;
+
+/// Longest lease time to live a client may ask for (ms).
+pub const MAX_LEASE_TTL_MS: f64 = 5000.0;
+
+enum Cmd {
+    Power(bool),
+    Home,
+    Reset,
+    Mode(Mode),
+    MoveJoint(Vec<f64>, f64),
+    Stop,
+    LeaseExpired,
+}
+
+struct Request {
+    cmd: Cmd,
+    reply: oneshot::Sender<Result<(), String>>,
+}
+
+#[derive(Default)]
+struct Lease {
+    holder: Option<(String, u64, Instant, Duration)>,
+    next_id: u64,
+}
+
+/// The last snapshot and the stop log, as the control thread hands them out.
+type Published = Option<(Snapshot, Vec<(u64, StopCause)>)>;
+
+/// What the control thread shares.
+struct Shared {
+    snapshot: Mutex<Published>,
+    inputs: Mutex<SafetyInputs>,
+    stop: AtomicBool,
+}
+
+fn json<M: Message>() -> Encoding {
+    Encoding::from(encoding_of::<M>())
+}
+
+async fn answer<M: Message>(q: &Query, m: &M) {
+    let key = q.key_expr().clone();
+    if let Err(e) = q.reply(key, encode(m)).encoding(json::<M>()).await {
+        eprintln!("controller node: reply failed: {e}");
+    }
+}
+
+/// Runs the controller node until `shutdown` resolves. The simulated safety I/O starts
+/// all clear with the enabling device held (a simulated pendant); publish on
+/// `io/safety` to change it.
+pub async fn run(
+    session: Session,
+    robot: &str,
+    cfg: ControllerConfig,
+    state_rate_hz: f64,
+    shutdown: impl std::future::Future<Output = ()>,
+) -> Result<(), NodeError> {
+    if !keys::valid_name(robot) {
+        return Err(NodeError::Name(robot.into()));
+    }
+    cfg.validate().map_err(|e| NodeError::Model(e.to_string()))?;
+    let shared = Arc::new(Shared {
+        snapshot: Mutex::new(None),
+        inputs: Mutex::new(SafetyInputs::all_clear()),
+        stop: AtomicBool::new(false),
+    });
+    let (tx, rx) = mpsc::channel::<Request>();
+    let period = cfg.period_ns;
+    let sh = shared.clone();
+    let control = std::thread::Builder::new()
+        .name("zenarm-control".into())
+        .spawn(move || -> Result<(), String> {
+            let rt = setup_realtime(80);
+            eprintln!("controller: {}", rt.describe());
+            let mut c = sim::rx60(cfg, sim::START_JOINTS).map_err(|e| e.to_string())?;
+            let mut inputs = SafetyInputs::all_clear();
+            let mut t0 = None;
+            let mut log = Vec::with_capacity(64);
+            let mut n = 0u64;
+            run_fixed_rate(period, u64::MAX, 300_000, &sh.stop, |deadline| {
+                let t = deadline - *t0.get_or_insert(deadline) + period;
+                if let Ok(i) = sh.inputs.try_lock() {
+                    inputs = *i;
+                }
+                c.set_safety_inputs(inputs, t);
+                for _ in 0..8 {
+                    let Ok(r) = rx.try_recv() else { break };
+                    let res = match r.cmd {
+                        Cmd::Power(on) => c.power(on, t),
+                        Cmd::Home => c.home(t),
+                        Cmd::Reset => c.reset(t),
+                        Cmd::Mode(m) => c.set_mode(m, t),
+                        Cmd::MoveJoint(q, f) => c.move_joints(&q, f, t),
+                        Cmd::Stop => c.stop(t),
+                        Cmd::LeaseExpired => {
+                            c.external_stop(StopCause::LeaseExpired, t);
+                            Ok(())
+                        }
+                    };
+                    let _ = r.reply.send(res.map_err(|e| e.to_string()));
+                }
+                c.step(t);
+                n += 1;
+                if n % 10 == 0 {
+                    if let Ok(mut g) = sh.snapshot.try_lock() {
+                        log.clear();
+                        log.extend(c.stop_log().copied());
+                        *g = Some((c.snapshot(), log.clone()));
+                    }
+                }
+            });
+            Ok(())
+        })
+        .map_err(|e| NodeError::Zenoh(format!("control thread: {e}")))?;
+
+    let cmd_q = session.declare_queryable(format!("{}/{robot}/cmd/*", keys::ROOT)).await?;
+    let io_sub = session.declare_subscriber(format!("{}/{robot}/io/safety", keys::ROOT)).await?;
+    let state_key = keys::state(robot);
+    let _token = session.liveliness().declare_token(keys::alive(robot, "controller")).await?;
+    let lease = Arc::new(Mutex::new(Lease::default()));
+    let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / state_rate_hz.clamp(0.1, 1000.0)));
+    tokio::pin!(shutdown);
+    let send = |cmd: Cmd| {
+        let (rtx, rrx) = oneshot::channel();
+        let ok = tx.send(Request { cmd, reply: rtx }).is_ok();
+        async move {
+            if !ok {
+                return Err("the control thread has stopped".to_string());
+            }
+            match tokio::time::timeout(Duration::from_secs(1), rrx).await {
+                Ok(Ok(r)) => r,
+                _ => Err("the control thread did not answer".to_string()),
+            }
+        }
+    };
+    loop {
+        tokio::select! {
+            _ = &mut shutdown => break,
+            _ = tick.tick() => {
+                // Lease supervision, then the state publication.
+                let expired = {
+                    let mut l = lease.lock().map_err(|_| NodeError::Zenoh("lease lock".into()))?;
+                    match &l.holder {
+                        Some((_, _, last, ttl)) if last.elapsed() > *ttl => { l.holder = None; true }
+                        _ => false,
+                    }
+                };
+                if expired {
+                    let _ = send(Cmd::LeaseExpired).await;
+                }
+                let snap = shared.snapshot.lock().ok().and_then(|g| g.clone());
+                if let Some((s, stops)) = snap {
+                    let holder = lease.lock().ok().and_then(|l| l.holder.as_ref().map(|h| h.0.clone()));
+                    let m = StateMsg {
+                        v: VERSION,
+                        holder,
+                        state: serde_json::to_value(&s).unwrap_or(serde_json::Value::Null),
+                        stops: stops.iter().map(|(t, c)| (*t, serde_json::to_value(c).unwrap_or(serde_json::Value::Null))).collect(),
+                    };
+                    let _ = session.put(&state_key, encode(&m)).encoding(json::<StateMsg>()).await;
+                }
+            }
+            s = io_sub.recv_async() => {
+                let Ok(s) = s else { break };
+                if let Ok(m) = decode::<SafetyIoMsg>(&s.payload().to_bytes()) {
+                    let enabling = match m.enabling.as_str() { "enabled" => Enabling::Enabled, "panic" => Enabling::Panic, _ => Enabling::Released };
+                    if let Ok(mut i) = shared.inputs.lock() {
+                        *i = SafetyInputs { estop_pressed: m.estop_pressed, enabling, light_curtain_clear: m.light_curtain_clear, door_closed: m.door_closed };
+                    }
+                }
+            }
+            q = cmd_q.recv_async() => {
+                let Ok(q) = q else { break };
+                let verb = q.key_expr().as_str().rsplit('/').next().unwrap_or("").to_string();
+                let bytes = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+                if verb == "lease" {
+                    let reply = handle_lease(&lease, &bytes);
+                    match reply {
+                        Ok(r) => answer(&q, &r).await,
+                        Err(e) => answer(&q, &e).await,
+                    }
+                    continue;
+                }
+                let req: CommandRequest = match decode(&bytes) {
+                    Ok(r) => r,
+                    Err(e) => { answer(&q, &CommandReply::err("malformed", e.to_string())).await; continue; }
+                };
+                // Everything but `stop` needs the lease.
+                if verb != "stop" {
+                    let refusal = {
+                        let l = lease.lock().map_err(|_| NodeError::Zenoh("lease lock".into()))?;
+                        match (&l.holder, req.lease) {
+                            (Some((_, id, _, _)), Some(x)) if *id == x => None,
+                            (Some((who, _, _, _)), _) => Some(CommandReply::err("not-holder", format!("controlled by {who}"))),
+                            (None, _) => Some(CommandReply::err("no-lease", "acquire control first (cmd/lease)")),
+                        }
+                    };
+                    if let Some(e) = refusal {
+                        answer(&q, &e).await;
+                        continue;
+                    }
+                }
+                let cmd = match (verb.as_str(), &req) {
+                    ("power", CommandRequest { on: Some(on), .. }) => Cmd::Power(*on),
+                    ("home", _) => Cmd::Home,
+                    ("reset", _) => Cmd::Reset,
+                    ("stop", _) => Cmd::Stop,
+                    ("mode", CommandRequest { mode: Some(m), .. }) if m == "t1" => Cmd::Mode(Mode::T1),
+                    ("mode", CommandRequest { mode: Some(m), .. }) if m == "auto" => Cmd::Mode(Mode::Auto),
+                    ("move_joint", CommandRequest { target: Some(t), speed_fraction, .. }) => Cmd::MoveJoint(t.clone(), speed_fraction.unwrap_or(0.5)),
+                    ("power" | "mode" | "move_joint", _) => { answer(&q, &CommandReply::err("malformed", format!("`{verb}` needs its arguments (see docs/protocol.md)"))).await; continue; }
+                    _ => { answer(&q, &CommandReply::err("unknown-verb", format!("no command `{verb}`"))).await; continue; }
+                };
+                match send(cmd).await {
+                    Ok(()) => answer(&q, &CommandReply::ok()).await,
+                    Err(e) => answer(&q, &CommandReply::err("refused", e)).await,
+                }
+            }
+        }
+    }
+    shared.stop.store(true, Ordering::Relaxed);
+    let _ = tokio::task::spawn_blocking(move || control.join()).await;
+    Ok(())
+}
+
+fn handle_lease(lease: &Mutex<Lease>, bytes: &[u8]) -> Result<LeaseReply, CommandReply> {
+    let r: LeaseRequest = decode(bytes).map_err(|e| CommandReply::err("malformed", e.to_string()))?;
+    let ttl_ms = r.ttl_ms.unwrap_or(500.0);
+    if !(ttl_ms.is_finite() && ttl_ms > 0.0 && ttl_ms <= MAX_LEASE_TTL_MS) {
+        return Err(CommandReply::err("malformed", format!("ttl_ms must be in (0, {MAX_LEASE_TTL_MS}]")));
+    }
+    let ttl = Duration::from_secs_f64(ttl_ms * 1e-3);
+    let mut l = lease.lock().map_err(|_| CommandReply::err("internal", "lease lock"))?;
+    match r.action {
+        LeaseAction::Acquire => match &l.holder {
+            Some((who, _, _, _)) if *who != r.client => {
+                Err(CommandReply::err("not-holder", format!("controlled by {who}")))
+            }
+            _ => {
+                l.next_id += 1;
+                let id = l.next_id;
+                l.holder = Some((r.client.clone(), id, Instant::now(), ttl));
+                Ok(LeaseReply { v: VERSION, lease: id, holder: r.client, ttl_ms })
+            }
+        },
+        LeaseAction::Heartbeat => match &mut l.holder {
+            Some((who, id, last, t)) if Some(*id) == r.lease => {
+                *last = Instant::now();
+                *t = ttl;
+                Ok(LeaseReply { v: VERSION, lease: *id, holder: who.clone(), ttl_ms })
+            }
+            Some((who, _, _, _)) => Err(CommandReply::err("not-holder", format!("controlled by {who}"))),
+            None => Err(CommandReply::err("no-lease", "the lease expired; acquire again")),
+        },
+        LeaseAction::Release => match &l.holder {
+            Some((who, id, _, _)) if Some(*id) == r.lease => {
+                let reply = LeaseReply { v: VERSION, lease: *id, holder: who.clone(), ttl_ms: 0.0 };
+                l.holder = None;
+                Ok(reply)
+            }
+            _ => Err(CommandReply::err("not-holder", "not your lease")),
+        },
+    }
+}
