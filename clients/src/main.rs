@@ -85,6 +85,16 @@ enum Command {
     },
     /// List the built-in robots.
     Robots,
+    /// Run the whole system in one process: the controller node (simulated RX60) and the
+    /// kinematics nodes (analytic and jacobian), listening on loopback (until Ctrl-C).
+    Up {
+        /// zenoh endpoints to listen on (default tcp/127.0.0.1:7447).
+        #[arg(long)]
+        listen: Vec<String>,
+        /// State publication rate (Hz).
+        #[arg(long, default_value_t = 50.0)]
+        state_rate_hz: f64,
+    },
     /// Run a kinematics node: FK, IK and batch IK queryables on zenoh (until Ctrl-C).
     Kinematics {
         #[command(flatten)]
@@ -369,6 +379,57 @@ fn ik(robot: &RobotArgs, pose: &[f64], current: Option<&[f64]>, nearest: bool, w
     Ok(())
 }
 
+fn up(listen: Vec<String>, state_rate_hz: f64) -> Result<()> {
+    use zenarm_nodes::kinematics_node::{self, SolverKind};
+    use zenarm_nodes::net::{DEFAULT_LISTEN, NetConfig};
+    if !(state_rate_hz.is_finite() && state_rate_hz > 0.0 && state_rate_hz <= 1000.0) {
+        bail!("--state-rate-hz must be in (0, 1000], got {state_rate_hz}");
+    }
+    let listen = if listen.is_empty() { vec![DEFAULT_LISTEN.to_string()] } else { listen };
+    let net = NetConfig { listen: listen.clone(), connect: vec![], config_file: None };
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    rt.block_on(async move {
+        let session = zenoh::open(net.to_zenoh()?).await.map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+        let (stop, rx) = tokio::sync::watch::channel(false);
+        let mut tasks = Vec::new();
+        for kind in [SolverKind::Analytic, SolverKind::Jacobian] {
+            let solver = kind.build(presets::rx60())?;
+            let (s, mut rx) = (session.clone(), rx.clone());
+            tasks.push(tokio::spawn(async move {
+                kinematics_node::run(s, "rx60", solver, async move {
+                    let _ = rx.changed().await;
+                })
+                .await
+            }));
+        }
+        let (s, mut crx) = (session.clone(), rx.clone());
+        tasks.push(tokio::spawn(async move {
+            zenarm_nodes::controller_node::run(
+                s,
+                "rx60",
+                zenarm_controller::config::ControllerConfig::default(),
+                state_rate_hz,
+                async move {
+                    let _ = crx.changed().await;
+                },
+            )
+            .await
+        }));
+        println!("zenarm up: simulated Stäubli RX60 — controller node and kinematics nodes (analytic, jacobian)");
+        println!("  zenoh listening on {listen:?} (multicast scouting off)");
+        println!("  connect with endpoint {} — state: zenarm/rx60/state, commands: zenarm/rx60/cmd/<verb>,", listen[0]);
+        println!("  kinematics: zenarm/rx60/kin/<solver>/{{fk,ik,ik_batch}} (docs/protocol.md); Ctrl-C stops");
+        let _ = tokio::signal::ctrl_c().await;
+        let _ = stop.send(true);
+        for t in tasks {
+            if let Ok(Err(e)) = t.await {
+                eprintln!("node ended with: {e}");
+            }
+        }
+        Ok(())
+    })
+}
+
 fn kinematics_node(
     robot: &RobotArgs,
     solver: &str,
@@ -420,6 +481,7 @@ fn main() -> Result<()> {
             Ok(())
         }
         Command::Sim { json } => sim::run(json),
+        Command::Up { listen, state_rate_hz } => up(listen, state_rate_hz),
         Command::Kinematics { robot, solver, name, listen, connect, zenoh_config } => {
             kinematics_node(&robot, &solver, name, listen, connect, zenoh_config)
         }

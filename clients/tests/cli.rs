@@ -31,8 +31,9 @@ fn readme_commands_run() {
         let cmd = rest.split('#').next().unwrap_or("").trim();
         let cmd = cmd.split('>').next().unwrap_or("").trim(); // drop a shell redirection
         let mut args: Vec<&str> = cmd.split_whitespace().collect();
-        if args.first() == Some(&"kinematics") {
-            // A node runs until Ctrl-C: `kinematics_node_process_answers_over_zenoh` runs it.
+        if matches!(args.first(), Some(&"kinematics") | Some(&"up")) {
+            // Nodes run until Ctrl-C: `kinematics_node_process_answers_over_zenoh` and
+            // `up_serves_state_and_kinematics` run them.
             n += 1;
             continue;
         }
@@ -218,4 +219,57 @@ fn kinematics_node_process_answers_over_zenoh() {
     let _ = child.wait();
     assert_eq!(result.solver, "jacobian");
     assert_eq!(result.status, IkStatusMsg::Exact);
+}
+
+/// `zenarm up` as a process: the controller publishes state and both solvers answer.
+#[test]
+fn up_serves_state_and_kinematics() {
+    use zenarm_wire::codec::{decode, encode};
+    use zenarm_wire::keys::{KinService, kin, state};
+    use zenarm_wire::msg::*;
+    let port = zenarm_nodes::net::free_loopback_port().expect("port");
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_zenarm"))
+        .args(["up", "--listen", &endpoint])
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .expect("spawn zenarm up");
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().expect("runtime");
+    let (st, solvers) = rt.block_on(async {
+        let cfg = zenarm_nodes::net::NetConfig::connect_to(endpoint.clone()).to_zenoh().expect("config");
+        let s = zenoh::open(cfg).await.expect("session");
+        let sub = s.declare_subscriber(state("rx60")).await.expect("subscriber");
+        let st = tokio::time::timeout(std::time::Duration::from_secs(10), async {
+            loop {
+                if let Ok(m) = sub.recv_async().await {
+                    if let Ok(m) = decode::<StateMsg>(&m.payload().to_bytes()) {
+                        return m;
+                    }
+                }
+            }
+        })
+        .await
+        .expect("a state message");
+        let req = FkRequest { v: VERSION, joints: vec![0.0; 6] };
+        let mut names = Vec::new();
+        let replies = s
+            .get(kin("rx60", "*", KinService::Fk))
+            .payload(encode(&req))
+            .target(zenoh::query::QueryTarget::All)
+            .consolidation(zenoh::query::ConsolidationMode::None)
+            .timeout(std::time::Duration::from_secs(3))
+            .await
+            .expect("get");
+        while let Ok(r) = replies.recv_async().await {
+            if let Ok(sample) = r.result() {
+                names.push(decode::<FkReply>(&sample.payload().to_bytes()).expect("FkReply").solver);
+            }
+        }
+        names.sort();
+        (st, names)
+    });
+    let _ = child.kill();
+    let _ = child.wait();
+    assert_eq!(st.state["group"], "disabled");
+    assert_eq!(solvers, ["analytic", "jacobian"]);
 }
