@@ -23,6 +23,7 @@ use std::time::{Duration, Instant};
 use tokio::sync::oneshot;
 use zenarm_controller::config::ControllerConfig;
 use zenarm_controller::controller::Snapshot;
+use zenarm_controller::motion::SetpointSource;
 use zenarm_controller::rt::{run_fixed_rate, setup_realtime};
 use zenarm_controller::safety::{Enabling, Mode, SafetyInputs, StopCause};
 use zenarm_controller::sim;
@@ -37,6 +38,22 @@ use crate::NodeError;
 
 /// Longest lease time to live a client may ask for (ms).
 pub const MAX_LEASE_TTL_MS: f64 = 5000.0;
+
+/// Messages of the remote-IK pipeline to the control thread.
+enum Pipe {
+    /// A Cartesian motion starts (its id).
+    Start(u64),
+    /// One joint set-point and its feed-forward velocity, for one cycle.
+    Point(u64, [f64; 6], [f64; 6]),
+    /// The motion's last point was sent: stop on it.
+    End(u64),
+}
+
+/// Joint set-points buffered ahead of the control loop: the look-ahead horizon (cycles).
+pub const LOOKAHEAD: usize = 200;
+
+/// Poses per batch IK request.
+pub const BATCH: usize = 50;
 
 enum Cmd {
     Power(bool),
@@ -100,6 +117,7 @@ pub async fn run(
         stop: AtomicBool::new(false),
     });
     let (tx, rx) = mpsc::channel::<Request>();
+    let (pipe_tx, pipe_rx) = mpsc::sync_channel::<Pipe>(LOOKAHEAD);
     let period = cfg.period_ns;
     let sh = shared.clone();
     let control = std::thread::Builder::new()
@@ -112,6 +130,8 @@ pub async fn run(
             let mut t0 = None;
             let mut log = Vec::with_capacity(64);
             let mut n = 0u64;
+            let mut active: Option<u64> = None;
+            let mut pending_end = false;
             run_fixed_rate(period, u64::MAX, 300_000, &sh.stop, |deadline| {
                 let t = deadline - *t0.get_or_insert(deadline) + period;
                 if let Ok(i) = sh.inputs.try_lock() {
@@ -134,6 +154,31 @@ pub async fn run(
                     };
                     let _ = r.reply.send(res.map_err(|e| e.to_string()));
                 }
+                // The remote-IK pipeline: one set-point per cycle while its motion is active.
+                use zenarm_controller::group::GroupState as G;
+                if matches!(c.group_state(), G::Stopping | G::ErrorStop | G::Disabled) {
+                    active = None;
+                }
+                match pipe_rx.try_recv() {
+                    Ok(Pipe::Start(id)) if c.group_state() == G::Standby => {
+                        active = Some(id);
+                        pending_end = false;
+                    }
+                    Ok(Pipe::Point(id, q, ff))
+                        if active == Some(id)
+                            && c.stream_setpoint(&q, Some(&ff), SetpointSource::IkPipeline, t).is_err() =>
+                    {
+                        active = None;
+                    }
+                    Ok(Pipe::End(id)) if active == Some(id) => pending_end = true,
+                    _ => {}
+                }
+                if pending_end && active.is_some() {
+                    // The path is done: a controlled stop on its last point (no latch).
+                    let _ = c.stop(t);
+                    active = None;
+                    pending_end = false;
+                }
                 c.step(t);
                 n += 1;
                 if n % 10 == 0 {
@@ -153,6 +198,9 @@ pub async fn run(
     let state_key = keys::state(robot);
     let _token = session.liveliness().declare_token(keys::alive(robot, "controller")).await?;
     let lease = Arc::new(Mutex::new(Lease::default()));
+    let solver = Arc::new(Mutex::new("analytic".to_string()));
+    let model = zenarm_kinematics::model::presets::rx60();
+    let mut pipeline_id = 0u64;
     let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / state_rate_hz.clamp(0.1, 1000.0)));
     tokio::pin!(shutdown);
     let send = |cmd: Cmd| {
@@ -235,6 +283,28 @@ pub async fn run(
                         continue;
                     }
                 }
+                if verb == "select_solver" {
+                    let reply = match &req.solver {
+                        Some(s) if keys::valid_name(s) => {
+                            let moving = shared.snapshot.lock().ok().and_then(|g| g.as_ref().map(|(s, _)| s.group)) == Some(zenarm_controller::group::GroupState::Moving);
+                            if moving {
+                                CommandReply::err("refused", "switch solvers between motions, not during one")
+                            } else {
+                                if let Ok(mut g) = solver.lock() { *g = s.clone(); }
+                                CommandReply::ok()
+                            }
+                        }
+                        _ => CommandReply::err("malformed", "`select_solver` needs `solver`"),
+                    };
+                    answer(&q, &reply).await;
+                    continue;
+                }
+                if verb == "move_linear" {
+                    pipeline_id += 1;
+                    let reply = start_linear(&session, robot, &model, &shared, &solver, &pipe_tx, pipeline_id, &req).await;
+                    answer(&q, &reply).await;
+                    continue;
+                }
                 let cmd = match (verb.as_str(), &req) {
                     ("power", CommandRequest { on: Some(on), .. }) => Cmd::Power(*on),
                     ("home", _) => Cmd::Home,
@@ -296,4 +366,140 @@ fn handle_lease(lease: &Mutex<Lease>, bytes: &[u8]) -> Result<LeaseReply, Comman
             _ => Err(CommandReply::err("not-holder", "not your lease")),
         },
     }
+}
+
+/// Plans a straight line from the current flange pose to `req.pose` at `req.speed_mm_s`
+/// (trapezoidal, 1 m/s², orientation by slerp), samples it once per control period, and
+/// streams it through the selected kinematics node in batches ahead of the control loop
+/// (at most [`LOOKAHEAD`] set-points buffered). If the node stops answering, the buffer
+/// runs dry and the controller's IK-pipeline watchdog makes a controlled stop on the path.
+#[allow(clippy::too_many_arguments)]
+async fn start_linear(
+    session: &Session,
+    robot: &str,
+    model: &zenarm_kinematics::RobotModel,
+    shared: &Arc<Shared>,
+    solver: &Arc<Mutex<String>>,
+    pipe: &mpsc::SyncSender<Pipe>,
+    id: u64,
+    req: &CommandRequest,
+) -> CommandReply {
+    use zenarm_controller::group::GroupState;
+    let (Some(target), Some(speed)) = (req.pose, req.speed_mm_s) else {
+        return CommandReply::err("malformed", "`move_linear` needs `pose` and `speed_mm_s`");
+    };
+    let target = match target.to_pose() {
+        Ok(t) => t,
+        Err(e) => return CommandReply::err("malformed", e.to_string()),
+    };
+    if !(speed.is_finite() && speed > 0.0 && speed <= 2000.0) {
+        return CommandReply::err("malformed", "speed_mm_s must be in (0, 2000]");
+    }
+    let Some((snap, _)) = shared.snapshot.lock().ok().and_then(|g| g.clone()) else {
+        return CommandReply::err("refused", "the controller has not started yet");
+    };
+    if !snap.homed || snap.group != GroupState::Standby {
+        return CommandReply::err(
+            "refused",
+            format!("`move linear` needs a homed robot in standby (it is {:?})", snap.group),
+        );
+    }
+    let Ok(start) = model.fk(&snap.joints) else { return CommandReply::err("refused", "current joints") };
+    let solver_name = solver.lock().map(|s| s.clone()).unwrap_or_else(|_| "analytic".into());
+    // Trapezoidal path parameter s ∈ [0, 1] over the line's length.
+    let dp = target.translation.vector - start.translation.vector;
+    let len = dp.norm();
+    let (v, a) = (speed * 1e-3, 1.0);
+    let (ta, tc) = if v * v / a >= len { ((len / a).sqrt(), 0.0) } else { (v / a, (len - v * v / a) / v) };
+    let vp = if tc == 0.0 { a * ta } else { v };
+    let total = 2.0 * ta + tc;
+    let dt = 1e-3;
+    let steps = ((total / dt).ceil() as usize).max(1);
+    let q0 = zenarm_kinematics::transform::to_isometry(&start).rotation;
+    let q1 = zenarm_kinematics::transform::to_isometry(&target).rotation;
+    let at = move |i: usize| {
+        let t = (i as f64 * dt).min(total);
+        let d = if t < ta {
+            0.5 * a * t * t
+        } else if t < ta + tc {
+            0.5 * vp * ta + vp * (t - ta)
+        } else {
+            let r = total - t;
+            len - 0.5 * a * r * r
+        };
+        let s = if len > 0.0 { (d / len).clamp(0.0, 1.0) } else { 1.0 };
+        let rot = q0.slerp(&q1, s);
+        let iso = nalgebra::Isometry3::from_parts(nalgebra::Translation3::from(start.translation.vector + dp * s), rot);
+        PoseMsg::from_pose(&zenarm_kinematics::transform::from_isometry(&iso))
+    };
+    let key = keys::kin(robot, &solver_name, keys::KinService::IkBatch);
+    // The whole path must be reachable before anything moves: ask for its end first.
+    let end_req = IkBatchRequest {
+        v: VERSION,
+        poses: vec![at(steps)],
+        seed: snap.joints.to_vec(),
+        chain: true,
+        options: IkOptionsMsg::default(),
+    };
+    match batch(session, &key, &end_req).await {
+        Some(r) if r.results.first().is_some_and(|i| i.status == IkStatusMsg::Exact) => {}
+        Some(_) => return CommandReply::err("refused", "the target is not reachable"),
+        None => return CommandReply::err("refused", format!("no kinematics node `{solver_name}` answered")),
+    }
+    if pipe.send(Pipe::Start(id)).is_err() {
+        return CommandReply::err("refused", "the control thread has stopped");
+    }
+    let (session, pipe) = (session.clone(), pipe.clone());
+    let seed0 = snap.joints;
+    tokio::spawn(async move {
+        let mut seed = seed0.to_vec();
+        let mut prev: Option<[f64; 6]> = None;
+        let mut i = 0;
+        while i <= steps {
+            let poses: Vec<PoseMsg> = (i..(i + BATCH).min(steps + 1)).map(at).collect();
+            let req = IkBatchRequest {
+                v: VERSION,
+                poses,
+                seed: seed.clone(),
+                chain: true,
+                options: IkOptionsMsg { keep_configuration: true, ..Default::default() },
+            };
+            let Some(r) = batch(&session, &key, &req).await else { return };
+            for item in &r.results {
+                let (IkStatusMsg::Exact, Some(j)) = (&item.status, &item.joints) else { return };
+                let mut q = [0.0; 6];
+                q.copy_from_slice(&j[..6.min(j.len())]);
+                if let Some(p) = prev {
+                    let ff: [f64; 6] = std::array::from_fn(|k| (q[k] - p[k]) / dt);
+                    // Blocks (in a blocking-safe way) while the look-ahead buffer is full.
+                    let pipe2 = pipe.clone();
+                    let ok = tokio::task::spawn_blocking(move || pipe2.send(Pipe::Point(id, p, ff)).is_ok())
+                        .await
+                        .unwrap_or(false);
+                    if !ok {
+                        return;
+                    }
+                }
+                prev = Some(q);
+                seed = j.clone();
+            }
+            i += BATCH;
+        }
+        if let Some(p) = prev {
+            let pipe2 = pipe.clone();
+            let _ = tokio::task::spawn_blocking(move || {
+                let _ = pipe2.send(Pipe::Point(id, p, [0.0; 6]));
+                let _ = pipe2.send(Pipe::End(id));
+            })
+            .await;
+        }
+    });
+    CommandReply::ok()
+}
+
+/// One batch IK request (200 ms to answer).
+async fn batch(session: &Session, key: &str, req: &IkBatchRequest) -> Option<IkBatchReply> {
+    let replies = session.get(key).payload(encode(req)).timeout(Duration::from_millis(200)).await.ok()?;
+    let r = replies.recv_async().await.ok()?;
+    decode(&r.result().ok()?.payload().to_bytes()).ok()
 }

@@ -429,11 +429,30 @@ pub struct CommandRequest {
     /// `move_joint`: fraction of the joint speeds, (0, 1].
     #[serde(default)]
     pub speed_fraction: Option<f64>,
+    /// `move_linear`: target flange pose.
+    #[serde(default)]
+    pub pose: Option<PoseMsg>,
+    /// `move_linear`: path speed (mm/s).
+    #[serde(default)]
+    pub speed_mm_s: Option<f64>,
+    /// `select_solver`: the kinematics node to use (`analytic`, `jacobian`).
+    #[serde(default)]
+    pub solver: Option<String>,
 }
 
 impl Default for CommandRequest {
     fn default() -> Self {
-        Self { v: VERSION, lease: None, on: None, mode: None, target: None, speed_fraction: None }
+        Self {
+            v: VERSION,
+            lease: None,
+            on: None,
+            mode: None,
+            target: None,
+            speed_fraction: None,
+            pose: None,
+            speed_mm_s: None,
+            solver: None,
+        }
     }
 }
 

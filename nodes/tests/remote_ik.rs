@@ -1,0 +1,191 @@
+//! Cartesian motion through the remote kinematics node: a straight line streamed ahead of
+//! the control loop; the kinematics node killed mid-path gives a controlled stop with the
+//! cause reported and no joint jump; motion resumes after a new node appears and the user
+//! re-issues the move.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // test code
+
+use std::time::{Duration, Instant};
+
+use zenarm_controller::config::ControllerConfig;
+use zenarm_kinematics::model::presets;
+use zenarm_nodes::controller_node;
+use zenarm_nodes::kinematics_node::{self, SolverKind};
+use zenarm_nodes::net::{NetConfig, free_loopback_port};
+use zenarm_wire::codec::{decode, encode};
+use zenarm_wire::keys;
+use zenarm_wire::msg::*;
+
+type StateRx = tokio::sync::watch::Receiver<Option<StateMsg>>;
+
+fn spawn_kin(node: &zenoh::Session) -> tokio::sync::watch::Sender<bool> {
+    let (stop, mut rx) = tokio::sync::watch::channel(false);
+    let s = node.clone();
+    let solver = SolverKind::Analytic.build(presets::rx60()).unwrap();
+    tokio::spawn(async move {
+        kinematics_node::run(s, "rx60", solver, async move {
+            let _ = rx.changed().await;
+        })
+        .await
+        .unwrap();
+    });
+    stop
+}
+
+async fn cmd(c: &zenoh::Session, verb: &str, req: &impl zenarm_wire::Message) -> Vec<u8> {
+    let replies = c.get(keys::cmd("rx60", verb)).payload(encode(req)).timeout(Duration::from_secs(3)).await.unwrap();
+    let r = replies.recv_async().await.unwrap();
+    r.result().unwrap().payload().to_bytes().into_owned()
+}
+
+async fn wait(st: &StateRx, secs: f64, mut pred: impl FnMut(&serde_json::Value) -> bool) -> serde_json::Value {
+    let end = Instant::now() + Duration::from_secs_f64(secs);
+    loop {
+        if let Some(m) = st.borrow().clone() {
+            if pred(&m.state) {
+                return m.state;
+            }
+        }
+        assert!(Instant::now() < end, "not reached: {:?}", st.borrow().as_ref().map(|m| &m.state));
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+}
+
+fn joints(s: &serde_json::Value) -> Vec<f64> {
+    s["joints"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect()
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn linear_moves_through_the_remote_node_and_a_lost_node_stops_the_robot() {
+    let port = free_loopback_port().unwrap();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let node =
+        zenoh::open(NetConfig { listen: vec![ep.clone()], connect: vec![], config_file: None }.to_zenoh().unwrap())
+            .await
+            .unwrap();
+    let (cstop, mut crx) = tokio::sync::watch::channel(false);
+    let n2 = node.clone();
+    tokio::spawn(async move {
+        controller_node::run(n2, "rx60", ControllerConfig::default(), 100.0, async move {
+            let _ = crx.changed().await;
+        })
+        .await
+        .unwrap();
+    });
+    let kin = spawn_kin(&node);
+    let client = zenoh::open(NetConfig::connect_to(ep).to_zenoh().unwrap()).await.unwrap();
+    let sub = client.declare_subscriber(keys::state("rx60")).await.unwrap();
+    let (tx, st) = tokio::sync::watch::channel(None);
+    let history = std::sync::Arc::new(std::sync::Mutex::new(Vec::<Vec<f64>>::new()));
+    let h2 = history.clone();
+    tokio::spawn(async move {
+        while let Ok(s) = sub.recv_async().await {
+            if let Ok(m) = decode::<StateMsg>(&s.payload().to_bytes()) {
+                h2.lock().unwrap().push(joints(&m.state));
+                let _ = tx.send(Some(m));
+            }
+        }
+    });
+    wait(&st, 5.0, |_| true).await;
+    let l: LeaseReply = decode(
+        &cmd(
+            &client,
+            "lease",
+            &LeaseRequest {
+                v: VERSION,
+                action: LeaseAction::Acquire,
+                client: "t".into(),
+                lease: None,
+                ttl_ms: Some(5000.0),
+            },
+        )
+        .await,
+    )
+    .unwrap();
+    let with = |r: CommandRequest| CommandRequest { lease: Some(l.lease), ..r };
+    let ok = |b: Vec<u8>| decode::<CommandReply>(&b).unwrap();
+    assert!(ok(cmd(&client, "power", &with(CommandRequest { on: Some(true), ..Default::default() })).await).ok);
+    wait(&st, 3.0, |s| s["group"] == "standby").await;
+    assert!(ok(cmd(&client, "home", &with(CommandRequest::default())).await).ok);
+    let s0 = wait(&st, 5.0, |s| s["homed"] == true && s["group"] == "standby").await;
+
+    // 1. A 100 mm line at 100 mm/s, tool orientation held.
+    let m = presets::rx60();
+    let start = m.fk(&joints(&s0)).unwrap();
+    let target = zenarm_kinematics::Pose::from_parts(
+        nalgebra::Translation3::from(start.translation.vector + nalgebra::Vector3::new(0.0, 0.1, 0.0)),
+        start.rotation,
+    );
+    let r = ok(cmd(
+        &client,
+        "move_linear",
+        &with(CommandRequest {
+            pose: Some(PoseMsg::from_pose(&target)),
+            speed_mm_s: Some(100.0),
+            ..Default::default()
+        }),
+    )
+    .await);
+    assert!(r.ok, "{r:?}");
+    wait(&st, 2.0, |s| s["group"] == "moving").await;
+    let s1 = wait(&st, 10.0, |s| s["group"] == "standby").await;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let s1b = wait(&st, 1.0, |_| true).await;
+    assert!(s1["latched"].is_null(), "{s1}");
+    let reached = m.fk(&joints(&s1b)).unwrap().translation.vector;
+    assert!(
+        (reached - target.translation.vector).norm() < 1e-3,
+        "ended {:.2} mm from the target",
+        (reached - target.translation.vector).norm() * 1e3
+    );
+
+    // 2. A long line; the kinematics node goes away mid-path.
+    let back = zenarm_kinematics::Pose::from_parts(
+        nalgebra::Translation3::from(target.translation.vector - nalgebra::Vector3::new(0.0, 0.25, 0.0)),
+        target.rotation,
+    );
+    history.lock().unwrap().clear();
+    let r = ok(cmd(
+        &client,
+        "move_linear",
+        &with(CommandRequest { pose: Some(PoseMsg::from_pose(&back)), speed_mm_s: Some(100.0), ..Default::default() }),
+    )
+    .await);
+    assert!(r.ok, "{r:?}");
+    wait(&st, 2.0, |s| s["group"] == "moving").await;
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let _ = kin.send(true);
+    wait(&st, 3.0, |s| s["latched"]["cause"] == "ik-pipeline-watchdog").await;
+    let s2 = wait(&st, 3.0, |s| s["velocities"].as_array().unwrap().iter().all(|v| v.as_f64().unwrap() == 0.0)).await;
+    assert_eq!(s2["group"], "error-stop");
+    // No joint jump: between state samples (10 ms) no joint moved more than its speed allows.
+    let h = history.lock().unwrap().clone();
+    for w in h.windows(2) {
+        for (k, (a, b)) in w[0].iter().zip(&w[1]).enumerate() {
+            let vmax = m.joints()[k].limits.max_speed;
+            assert!((a - b).abs() <= vmax * 0.011 * 1.5, "J{} jumped {} rad", k + 1, (a - b).abs());
+        }
+    }
+    let stopped_at = joints(&s2);
+    let d = (m.fk(&stopped_at).unwrap().translation.vector - back.translation.vector).norm();
+    assert!(d > 0.01, "it stopped on the path, short of the end ({d} m left)");
+    // 3. A new node appears; after a reset the user re-issues the move and it completes.
+    let _kin2 = spawn_kin(&node);
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    assert!(ok(cmd(&client, "reset", &with(CommandRequest::default())).await).ok);
+    wait(&st, 2.0, |s| s["group"] == "standby").await;
+    let r = ok(cmd(
+        &client,
+        "move_linear",
+        &with(CommandRequest { pose: Some(PoseMsg::from_pose(&back)), speed_mm_s: Some(150.0), ..Default::default() }),
+    )
+    .await);
+    assert!(r.ok, "{r:?}");
+    wait(&st, 2.0, |s| s["group"] == "moving").await;
+    wait(&st, 10.0, |s| s["group"] == "standby").await;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let s3 = wait(&st, 1.0, |_| true).await;
+    let reached = m.fk(&joints(&s3)).unwrap().translation.vector;
+    assert!((reached - back.translation.vector).norm() < 1e-3);
+    let _ = cstop.send(true);
+}
