@@ -76,8 +76,9 @@ struct Lease {
     next_id: u64,
 }
 
-/// The last snapshot and the stop log, as the control thread hands them out.
-type Published = Option<(Snapshot, Vec<(u64, StopCause)>)>;
+/// The last snapshot, the stop log and the pipeline counters, as the control thread hands
+/// them out.
+type Published = Option<(Snapshot, Vec<(u64, StopCause)>, PipelineStats)>;
 
 /// What the control thread shares.
 struct Shared {
@@ -132,6 +133,8 @@ pub async fn run(
             let mut n = 0u64;
             let mut active: Option<u64> = None;
             let mut pending_end = false;
+            let mut stats = PipelineStats::default();
+            let mut started_at = 0u64;
             run_fixed_rate(period, u64::MAX, 300_000, &sh.stop, |deadline| {
                 let t = deadline - *t0.get_or_insert(deadline) + period;
                 if let Ok(i) = sh.inputs.try_lock() {
@@ -159,16 +162,23 @@ pub async fn run(
                 if matches!(c.group_state(), G::Stopping | G::ErrorStop | G::Disabled) {
                     active = None;
                 }
-                match pipe_rx.try_recv() {
+                let got = pipe_rx.try_recv();
+                if active.is_some() && stats.points > started_at && got.is_err() {
+                    // A cycle of an active Cartesian motion with no set-point: the look-ahead ran dry.
+                    stats.starved_cycles += 1;
+                }
+                match got {
                     Ok(Pipe::Start(id)) if c.group_state() == G::Standby => {
                         active = Some(id);
                         pending_end = false;
+                        stats.motions += 1;
+                        started_at = stats.points;
                     }
-                    Ok(Pipe::Point(id, q, ff))
-                        if active == Some(id)
-                            && c.stream_setpoint(&q, Some(&ff), SetpointSource::IkPipeline, t).is_err() =>
-                    {
-                        active = None;
+                    Ok(Pipe::Point(id, q, ff)) if active == Some(id) => {
+                        stats.points += 1;
+                        if c.stream_setpoint(&q, Some(&ff), SetpointSource::IkPipeline, t).is_err() {
+                            active = None;
+                        }
                     }
                     Ok(Pipe::End(id)) if active == Some(id) => pending_end = true,
                     _ => {}
@@ -185,7 +195,7 @@ pub async fn run(
                     if let Ok(mut g) = sh.snapshot.try_lock() {
                         log.clear();
                         log.extend(c.stop_log().copied());
-                        *g = Some((c.snapshot(), log.clone()));
+                        *g = Some((c.snapshot(), log.clone(), stats));
                     }
                 }
             });
@@ -232,13 +242,14 @@ pub async fn run(
                     let _ = send(Cmd::LeaseExpired).await;
                 }
                 let snap = shared.snapshot.lock().ok().and_then(|g| g.clone());
-                if let Some((s, stops)) = snap {
+                if let Some((s, stops, pipeline)) = snap {
                     let holder = lease.lock().ok().and_then(|l| l.holder.as_ref().map(|h| h.0.clone()));
                     let m = StateMsg {
                         v: VERSION,
                         holder,
                         state: serde_json::to_value(&s).unwrap_or(serde_json::Value::Null),
                         stops: stops.iter().map(|(t, c)| (*t, serde_json::to_value(c).unwrap_or(serde_json::Value::Null))).collect(),
+                        pipeline: Some(pipeline),
                     };
                     let _ = session.put(&state_key, encode(&m)).encoding(json::<StateMsg>()).await;
                 }
@@ -286,7 +297,7 @@ pub async fn run(
                 if verb == "select_solver" {
                     let reply = match &req.solver {
                         Some(s) if keys::valid_name(s) => {
-                            let moving = shared.snapshot.lock().ok().and_then(|g| g.as_ref().map(|(s, _)| s.group)) == Some(zenarm_controller::group::GroupState::Moving);
+                            let moving = shared.snapshot.lock().ok().and_then(|g| g.as_ref().map(|(s, _, _)| s.group)) == Some(zenarm_controller::group::GroupState::Moving);
                             if moving {
                                 CommandReply::err("refused", "switch solvers between motions, not during one")
                             } else {
@@ -395,7 +406,7 @@ async fn start_linear(
     if !(speed.is_finite() && speed > 0.0 && speed <= 2000.0) {
         return CommandReply::err("malformed", "speed_mm_s must be in (0, 2000]");
     }
-    let Some((snap, _)) = shared.snapshot.lock().ok().and_then(|g| g.clone()) else {
+    let Some((snap, _, _)) = shared.snapshot.lock().ok().and_then(|g| g.clone()) else {
         return CommandReply::err("refused", "the controller has not started yet");
     };
     if !snap.homed || snap.group != GroupState::Standby {

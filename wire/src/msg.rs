@@ -495,6 +495,21 @@ pub struct StateMsg {
     pub state: serde_json::Value,
     /// The stop causes so far (time in ns, cause), oldest first.
     pub stops: Vec<(u64, serde_json::Value)>,
+    /// Counters of the remote-IK pipeline.
+    #[serde(default)]
+    pub pipeline: Option<PipelineStats>,
+}
+
+/// Counters of the controller's remote-IK pipeline since start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PipelineStats {
+    /// Cartesian motions started.
+    pub motions: u64,
+    /// Joint set-points consumed by the control loop.
+    pub points: u64,
+    /// Cycles of an active motion without a set-point (the look-ahead ran dry).
+    pub starved_cycles: u64,
 }
 
 /// `io/safety` publication: the safety inputs (each message is also the heartbeat).
