@@ -5,6 +5,8 @@
 //! - `zenarm/<robot>/cmd/<verb>`: [`CommandRequest`] → [`CommandReply`] for `power`, `home`,
 //!   `reset`, `mode`, `move_joint`, `stop`; `cmd/lease`: [`LeaseRequest`] → [`LeaseReply`];
 //! - `zenarm/<robot>/io/safety`: [`SafetyIoMsg`] (the simulated safety I/O's state);
+//! - `zenarm/<robot>/stream/joints`: [`JointSetpointMsg`] from the control holder (the
+//!   controller's set-point watchdog stops the robot when they stop coming);
 //! - liveliness token `zenarm/<robot>/alive/controller`.
 //!
 //! **Single point of control** (ISO 10218-1): motion commands need the lease of the one
@@ -119,6 +121,8 @@ pub async fn run(
     });
     let (tx, rx) = mpsc::channel::<Request>();
     let (pipe_tx, pipe_rx) = mpsc::sync_channel::<Pipe>(LOOKAHEAD);
+    // Client joint set-points: bounded; the control thread takes the newest each cycle.
+    let (stream_tx, stream_rx) = mpsc::sync_channel::<[f64; 6]>(64);
     let period = cfg.period_ns;
     let sh = shared.clone();
     let control = std::thread::Builder::new()
@@ -161,6 +165,14 @@ pub async fn run(
                 use zenarm_controller::group::GroupState as G;
                 if matches!(c.group_state(), G::Stopping | G::ErrorStop | G::Disabled) {
                     active = None;
+                }
+                // The client's joint stream: the newest set-point of this cycle, if any.
+                let mut newest = None;
+                while let Ok(q) = stream_rx.try_recv() {
+                    newest = Some(q);
+                }
+                if let Some(q) = newest {
+                    let _ = c.stream_setpoint(&q, None, SetpointSource::Client, t);
                 }
                 let got = pipe_rx.try_recv();
                 if active.is_some() && stats.points > started_at && got.is_err() {
@@ -205,6 +217,8 @@ pub async fn run(
 
     let cmd_q = session.declare_queryable(format!("{}/{robot}/cmd/*", keys::ROOT)).await?;
     let io_sub = session.declare_subscriber(format!("{}/{robot}/io/safety", keys::ROOT)).await?;
+    let joint_sub = session.declare_subscriber(format!("{}/{robot}/stream/joints", keys::ROOT)).await?;
+    let mut last_seq: (u64, u64) = (0, 0); // (lease, seq) of the last accepted set-point
     let state_key = keys::state(robot);
     let _token = session.liveliness().declare_token(keys::alive(robot, "controller")).await?;
     let lease = Arc::new(Mutex::new(Lease::default()));
@@ -261,6 +275,19 @@ pub async fn run(
                     if let Ok(mut i) = shared.inputs.lock() {
                         *i = SafetyInputs { estop_pressed: m.estop_pressed, enabling, light_curtain_clear: m.light_curtain_clear, door_closed: m.door_closed };
                     }
+                }
+            }
+            s = joint_sub.recv_async() => {
+                let Ok(s) = s else { break };
+                let Ok(m) = decode::<JointSetpointMsg>(&s.payload().to_bytes()) else { continue };
+                let holder = lease.lock().ok().and_then(|l| l.holder.as_ref().map(|h| h.1));
+                // Only the control holder's set-points, in order, of the right length.
+                let newer = m.lease != last_seq.0 || m.seq > last_seq.1;
+                if holder == Some(m.lease) && newer && m.joints.len() == 6 {
+                    last_seq = (m.lease, m.seq);
+                    let mut q = [0.0; 6];
+                    q.copy_from_slice(&m.joints);
+                    let _ = stream_tx.try_send(q);
                 }
             }
             q = cmd_q.recv_async() => {

@@ -247,3 +247,38 @@ async fn malformed_and_out_of_range_commands_are_refused_and_change_nothing() {
     assert_eq!(after["joints"], before["joints"], "a refused command moved the robot");
     let _ = r.stop.send(true);
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn joint_stream_from_the_holder_moves_and_its_silence_stops() {
+    let mut r = start().await;
+    let a = r.lease("frank", 3000.0).await.unwrap();
+    assert!(r.cmd("power", CommandRequest { on: Some(true), ..with_lease(a.lease) }).await.ok);
+    r.wait(|s| s["group"] == "standby", 3.0).await;
+    assert!(r.cmd("home", with_lease(a.lease)).await.ok);
+    let s0 = r.wait(|s| s["homed"] == true && s["group"] == "standby", 5.0).await;
+    let q0: Vec<f64> = s0["joints"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    let key = "zenarm/rx60/stream/joints";
+    // A stranger's set-points are dropped: nothing moves.
+    for seq in 1..10 {
+        let mut q = q0.clone();
+        q[0] += 0.01 * seq as f64;
+        let m = JointSetpointMsg { v: VERSION, lease: a.lease + 100, seq, joints: q };
+        r.client.put(key, encode(&m)).await.unwrap();
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    assert_eq!(r.wait(|_| true, 1.0).await["group"], "standby");
+    // The holder's 50 Hz stream moves J1 by 0.2 rad over 1 s…
+    for seq in 1..=50u64 {
+        let mut q = q0.clone();
+        q[0] += 0.004 * seq as f64;
+        let m = JointSetpointMsg { v: VERSION, lease: a.lease, seq, joints: q };
+        r.client.put(key, encode(&m)).await.unwrap();
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    // …and when it falls silent the set-point watchdog stops the robot (category 2).
+    let s = r.wait(|s| s["latched"]["cause"] == "setpoint-watchdog", 2.0).await;
+    let q1 = s["joints"][0].as_f64().unwrap();
+    assert!(q1 - q0[0] > 0.15, "J1 followed the stream ({} rad)", q1 - q0[0]);
+    assert!(s["powered"].as_array().unwrap().iter().all(|p| p == true), "power kept");
+    let _ = r.stop.send(true);
+}

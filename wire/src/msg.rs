@@ -530,3 +530,20 @@ pub struct SafetyIoMsg {
 }
 
 message!(LeaseRequest, LeaseReply, CommandRequest, CommandReply, StateMsg, SafetyIoMsg);
+
+/// `stream/joints` publication: one joint set-point from the client holding control.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointSetpointMsg {
+    /// Version.
+    #[serde(default = "v1")]
+    pub v: u32,
+    /// The lease id of the control holder (others' set-points are dropped).
+    pub lease: u64,
+    /// Sequence number (increasing).
+    pub seq: u64,
+    /// Joint set-point (rad).
+    pub joints: Vec<f64>,
+}
+
+message!(JointSetpointMsg);
