@@ -409,6 +409,7 @@ fn up(listen: Vec<String>, state_rate_hz: f64) -> Result<()> {
                 "rx60",
                 zenarm_controller::config::ControllerConfig::default(),
                 state_rate_hz,
+                true,
                 async move {
                     let _ = crx.changed().await;
                 },

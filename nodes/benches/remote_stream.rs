@@ -31,7 +31,7 @@ async fn main() {
             .unwrap();
     let n2 = node.clone();
     tokio::spawn(async move {
-        controller_node::run(n2, "rx60", ControllerConfig::default(), 20.0, std::future::pending()).await.unwrap()
+        controller_node::run(n2, "rx60", ControllerConfig::default(), 20.0, true, std::future::pending()).await.unwrap()
     });
     let n3 = node.clone();
     let solver = SolverKind::Analytic.build(presets::rx60()).unwrap();

@@ -100,7 +100,8 @@ async fn answer<M: Message>(q: &Query, m: &M) {
     }
 }
 
-/// Runs the controller node until `shutdown` resolves. The simulated safety I/O starts
+/// Runs the controller node until `shutdown` resolves; `realtime` asks for SCHED_FIFO and
+/// locked memory for the control thread. The simulated safety I/O starts
 /// all clear with the enabling device held (a simulated pendant); publish on
 /// `io/safety` to change it.
 pub async fn run(
@@ -108,6 +109,7 @@ pub async fn run(
     robot: &str,
     cfg: ControllerConfig,
     state_rate_hz: f64,
+    realtime: bool,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<(), NodeError> {
     if !keys::valid_name(robot) {
@@ -128,8 +130,14 @@ pub async fn run(
     let control = std::thread::Builder::new()
         .name("zenarm-control".into())
         .spawn(move || -> Result<(), String> {
-            let rt = setup_realtime(80);
-            eprintln!("controller: {}", rt.describe());
+            // Real-time scheduling for a production loop; tests run several nodes side by side
+            // and leave it off so that no FIFO thread can starve the network tasks.
+            let spin = if realtime {
+                eprintln!("controller: {}", setup_realtime(80).describe());
+                300_000
+            } else {
+                50_000
+            };
             let mut c = sim::rx60(cfg, sim::START_JOINTS).map_err(|e| e.to_string())?;
             let mut inputs = SafetyInputs::all_clear();
             let mut t0 = None;
@@ -139,7 +147,7 @@ pub async fn run(
             let mut pending_end = false;
             let mut stats = PipelineStats::default();
             let mut started_at = 0u64;
-            run_fixed_rate(period, u64::MAX, 300_000, &sh.stop, |deadline| {
+            run_fixed_rate(period, u64::MAX, spin, &sh.stop, |deadline| {
                 let t = deadline - *t0.get_or_insert(deadline) + period;
                 if let Ok(i) = sh.inputs.try_lock() {
                     inputs = *i;

@@ -28,7 +28,7 @@ async fn start() -> Rig {
             .unwrap();
     let (stop, mut rx) = tokio::sync::watch::channel(false);
     tokio::spawn(async move {
-        controller_node::run(node, "rx60", ControllerConfig::default(), 50.0, async move {
+        controller_node::run(node, "rx60", ControllerConfig::default(), 50.0, false, async move {
             let _ = rx.changed().await;
         })
         .await

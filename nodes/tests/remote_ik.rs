@@ -66,7 +66,7 @@ async fn linear_moves_through_the_remote_node_and_a_lost_node_stops_the_robot() 
     let (cstop, mut crx) = tokio::sync::watch::channel(false);
     let n2 = node.clone();
     tokio::spawn(async move {
-        controller_node::run(n2, "rx60", ControllerConfig::default(), 100.0, async move {
+        controller_node::run(n2, "rx60", ControllerConfig::default(), 100.0, false, async move {
             let _ = crx.changed().await;
         })
         .await
