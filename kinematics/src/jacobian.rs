@@ -82,17 +82,8 @@ impl RobotModel {
     /// assert_relative_eq!(j[(0, 0)], -0.049, epsilon = 1e-15);
     /// ```
     pub fn jacobian_geometric(&self, q: &[f64]) -> Result<Matrix6xX<f64>> {
-        let mut js = Matrix6xX::zeros(self.dof());
-        let tcp = self.screws_and_tcp(q, |i, s| js.set_column(i, &s.to_vector()))?;
-        let pe = tcp.translation.vector;
         let mut j = Matrix6xX::zeros(self.dof());
-        for i in 0..self.dof() {
-            let s = Twist::from_vector(&js.column(i).into_owned());
-            // v_e = v_s + ω × p_e: the velocity of the TCP point from the space twist.
-            let ve = s.v + s.omega.cross(&pe);
-            j.fixed_view_mut::<3, 1>(0, i).copy_from(&ve);
-            j.fixed_view_mut::<3, 1>(3, i).copy_from(&s.omega);
-        }
+        self.jacobian_geometric_into(q, &mut j)?;
         Ok(j)
     }
 
