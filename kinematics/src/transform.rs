@@ -186,9 +186,12 @@ pub fn from_isometry(p: &Isometry3<f64>) -> Pose {
 /// assert!((dp - 0.1).abs() < 1e-15 && dr == 0.0);
 /// ```
 pub fn pose_distance(a: &Pose, b: &Pose) -> (f64, f64) {
-    let dp = (a.translation.vector - b.translation.vector).norm();
-    let rel = a.rotation.inverse() * b.rotation;
-    let q = rotation_to_quaternion(&rel).first;
-    let dr = 2.0 * q.imag().norm().atan2(q.w);
-    (dp, dr)
+    // ϑ = atan2(sin ϑ, cos ϑ) of R_aᵀR_b, sin from its skew part, cos from its trace: accurate
+    // near 0, where arccos of the trace (eq. 1.55) would lose half the digits.
+    let m = a.rotation.matrix().transpose() * b.rotation.matrix();
+    let s = 0.5 * Vector3::new(m[(2, 1)] - m[(1, 2)], m[(0, 2)] - m[(2, 0)], m[(1, 0)] - m[(0, 1)]).norm();
+    let c = 0.5 * (m.trace() - 1.0);
+    // Small angles (the usual case of a residual): ϑ = asin s = s + s³/6 + …, exact to 1e-13 for s < 1e-3.
+    let angle = if c > 0.0 && s < 1e-3 { s + s * s * s / 6.0 } else { s.atan2(c) };
+    ((a.translation.vector - b.translation.vector).norm(), angle)
 }

@@ -35,7 +35,7 @@ use crate::model::chain::{advance_sc, finish_partial, start_at, walk};
 use crate::rotation::{skew, wrap_angle};
 use crate::screw::Twist;
 use crate::structure::{ArmStructure, STRUCTURE_TOL, line_of};
-use crate::transform::Pose;
+use crate::transform::{Pose, pose_distance};
 use crate::workspace::{Region, Workspace};
 
 /// Below this |sin θ5| the wrist is treated as exactly singular (the split of θ4 + θ6
@@ -268,7 +268,7 @@ impl IkSolver for AnalyticSolver {
                     Some(p) => {
                         let mut w = p.clone();
                         advance_sc(c, &mut w, &q, &sc, 3..6);
-                        residual(&finish_partial(c, w), &flange)
+                        pose_distance(&finish_partial(c, w), &flange)
                     }
                     None => (f64::INFINITY, f64::INFINITY),
                 }
@@ -301,17 +301,4 @@ impl IkSolver for AnalyticSolver {
         };
         IkResult { solver: self.name(), solutions, chosen, status, iterations: 0 }
     }
-}
-
-/// Position and orientation residual of `a` against `b`: ‖p_a − p_b‖ and the angle of
-/// R_aᵀR_b as atan2(sin, cos) with sin from the skew part (accurate near 0, unlike arccos
-/// of the trace, eq. 1.55).
-#[inline]
-fn residual(a: &Pose, b: &Pose) -> (f64, f64) {
-    let m = a.rotation.matrix().transpose() * b.rotation.matrix();
-    let s = 0.5 * Vector3::new(m[(2, 1)] - m[(1, 2)], m[(0, 2)] - m[(2, 0)], m[(1, 0)] - m[(0, 1)]).norm();
-    let c = 0.5 * (m.trace() - 1.0);
-    // Small angles (the usual case): ϑ = asin s = s + s³/6 + …, exact to 1e-13 for s < 1e-3.
-    let angle = if c > 0.0 && s < 1e-3 { s + s * s * s / 6.0 } else { s.atan2(c) };
-    ((a.translation.vector - b.translation.vector).norm(), angle)
 }
