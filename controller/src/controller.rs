@@ -381,9 +381,9 @@ impl<D: Drive> Controller<D> {
         if self.stop.is_some() {
             return Err(self.refuse("reset", ": wait until the stop ramp has ended"));
         }
-        let Some(latched) = self.latched else {
+        if self.latched.is_none() {
             return Err(self.refuse("reset", ": nothing to reset"));
-        };
+        }
         if let Some(c) = self.input_cause(now_ns) {
             return Err(CommandError::CauseActive(c));
         }
@@ -395,7 +395,6 @@ impl<D: Drive> Controller<D> {
                 }));
             }
         }
-        let _ = latched;
         self.latched = None;
         self.motion = Motion::Hold;
         self.hold = self.q;

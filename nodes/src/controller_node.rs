@@ -141,7 +141,6 @@ pub async fn run(
             let mut c = sim::rx60(cfg, sim::START_JOINTS).map_err(|e| e.to_string())?;
             let mut inputs = SafetyInputs::all_clear();
             let mut t0 = None;
-            let mut log = Vec::with_capacity(64);
             let mut n = 0u64;
             let mut active: Option<u64> = None;
             let mut pending_end = false;
@@ -213,9 +212,21 @@ pub async fn run(
                 n += 1;
                 if n % 10 == 0 {
                     if let Ok(mut g) = sh.snapshot.try_lock() {
-                        log.clear();
-                        log.extend(c.stop_log().copied());
-                        *g = Some((c.snapshot(), log.clone(), stats));
+                        // Written in place: after the first time, no allocation in this thread
+                        // (the stop log is bounded to STOP_LOG_LEN entries).
+                        match g.as_mut() {
+                            Some((s, log, p)) => {
+                                *s = c.snapshot();
+                                log.clear();
+                                log.extend(c.stop_log().copied());
+                                *p = stats;
+                            }
+                            None => {
+                                let mut log = Vec::with_capacity(zenarm_controller::controller::STOP_LOG_LEN);
+                                log.extend(c.stop_log().copied());
+                                *g = Some((c.snapshot(), log, stats));
+                            }
+                        }
                     }
                 }
             });
