@@ -105,6 +105,8 @@ pub enum StopCause {
     },
     /// The control lease of the client driving the robot lapsed (no heartbeat).
     LeaseExpired,
+    /// A streamed Cartesian set-point has no IK solution (out of reach or past a limit).
+    Unreachable,
     /// The stop command.
     UserStop,
 }
@@ -135,6 +137,7 @@ impl StopCause {
             | SoftLimit { .. }
             | Workspace
             | LeaseExpired
+            | Unreachable
             | UserStop => StopCategory::Cat2,
         }
     }
@@ -163,6 +166,7 @@ impl StopCause {
             FollowingError { joint } => format!("joint {joint} does not follow"),
             DriveFault { joint, fault } => format!("drive {joint}: {fault:?} fault"),
             LeaseExpired => "control lease expired".into(),
+            Unreachable => "a streamed pose has no IK solution".into(),
             UserStop => "stop command".into(),
         }
     }

@@ -3,10 +3,12 @@
 //!
 //! - `zenarm/<robot>/state`: [`StateMsg`] at `state_rate_hz`;
 //! - `zenarm/<robot>/cmd/<verb>`: [`CommandRequest`] → [`CommandReply`] for `power`, `home`,
-//!   `reset`, `mode`, `move_joint`, `stop`; `cmd/lease`: [`LeaseRequest`] → [`LeaseReply`];
+//!   `reset`, `mode`, `move_joint`, `move_linear`, `select_solver`, `stop`; `cmd/lease`: [`LeaseRequest`] → [`LeaseReply`];
 //! - `zenarm/<robot>/io/safety`: [`SafetyIoMsg`] (the simulated safety I/O's state);
 //! - `zenarm/<robot>/stream/joints`: [`JointSetpointMsg`] from the control holder (the
 //!   controller's set-point watchdog stops the robot when they stop coming);
+//! - `zenarm/<robot>/stream/pose`: [`PoseSetpointMsg`] from the control holder, solved in
+//!   batches on the selected kinematics node and fed to the same joint stream;
 //! - liveliness token `zenarm/<robot>/alive/controller`.
 //!
 //! **Single point of control** (ISO 10218-1): motion commands need the lease of the one
@@ -29,6 +31,7 @@ use zenarm_controller::motion::SetpointSource;
 use zenarm_controller::rt::{run_fixed_rate, setup_realtime};
 use zenarm_controller::safety::{Enabling, Mode, SafetyInputs, StopCause};
 use zenarm_controller::sim;
+use zenarm_kinematics::Pose;
 use zenarm_wire::codec::{Message, decode, encode, encoding_of};
 use zenarm_wire::keys;
 use zenarm_wire::msg::*;
@@ -64,7 +67,8 @@ enum Cmd {
     Mode(Mode),
     MoveJoint(Vec<f64>, f64),
     Stop,
-    LeaseExpired,
+    /// A controlled stop with this cause (lease lapsed, remote IK failed).
+    External(StopCause),
 }
 
 struct Request {
@@ -100,6 +104,22 @@ async fn answer<M: Message>(q: &Query, m: &M) {
     }
 }
 
+/// How a controller node runs.
+pub struct Options {
+    /// Robot name in the key expressions.
+    pub robot: String,
+    /// The controller core's configuration.
+    pub cfg: ControllerConfig,
+    /// State publication rate (Hz, clamped to [0.1, 1000]).
+    pub state_rate_hz: f64,
+    /// SCHED_FIFO and locked memory for the control thread.
+    pub realtime: bool,
+    /// A second, read-only session on which the state (and the liveliness token) is
+    /// published as well, and nothing is accepted: the public endpoint beside an
+    /// authenticated one (`config/secure/`, docs/deploy.md).
+    pub mirror: Option<Session>,
+}
+
 /// Runs the controller node until `shutdown` resolves; `realtime` asks for SCHED_FIFO and
 /// locked memory for the control thread. The simulated safety I/O starts
 /// all clear with the enabling device held (a simulated pendant); publish on
@@ -112,6 +132,18 @@ pub async fn run(
     realtime: bool,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<(), NodeError> {
+    let opts = Options { robot: robot.to_string(), cfg, state_rate_hz, realtime, mirror: None };
+    run_with(session, opts, shutdown).await
+}
+
+/// [`run`] with every option (a read-only mirror session).
+pub async fn run_with(
+    session: Session,
+    opts: Options,
+    shutdown: impl std::future::Future<Output = ()>,
+) -> Result<(), NodeError> {
+    let Options { robot, cfg, state_rate_hz, realtime, mirror } = opts;
+    let robot = robot.as_str();
     if !keys::valid_name(robot) {
         return Err(NodeError::Name(robot.into()));
     }
@@ -126,6 +158,7 @@ pub async fn run(
     // Client joint set-points: bounded; the control thread takes the newest each cycle.
     let (stream_tx, stream_rx) = mpsc::sync_channel::<[f64; 6]>(64);
     let period = cfg.period_ns;
+    let cfg_stream_timeout_ms = cfg.stream_timeout_ms;
     let sh = shared.clone();
     let control = std::thread::Builder::new()
         .name("zenarm-control".into())
@@ -161,8 +194,8 @@ pub async fn run(
                         Cmd::Mode(m) => c.set_mode(m, t),
                         Cmd::MoveJoint(q, f) => c.move_joints(&q, f, t),
                         Cmd::Stop => c.stop(t),
-                        Cmd::LeaseExpired => {
-                            c.external_stop(StopCause::LeaseExpired, t);
+                        Cmd::External(cause) => {
+                            c.external_stop(cause, t);
                             Ok(())
                         }
                     };
@@ -237,11 +270,29 @@ pub async fn run(
     let cmd_q = session.declare_queryable(format!("{}/{robot}/cmd/*", keys::ROOT)).await?;
     let io_sub = session.declare_subscriber(format!("{}/{robot}/io/safety", keys::ROOT)).await?;
     let joint_sub = session.declare_subscriber(format!("{}/{robot}/stream/joints", keys::ROOT)).await?;
+    let pose_sub = session.declare_subscriber(format!("{}/{robot}/stream/pose", keys::ROOT)).await?;
     let mut last_seq: (u64, u64) = (0, 0); // (lease, seq) of the last accepted set-point
+    let mut last_pose_seq: (u64, u64) = (0, 0);
     let state_key = keys::state(robot);
     let _token = session.liveliness().declare_token(keys::alive(robot, "controller")).await?;
+    let _mirror_token = match &mirror {
+        Some(m) => Some(m.liveliness().declare_token(keys::alive(robot, "controller")).await?),
+        None => None,
+    };
     let lease = Arc::new(Mutex::new(Lease::default()));
     let solver = Arc::new(Mutex::new("analytic".to_string()));
+    // The Cartesian client stream: poses → batch IK on the selected node → joint stream.
+    let (pose_tx, pose_rx) = tokio::sync::mpsc::channel::<Pose>(256);
+    let pose_task = tokio::spawn(pose_stream(
+        session.clone(),
+        robot.to_string(),
+        shared.clone(),
+        solver.clone(),
+        pose_rx,
+        stream_tx.clone(),
+        tx.clone(),
+        Duration::from_secs_f64(cfg_stream_timeout_ms * 0.8e-3),
+    ));
     let model = zenarm_kinematics::model::presets::rx60();
     let mut pipeline_id = 0u64;
     let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / state_rate_hz.clamp(0.1, 1000.0)));
@@ -272,7 +323,7 @@ pub async fn run(
                     }
                 };
                 if expired {
-                    let _ = send(Cmd::LeaseExpired).await;
+                    let _ = send(Cmd::External(StopCause::LeaseExpired)).await;
                 }
                 let snap = shared.snapshot.lock().ok().and_then(|g| g.clone());
                 if let Some((s, stops, pipeline)) = snap {
@@ -284,7 +335,11 @@ pub async fn run(
                         stops: stops.iter().map(|(t, c)| (*t, serde_json::to_value(c).unwrap_or(serde_json::Value::Null))).collect(),
                         pipeline: Some(pipeline),
                     };
-                    let _ = session.put(&state_key, encode(&m)).encoding(json::<StateMsg>()).await;
+                    let bytes = encode(&m);
+                    if let Some(mirror) = &mirror {
+                        let _ = mirror.put(&state_key, bytes.clone()).encoding(json::<StateMsg>()).await;
+                    }
+                    let _ = session.put(&state_key, bytes).encoding(json::<StateMsg>()).await;
                 }
             }
             s = io_sub.recv_async() => {
@@ -307,6 +362,18 @@ pub async fn run(
                     let mut q = [0.0; 6];
                     q.copy_from_slice(&m.joints);
                     let _ = stream_tx.try_send(q);
+                }
+            }
+            s = pose_sub.recv_async() => {
+                let Ok(s) = s else { break };
+                let Ok(m) = decode::<PoseSetpointMsg>(&s.payload().to_bytes()) else { continue };
+                let holder = lease.lock().ok().and_then(|l| l.holder.as_ref().map(|h| h.1));
+                let newer = m.lease != last_pose_seq.0 || m.seq > last_pose_seq.1;
+                if holder == Some(m.lease) && newer {
+                    if let Ok(p) = m.pose.to_pose() {
+                        last_pose_seq = (m.lease, m.seq);
+                        let _ = pose_tx.try_send(p);
+                    }
                 }
             }
             q = cmd_q.recv_async() => {
@@ -380,6 +447,7 @@ pub async fn run(
             }
         }
     }
+    pose_task.abort();
     shared.stop.store(true, Ordering::Relaxed);
     let _ = tokio::task::spawn_blocking(move || control.join()).await;
     Ok(())
@@ -556,7 +624,83 @@ async fn start_linear(
 
 /// One batch IK request (200 ms to answer).
 async fn batch(session: &Session, key: &str, req: &IkBatchRequest) -> Option<IkBatchReply> {
-    let replies = session.get(key).payload(encode(req)).timeout(Duration::from_millis(200)).await.ok()?;
-    let r = replies.recv_async().await.ok()?;
+    batch_within(session, key, req, Duration::from_millis(200)).await
+}
+
+async fn batch_within(session: &Session, key: &str, req: &IkBatchRequest, timeout: Duration) -> Option<IkBatchReply> {
+    let replies = session.get(key).payload(encode(req)).timeout(timeout).await.ok()?;
+    let r = tokio::time::timeout(timeout, replies.recv_async()).await.ok()?.ok()?;
     decode(&r.result().ok()?.payload().to_bytes()).ok()
+}
+
+/// The Cartesian client stream (`stream/pose`): the poses that arrived since the last
+/// request go to the selected kinematics node as one chained batch (seeded by the last
+/// solution, keeping the configuration), and each solution joins the joint set-point
+/// stream. No answer within `timeout` (80 % of the set-point watchdog) stops the robot
+/// with cause `ik-pipeline-watchdog`; a pose without a solution with cause `unreachable`.
+#[allow(clippy::too_many_arguments)]
+async fn pose_stream(
+    session: Session,
+    robot: String,
+    shared: Arc<Shared>,
+    solver: Arc<Mutex<String>>,
+    mut rx: tokio::sync::mpsc::Receiver<Pose>,
+    joints: mpsc::SyncSender<[f64; 6]>,
+    control: mpsc::Sender<Request>,
+    timeout: Duration,
+) {
+    use zenarm_controller::group::GroupState;
+    let stop = |cause: StopCause| {
+        let (rtx, _) = oneshot::channel();
+        let _ = control.send(Request { cmd: Cmd::External(cause), reply: rtx });
+    };
+    let mut last: Option<[f64; 6]> = None;
+    while let Some(first) = rx.recv().await {
+        let mut poses = vec![PoseMsg::from_pose(&first)];
+        while poses.len() < BATCH {
+            match rx.try_recv() {
+                Ok(p) => poses.push(PoseMsg::from_pose(&p)),
+                Err(_) => break,
+            }
+        }
+        let Some((snap, _, _)) = shared.snapshot.lock().ok().and_then(|g| g.clone()) else { continue };
+        if !matches!(snap.group, GroupState::Standby | GroupState::Moving) {
+            last = None; // stopped or not powered: the set-points would be refused anyway
+            continue;
+        }
+        // Within a running stream, chain from the last solution; otherwise from the joints.
+        let seed = match (snap.group, last) {
+            (GroupState::Moving, Some(q)) => q,
+            _ => snap.joints,
+        };
+        let name = solver.lock().map(|s| s.clone()).unwrap_or_else(|_| "analytic".into());
+        let key = keys::kin(&robot, &name, keys::KinService::IkBatch);
+        let req = IkBatchRequest {
+            v: VERSION,
+            poses,
+            seed: seed.to_vec(),
+            chain: true,
+            options: IkOptionsMsg { keep_configuration: true, ..Default::default() },
+        };
+        let Some(reply) = batch_within(&session, &key, &req, timeout).await else {
+            stop(StopCause::IkPipelineWatchdog);
+            last = None;
+            continue;
+        };
+        for item in &reply.results {
+            match (&item.status, &item.joints) {
+                (IkStatusMsg::Exact, Some(j)) if j.len() == 6 => {
+                    let mut q = [0.0; 6];
+                    q.copy_from_slice(j);
+                    let _ = joints.try_send(q);
+                    last = Some(q);
+                }
+                _ => {
+                    stop(StopCause::Unreachable);
+                    last = None;
+                    break;
+                }
+            }
+        }
+    }
 }

@@ -546,4 +546,20 @@ pub struct JointSetpointMsg {
     pub joints: Vec<f64>,
 }
 
-message!(JointSetpointMsg);
+/// `stream/pose` publication: one Cartesian (flange) set-point from the client holding
+/// control; the controller solves it on the selected kinematics node.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseSetpointMsg {
+    /// Version.
+    #[serde(default = "v1")]
+    pub v: u32,
+    /// The lease id of the control holder (others' set-points are dropped).
+    pub lease: u64,
+    /// Sequence number (increasing).
+    pub seq: u64,
+    /// Flange pose in the base frame.
+    pub pose: PoseMsg,
+}
+
+message!(JointSetpointMsg, PoseSetpointMsg);

@@ -1,0 +1,121 @@
+//! The Cartesian client stream (`stream/pose`): poses from the control holder are solved in
+//! batches on the selected kinematics node and followed; an unreachable pose and a lost
+//! kinematics node each give a controlled stop with their cause; others' poses are ignored.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // test code
+
+mod common;
+
+use std::time::Duration;
+
+use common::*;
+use nalgebra::{Translation3, Vector3};
+use zenarm_kinematics::Pose;
+use zenarm_kinematics::model::presets;
+use zenarm_nodes::net::{NetConfig, free_loopback_port};
+use zenarm_wire::codec::encode;
+use zenarm_wire::msg::*;
+
+async fn send_pose(c: &zenoh::Session, lease: u64, seq: u64, p: &Pose) {
+    let m = PoseSetpointMsg { v: VERSION, lease, seq, pose: PoseMsg::from_pose(p) };
+    c.put("zenarm/rx60/stream/pose", encode(&m)).await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_streamed_circle_is_followed_and_bad_streams_stop_in_a_controlled_way() {
+    let ep = format!("tcp/127.0.0.1:{}", free_loopback_port().unwrap());
+    let node =
+        zenoh::open(NetConfig { listen: vec![ep.clone()], connect: vec![], config_file: None }.to_zenoh().unwrap())
+            .await
+            .unwrap();
+    let cstop = spawn_controller(&node, None);
+    let kin = spawn_kin(&node);
+    let client = zenoh::open(NetConfig::connect_to(ep.clone()).to_zenoh().unwrap()).await.unwrap();
+    let other = zenoh::open(NetConfig::connect_to(ep).to_zenoh().unwrap()).await.unwrap();
+    let (st, history) = watch_state(&client).await;
+    wait(&st, 5.0, |_| true).await;
+    let lease = acquire(&client, "streamer").await.unwrap().lease;
+    let _alive = keep_alive(&client, "streamer", lease);
+    let s0 = power_and_home(&client, &st, lease).await;
+    let m = presets::rx60();
+    let start = m.fk(&joints(&s0)).unwrap();
+
+    // A stranger's poses (a wrong lease) are ignored: nothing moves.
+    let far =
+        Pose::from_parts(Translation3::from(start.translation.vector + Vector3::new(0.0, 0.05, 0.0)), start.rotation);
+    for seq in 1..=20 {
+        send_pose(&other, lease + 1, seq, &far).await;
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    let s = wait(&st, 1.0, |_| true).await;
+    assert_eq!(s["group"], "standby", "{s}");
+    assert!(joints(&s).iter().zip(joints(&s0)).all(|(a, b)| (a - b).abs() < 1e-9));
+
+    // 1. A 30 mm circle in the x-y plane starting at the current pose, 300 poses at 10 ms.
+    let (r, n) = (0.03, 300);
+    let centre = start.translation.vector - Vector3::new(r, 0.0, 0.0);
+    history.lock().unwrap().clear();
+    let mut seq = 0;
+    for i in 0..=n {
+        let a = std::f64::consts::TAU * i as f64 / n as f64;
+        let p =
+            Pose::from_parts(Translation3::from(centre + Vector3::new(r * a.cos(), r * a.sin(), 0.0)), start.rotation);
+        seq += 1;
+        send_pose(&client, lease, seq, &p).await;
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    let moving = wait(&st, 1.0, |_| true).await;
+    assert_eq!(moving["group"], "moving", "{moving}");
+    assert!(command(&client, "stop", lease, CommandRequest::default()).await.ok);
+    let done = wait(&st, 3.0, |s| s["group"] == "standby").await;
+    assert!(done["latched"].is_null(), "{done}");
+    let h = history.lock().unwrap().clone();
+    let mut worst: f64 = 0.0;
+    let mut reach: f64 = 0.0;
+    for q in &h {
+        let p = m.fk(q).unwrap().translation.vector - centre;
+        worst = worst.max(((p.x * p.x + p.y * p.y).sqrt() - r).abs()).max(p.z.abs());
+        reach = reach.max((p - (start.translation.vector - centre)).norm());
+    }
+    eprintln!("streamed circle: {} states, worst deviation {:.4} mm", h.len(), worst * 1e3);
+    assert!(h.len() > 200, "{} states", h.len());
+    assert!(worst < 0.5e-3, "the TCP left the circle by {:.3} mm", worst * 1e3);
+    assert!(reach > 1.9 * r, "it went round the circle (farthest {:.1} mm from the start)", reach * 1e3);
+
+    // 2. A pose out of reach: a controlled stop, cause `unreachable`; the commanded joints
+    // (the interpolation's reference) do not move at all.
+    let reference = |s: &serde_json::Value| -> Vec<f64> {
+        s["reference"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect()
+    };
+    let before_state = wait(&st, 1.0, |_| true).await;
+    let before = reference(&before_state);
+    let out = Pose::from_parts(Translation3::new(2.0, 0.0, 0.5), start.rotation);
+    seq += 1;
+    send_pose(&client, lease, seq, &out).await;
+    let s = wait(&st, 2.0, |s| s["latched"]["cause"] == "unreachable").await;
+    assert!(reference(&s).iter().zip(&before).all(|(a, b)| (a - b).abs() < 1e-9), "{s}");
+    assert!(joints(&s).iter().zip(&before).all(|(a, b)| (a - b).abs() < 1e-3), "{s}");
+
+    // 3. The kinematics node goes away during a stream: cause `ik-pipeline-watchdog`.
+    assert!(command(&client, "reset", lease, CommandRequest::default()).await.ok);
+    wait(&st, 2.0, |s| s["group"] == "standby" && s["latched"].is_null()).await;
+    let here = m.fk(&before).unwrap();
+    for i in 0..400 {
+        let p = Pose::from_parts(
+            Translation3::from(here.translation.vector + Vector3::new(0.0, 0.0, -0.0002 * i as f64)),
+            here.rotation,
+        );
+        seq += 1;
+        send_pose(&client, lease, seq, &p).await;
+        if i == 100 {
+            let _ = kin.send(true);
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+        if st.borrow().as_ref().is_some_and(|m| m.state["group"] == "error-stop") {
+            break;
+        }
+    }
+    let s = wait(&st, 2.0, |s| s["latched"]["cause"] == "ik-pipeline-watchdog").await;
+    assert_ne!(s["group"], "moving");
+    let _ = cstop.send(true);
+}
