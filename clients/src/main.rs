@@ -1,11 +1,11 @@
 //! `zenarm`: the command line of zenarm.
 //!
-//! Today it answers kinematics questions about a robot model (a preset, a TOML
-//! model file or a URDF). The controller commands (`up`, `power`, `home`, …) join
-//! as their issues land.
+//! Kinematics questions about a robot model (a preset, a TOML model file or a URDF);
+//! the nodes (`up`, `controller`, `kinematics`); the demos (`sim`, `demo circle`).
 
 use std::path::PathBuf;
 
+mod demo;
 mod sim;
 
 use anyhow::{Context, Result, bail};
@@ -88,12 +88,23 @@ enum Command {
     /// Run the whole system in one process: the controller node (simulated RX60) and the
     /// kinematics nodes (analytic and jacobian), listening on loopback (until Ctrl-C).
     Up {
-        /// zenoh endpoints to listen on (default tcp/127.0.0.1:7447).
+        #[command(flatten)]
+        node: ControllerArgs,
+        /// Once up, run the thesis's circle test through zenoh as a client (remote IK),
+        /// print its radius error, and keep serving.
         #[arg(long)]
-        listen: Vec<String>,
-        /// State publication rate (Hz).
-        #[arg(long, default_value_t = 50.0)]
-        state_rate_hz: f64,
+        demo: bool,
+    },
+    /// Client demos against a running controller (`zenarm up`).
+    Demo {
+        #[command(subcommand)]
+        which: DemoCommand,
+    },
+    /// Run the controller node alone (simulated RX60): state, commands, control lease,
+    /// set-point streams; kinematics come from `zenarm kinematics` nodes (until Ctrl-C).
+    Controller {
+        #[command(flatten)]
+        node: ControllerArgs,
     },
     /// Run a kinematics node: FK, IK and batch IK queryables on zenoh (until Ctrl-C).
     Kinematics {
@@ -121,6 +132,48 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+}
+
+#[derive(Subcommand)]
+enum DemoCommand {
+    /// The thesis's circle test (Appendix A.1) over zenoh: approach by `move_linear`, then
+    /// 600 Cartesian set-points every 20 ms on `stream/pose`, IK on the kinematics node.
+    Circle {
+        /// The controller's endpoint (default tcp/127.0.0.1:7447).
+        #[arg(long)]
+        connect: Option<String>,
+        /// A zenoh configuration file (e.g. config/secure/operator.json5).
+        #[arg(long, conflicts_with = "connect")]
+        zenoh_config: Option<PathBuf>,
+        /// Print the result as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Args)]
+struct ControllerArgs {
+    /// zenoh endpoints to listen on (default tcp/127.0.0.1:7447).
+    #[arg(long)]
+    listen: Vec<String>,
+    /// zenoh endpoints to connect to (e.g. a router or the kinematics PC).
+    #[arg(long)]
+    connect: Vec<String>,
+    /// A zenoh configuration file instead of --listen/--connect (e.g.
+    /// config/secure/controller.json5: authentication and access control).
+    #[arg(long)]
+    zenoh_config: Option<PathBuf>,
+    /// Also publish the state, read-only, on this unauthenticated endpoint (beside a secure
+    /// --zenoh-config), e.g. tcp/127.0.0.1:7446.
+    #[arg(long)]
+    public_listen: Option<String>,
+    /// State publication rate (Hz).
+    #[arg(long, default_value_t = 50.0)]
+    state_rate_hz: f64,
+    /// Run the control thread at normal priority (no SCHED_FIFO, no locked memory): for
+    /// shared machines and tests; the loop's jitter is then the scheduler's.
+    #[arg(long)]
+    no_realtime: bool,
 }
 
 #[derive(Args)]
@@ -379,47 +432,89 @@ fn ik(robot: &RobotArgs, pose: &[f64], current: Option<&[f64]>, nearest: bool, w
     Ok(())
 }
 
-fn up(listen: Vec<String>, state_rate_hz: f64) -> Result<()> {
+/// `zenarm up` (controller and both kinematics nodes in one process) and `zenarm controller`.
+fn serve(args: ControllerArgs, with_kinematics: bool, run_demo: bool) -> Result<()> {
     use zenarm_nodes::kinematics_node::{self, SolverKind};
     use zenarm_nodes::net::{DEFAULT_LISTEN, NetConfig};
+    let ControllerArgs { listen, connect, zenoh_config, public_listen, state_rate_hz, no_realtime } = args;
     if !(state_rate_hz.is_finite() && state_rate_hz > 0.0 && state_rate_hz <= 1000.0) {
         bail!("--state-rate-hz must be in (0, 1000], got {state_rate_hz}");
     }
-    let listen = if listen.is_empty() { vec![DEFAULT_LISTEN.to_string()] } else { listen };
-    let net = NetConfig { listen: listen.clone(), connect: vec![], config_file: None };
+    if zenoh_config.is_some() && !(listen.is_empty() && connect.is_empty()) {
+        bail!("give either --zenoh-config or --listen/--connect, not both");
+    }
+    let listen = if listen.is_empty() && zenoh_config.is_none() { vec![DEFAULT_LISTEN.to_string()] } else { listen };
+    let net = NetConfig { listen: listen.clone(), connect: connect.clone(), config_file: zenoh_config.clone() };
+    let public = public_listen.map(|ep| NetConfig { listen: vec![ep], connect: vec![], config_file: None });
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     rt.block_on(async move {
         let session = zenoh::open(net.to_zenoh()?).await.map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+        let mirror = match &public {
+            Some(p) => Some(zenoh::open(p.to_zenoh()?).await.map_err(|e| anyhow::anyhow!("zenoh (public): {e}"))?),
+            None => None,
+        };
         let (stop, rx) = tokio::sync::watch::channel(false);
         let mut tasks = Vec::new();
-        for kind in [SolverKind::Analytic, SolverKind::Jacobian] {
-            let solver = kind.build(presets::rx60())?;
-            let (s, mut rx) = (session.clone(), rx.clone());
-            tasks.push(tokio::spawn(async move {
-                kinematics_node::run(s, "rx60", solver, async move {
-                    let _ = rx.changed().await;
-                })
-                .await
-            }));
+        if with_kinematics {
+            for kind in [SolverKind::Analytic, SolverKind::Jacobian] {
+                let solver = kind.build(presets::rx60())?;
+                let (s, mut rx) = (session.clone(), rx.clone());
+                tasks.push(tokio::spawn(async move {
+                    kinematics_node::run(s, "rx60", solver, async move {
+                        let _ = rx.changed().await;
+                    })
+                    .await
+                }));
+            }
         }
         let (s, mut crx) = (session.clone(), rx.clone());
+        let opts = zenarm_nodes::controller_node::Options {
+            robot: "rx60".into(),
+            cfg: zenarm_controller::config::ControllerConfig::default(),
+            state_rate_hz,
+            realtime: !no_realtime,
+            mirror,
+        };
         tasks.push(tokio::spawn(async move {
-            zenarm_nodes::controller_node::run(
-                s,
-                "rx60",
-                zenarm_controller::config::ControllerConfig::default(),
-                state_rate_hz,
-                true,
-                async move {
-                    let _ = crx.changed().await;
-                },
-            )
+            zenarm_nodes::controller_node::run_with(s, opts, async move {
+                let _ = crx.changed().await;
+            })
             .await
         }));
-        println!("zenarm up: simulated Stäubli RX60 — controller node and kinematics nodes (analytic, jacobian)");
-        println!("  zenoh listening on {listen:?} (multicast scouting off)");
-        println!("  connect with endpoint {} — state: zenarm/rx60/state, commands: zenarm/rx60/cmd/<verb>,", listen[0]);
+        if with_kinematics {
+            println!("zenarm up: simulated Stäubli RX60 — controller node and kinematics nodes (analytic, jacobian)");
+        } else {
+            println!("zenarm controller: simulated Stäubli RX60 — start kinematics nodes with `zenarm kinematics`");
+        }
+        match &zenoh_config {
+            Some(p) => println!("  zenoh configuration {}", p.display()),
+            None => {
+                println!("  zenoh listening on {listen:?}, connecting to {connect:?} (multicast scouting off)");
+                if let Some(ep) = listen.first() {
+                    println!("  connect with endpoint {ep}");
+                }
+            }
+        }
+        if let Some(p) = &public {
+            println!("  read-only state, no credentials needed, on {:?}", p.listen);
+        }
+        println!("  state: zenarm/rx60/state, commands: zenarm/rx60/cmd/<verb>, control: zenarm/rx60/cmd/lease,");
         println!("  kinematics: zenarm/rx60/kin/<solver>/{{fk,ik,ik_batch}} (docs/protocol.md); Ctrl-C stops");
+        if run_demo {
+            // A client session of its own, as any user's, connected over loopback.
+            let client = match listen.first() {
+                Some(ep) => NetConfig::connect_to(ep.clone()),
+                None => bail!("--demo needs a --listen endpoint to connect to"),
+            };
+            let c = zenoh::open(client.to_zenoh()?).await.map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+            println!("demo: the thesis's circle test over zenoh (IK on the kinematics node)");
+            match demo::circle(&c, "rx60", true).await {
+                Ok(r) => demo::print(&r, false),
+                Err(e) => eprintln!("demo failed: {e:#}"),
+            }
+            let _ = c.close().await;
+            println!("still serving; Ctrl-C stops");
+        }
         let _ = tokio::signal::ctrl_c().await;
         let _ = stop.send(true);
         for t in tasks {
@@ -427,6 +522,22 @@ fn up(listen: Vec<String>, state_rate_hz: f64) -> Result<()> {
                 eprintln!("node ended with: {e}");
             }
         }
+        Ok(())
+    })
+}
+
+fn demo_circle(connect: Option<String>, zenoh_config: Option<PathBuf>, json: bool) -> Result<()> {
+    use zenarm_nodes::net::{DEFAULT_LISTEN, NetConfig};
+    let net = match zenoh_config {
+        Some(p) => NetConfig { listen: vec![], connect: vec![], config_file: Some(p) },
+        None => NetConfig::connect_to(connect.unwrap_or_else(|| DEFAULT_LISTEN.to_string())),
+    };
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    rt.block_on(async move {
+        let s = zenoh::open(net.to_zenoh()?).await.map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+        let r = demo::circle(&s, "rx60", !json).await;
+        let _ = s.close().await;
+        demo::print(&r?, json);
         Ok(())
     })
 }
@@ -482,7 +593,11 @@ fn main() -> Result<()> {
             Ok(())
         }
         Command::Sim { json } => sim::run(json),
-        Command::Up { listen, state_rate_hz } => up(listen, state_rate_hz),
+        Command::Up { node, demo } => serve(node, true, demo),
+        Command::Controller { node } => serve(node, false, false),
+        Command::Demo { which: DemoCommand::Circle { connect, zenoh_config, json } } => {
+            demo_circle(connect, zenoh_config, json)
+        }
         Command::Kinematics { robot, solver, name, listen, connect, zenoh_config } => {
             kinematics_node(&robot, &solver, name, listen, connect, zenoh_config)
         }

@@ -31,9 +31,10 @@ fn readme_commands_run() {
         let cmd = rest.split('#').next().unwrap_or("").trim();
         let cmd = cmd.split('>').next().unwrap_or("").trim(); // drop a shell redirection
         let mut args: Vec<&str> = cmd.split_whitespace().collect();
-        if matches!(args.first(), Some(&"kinematics") | Some(&"up")) {
-            // Nodes run until Ctrl-C: `kinematics_node_process_answers_over_zenoh` and
-            // `up_serves_state_and_kinematics` run them.
+        if matches!(args.first(), Some(&"kinematics" | &"up" | &"controller" | &"demo")) {
+            // Nodes run until Ctrl-C and demos need them: `kinematics_node_process_answers_over_zenoh`,
+            // `up_serves_state_and_kinematics`, `up_demo_draws_the_circle_through_remote_ik` and
+            // `secure_deployment_runs_as_separate_processes` run them.
             n += 1;
             continue;
         }
@@ -230,7 +231,7 @@ fn up_serves_state_and_kinematics() {
     let port = zenarm_nodes::net::free_loopback_port().expect("port");
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let mut child = Command::new(env!("CARGO_BIN_EXE_zenarm"))
-        .args(["up", "--listen", &endpoint])
+        .args(["up", "--no-realtime", "--listen", &endpoint])
         .stdout(std::process::Stdio::null())
         .spawn()
         .expect("spawn zenarm up");
@@ -272,4 +273,109 @@ fn up_serves_state_and_kinematics() {
     let _ = child.wait();
     assert_eq!(st.state["group"], "disabled");
     assert_eq!(solvers, ["analytic", "jacobian"]);
+}
+
+/// Kills a child process when dropped (a failing test leaves no node behind).
+struct Killed(std::process::Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn radius_error(out: &str) -> f64 {
+    let line = out.lines().find(|l| l.contains("radius_error_max_mm")).unwrap_or_else(|| panic!("no result in {out}"));
+    let v: serde_json::Value = serde_json::from_str(line).expect("JSON result");
+    v["radius_error_max_mm"].as_f64().expect("a number")
+}
+
+/// The README's main command: `zenarm up --demo` starts every node and draws the thesis's
+/// circle through zenoh with the IK on the kinematics node.
+#[test]
+fn up_demo_draws_the_circle_through_remote_ik() {
+    use std::io::{BufRead, BufReader};
+    let port = zenarm_nodes::net::free_loopback_port().expect("port");
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut child = Killed(
+        Command::new(env!("CARGO_BIN_EXE_zenarm"))
+            .args(["up", "--demo", "--no-realtime", "--listen", &endpoint])
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .expect("spawn zenarm up --demo"),
+    );
+    let out = child.0.stdout.take().expect("stdout");
+    let mut seen = String::new();
+    for line in BufReader::new(out).lines() {
+        let line = line.expect("a line");
+        seen.push_str(&line);
+        seen.push('\n');
+        if line.starts_with("circle done") || line.starts_with("still serving") {
+            break;
+        }
+    }
+    let line = seen.lines().find(|l| l.starts_with("circle done")).unwrap_or_else(|| panic!("no result: {seen}"));
+    let err: f64 = line
+        .split("radius error max ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("unparsable: {line}"));
+    assert!(err <= 0.5, "radius error {err} mm");
+}
+
+/// The secure deployment as three processes: `zenarm controller` under the shipped secure
+/// configuration, `zenarm kinematics` authenticated as `kinematics`, and the circle demo as
+/// `operator` — plus an unauthenticated demo, which cannot take control.
+#[test]
+fn secure_deployment_runs_as_separate_processes() {
+    let dir = std::env::temp_dir().join(format!("zenarm-secure-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let secure = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/secure");
+    let (port, public) = (
+        zenarm_nodes::net::free_loopback_port().expect("port"),
+        zenarm_nodes::net::free_loopback_port().expect("port"),
+    );
+    let dict = secure.join("users.txt");
+    let write = |name: &str| {
+        let text = std::fs::read_to_string(secure.join(name)).expect("shipped config");
+        let text = text
+            .replace("tcp/127.0.0.1:7447", &format!("tcp/127.0.0.1:{port}"))
+            .replace("\"config/secure/users.txt\"", &serde_json::to_string(&dict).expect("path"));
+        let p = dir.join(name);
+        std::fs::write(&p, text).expect("write config");
+        p
+    };
+    let (ctl, kin, op) = (write("controller.json5"), write("kinematics.json5"), write("operator.json5"));
+    let spawn = |args: &[&str]| {
+        Killed(
+            Command::new(env!("CARGO_BIN_EXE_zenarm"))
+                .args(args)
+                .stdout(std::process::Stdio::null())
+                .spawn()
+                .expect("spawn"),
+        )
+    };
+    let public_ep = format!("tcp/127.0.0.1:{public}");
+    let _controller = spawn(&[
+        "controller",
+        "--no-realtime",
+        "--zenoh-config",
+        ctl.to_str().expect("utf-8"),
+        "--public-listen",
+        &public_ep,
+    ]);
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let _kinematics = spawn(&["kinematics", "--solver", "analytic", "--zenoh-config", kin.to_str().expect("utf-8")]);
+    std::thread::sleep(std::time::Duration::from_millis(1000));
+    // Without credentials, on the public endpoint: state is there, control is not.
+    let o = zenarm(&["demo", "circle", "--connect", &public_ep, "--json"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("no controller answered"), "{}", stderr(&o));
+    let o = zenarm(&["demo", "circle", "--zenoh-config", op.to_str().expect("utf-8"), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = radius_error(&stdout(&o));
+    assert!(err <= 0.5, "radius error {err} mm");
+    let _ = std::fs::remove_dir_all(&dir);
 }
