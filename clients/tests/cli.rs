@@ -25,6 +25,8 @@ fn stderr(o: &Output) -> String {
 #[test]
 fn readme_commands_run() {
     let readme = include_str!("../../README.md");
+    // The main job is `up --demo`: `up_demo_draws_the_circle_through_remote_ik` runs it.
+    assert!(readme.contains("cargo run --release -p zenarm -- up --demo\n"), "the README's main command changed");
     let mut n = 0;
     for line in readme.lines() {
         let Some(rest) = line.trim().strip_prefix("cargo run --release -p zenarm -- ") else { continue };

@@ -571,7 +571,7 @@ async fn start_linear(
         Some(_) => return CommandReply::err("refused", "the target is not reachable"),
         None => return CommandReply::err("refused", format!("no kinematics node `{solver_name}` answered")),
     }
-    if pipe.send(Pipe::Start(id)).is_err() {
+    if !hand_over(pipe, Pipe::Start(id)).await {
         return CommandReply::err("refused", "the control thread has stopped");
     }
     let (session, pipe) = (session.clone(), pipe.clone());
@@ -596,12 +596,7 @@ async fn start_linear(
                 q.copy_from_slice(&j[..6.min(j.len())]);
                 if let Some(p) = prev {
                     let ff: [f64; 6] = std::array::from_fn(|k| (q[k] - p[k]) / dt);
-                    // Blocks (in a blocking-safe way) while the look-ahead buffer is full.
-                    let pipe2 = pipe.clone();
-                    let ok = tokio::task::spawn_blocking(move || pipe2.send(Pipe::Point(id, p, ff)).is_ok())
-                        .await
-                        .unwrap_or(false);
-                    if !ok {
+                    if !hand_over(&pipe, Pipe::Point(id, p, ff)).await {
                         return;
                     }
                 }
@@ -611,15 +606,28 @@ async fn start_linear(
             i += BATCH;
         }
         if let Some(p) = prev {
-            let pipe2 = pipe.clone();
-            let _ = tokio::task::spawn_blocking(move || {
-                let _ = pipe2.send(Pipe::Point(id, p, [0.0; 6]));
-                let _ = pipe2.send(Pipe::End(id));
-            })
-            .await;
+            if hand_over(&pipe, Pipe::Point(id, p, [0.0; 6])).await {
+                let _ = hand_over(&pipe, Pipe::End(id)).await;
+            }
         }
     });
     CommandReply::ok()
+}
+
+/// Puts one message into the look-ahead buffer: at once while it has room (a solved batch
+/// goes in as one burst, so the loop never sees a gap between its points), polling every
+/// 0.5 ms while it is full. `false` when the control thread has gone.
+async fn hand_over(pipe: &mpsc::SyncSender<Pipe>, mut m: Pipe) -> bool {
+    loop {
+        match pipe.try_send(m) {
+            Ok(()) => return true,
+            Err(mpsc::TrySendError::Full(back)) => {
+                m = back;
+                tokio::time::sleep(Duration::from_micros(500)).await;
+            }
+            Err(mpsc::TrySendError::Disconnected(_)) => return false,
+        }
+    }
 }
 
 /// One batch IK request (200 ms to answer).
