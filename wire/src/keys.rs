@@ -10,6 +10,7 @@
 //! | `zenarm/<robot>/kin/<solver>/fk` | queryable | forward kinematics |
 //! | `zenarm/<robot>/kin/<solver>/ik` | queryable | inverse kinematics, all solutions |
 //! | `zenarm/<robot>/kin/<solver>/ik_batch` | queryable | many poses in one request |
+//! | `zenarm/<robot>/bridge/udp/status` | publication | the legacy UDP bridge's counters |
 //! | `zenarm/<robot>/alive/<node>` | liveliness token | who is up |
 //!
 //! Ask every solver at once with `zenarm/<robot>/kin/*/ik`.
@@ -87,6 +88,21 @@ pub fn state(robot: &str) -> String {
 /// `zenarm/<robot>/cmd/<verb>`.
 pub fn cmd(robot: &str, verb: &str) -> String {
     format!("{ROOT}/{robot}/cmd/{verb}")
+}
+
+/// `zenarm/<robot>/stream/joints`.
+pub fn stream_joints(robot: &str) -> String {
+    format!("{ROOT}/{robot}/stream/joints")
+}
+
+/// `zenarm/<robot>/stream/pose`.
+pub fn stream_pose(robot: &str) -> String {
+    format!("{ROOT}/{robot}/stream/pose")
+}
+
+/// `zenarm/<robot>/bridge/udp/status`.
+pub fn bridge_status(robot: &str) -> String {
+    format!("{ROOT}/{robot}/bridge/udp/status")
 }
 
 /// `zenarm/<robot>/alive/<node>`.

@@ -563,3 +563,23 @@ pub struct PoseSetpointMsg {
 }
 
 message!(JointSetpointMsg, PoseSetpointMsg);
+
+/// `bridge/udp/status` publication: what the legacy UDP bridge has seen (about once a
+/// second and whenever a session begins or ends).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BridgeStatusMsg {
+    /// Version.
+    #[serde(default = "v1")]
+    pub v: u32,
+    /// The address the bridge listens on.
+    pub listen: String,
+    /// `idle`, `acquiring`, `await-echo`, `armed` or `streaming`.
+    pub phase: String,
+    /// The client of the current session (`ip:port`), if any.
+    pub client: Option<String>,
+    /// Counters since the bridge started, by name (`sessions`, `setpoints`, `malformed`, …).
+    pub counters: std::collections::BTreeMap<String, u64>,
+}
+
+message!(BridgeStatusMsg);
