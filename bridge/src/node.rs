@@ -100,11 +100,18 @@ struct Link {
 impl Link {
     async fn lease(&self, action: LeaseAction, lease: Option<u64>) -> Option<Result<LeaseReply, CommandReply>> {
         let req = LeaseRequest { v: VERSION, action, client: self.client_name.clone(), lease, ttl_ms: Some(500.0) };
-        let replies =
-            self.z.get(keys::cmd(&self.robot, "lease")).payload(encode(&req)).timeout(Duration::from_secs(1)).await.ok()?;
+        let replies = self
+            .z
+            .get(keys::cmd(&self.robot, "lease"))
+            .payload(encode(&req))
+            .timeout(Duration::from_secs(1))
+            .await
+            .ok()?;
         let r = replies.recv_async().await.ok()?;
         let bytes = r.result().ok()?.payload().to_bytes().into_owned();
-        Some(decode::<LeaseReply>(&bytes).map_err(|_| decode::<CommandReply>(&bytes).unwrap_or_else(|e| CommandReply::err("malformed", e.to_string()))))
+        Some(decode::<LeaseReply>(&bytes).map_err(|_| {
+            decode::<CommandReply>(&bytes).unwrap_or_else(|e| CommandReply::err("malformed", e.to_string()))
+        }))
     }
 
     async fn stop(&self) {

@@ -34,7 +34,10 @@ fn armed(t0: Instant) -> Session {
     let mut s = Session::new(cfg());
     assert_eq!(s.on_datagram(client(), &encode_start(), ready(), t0).as_slice(), [Action::Acquire(client())]);
     assert_eq!(s.on_lease(true, ready(), t0).as_slice(), [Action::Send(client(), encode_actual(&Q))]);
-    assert_eq!(s.on_datagram(client(), &echo_of(&Q), ready(), t0).as_slice(), [Action::Send(client(), encode_actual(&Q))]);
+    assert_eq!(
+        s.on_datagram(client(), &echo_of(&Q), ready(), t0).as_slice(),
+        [Action::Send(client(), encode_actual(&Q))]
+    );
     assert!(matches!(s.phase(), Phase::Armed { .. }));
     s
 }

@@ -85,55 +85,70 @@ async fn lease(s: &zenoh::Session, robot: &str, action: LeaseAction, lease: Opti
     }
 }
 
-/// Runs the circle test against the controller of `robot` reachable from `s`.
-pub async fn circle(s: &zenoh::Session, robot: &str, progress: bool) -> Result<CircleResult> {
-    let sub = s.declare_subscriber(keys::state(robot)).await.map_err(|e| anyhow!("zenoh: {e}"))?;
-    let (tx, st) = tokio::sync::watch::channel::<Option<StateMsg>>(None);
-    let watcher = tokio::spawn(async move {
-        while let Ok(m) = sub.recv_async().await {
-            if let Ok(m) = decode::<StateMsg>(&m.payload().to_bytes()) {
-                let _ = tx.send(Some(m));
-            }
-        }
-    });
-    let wait = |what: &'static str, secs: f64, pred: fn(&serde_json::Value) -> bool| {
-        let st = st.clone();
-        async move {
-            let end = Instant::now() + Duration::from_secs_f64(secs);
-            loop {
-                if let Some(m) = st.borrow().as_ref() {
-                    if let Some(l) = m.state.get("latched").filter(|l| !l.is_null()) {
-                        bail!("the robot stopped while waiting for {what}: {l}");
-                    }
-                    if pred(&m.state) {
-                        return Ok(m.state.clone());
-                    }
+/// The controller's state, as it arrives.
+struct Watch {
+    rx: tokio::sync::watch::Receiver<Option<StateMsg>>,
+    task: tokio::task::JoinHandle<()>,
+}
+
+impl Drop for Watch {
+    fn drop(&mut self) {
+        self.task.abort();
+    }
+}
+
+impl Watch {
+    async fn new(s: &zenoh::Session, robot: &str) -> Result<Self> {
+        let sub = s.declare_subscriber(keys::state(robot)).await.map_err(|e| anyhow!("zenoh: {e}"))?;
+        let (tx, rx) = tokio::sync::watch::channel::<Option<StateMsg>>(None);
+        let task = tokio::spawn(async move {
+            while let Ok(m) = sub.recv_async().await {
+                if let Ok(m) = decode::<StateMsg>(&m.payload().to_bytes()) {
+                    let _ = tx.send(Some(m));
                 }
-                if Instant::now() > end {
-                    bail!("timed out waiting for {what}");
-                }
-                tokio::time::sleep(Duration::from_millis(5)).await;
             }
-        }
-    };
-    let first = {
+        });
+        Ok(Self { rx, task })
+    }
+
+    async fn first(&self) -> Result<StateMsg> {
         let end = Instant::now() + Duration::from_secs(10);
         loop {
-            if let Some(m) = st.borrow().clone() {
-                break m;
+            if let Some(m) = self.rx.borrow().clone() {
+                return Ok(m);
             }
             if Instant::now() > end {
-                bail!("no state from zenarm/{robot}/state within 10 s: is `zenarm up` running?");
+                bail!("no controller state within 10 s: is `zenarm up` running?");
             }
             tokio::time::sleep(Duration::from_millis(20)).await;
         }
-    };
-    if first.state.get("latched").is_some_and(|l| !l.is_null()) {
-        bail!("the robot has a latched stop ({}): run `reset` first", first.state["latched"]);
     }
+
+    /// Waits until `pred` holds; a latched stop on the way is an error.
+    async fn wait(&self, what: &str, secs: f64, pred: fn(&serde_json::Value) -> bool) -> Result<serde_json::Value> {
+        let end = Instant::now() + Duration::from_secs_f64(secs);
+        loop {
+            if let Some(m) = self.rx.borrow().as_ref() {
+                if let Some(l) = m.state.get("latched").filter(|l| !l.is_null()) {
+                    bail!("the robot stopped while waiting for {what}: {l}");
+                }
+                if pred(&m.state) {
+                    return Ok(m.state.clone());
+                }
+            }
+            if Instant::now() > end {
+                bail!("timed out waiting for {what}");
+            }
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+    }
+}
+
+type Heartbeat = (LeaseReply, tokio::sync::watch::Sender<bool>, tokio::task::JoinHandle<()>);
+
+/// Acquires control and keeps it with a heartbeat at 4× the lease's rate.
+async fn take_control(s: &zenoh::Session, robot: &str) -> Result<Heartbeat> {
     let l = lease(s, robot, LeaseAction::Acquire, None).await?;
-    let c = Client { s, robot, lease: l.lease };
-    // Heartbeat at 4× the lease's rate.
     let (hb_stop, mut hb_rx) = tokio::sync::watch::channel(false);
     let (hs, hr, hl) = (s.clone(), robot.to_string(), l.lease);
     let heartbeat = tokio::spawn(async move {
@@ -146,23 +161,43 @@ pub async fn circle(s: &zenoh::Session, robot: &str, progress: bool) -> Result<C
             }
         }
     });
+    Ok((l, hb_stop, heartbeat))
+}
+
+/// Power on and home if needed, then T1.
+async fn prepare(c: &Client<'_>, w: &Watch, first: &StateMsg, say: &impl Fn(&str)) -> Result<()> {
+    if first.state.get("latched").is_some_and(|l| !l.is_null()) {
+        bail!("the robot has a latched stop ({}): reset it first", first.state["latched"]);
+    }
+    if first.state["group"] == "disabled" {
+        say("power on");
+        c.cmd("power", CommandRequest { on: Some(true), ..Default::default() }).await?;
+        w.wait("standby after power-on", 5.0, |s| s["group"] == "standby").await?;
+    }
+    if first.state["homed"] != true {
+        say("home");
+        c.cmd("home", CommandRequest::default()).await?;
+        w.wait("homing", 10.0, |s| s["homed"] == true && s["group"] == "standby").await?;
+    }
+    c.cmd("mode", CommandRequest { mode: Some("t1".into()), ..Default::default() }).await?;
+    Ok(())
+}
+
+/// Runs the circle test against the controller of `robot` reachable from `s`.
+pub async fn circle(s: &zenoh::Session, robot: &str, progress: bool) -> Result<CircleResult> {
+    let w = Watch::new(s, robot).await?;
+    let st = w.rx.clone();
+    let wait = |what: &'static str, secs: f64, pred: fn(&serde_json::Value) -> bool| w.wait(what, secs, pred);
+    let first = w.first().await?;
+    let (l, hb_stop, heartbeat) = take_control(s, robot).await?;
+    let c = Client { s, robot, lease: l.lease };
     let result = async {
         let say = |m: &str| {
             if progress {
                 println!("  demo: {m}");
             }
         };
-        if first.state["group"] == "disabled" {
-            say("power on");
-            c.cmd("power", CommandRequest { on: Some(true), ..Default::default() }).await?;
-            wait("standby after power-on", 5.0, |s| s["group"] == "standby").await?;
-        }
-        if first.state["homed"] != true {
-            say("home");
-            c.cmd("home", CommandRequest::default()).await?;
-            wait("homing", 10.0, |s| s["homed"] == true && s["group"] == "standby").await?;
-        }
-        c.cmd("mode", CommandRequest { mode: Some("t1".into()), ..Default::default() }).await?;
+        prepare(&c, &w, &first, &say).await?;
         // The orientation held: the thesis's start posture's.
         let model = zenarm_kinematics::model::presets::rx60();
         let hold = model.fk(&sim::START_JOINTS).context("fk")?.rotation;
@@ -198,50 +233,171 @@ pub async fn circle(s: &zenoh::Session, robot: &str, progress: bool) -> Result<C
                 pose: PoseMsg::from_pose(&at(i % POINTS)),
             };
             s.put(&key, encode(&m)).await.map_err(|e| anyhow!("zenoh: {e}"))?;
-            if let Some(m) = st.borrow().as_ref() {
-                if let Some(l) = m.state.get("latched").filter(|l| !l.is_null()) {
-                    bail!("the robot stopped on the circle at point {i}: {l}");
-                }
-                let t = m.state["time_ns"].as_f64().unwrap_or(0.0);
-                // Measure from 1 s in (the first set-point reached) on, once per state message.
-                if t0.elapsed() > Duration::from_secs(1) && t != last_time {
-                    last_time = t;
-                    if let Some(p) = m.state["tcp_m"].as_array() {
-                        let p: Vec<f64> = p.iter().filter_map(|v| v.as_f64()).collect();
-                        if p.len() == 3 {
-                            tcp.push([p[0], p[1], p[2]]);
-                        }
-                    }
+            // Measure from 1 s in (the first set-point reached) on, once per state message.
+            if let Some(p) = sample_tcp(&st, &mut last_time, i)? {
+                if t0.elapsed() > Duration::from_secs(1) {
+                    tcp.push(p);
                 }
             }
         }
         let duration_s = t0.elapsed().as_secs_f64();
         c.cmd("stop", CommandRequest::default()).await?;
         wait("the stop", 3.0, |s| s["group"] == "standby").await?;
-        let (mut worst, mut sum, mut worst_z) = (0.0f64, 0.0, 0.0f64);
-        for p in &tcp {
-            let e = (((p[0] - CENTRE[0]).powi(2) + (p[1] - CENTRE[1]).powi(2)).sqrt() - RADIUS).abs();
-            worst = worst.max(e);
-            sum += e;
-            worst_z = worst_z.max((p[2] - CENTRE[2]).abs());
-        }
-        if tcp.is_empty() {
-            bail!("no TCP samples were published during the circle");
-        }
-        Ok(CircleResult {
-            samples: tcp.len(),
-            radius_error_max_mm: worst * 1e3,
-            radius_error_mean_mm: sum / tcp.len() as f64 * 1e3,
-            height_error_max_mm: worst_z * 1e3,
-            duration_s,
-        })
+        stats(&tcp, duration_s)
     }
     .await;
     let _ = hb_stop.send(true);
     let _ = heartbeat.await;
     let _ = lease(s, robot, LeaseAction::Release, Some(l.lease)).await;
-    watcher.abort();
     result
+}
+
+/// The TCP of a state message not seen before; a latched stop is an error (at point `i`).
+fn sample_tcp(
+    st: &tokio::sync::watch::Receiver<Option<StateMsg>>,
+    last_time: &mut f64,
+    i: usize,
+) -> Result<Option<[f64; 3]>> {
+    let Some(m) = st.borrow().clone() else { return Ok(None) };
+    if let Some(l) = m.state.get("latched").filter(|l| !l.is_null()) {
+        bail!("the robot stopped on the circle at point {i}: {l}");
+    }
+    let t = m.state["time_ns"].as_f64().unwrap_or(0.0);
+    if t == *last_time {
+        return Ok(None);
+    }
+    *last_time = t;
+    let p: Vec<f64> =
+        m.state["tcp_m"].as_array().map(|a| a.iter().filter_map(|v| v.as_f64()).collect()).unwrap_or_default();
+    Ok((p.len() == 3).then(|| [p[0], p[1], p[2]]))
+}
+
+/// Radius and height errors of TCP samples against the thesis's circle.
+fn stats(tcp: &[[f64; 3]], duration_s: f64) -> Result<CircleResult> {
+    if tcp.is_empty() {
+        bail!("no TCP samples were published during the circle");
+    }
+    let (mut worst, mut sum, mut worst_z) = (0.0f64, 0.0, 0.0f64);
+    for p in tcp {
+        let e = (((p[0] - CENTRE[0]).powi(2) + (p[1] - CENTRE[1]).powi(2)).sqrt() - RADIUS).abs();
+        worst = worst.max(e);
+        sum += e;
+        worst_z = worst_z.max((p[2] - CENTRE[2]).abs());
+    }
+    Ok(CircleResult {
+        samples: tcp.len(),
+        radius_error_max_mm: worst * 1e3,
+        radius_error_mean_mm: sum / tcp.len() as f64 * 1e3,
+        height_error_max_mm: worst_z * 1e3,
+        duration_s,
+    })
+}
+
+/// `zenarm demo legacy-circle`: Appendix A.1 as the thesis ran it, over raw UDP through the
+/// bridge at `udp` — handshake (11, read the actual angles, echo them), then 600 points of
+/// the circle at 20 ms, each solved on the client side by the kinematics library from the
+/// actual angles just read, holding the orientation of the start; then the client simply
+/// ends, as the listing does, and the bridge's watchdog stops the robot. zenoh is used only
+/// to prepare the robot (power, home, T1, move to the circle's start — what the operator
+/// did at the pendant) and to measure the circle on the controller's published state.
+pub async fn legacy_circle(
+    s: &zenoh::Session,
+    robot: &str,
+    udp: std::net::SocketAddr,
+    progress: bool,
+) -> Result<CircleResult> {
+    use zenarm_bridge::frame::{
+        decode_actual, encode_setpoint, encode_start, joints_to_plc, plc_to_joints, round_to_wire,
+    };
+    use zenarm_kinematics::ik::{IkOptions, IkSolver, IkStatus, analytic::AnalyticSolver};
+    let say = |m: &str| {
+        if progress {
+            println!("  demo: {m}");
+        }
+    };
+    let solver = AnalyticSolver::new(zenarm_kinematics::model::presets::rx60())?;
+    let w = Watch::new(s, robot).await?;
+    let first = w.first().await?;
+    // The listing's path: linspace(0, 2π, 600) about (374, 49, 320) mm, r = 50 mm.
+    let point = |i: usize| {
+        let a = i as f64 / (POINTS - 1) as f64 * std::f64::consts::TAU;
+        Translation3::new(CENTRE[0] + RADIUS * a.cos(), CENTRE[1] + RADIUS * a.sin(), CENTRE[2])
+    };
+    {
+        let (l, hb_stop, heartbeat) = take_control(s, robot).await?;
+        let c = Client { s, robot, lease: l.lease };
+        let prep = async {
+            prepare(&c, &w, &first, &say).await?;
+            let now = w.wait("the state", 1.0, |_| true).await?;
+            let q: Vec<f64> =
+                now["joints"].as_array().map(|a| a.iter().filter_map(|v| v.as_f64()).collect()).unwrap_or_default();
+            let hold = solver.model().fk(&sim::START_JOINTS)?.rotation;
+            let start = Pose::from_parts(point(0), hold);
+            let r = solver.solve(&start, &q, &IkOptions { keep_configuration: true, ..Default::default() });
+            let Some(target) = r.chosen_joints() else { bail!("the circle's start is not reachable: {:?}", r.status) };
+            say("move to the circle's start (move_joint, as the operator would)");
+            c.cmd(
+                "move_joint",
+                CommandRequest { target: Some(target.to_vec()), speed_fraction: Some(0.3), ..Default::default() },
+            )
+            .await?;
+            w.wait("the move to start", 2.0, |s| s["group"] == "moving").await?;
+            w.wait("the move to end", 30.0, |s| s["group"] == "standby").await?;
+            tokio::time::sleep(Duration::from_millis(300)).await;
+            Ok(())
+        }
+        .await;
+        let _ = hb_stop.send(true);
+        let _ = heartbeat.await;
+        let _ = lease(s, robot, LeaseAction::Release, Some(l.lease)).await;
+        prep?;
+    }
+    // From here on, only what a legacy client does.
+    let sock = tokio::net::UdpSocket::bind(if udp.is_ipv4() { "127.0.0.1:0" } else { "[::1]:0" }).await?;
+    let mut buf = [0u8; 64];
+    let mut read = async |what: &str| -> Result<[f64; 6]> {
+        let (n, _) = tokio::time::timeout(Duration::from_secs(2), sock.recv_from(&mut buf)).await.map_err(|_| {
+            anyhow!("no {what} from the bridge at {udp} within 2 s (is `zenarm up` running, the robot ready?)")
+        })??;
+        decode_actual(&buf[..n]).ok_or_else(|| anyhow!("a {n}-byte answer is not six float32"))
+    };
+    say(&format!("UDP handshake with the bridge at {udp}: 11, actual angles, echo"));
+    sock.send_to(&encode_start(), udp).await?;
+    let actual = read("actual angles").await?;
+    let echo = round_to_wire(&actual).ok_or_else(|| anyhow!("actual angles out of int32 range"))?;
+    sock.send_to(&encode_setpoint(&echo), udp).await?;
+    let hold = solver.model().fk(&plc_to_joints(&actual))?.rotation;
+    say("600 set-points every 20 ms, IK on the client from the actual angles");
+    let o = IkOptions { keep_configuration: true, ..Default::default() };
+    let mut tcp = Vec::with_capacity(2000);
+    let mut last_time = 0.0;
+    let t0 = Instant::now();
+    let mut tick = tokio::time::interval(Duration::from_millis(20));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
+    for i in 0..POINTS {
+        let actual = plc_to_joints(&read("actual angles").await?);
+        let r = solver.solve(&Pose::from_parts(point(i), hold), &actual, &o);
+        let (IkStatus::Exact, Some(q)) = (&r.status, r.chosen_joints()) else {
+            bail!("circle point {i} has no IK solution ({:?})", r.status);
+        };
+        let mut q6 = [0.0; 6];
+        q6.copy_from_slice(q);
+        let wire = round_to_wire(&joints_to_plc(&q6)).ok_or_else(|| anyhow!("set-point out of int32 range"))?;
+        sock.send_to(&encode_setpoint(&wire), udp).await?;
+        if let Some(p) = sample_tcp(&w.rx, &mut last_time, i)? {
+            if t0.elapsed() > Duration::from_millis(200) {
+                tcp.push(p);
+            }
+        }
+        tick.tick().await;
+    }
+    let duration_s = t0.elapsed().as_secs_f64();
+    say("the client ends (as the listing: fclose); the bridge's watchdog stops the robot");
+    let end = w.wait("the stop after the client ended", 3.0, |s| s["group"] == "standby").await?;
+    if !end["latched"].is_null() {
+        bail!("the robot did not stop cleanly: {}", end["latched"]);
+    }
+    stats(&tcp, duration_s)
 }
 
 /// Prints a result.

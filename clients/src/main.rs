@@ -90,6 +90,11 @@ enum Command {
     Up {
         #[command(flatten)]
         node: ControllerArgs,
+        #[command(flatten)]
+        udp: UdpArgs,
+        /// Do not start the legacy UDP bridge.
+        #[arg(long)]
+        no_bridge: bool,
         /// Once up, run the thesis's circle test through zenoh as a client (remote IK),
         /// print its radius error, and keep serving.
         #[arg(long)]
@@ -99,6 +104,11 @@ enum Command {
     Demo {
         #[command(subcommand)]
         which: DemoCommand,
+    },
+    /// Bridges for clients of the original controller.
+    Bridge {
+        #[command(subcommand)]
+        which: BridgeCommand,
     },
     /// Run the controller node alone (simulated RX60): state, commands, control lease,
     /// set-point streams; kinematics come from `zenarm kinematics` nodes (until Ctrl-C).
@@ -149,6 +159,67 @@ enum DemoCommand {
         #[arg(long)]
         json: bool,
     },
+    /// The thesis's circle test exactly as Appendix A.1 runs it: raw UDP to the legacy
+    /// bridge (11, actual angles, echo, 600 set-points at 20 ms, IK on this side).
+    LegacyCircle {
+        /// The bridge's UDP address.
+        #[arg(long, default_value = "127.0.0.1:25000")]
+        udp: std::net::SocketAddr,
+        /// The controller's zenoh endpoint (to prepare the robot and measure the circle).
+        #[arg(long)]
+        connect: Option<String>,
+        /// Print the result as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum BridgeCommand {
+    /// The thesis's legacy UDP protocol onto the controller (docs/bridge.md), until Ctrl-C.
+    Udp {
+        #[command(flatten)]
+        udp: UdpArgs,
+        /// The controller's zenoh endpoint.
+        #[arg(long)]
+        connect: Option<String>,
+        /// A zenoh configuration file instead of --connect.
+        #[arg(long, conflicts_with = "connect")]
+        zenoh_config: Option<PathBuf>,
+    },
+}
+
+#[derive(Args, Clone)]
+struct UdpArgs {
+    /// UDP address of the legacy bridge (default 127.0.0.1:25000; port 0 picks a free one).
+    /// The legacy protocol has no authentication: under `--zenoh-config` `zenarm up` starts
+    /// the bridge only when this is given.
+    #[arg(long)]
+    udp_listen: Option<std::net::SocketAddr>,
+    /// A client address allowed besides loopback (repeat; needed to listen on a non-loopback address).
+    #[arg(long = "allow")]
+    allow: Vec<std::net::IpAddr>,
+    /// Send replies to this port of the client instead of its source port (the thesis's client: 30000).
+    #[arg(long)]
+    reply_port: Option<u16>,
+}
+
+impl UdpArgs {
+    fn config(&self) -> Result<zenarm_bridge::node::BridgeConfig> {
+        let m = presets::rx60();
+        let limits: [(f64, f64); 6] = std::array::from_fn(|k| (m.joints()[k].limits.min, m.joints()[k].limits.max));
+        let margin = zenarm_controller::config::ControllerConfig::default().soft_limit_margin_deg;
+        let mut session = zenarm_bridge::session::SessionConfig::for_limits(limits, margin);
+        session.allow = self.allow.clone();
+        Ok(zenarm_bridge::node::BridgeConfig {
+            robot: "rx60".into(),
+            listen: self
+                .udp_listen
+                .unwrap_or(std::net::SocketAddr::from(([127, 0, 0, 1], zenarm_bridge::frame::DEFAULT_PORT))),
+            reply_port: self.reply_port,
+            session,
+        })
+    }
 }
 
 #[derive(Args)]
@@ -433,7 +504,7 @@ fn ik(robot: &RobotArgs, pose: &[f64], current: Option<&[f64]>, nearest: bool, w
 }
 
 /// `zenarm up` (controller and both kinematics nodes in one process) and `zenarm controller`.
-fn serve(args: ControllerArgs, with_kinematics: bool, run_demo: bool) -> Result<()> {
+fn serve(args: ControllerArgs, with_kinematics: bool, run_demo: bool, bridge: Option<UdpArgs>) -> Result<()> {
     use zenarm_nodes::kinematics_node::{self, SolverKind};
     use zenarm_nodes::net::{DEFAULT_LISTEN, NetConfig};
     let ControllerArgs { listen, connect, zenoh_config, public_listen, state_rate_hz, no_realtime } = args;
@@ -467,6 +538,24 @@ fn serve(args: ControllerArgs, with_kinematics: bool, run_demo: bool) -> Result<
                 }));
             }
         }
+        let mut bridge_addr = None;
+        if let Some(b) = &bridge {
+            let bound = zenarm_bridge::node::bind(b.config()?).await.map_err(|e| {
+                anyhow::anyhow!(
+                    "legacy UDP bridge: {e} (choose another with --udp-listen, e.g. 127.0.0.1:0, or --no-bridge)"
+                )
+            })?;
+            bridge_addr = Some(bound.local_addr()?);
+            let (s, mut brx) = (session.clone(), rx.clone());
+            tasks.push(tokio::spawn(async move {
+                bound
+                    .run(s, async move {
+                        let _ = brx.changed().await;
+                    })
+                    .await
+                    .map_err(|e| zenarm_nodes::NodeError::Zenoh(e.to_string()))
+            }));
+        }
         let (s, mut crx) = (session.clone(), rx.clone());
         let opts = zenarm_nodes::controller_node::Options {
             robot: "rx60".into(),
@@ -498,6 +587,9 @@ fn serve(args: ControllerArgs, with_kinematics: bool, run_demo: bool) -> Result<
         if let Some(p) = &public {
             println!("  read-only state, no credentials needed, on {:?}", p.listen);
         }
+        if let Some(a) = bridge_addr {
+            println!("  legacy UDP bridge on {a} (the thesis's protocol; docs/bridge.md)");
+        }
         println!("  state: zenarm/rx60/state, commands: zenarm/rx60/cmd/<verb>, control: zenarm/rx60/cmd/lease,");
         println!("  kinematics: zenarm/rx60/kin/<solver>/{{fk,ik,ik_batch}} (docs/protocol.md); Ctrl-C stops");
         if run_demo {
@@ -511,6 +603,13 @@ fn serve(args: ControllerArgs, with_kinematics: bool, run_demo: bool) -> Result<
             match demo::circle(&c, "rx60", true).await {
                 Ok(r) => demo::print(&r, false),
                 Err(e) => eprintln!("demo failed: {e:#}"),
+            }
+            if let Some(a) = bridge_addr {
+                println!("demo: the same circle as the thesis's legacy UDP client (Appendix A.1) through the bridge");
+                match demo::legacy_circle(&c, "rx60", a, true).await {
+                    Ok(r) => demo::print(&r, false),
+                    Err(e) => eprintln!("legacy demo failed: {e:#}"),
+                }
             }
             let _ = c.close().await;
             println!("still serving; Ctrl-C stops");
@@ -538,6 +637,40 @@ fn demo_circle(connect: Option<String>, zenoh_config: Option<PathBuf>, json: boo
         let r = demo::circle(&s, "rx60", !json).await;
         let _ = s.close().await;
         demo::print(&r?, json);
+        Ok(())
+    })
+}
+
+fn legacy_circle(udp: std::net::SocketAddr, connect: Option<String>, json: bool) -> Result<()> {
+    use zenarm_nodes::net::{DEFAULT_LISTEN, NetConfig};
+    let net = NetConfig::connect_to(connect.unwrap_or_else(|| DEFAULT_LISTEN.to_string()));
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    rt.block_on(async move {
+        let s = zenoh::open(net.to_zenoh()?).await.map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+        let r = demo::legacy_circle(&s, "rx60", udp, !json).await;
+        let _ = s.close().await;
+        demo::print(&r?, json);
+        Ok(())
+    })
+}
+
+fn bridge_udp(udp: &UdpArgs, connect: Option<String>, zenoh_config: Option<PathBuf>) -> Result<()> {
+    use zenarm_nodes::net::{DEFAULT_LISTEN, NetConfig};
+    let net = match zenoh_config {
+        Some(p) => NetConfig { listen: vec![], connect: vec![], config_file: Some(p) },
+        None => NetConfig::connect_to(connect.unwrap_or_else(|| DEFAULT_LISTEN.to_string())),
+    };
+    let cfg = udp.config()?;
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    rt.block_on(async move {
+        let s = zenoh::open(net.to_zenoh()?).await.map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+        let bound = zenarm_bridge::node::bind(cfg).await?;
+        println!("legacy UDP bridge on {} → zenarm/rx60 (docs/bridge.md); Ctrl-C stops", bound.local_addr()?);
+        bound
+            .run(s, async {
+                let _ = tokio::signal::ctrl_c().await;
+            })
+            .await?;
         Ok(())
     })
 }
@@ -593,8 +726,22 @@ fn main() -> Result<()> {
             Ok(())
         }
         Command::Sim { json } => sim::run(json),
-        Command::Up { node, demo } => serve(node, true, demo),
-        Command::Controller { node } => serve(node, false, false),
+        Command::Up { node, demo, udp, no_bridge } => {
+            // The legacy protocol has no authentication: not beside a secure zenoh
+            // configuration unless asked for by address.
+            let secure_default = node.zenoh_config.is_some() && udp.udp_listen.is_none();
+            if secure_default && !no_bridge {
+                println!(
+                    "legacy UDP bridge off under --zenoh-config (it has no authentication); --udp-listen starts it"
+                );
+            }
+            serve(node, true, demo, (!no_bridge && !secure_default).then_some(udp))
+        }
+        Command::Controller { node } => serve(node, false, false, None),
+        Command::Demo { which: DemoCommand::LegacyCircle { udp, connect, json } } => legacy_circle(udp, connect, json),
+        Command::Bridge { which: BridgeCommand::Udp { udp, connect, zenoh_config } } => {
+            bridge_udp(&udp, connect, zenoh_config)
+        }
         Command::Demo { which: DemoCommand::Circle { connect, zenoh_config, json } } => {
             demo_circle(connect, zenoh_config, json)
         }

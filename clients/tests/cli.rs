@@ -233,7 +233,7 @@ fn up_serves_state_and_kinematics() {
     let port = zenarm_nodes::net::free_loopback_port().expect("port");
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let mut child = Command::new(env!("CARGO_BIN_EXE_zenarm"))
-        .args(["up", "--no-realtime", "--listen", &endpoint])
+        .args(["up", "--no-realtime", "--listen", &endpoint, "--udp-listen", "127.0.0.1:0"])
         .stdout(std::process::Stdio::null())
         .spawn()
         .expect("spawn zenarm up");
@@ -302,7 +302,7 @@ fn up_demo_draws_the_circle_through_remote_ik() {
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let mut child = Killed(
         Command::new(env!("CARGO_BIN_EXE_zenarm"))
-            .args(["up", "--demo", "--no-realtime", "--listen", &endpoint])
+            .args(["up", "--demo", "--no-realtime", "--listen", &endpoint, "--udp-listen", "127.0.0.1:0"])
             .stdout(std::process::Stdio::piped())
             .spawn()
             .expect("spawn zenarm up --demo"),
@@ -313,18 +313,26 @@ fn up_demo_draws_the_circle_through_remote_ik() {
         let line = line.expect("a line");
         seen.push_str(&line);
         seen.push('\n');
-        if line.starts_with("circle done") || line.starts_with("still serving") {
+        if line.starts_with("still serving") {
             break;
         }
     }
-    let line = seen.lines().find(|l| l.starts_with("circle done")).unwrap_or_else(|| panic!("no result: {seen}"));
-    let err: f64 = line
-        .split("radius error max ")
-        .nth(1)
-        .and_then(|r| r.split(' ').next())
-        .and_then(|v| v.parse().ok())
-        .unwrap_or_else(|| panic!("unparsable: {line}"));
-    assert!(err <= 0.5, "radius error {err} mm");
+    // Two circles: over zenoh with remote IK, then the legacy UDP client through the bridge.
+    let results: Vec<f64> = seen
+        .lines()
+        .filter(|l| l.starts_with("circle done"))
+        .map(|line| {
+            line.split("radius error max ")
+                .nth(1)
+                .and_then(|r| r.split(' ').next())
+                .and_then(|v| v.parse().ok())
+                .unwrap_or_else(|| panic!("unparsable: {line}"))
+        })
+        .collect();
+    assert_eq!(results.len(), 2, "{seen}");
+    for err in results {
+        assert!(err <= 0.5, "radius error {err} mm");
+    }
 }
 
 /// The secure deployment as three processes: `zenarm controller` under the shipped secure
@@ -380,4 +388,33 @@ fn secure_deployment_runs_as_separate_processes() {
     let err = radius_error(&stdout(&o));
     assert!(err <= 0.5, "radius error {err} mm");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Issue "legacy bridge": the thesis's circle as its UDP client, against `zenarm up`.
+#[test]
+fn legacy_circle_demo_runs_against_up() {
+    use std::io::{BufRead, BufReader};
+    let port = zenarm_nodes::net::free_loopback_port().expect("port");
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut child = Killed(
+        Command::new(env!("CARGO_BIN_EXE_zenarm"))
+            .args(["up", "--no-realtime", "--listen", &endpoint, "--udp-listen", "127.0.0.1:0"])
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .expect("spawn zenarm up"),
+    );
+    let out = child.0.stdout.take().expect("stdout");
+    let mut udp = None;
+    for line in BufReader::new(out).lines() {
+        let line = line.expect("a line");
+        if let Some(rest) = line.trim().strip_prefix("legacy UDP bridge on ") {
+            udp = rest.split(' ').next().map(str::to_string);
+            break;
+        }
+    }
+    let udp = udp.expect("zenarm up prints the bridge's address");
+    let o = zenarm(&["demo", "legacy-circle", "--udp", &udp, "--connect", &endpoint, "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = radius_error(&stdout(&o));
+    assert!(err <= 0.5, "radius error {err} mm");
 }
