@@ -33,7 +33,7 @@ fn readme_commands_run() {
         let cmd = rest.split('#').next().unwrap_or("").trim();
         let cmd = cmd.split('>').next().unwrap_or("").trim(); // drop a shell redirection
         let mut args: Vec<&str> = cmd.split_whitespace().collect();
-        if matches!(args.first(), Some(&"kinematics" | &"up" | &"controller" | &"demo")) {
+        if matches!(args.first(), Some(&"kinematics" | &"up" | &"controller" | &"demo" | &"bridge")) {
             // Nodes run until Ctrl-C and demos need them: `kinematics_node_process_answers_over_zenoh`,
             // `up_serves_state_and_kinematics`, `up_demo_draws_the_circle_through_remote_ik` and
             // `secure_deployment_runs_as_separate_processes` run them.
