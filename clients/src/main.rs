@@ -241,6 +241,10 @@ struct ControllerArgs {
     /// State publication rate (Hz).
     #[arg(long, default_value_t = 50.0)]
     state_rate_hz: f64,
+    /// Look-ahead of the remote-IK pipeline (ms of motion solved ahead; it must cover the
+    /// worst round trip to the kinematics node: docs/network.md).
+    #[arg(long, default_value_t = 200.0)]
+    lookahead_ms: f64,
     /// Run the control thread at normal priority (no SCHED_FIFO, no locked memory): for
     /// shared machines and tests; the loop's jitter is then the scheduler's.
     #[arg(long)]
@@ -507,7 +511,11 @@ fn ik(robot: &RobotArgs, pose: &[f64], current: Option<&[f64]>, nearest: bool, w
 fn serve(args: ControllerArgs, with_kinematics: bool, run_demo: bool, bridge: Option<UdpArgs>) -> Result<()> {
     use zenarm_nodes::kinematics_node::{self, SolverKind};
     use zenarm_nodes::net::{DEFAULT_LISTEN, NetConfig};
-    let ControllerArgs { listen, connect, zenoh_config, public_listen, state_rate_hz, no_realtime } = args;
+    let ControllerArgs { listen, connect, zenoh_config, public_listen, state_rate_hz, lookahead_ms, no_realtime } =
+        args;
+    if !(lookahead_ms.is_finite() && (1.0..=60_000.0).contains(&lookahead_ms)) {
+        bail!("--lookahead-ms must be in [1, 60000], got {lookahead_ms}");
+    }
     if !(state_rate_hz.is_finite() && state_rate_hz > 0.0 && state_rate_hz <= 1000.0) {
         bail!("--state-rate-hz must be in (0, 1000], got {state_rate_hz}");
     }
@@ -562,6 +570,7 @@ fn serve(args: ControllerArgs, with_kinematics: bool, run_demo: bool, bridge: Op
             cfg: zenarm_controller::config::ControllerConfig::default(),
             state_rate_hz,
             realtime: !no_realtime,
+            lookahead: (lookahead_ms.round() as usize).max(1),
             mirror,
         };
         tasks.push(tokio::spawn(async move {

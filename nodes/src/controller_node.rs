@@ -54,11 +54,16 @@ enum Pipe {
     End(u64),
 }
 
-/// Joint set-points buffered ahead of the control loop: the look-ahead horizon (cycles).
+/// Joint set-points buffered ahead of the control loop by default: the look-ahead horizon
+/// (cycles; 200 ms at 1 kHz). A slower link needs more (`Options::lookahead`, docs/network.md).
 pub const LOOKAHEAD: usize = 200;
 
-/// Poses per batch IK request.
+/// Poses per batch IK request, at least.
 pub const BATCH: usize = 50;
+
+/// Poses per batch IK request, at most (batches grow to cover two of the slowest recent
+/// round trips).
+pub const MAX_BATCH: usize = 2000;
 
 enum Cmd {
     Power(bool),
@@ -114,6 +119,9 @@ pub struct Options {
     pub state_rate_hz: f64,
     /// SCHED_FIFO and locked memory for the control thread.
     pub realtime: bool,
+    /// Look-ahead of the remote-IK pipeline, in control cycles ([`LOOKAHEAD`] by default):
+    /// it must cover the link's worst round trip to the kinematics node.
+    pub lookahead: usize,
     /// A second, read-only session on which the state (and the liveliness token) is
     /// published as well, and nothing is accepted: the public endpoint beside an
     /// authenticated one (`config/secure/`, docs/deploy.md).
@@ -132,7 +140,7 @@ pub async fn run(
     realtime: bool,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<(), NodeError> {
-    let opts = Options { robot: robot.to_string(), cfg, state_rate_hz, realtime, mirror: None };
+    let opts = Options { robot: robot.to_string(), cfg, state_rate_hz, realtime, lookahead: LOOKAHEAD, mirror: None };
     run_with(session, opts, shutdown).await
 }
 
@@ -142,7 +150,10 @@ pub async fn run_with(
     opts: Options,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<(), NodeError> {
-    let Options { robot, cfg, state_rate_hz, realtime, mirror } = opts;
+    let Options { robot, cfg, state_rate_hz, realtime, lookahead, mirror } = opts;
+    if !(1..=60_000).contains(&lookahead) {
+        return Err(NodeError::Model(format!("lookahead must be 1..=60000 cycles, got {lookahead}")));
+    }
     let robot = robot.as_str();
     if !keys::valid_name(robot) {
         return Err(NodeError::Name(robot.into()));
@@ -154,7 +165,7 @@ pub async fn run_with(
         stop: AtomicBool::new(false),
     });
     let (tx, rx) = mpsc::channel::<Request>();
-    let (pipe_tx, pipe_rx) = mpsc::sync_channel::<Pipe>(LOOKAHEAD);
+    let (pipe_tx, pipe_rx) = mpsc::sync_channel::<Pipe>(lookahead);
     // Client joint set-points: bounded; the control thread takes the newest each cycle.
     let (stream_tx, stream_rx) = mpsc::sync_channel::<[f64; 6]>(64);
     let period = cfg.period_ns;
@@ -425,7 +436,7 @@ pub async fn run_with(
                 }
                 if verb == "move_linear" {
                     pipeline_id += 1;
-                    let reply = start_linear(&session, robot, &model, &shared, &solver, &pipe_tx, pipeline_id, &req).await;
+                    let reply = start_linear(&session, robot, &model, &shared, &solver, &pipe_tx, pipeline_id, lookahead, &req).await;
                     answer(&q, &reply).await;
                     continue;
                 }
@@ -507,6 +518,7 @@ async fn start_linear(
     solver: &Arc<Mutex<String>>,
     pipe: &mpsc::SyncSender<Pipe>,
     id: u64,
+    lookahead: usize,
     req: &CommandRequest,
 ) -> CommandReply {
     use zenarm_controller::group::GroupState;
@@ -566,7 +578,12 @@ async fn start_linear(
         chain: true,
         options: IkOptionsMsg::default(),
     };
-    match batch(session, &key, &end_req).await {
+    // A request may take as long as the look-ahead covers (at least 200 ms).
+    let timeout = Duration::from_secs_f64((lookahead as f64 * 1e-3).max(0.2));
+    let asked = Instant::now();
+    let reply = batch_within(session, &key, &end_req, timeout).await;
+    let rtt0 = asked.elapsed();
+    match reply {
         Some(r) if r.results.first().is_some_and(|i| i.status == IkStatusMsg::Exact) => {}
         Some(_) => return CommandReply::err("refused", "the target is not reachable"),
         None => return CommandReply::err("refused", format!("no kinematics node `{solver_name}` answered")),
@@ -577,19 +594,51 @@ async fn start_linear(
     let (session, pipe) = (session.clone(), pipe.clone());
     let seed0 = snap.joints;
     tokio::spawn(async move {
-        let mut seed = seed0.to_vec();
-        let mut prev: Option<[f64; 6]> = None;
-        let mut i = 0;
-        while i <= steps {
-            let poses: Vec<PoseMsg> = (i..(i + BATCH).min(steps + 1)).map(at).collect();
+        // One request in flight while the previous batch is handed over; each batch sized
+        // to cover 1.5 round trips of the last one (at least BATCH, at most MAX_BATCH).
+        let request = |from: usize, n: usize, seed: Vec<f64>| {
             let req = IkBatchRequest {
                 v: VERSION,
-                poses,
-                seed: seed.clone(),
+                poses: (from..(from + n).min(steps + 1)).map(at).collect(),
+                seed,
                 chain: true,
                 options: IkOptionsMsg { keep_configuration: true, ..Default::default() },
             };
-            let Some(r) = batch(&session, &key, &req).await else { return };
+            let (session, key) = (session.clone(), key.clone());
+            let sent = Instant::now();
+            tokio::spawn(async move { (batch_within(&session, &key, &req, timeout).await, sent.elapsed()) })
+        };
+        let mut prev: Option<[f64; 6]> = None;
+        // A batch covers half the look-ahead, or two of the slowest recent round trips if
+        // that is more (the first: of the end-of-path check), so that the loop does not run
+        // dry while the next one is on its way; the look-ahead is the user's statement of
+        // the link's worst round trip (docs/network.md).
+        let size = |slowest: Duration| {
+            ((slowest.as_secs_f64() / dt * 2.0).ceil() as usize).max(lookahead / 2).clamp(BATCH, MAX_BATCH)
+        };
+        let first = size(rtt0);
+        let mut inflight = Some((0usize, request(0, first, seed0.to_vec())));
+        // The slowest of the last eight round trips sizes the next batch (a jittery link's
+        // next answer may well be slower than its last).
+        let mut rtts = [rtt0; 8];
+        let mut k = 0usize;
+        while let Some((from, handle)) = inflight.take() {
+            let Ok((Some(r), rtt)) = handle.await else { return };
+            rtts[k % rtts.len()] = rtt;
+            k += 1;
+            let slowest = rtts.iter().max().copied().unwrap_or(rtt);
+            if std::env::var_os("ZENARM_DEBUG_PIPELINE").is_some() {
+                eprintln!("pipeline: batch at {from}: {} poses in {:.1} ms", r.results.len(), rtt.as_secs_f64() * 1e3);
+            }
+            let next = from + r.results.len();
+            if r.results.is_empty() {
+                return;
+            }
+            if next <= steps {
+                let Some(seed) = r.results.last().and_then(|i| i.joints.clone()) else { return };
+                let n = size(slowest);
+                inflight = Some((next, request(next, n, seed)));
+            }
             for item in &r.results {
                 let (IkStatusMsg::Exact, Some(j)) = (&item.status, &item.joints) else { return };
                 let mut q = [0.0; 6];
@@ -601,9 +650,7 @@ async fn start_linear(
                     }
                 }
                 prev = Some(q);
-                seed = j.clone();
             }
-            i += BATCH;
         }
         if let Some(p) = prev {
             if hand_over(&pipe, Pipe::Point(id, p, [0.0; 6])).await {
@@ -628,11 +675,6 @@ async fn hand_over(pipe: &mpsc::SyncSender<Pipe>, mut m: Pipe) -> bool {
             Err(mpsc::TrySendError::Disconnected(_)) => return false,
         }
     }
-}
-
-/// One batch IK request (200 ms to answer).
-async fn batch(session: &Session, key: &str, req: &IkBatchRequest) -> Option<IkBatchReply> {
-    batch_within(session, key, req, Duration::from_millis(200)).await
 }
 
 async fn batch_within(session: &Session, key: &str, req: &IkBatchRequest, timeout: Duration) -> Option<IkBatchReply> {

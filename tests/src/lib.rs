@@ -1,7 +1,11 @@
 //! # zenarm-tests
 //!
-//! End-to-end tests that cross crate and process boundaries (they run the
-//! `zenarm` binary as a user would). The tests live in `tests/tests/`.
+//! What the end-to-end tests are made of, and what `zenarm netem` runs:
 //!
-//! # Layout
-//! - `tests/cli.rs`: the command line, from the README's main command onwards.
+//! | module | what |
+//! |---|---|
+//! | [`netem`] | the impairment proxy (delay, jitter, loss, bandwidth, reordering, outages, flapping; TCP and UDP; seeded) |
+//! | [`scenarios`] | the network scenarios of `docs/network.md`: controller ↔ kinematics node and legacy client ↔ bridge over an impaired link, with their assertions |
+
+pub mod netem;
+pub mod scenarios;

@@ -26,6 +26,7 @@ pub fn spawn_controller(session: &zenoh::Session, mirror: Option<zenoh::Session>
             cfg: ControllerConfig::default(),
             state_rate_hz: 100.0,
             realtime: false,
+            lookahead: controller_node::LOOKAHEAD,
             mirror,
         };
         controller_node::run_with(s, opts, async move {
