@@ -105,6 +105,15 @@ enum Command {
         #[command(subcommand)]
         which: DemoCommand,
     },
+    /// An impairment proxy between two loopback endpoints (delay, jitter, loss, bandwidth,
+    /// reordering, outages, flapping; seeded), for trying a link before using it (Ctrl-C stops).
+    Netem {
+        /// tcp or udp.
+        #[arg(value_parser = ["tcp", "udp"])]
+        protocol: String,
+        #[command(flatten)]
+        link: NetemArgs,
+    },
     /// Bridges for clients of the original controller.
     Bridge {
         #[command(subcommand)]
@@ -187,6 +196,108 @@ enum BridgeCommand {
         #[arg(long, conflicts_with = "connect")]
         zenoh_config: Option<PathBuf>,
     },
+}
+
+#[derive(Args)]
+struct NetemArgs {
+    /// Where clients connect (loopback).
+    #[arg(long)]
+    listen: std::net::SocketAddr,
+    /// Where traffic goes (loopback).
+    #[arg(long)]
+    upstream: std::net::SocketAddr,
+    /// One-way delay (ms).
+    #[arg(long, default_value_t = 0.0)]
+    delay_ms: f64,
+    /// Jitter (± ms, uniform).
+    #[arg(long, default_value_t = 0.0)]
+    jitter_ms: f64,
+    /// Loss probability (UDP: dropped; TCP: stalled for --tcp-stall-ms).
+    #[arg(long, default_value_t = 0.0)]
+    loss: f64,
+    /// Datagrams or chunks taken by each loss.
+    #[arg(long, default_value_t = 1)]
+    burst: usize,
+    /// How long a lost TCP chunk stalls (ms).
+    #[arg(long, default_value_t = 200.0)]
+    tcp_stall_ms: f64,
+    /// Bandwidth cap (kbit/s).
+    #[arg(long)]
+    bandwidth_kbps: Option<u64>,
+    /// Reordering probability (UDP).
+    #[arg(long, default_value_t = 0.0)]
+    reorder: f64,
+    /// An outage window `start_ms:end_ms` from the start (repeat).
+    #[arg(long)]
+    outage: Vec<String>,
+    /// A flapping link `up_ms:down_ms`.
+    #[arg(long)]
+    flap: Option<String>,
+    /// Seed of the impairment decisions.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+fn ms_pair(s: &str, what: &str) -> Result<(std::time::Duration, std::time::Duration)> {
+    let (a, b) = s.split_once(':').with_context(|| format!("{what} `{s}`: expected `A:B` in milliseconds"))?;
+    let p = |v: &str| -> Result<std::time::Duration> {
+        let x: f64 = v.trim().parse().with_context(|| format!("{what} `{s}`: `{v}` is not a number"))?;
+        if !(x.is_finite() && x >= 0.0) {
+            bail!("{what} `{s}`: `{v}` must be ≥ 0");
+        }
+        Ok(std::time::Duration::from_secs_f64(x * 1e-3))
+    };
+    Ok((p(a)?, p(b)?))
+}
+
+fn netem(protocol: &str, a: &NetemArgs) -> Result<()> {
+    use zenarm_tests::netem::{self, Impairment};
+    for (what, addr) in [("--listen", a.listen), ("--upstream", a.upstream)] {
+        if !addr.ip().is_loopback() {
+            bail!("{what} {addr}: the impairment proxy joins loopback endpoints only");
+        }
+    }
+    for (what, v) in [("--delay-ms", a.delay_ms), ("--jitter-ms", a.jitter_ms), ("--tcp-stall-ms", a.tcp_stall_ms)] {
+        if !(v.is_finite() && v >= 0.0) {
+            bail!("{what} must be a number ≥ 0, got {v}");
+        }
+    }
+    let imp = Impairment {
+        delay: std::time::Duration::from_secs_f64(a.delay_ms * 1e-3),
+        jitter: std::time::Duration::from_secs_f64(a.jitter_ms * 1e-3),
+        loss: a.loss,
+        burst: a.burst,
+        tcp_stall: std::time::Duration::from_secs_f64(a.tcp_stall_ms * 1e-3),
+        bandwidth_bps: a.bandwidth_kbps.map(|k| k * 1000),
+        reorder: a.reorder,
+        outages: a.outage.iter().map(|o| ms_pair(o, "--outage")).collect::<Result<_>>()?,
+        flap: a.flap.as_deref().map(|f| ms_pair(f, "--flap")).transpose()?,
+        seed: a.seed,
+    };
+    imp.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let proxy = match protocol {
+        "udp" => netem::udp(a.listen, a.upstream, imp)?,
+        _ => netem::tcp(a.listen, a.upstream, imp)?,
+    };
+    println!("zenarm netem {protocol}: {} → {} (Ctrl-C stops)", proxy.addr(), a.upstream);
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    rt.block_on(async {
+        let mut tick = tokio::time::interval(std::time::Duration::from_secs(5));
+        loop {
+            tokio::select! {
+                _ = tokio::signal::ctrl_c() => break,
+                _ = tick.tick() => {
+                    use std::sync::atomic::Ordering::Relaxed;
+                    let s = proxy.stats();
+                    println!(
+                        "  delivered {}, dropped {}, stalled {}, longest queue {}",
+                        s.delivered.load(Relaxed), s.dropped.load(Relaxed), s.stalled.load(Relaxed), s.max_queue.load(Relaxed)
+                    );
+                }
+            }
+        }
+    });
+    Ok(())
 }
 
 #[derive(Args, Clone)]
@@ -747,6 +858,7 @@ fn main() -> Result<()> {
             serve(node, true, demo, (!no_bridge && !secure_default).then_some(udp))
         }
         Command::Controller { node } => serve(node, false, false, None),
+        Command::Netem { protocol, link } => netem(&protocol, &link),
         Command::Demo { which: DemoCommand::LegacyCircle { udp, connect, json } } => legacy_circle(udp, connect, json),
         Command::Bridge { which: BridgeCommand::Udp { udp, connect, zenoh_config } } => {
             bridge_udp(&udp, connect, zenoh_config)

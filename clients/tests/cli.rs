@@ -33,7 +33,7 @@ fn readme_commands_run() {
         let cmd = rest.split('#').next().unwrap_or("").trim();
         let cmd = cmd.split('>').next().unwrap_or("").trim(); // drop a shell redirection
         let mut args: Vec<&str> = cmd.split_whitespace().collect();
-        if matches!(args.first(), Some(&"kinematics" | &"up" | &"controller" | &"demo" | &"bridge")) {
+        if matches!(args.first(), Some(&"kinematics" | &"up" | &"controller" | &"demo" | &"bridge" | &"netem")) {
             // Nodes run until Ctrl-C and demos need them: `kinematics_node_process_answers_over_zenoh`,
             // `up_serves_state_and_kinematics`, `up_demo_draws_the_circle_through_remote_ik` and
             // `secure_deployment_runs_as_separate_processes` run them.
@@ -417,4 +417,54 @@ fn legacy_circle_demo_runs_against_up() {
     assert!(o.status.success(), "{}", stderr(&o));
     let err = radius_error(&stdout(&o));
     assert!(err <= 0.5, "radius error {err} mm");
+}
+
+/// `zenarm netem`: a TCP echo behind the proxy answers 2 × the one-way delay later; a
+/// non-loopback address is refused with a message.
+#[test]
+fn netem_delays_traffic_and_refuses_other_addresses() {
+    use std::io::{Read, Write};
+    let echo = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+    let upstream = echo.local_addr().expect("addr");
+    std::thread::spawn(move || {
+        if let Ok((mut s, _)) = echo.accept() {
+            let mut b = [0u8; 64];
+            while let Ok(n) = s.read(&mut b) {
+                if n == 0 || s.write_all(&b[..n]).is_err() {
+                    break;
+                }
+            }
+        }
+    });
+    let port = zenarm_nodes::net::free_loopback_port().expect("port");
+    let listen = format!("127.0.0.1:{port}");
+    let _proxy = Killed(
+        Command::new(env!("CARGO_BIN_EXE_zenarm"))
+            .args(["netem", "tcp", "--listen", &listen, "--upstream", &upstream.to_string(), "--delay-ms", "20"])
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .expect("spawn netem"),
+    );
+    let mut s = None;
+    for _ in 0..100 {
+        if let Ok(c) = std::net::TcpStream::connect(&listen) {
+            s = Some(c);
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let mut s = s.expect("connected to the proxy");
+    let mut rtts = Vec::new();
+    for _ in 0..5 {
+        let t0 = std::time::Instant::now();
+        s.write_all(b"ping").expect("write");
+        let mut b = [0u8; 4];
+        s.read_exact(&mut b).expect("echo");
+        rtts.push(t0.elapsed().as_secs_f64() * 1e3);
+    }
+    rtts.sort_by(|a, b| a.total_cmp(b));
+    assert!(rtts[2] >= 40.0 && rtts[2] < 80.0, "round trip {:.1} ms through a 20 ms link", rtts[2]);
+    let o = zenarm(&["netem", "udp", "--listen", "0.0.0.0:7000", "--upstream", "127.0.0.1:7001"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("loopback endpoints only"), "{}", stderr(&o));
 }

@@ -52,6 +52,9 @@ enum Pipe {
     Point(u64, [f64; 6], [f64; 6]),
     /// The motion's last point was sent: stop on it.
     End(u64),
+    /// The producer gave up (no answer in time, or a pose without a solution): once the
+    /// points before it are used, stop with this cause.
+    Fail(u64, StopCause),
 }
 
 /// Joint set-points buffered ahead of the control loop by default: the look-ahead horizon
@@ -96,6 +99,9 @@ struct Shared {
     snapshot: Mutex<Published>,
     inputs: Mutex<SafetyInputs>,
     stop: AtomicBool,
+    /// The id of the last Cartesian motion the control loop ended (completed or stopped):
+    /// its producer and any older one stop solving and handing over.
+    ended: std::sync::atomic::AtomicU64,
 }
 
 fn json<M: Message>() -> Encoding {
@@ -163,6 +169,7 @@ pub async fn run_with(
         snapshot: Mutex::new(None),
         inputs: Mutex::new(SafetyInputs::all_clear()),
         stop: AtomicBool::new(false),
+        ended: std::sync::atomic::AtomicU64::new(0),
     });
     let (tx, rx) = mpsc::channel::<Request>();
     let (pipe_tx, pipe_rx) = mpsc::sync_channel::<Pipe>(lookahead);
@@ -215,7 +222,9 @@ pub async fn run_with(
                 // The remote-IK pipeline: one set-point per cycle while its motion is active.
                 use zenarm_controller::group::GroupState as G;
                 if matches!(c.group_state(), G::Stopping | G::ErrorStop | G::Disabled) {
-                    active = None;
+                    if let Some(id) = active.take() {
+                        sh.ended.fetch_max(id, Ordering::Relaxed);
+                    }
                 }
                 // The client's joint stream: the newest set-point of this cycle, if any.
                 let mut newest = None;
@@ -241,15 +250,23 @@ pub async fn run_with(
                         stats.points += 1;
                         if c.stream_setpoint(&q, Some(&ff), SetpointSource::IkPipeline, t).is_err() {
                             active = None;
+                            sh.ended.fetch_max(id, Ordering::Relaxed);
                         }
                     }
                     Ok(Pipe::End(id)) if active == Some(id) => pending_end = true,
+                    Ok(Pipe::Fail(id, cause)) if active == Some(id) => {
+                        c.external_stop(cause, t);
+                        active = None;
+                        sh.ended.fetch_max(id, Ordering::Relaxed);
+                    }
                     _ => {}
                 }
                 if pending_end && active.is_some() {
                     // The path is done: a controlled stop on its last point (no latch).
                     let _ = c.stop(t);
-                    active = None;
+                    if let Some(id) = active.take() {
+                        sh.ended.fetch_max(id, Ordering::Relaxed);
+                    }
                     pending_end = false;
                 }
                 c.step(t);
@@ -593,6 +610,7 @@ async fn start_linear(
     }
     let (session, pipe) = (session.clone(), pipe.clone());
     let seed0 = snap.joints;
+    let shared = shared.clone();
     tokio::spawn(async move {
         // One request in flight while the previous batch is handed over; each batch sized
         // to cover 1.5 round trips of the last one (at least BATCH, at most MAX_BATCH).
@@ -623,7 +641,13 @@ async fn start_linear(
         let mut rtts = [rtt0; 8];
         let mut k = 0usize;
         while let Some((from, handle)) = inflight.take() {
-            let Ok((Some(r), rtt)) = handle.await else { return };
+            let Ok((Some(r), rtt)) = handle.await else {
+                let _ = hand_over(&pipe, Pipe::Fail(id, StopCause::IkPipelineWatchdog)).await;
+                return;
+            };
+            if shared.ended.load(Ordering::Relaxed) >= id {
+                return; // the motion ended (stopped): nothing more to solve for it
+            }
             rtts[k % rtts.len()] = rtt;
             k += 1;
             let slowest = rtts.iter().max().copied().unwrap_or(rtt);
@@ -632,20 +656,27 @@ async fn start_linear(
             }
             let next = from + r.results.len();
             if r.results.is_empty() {
+                let _ = hand_over(&pipe, Pipe::Fail(id, StopCause::IkPipelineWatchdog)).await;
                 return;
             }
             if next <= steps {
-                let Some(seed) = r.results.last().and_then(|i| i.joints.clone()) else { return };
+                let Some(seed) = r.results.last().and_then(|i| i.joints.clone()) else {
+                    let _ = hand_over(&pipe, Pipe::Fail(id, StopCause::Unreachable)).await;
+                    return;
+                };
                 let n = size(slowest);
                 inflight = Some((next, request(next, n, seed)));
             }
             for item in &r.results {
-                let (IkStatusMsg::Exact, Some(j)) = (&item.status, &item.joints) else { return };
+                let (IkStatusMsg::Exact, Some(j)) = (&item.status, &item.joints) else {
+                    let _ = hand_over(&pipe, Pipe::Fail(id, StopCause::Unreachable)).await;
+                    return;
+                };
                 let mut q = [0.0; 6];
                 q.copy_from_slice(&j[..6.min(j.len())]);
                 if let Some(p) = prev {
                     let ff: [f64; 6] = std::array::from_fn(|k| (q[k] - p[k]) / dt);
-                    if !hand_over(&pipe, Pipe::Point(id, p, ff)).await {
+                    if shared.ended.load(Ordering::Relaxed) >= id || !hand_over(&pipe, Pipe::Point(id, p, ff)).await {
                         return;
                     }
                 }

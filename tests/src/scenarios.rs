@@ -50,6 +50,8 @@ pub enum Expect {
 pub enum Pair {
     /// Controller ↔ kinematics node (zenoh over TCP): a 200 mm `move_linear` at 100 mm/s.
     Kinematics,
+    /// The same with zenoh over UDP (best effort: a lost datagram loses its message).
+    KinematicsUdp,
     /// Legacy client ↔ bridge (UDP): 150 circle points at 20 ms; the client waits for each
     /// answer (the listing's lock-step) up to 1 s.
     LegacyLockStep,
@@ -228,6 +230,46 @@ pub fn suite() -> Vec<Scenario> {
             impair_after: ms(300.0),
         },
         Scenario {
+            name: "LAN without jitter",
+            pair: KinematicsUdp,
+            link: Impairment { seed: 17, ..Impairment::delay(0.2, 0.0) },
+            lookahead_ms: 200,
+            expect: Completes,
+            impair_after: Duration::ZERO,
+        },
+        Scenario {
+            name: "LAN",
+            pair: KinematicsUdp,
+            link: lan.clone(),
+            lookahead_ms: 200,
+            expect: Either,
+            impair_after: Duration::ZERO,
+        },
+        Scenario {
+            name: "good WLAN",
+            pair: KinematicsUdp,
+            link: good_wlan.clone(),
+            lookahead_ms: 600,
+            expect: Either,
+            impair_after: Duration::ZERO,
+        },
+        Scenario {
+            name: "poor WLAN",
+            pair: KinematicsUdp,
+            link: poor_wlan.clone(),
+            lookahead_ms: 1500,
+            expect: Either,
+            impair_after: Duration::ZERO,
+        },
+        Scenario {
+            name: "2 s outage",
+            pair: KinematicsUdp,
+            link: outage.clone(),
+            lookahead_ms: 200,
+            expect: Stops,
+            impair_after: Duration::ZERO,
+        },
+        Scenario {
             name: "LAN",
             pair: LegacyLockStep,
             link: lan.clone(),
@@ -278,15 +320,15 @@ fn pct(v: &mut [f64], p: f64) -> f64 {
     v[((v.len() - 1) as f64 * p).round() as usize]
 }
 
-fn peer(listen: Option<String>, connect: Option<String>) -> Result<zenoh::Config, String> {
+fn peer(listen: Vec<String>, connect: Option<String>) -> Result<zenoh::Config, String> {
     let mut c = zenoh::Config::default();
     let set = |c: &mut zenoh::Config, k: &str, v: &str| c.insert_json5(k, v).map_err(|e| format!("{k}: {e}"));
     set(&mut c, "mode", "\"peer\"")?;
     set(&mut c, "scouting/multicast/enabled", "false")?;
     set(&mut c, "scouting/gossip/enabled", "false")?;
-    let list = |v: Option<String>| v.map(|e| format!("[\"{e}\"]")).unwrap_or_else(|| "[]".into());
+    let list = |v: Vec<String>| serde_json::to_string(&v).unwrap_or_else(|_| "[]".into());
     set(&mut c, "listen/endpoints", &list(listen))?;
-    set(&mut c, "connect/endpoints", &list(connect))?;
+    set(&mut c, "connect/endpoints", &list(connect.into_iter().collect()))?;
     Ok(c)
 }
 
@@ -328,13 +370,18 @@ struct Rig {
     _stop: tokio::sync::watch::Sender<bool>,
     _heartbeat: tokio::task::JoinHandle<()>,
     endpoint: String,
+    udp_endpoint: String,
 }
 
 impl Rig {
     async fn new(lookahead_ms: usize) -> Result<Self, String> {
         let port = free_loopback_port().map_err(|e| e.to_string())?;
         let endpoint = format!("tcp/127.0.0.1:{port}");
-        let node = zenoh::open(peer(Some(endpoint.clone()), None)?).await.map_err(|e| e.to_string())?;
+        let udp_port =
+            std::net::UdpSocket::bind("127.0.0.1:0").and_then(|s| s.local_addr()).map_err(|e| e.to_string())?.port();
+        let udp_endpoint = format!("udp/127.0.0.1:{udp_port}");
+        let node =
+            zenoh::open(peer(vec![endpoint.clone(), udp_endpoint.clone()], None)?).await.map_err(|e| e.to_string())?;
         let (stop, mut rx) = tokio::sync::watch::channel(false);
         let opts = controller_node::Options {
             robot: "rx60".into(),
@@ -351,7 +398,7 @@ impl Rig {
             })
             .await;
         });
-        let client = zenoh::open(peer(None, Some(endpoint.clone()))?).await.map_err(|e| e.to_string())?;
+        let client = zenoh::open(peer(vec![], Some(endpoint.clone()))?).await.map_err(|e| e.to_string())?;
         let history = Arc::new(Mutex::new(Vec::new()));
         let sub = client.declare_subscriber(keys::state("rx60")).await.map_err(|e| e.to_string())?;
         let h2 = history.clone();
@@ -405,8 +452,17 @@ impl Rig {
                 let _ = query(&c2, "lease", &req).await;
             }
         });
-        let rig =
-            Rig { node, client, history, lease, model: presets::rx60(), _stop: stop, _heartbeat: heartbeat, endpoint };
+        let rig = Rig {
+            node,
+            client,
+            history,
+            lease,
+            model: presets::rx60(),
+            _stop: stop,
+            _heartbeat: heartbeat,
+            endpoint,
+            udp_endpoint,
+        };
         rig.command("power", CommandRequest { on: Some(true), ..Default::default() }).await?;
         rig.wait(5.0, |s| s.group == "standby").await?;
         rig.command("home", CommandRequest::default()).await?;
@@ -485,7 +541,7 @@ fn segment_distance(p: Vector3<f64>, a: Vector3<f64>, b: Vector3<f64>) -> f64 {
 /// Runs one scenario.
 pub async fn run(s: &Scenario) -> Result<Outcome, String> {
     match s.pair {
-        Pair::Kinematics => run_kinematics(s).await,
+        Pair::Kinematics | Pair::KinematicsUdp => run_kinematics(s).await,
         Pair::LegacyLockStep | Pair::LegacyFreeRunning => run_legacy(s).await,
     }
 }
@@ -493,10 +549,19 @@ pub async fn run(s: &Scenario) -> Result<Outcome, String> {
 async fn run_kinematics(s: &Scenario) -> Result<Outcome, String> {
     let rig = Rig::new(s.lookahead_ms).await?;
     // The kinematics node's session reaches the controller only through the proxy.
-    let upstream = rig.endpoint.trim_start_matches("tcp/").parse().map_err(|e| format!("{e}"))?;
-    let proxy = netem::tcp("127.0.0.1:0".parse().map_err(|e| format!("{e}"))?, upstream, Impairment::default())
-        .map_err(|e| e.to_string())?;
-    let kin = zenoh::open(peer(None, Some(format!("tcp/{}", proxy.addr())))?).await.map_err(|e| e.to_string())?;
+    let any: std::net::SocketAddr = "127.0.0.1:0".parse().map_err(|e| format!("{e}"))?;
+    let (proxy, via) = if s.pair == Pair::KinematicsUdp {
+        let upstream = rig.udp_endpoint.trim_start_matches("udp/").parse().map_err(|e| format!("{e}"))?;
+        let p = netem::udp(any, upstream, Impairment::default()).map_err(|e| e.to_string())?;
+        let via = format!("udp/{}", p.addr());
+        (p, via)
+    } else {
+        let upstream = rig.endpoint.trim_start_matches("tcp/").parse().map_err(|e| format!("{e}"))?;
+        let p = netem::tcp(any, upstream, Impairment::default()).map_err(|e| e.to_string())?;
+        let via = format!("tcp/{}", p.addr());
+        (p, via)
+    };
+    let kin = zenoh::open(peer(vec![], Some(via))?).await.map_err(|e| e.to_string())?;
     let (kstop, mut krx) = tokio::sync::watch::channel(false);
     let solver = SolverKind::Analytic.build(presets::rx60()).map_err(|e| e.to_string())?;
     let k2 = kin.clone();
@@ -824,7 +889,11 @@ pub fn table(outcomes: &[Outcome]) -> String {
         format!(
             "| {} | {} | {} | {} | {:.0} | {} | {} | {} | {} / {} | {} |\n",
             o.name,
-            if o.pair == Pair::Kinematics { format!("{} ms", o.lookahead_ms) } else { "—".into() },
+            if matches!(o.pair, Pair::Kinematics | Pair::KinematicsUdp) {
+                format!("{} ms", o.lookahead_ms)
+            } else {
+                "—".into()
+            },
             match o.result {
                 Expect::Completes | Expect::Either => "completes".to_string(),
                 Expect::Stops => format!("stops: {}", o.cause.clone().unwrap_or_default()),
@@ -851,6 +920,12 @@ pub fn table(outcomes: &[Outcome]) -> String {
             "IK round trip p50 / p99 ms",
         ),
         (
+            Pair::KinematicsUdp,
+            "Controller ↔ kinematics node (zenoh over UDP): the same line",
+            "set-points/s",
+            "IK round trip p50 / p99 ms",
+        ),
+        (
             Pair::LegacyLockStep,
             "Legacy client ↔ bridge (UDP), the listing's lock-step client: 150 circle points at 20 ms",
             "set-points/s",
@@ -866,7 +941,7 @@ pub fn table(outcomes: &[Outcome]) -> String {
         s.push_str(&format!("\n### {title}\n\n"));
         s.push_str(&format!(
             "| link | look-ahead | result | still until commanded | {rate} | {} | path deviation mm | joint step / limit | {lat} | impaired |\n",
-            if pair == Pair::Kinematics { "starved cycles" } else { "set-points lost" }
+            if matches!(pair, Pair::Kinematics | Pair::KinematicsUdp) { "starved cycles" } else { "set-points lost" }
         ));
         s.push_str("|---|---|---|---|---:|---:|---:|---:|---:|---:|\n");
         for o in outcomes.iter().filter(|o| o.pair == pair) {
