@@ -404,14 +404,17 @@ fn legacy_circle_demo_runs_against_up() {
             .expect("spawn zenarm up"),
     );
     let out = child.0.stdout.take().expect("stdout");
+    let mut lines = BufReader::new(out).lines();
     let mut udp = None;
-    for line in BufReader::new(out).lines() {
+    for line in lines.by_ref() {
         let line = line.expect("a line");
         if let Some(rest) = line.trim().strip_prefix("legacy UDP bridge on ") {
             udp = rest.split(' ').next().map(str::to_string);
             break;
         }
     }
+    // Keep reading what `up` prints after (a closed pipe would end it).
+    std::thread::spawn(move || for _ in lines {});
     let udp = udp.expect("zenarm up prints the bridge's address");
     let o = zenarm(&["demo", "legacy-circle", "--udp", &udp, "--connect", &endpoint, "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
