@@ -540,4 +540,49 @@ mod tests {
         // 30 % loss events, each taking 2: about 46 % of datagrams (p/(1+p) · 2 ≈ 0.46).
         assert!((350..=570).contains(&lost), "{lost}");
     }
+
+    #[test]
+    fn the_bandwidth_cap_spaces_chunks_and_tcp_keeps_its_order() {
+        let t0 = Instant::now();
+        // 80 kbit/s: a 1 000-byte chunk takes 100 ms on the wire.
+        let mut s = Shaper::new(Impairment { bandwidth_bps: Some(80_000), ..Impairment::delay(5.0, 4.0) }, t0, 0);
+        let mut last = t0;
+        for i in 0..10 {
+            let (t, stalled) = s.tcp(t0 + Duration::from_millis(i), 1000);
+            assert!(!stalled);
+            assert!(t >= last, "TCP order kept");
+            if i > 0 {
+                assert!(t - last >= Duration::from_millis(99), "chunk {i} only {:?} after the last", t - last);
+            }
+            last = t;
+        }
+    }
+
+    #[test]
+    fn reordering_lets_later_datagrams_pass_and_outages_drop() {
+        let t0 = Instant::now();
+        let ms = Duration::from_millis;
+        let imp = Impairment { reorder: 0.5, outages: vec![(ms(100), ms(200))], ..Impairment::delay(10.0, 0.0) };
+        let mut s = Shaper::new(imp, t0, 3);
+        let mut times = Vec::new();
+        for i in 0..50u64 {
+            match s.udp(t0 + ms(i), 24) {
+                Fate::Deliver(t) => times.push(t),
+                Fate::Drop => panic!("no loss configured before the outage"),
+            }
+        }
+        let passed = times.windows(2).filter(|w| w[1] < w[0]).count();
+        assert!(passed > 5, "only {passed} datagrams overtaken");
+        assert!(matches!(s.udp(t0 + ms(150), 24), Fate::Drop), "sent during the outage");
+        assert!(matches!(s.udp(t0 + ms(250), 24), Fate::Deliver(_)));
+    }
+
+    #[test]
+    fn a_tcp_loss_stalls_instead_of_dropping() {
+        let t0 = Instant::now();
+        let mut s = Shaper::new(Impairment { loss: 1.0, ..Impairment::delay(1.0, 0.0) }, t0, 0);
+        let (t, stalled) = s.tcp(t0, 100);
+        assert!(stalled);
+        assert!(t - t0 >= Duration::from_millis(200));
+    }
 }
