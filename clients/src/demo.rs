@@ -35,14 +35,16 @@ const RADIUS: f64 = 0.050;
 const POINTS: usize = 600;
 const CLIENT: &str = "zenarm-demo";
 
-struct Client<'a> {
-    s: &'a zenoh::Session,
-    robot: &'a str,
-    lease: u64,
+/// A lease holder's commands.
+pub(crate) struct Client<'a> {
+    pub(crate) s: &'a zenoh::Session,
+    pub(crate) robot: &'a str,
+    pub(crate) lease: u64,
 }
 
 impl Client<'_> {
-    async fn cmd(&self, verb: &str, req: CommandRequest) -> Result<()> {
+    /// One command; a refusal is an error with the controller's words.
+    pub(crate) async fn cmd(&self, verb: &str, req: CommandRequest) -> Result<()> {
         let req = CommandRequest { lease: Some(self.lease), ..req };
         let replies = self
             .s
@@ -66,7 +68,18 @@ impl Client<'_> {
 }
 
 async fn lease(s: &zenoh::Session, robot: &str, action: LeaseAction, lease: Option<u64>) -> Result<LeaseReply> {
-    let req = LeaseRequest { v: VERSION, action, client: CLIENT.into(), lease, ttl_ms: Some(1000.0) };
+    lease_as(s, robot, CLIENT, action, lease).await
+}
+
+/// A lease request as `client`.
+pub(crate) async fn lease_as(
+    s: &zenoh::Session,
+    robot: &str,
+    client: &str,
+    action: LeaseAction,
+    lease: Option<u64>,
+) -> Result<LeaseReply> {
+    let req = LeaseRequest { v: VERSION, action, client: client.into(), lease, ttl_ms: Some(1000.0) };
     let replies = s
         .get(keys::cmd(robot, "lease"))
         .payload(encode(&req))
@@ -86,8 +99,9 @@ async fn lease(s: &zenoh::Session, robot: &str, action: LeaseAction, lease: Opti
 }
 
 /// The controller's state, as it arrives.
-struct Watch {
-    rx: tokio::sync::watch::Receiver<Option<StateMsg>>,
+/// The controller's state, as it arrives.
+pub(crate) struct Watch {
+    pub(crate) rx: tokio::sync::watch::Receiver<Option<StateMsg>>,
     task: tokio::task::JoinHandle<()>,
 }
 
@@ -98,7 +112,7 @@ impl Drop for Watch {
 }
 
 impl Watch {
-    async fn new(s: &zenoh::Session, robot: &str) -> Result<Self> {
+    pub(crate) async fn new(s: &zenoh::Session, robot: &str) -> Result<Self> {
         let sub = s.declare_subscriber(keys::state(robot)).await.map_err(|e| anyhow!("zenoh: {e}"))?;
         let (tx, rx) = tokio::sync::watch::channel::<Option<StateMsg>>(None);
         let task = tokio::spawn(async move {
@@ -111,21 +125,26 @@ impl Watch {
         Ok(Self { rx, task })
     }
 
-    async fn first(&self) -> Result<StateMsg> {
-        let end = Instant::now() + Duration::from_secs(10);
+    pub(crate) async fn first(&self) -> Result<StateMsg> {
+        let end = Instant::now() + Duration::from_secs(5);
         loop {
             if let Some(m) = self.rx.borrow().clone() {
                 return Ok(m);
             }
             if Instant::now() > end {
-                bail!("no controller state within 10 s: is `zenarm up` running?");
+                bail!("no controller state within 5 s: is `zenarm up` running (or --connect pointing at it)?");
             }
             tokio::time::sleep(Duration::from_millis(20)).await;
         }
     }
 
     /// Waits until `pred` holds; a latched stop on the way is an error.
-    async fn wait(&self, what: &str, secs: f64, pred: fn(&serde_json::Value) -> bool) -> Result<serde_json::Value> {
+    pub(crate) async fn wait(
+        &self,
+        what: &str,
+        secs: f64,
+        pred: fn(&serde_json::Value) -> bool,
+    ) -> Result<serde_json::Value> {
         let end = Instant::now() + Duration::from_secs_f64(secs);
         loop {
             if let Some(m) = self.rx.borrow().as_ref() {
@@ -144,19 +163,24 @@ impl Watch {
     }
 }
 
-type Heartbeat = (LeaseReply, tokio::sync::watch::Sender<bool>, tokio::task::JoinHandle<()>);
+pub(crate) type Heartbeat = (LeaseReply, tokio::sync::watch::Sender<bool>, tokio::task::JoinHandle<()>);
 
 /// Acquires control and keeps it with a heartbeat at 4× the lease's rate.
 async fn take_control(s: &zenoh::Session, robot: &str) -> Result<Heartbeat> {
-    let l = lease(s, robot, LeaseAction::Acquire, None).await?;
+    take_control_as(s, robot, CLIENT).await
+}
+
+/// Acquires control as `client` and keeps it with a heartbeat.
+pub(crate) async fn take_control_as(s: &zenoh::Session, robot: &str, client: &str) -> Result<Heartbeat> {
+    let l = lease_as(s, robot, client, LeaseAction::Acquire, None).await?;
     let (hb_stop, mut hb_rx) = tokio::sync::watch::channel(false);
-    let (hs, hr, hl) = (s.clone(), robot.to_string(), l.lease);
+    let (hs, hr, hl, hc) = (s.clone(), robot.to_string(), l.lease, client.to_string());
     let heartbeat = tokio::spawn(async move {
         loop {
             tokio::select! {
                 _ = hb_rx.changed() => break,
                 _ = tokio::time::sleep(Duration::from_millis(250)) => {
-                    let _ = lease(&hs, &hr, LeaseAction::Heartbeat, Some(hl)).await;
+                    let _ = lease_as(&hs, &hr, &hc, LeaseAction::Heartbeat, Some(hl)).await;
                 }
             }
         }

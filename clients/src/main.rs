@@ -6,6 +6,7 @@
 use std::path::PathBuf;
 
 mod demo;
+mod robot;
 mod sim;
 
 use anyhow::{Context, Result, bail};
@@ -99,6 +100,78 @@ enum Command {
         /// print its radius error, and keep serving.
         #[arg(long)]
         demo: bool,
+    },
+    /// The controller's state: live, updating in place (Ctrl-C ends), or once.
+    Status {
+        #[command(flatten)]
+        at: ConnectArgs,
+        /// Print once and exit.
+        #[arg(long)]
+        once: bool,
+        /// Print the state message as JSON (once).
+        #[arg(long)]
+        json: bool,
+    },
+    /// Power the drives on or off.
+    Power {
+        /// on or off.
+        #[arg(value_parser = ["on", "off"])]
+        state: String,
+        #[command(flatten)]
+        at: ConnectArgs,
+    },
+    /// Home every axis (needed once after power-on).
+    Home {
+        #[command(flatten)]
+        at: ConnectArgs,
+    },
+    /// Operating mode: t1 (reduced speed, enabling device) or auto.
+    Mode {
+        /// t1 or auto.
+        #[arg(value_parser = ["t1", "auto"])]
+        mode: String,
+        #[command(flatten)]
+        at: ConnectArgs,
+    },
+    /// Clear a latched stop once its cause is gone.
+    Reset {
+        #[command(flatten)]
+        at: ConnectArgs,
+    },
+    /// Press the (simulated) emergency stop, or release it.
+    Estop {
+        /// Release it.
+        #[arg(long)]
+        release: bool,
+        #[command(flatten)]
+        at: ConnectArgs,
+    },
+    /// Joint move to six angles (degrees), all axes arriving together.
+    MoveJ {
+        /// q1 … q6 in degrees.
+        #[arg(allow_negative_numbers = true, num_args = 6, required = true)]
+        joints: Vec<f64>,
+        /// Fraction of the joint speed limits, (0, 1].
+        #[arg(long, default_value_t = 0.5)]
+        speed: f64,
+        #[command(flatten)]
+        at: ConnectArgs,
+    },
+    /// Straight-line move of the flange to x y z (mm) roll pitch yaw (deg), IK on the kinematics node.
+    MoveL {
+        /// x y z roll pitch yaw.
+        #[arg(allow_negative_numbers = true, num_args = 6, required = true)]
+        pose: Vec<f64>,
+        /// TCP speed (mm/s).
+        #[arg(long, default_value_t = 100.0)]
+        speed_mm_s: f64,
+        #[command(flatten)]
+        at: ConnectArgs,
+    },
+    /// Controlled stop (anyone may stop the robot).
+    Stop {
+        #[command(flatten)]
+        at: ConnectArgs,
     },
     /// Client demos against a running controller (`zenarm up`).
     Demo {
@@ -196,6 +269,31 @@ enum BridgeCommand {
         #[arg(long, conflicts_with = "connect")]
         zenoh_config: Option<PathBuf>,
     },
+}
+
+#[derive(Args)]
+struct ConnectArgs {
+    /// The controller's zenoh endpoint (default tcp/127.0.0.1:7447).
+    #[arg(long)]
+    connect: Option<String>,
+    /// A zenoh configuration file (e.g. config/secure/operator.json5).
+    #[arg(long, conflicts_with = "connect")]
+    zenoh_config: Option<PathBuf>,
+}
+
+fn robot_command(at: ConnectArgs, cmd: robot::Robot) -> Result<()> {
+    use zenarm_nodes::net::{DEFAULT_LISTEN, NetConfig};
+    let net = match at.zenoh_config {
+        Some(p) => NetConfig { listen: vec![], connect: vec![], config_file: Some(p) },
+        None => NetConfig::connect_to(at.connect.unwrap_or_else(|| DEFAULT_LISTEN.to_string())),
+    };
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    rt.block_on(async move {
+        let s = zenoh::open(net.to_zenoh()?).await.map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+        let r = robot::run(&s, "rx60", cmd).await;
+        let _ = s.close().await;
+        r
+    })
 }
 
 #[derive(Args)]
@@ -833,7 +931,18 @@ fn kinematics_node(
     })
 }
 
-fn main() -> Result<()> {
+fn main() -> std::process::ExitCode {
+    // Errors in words, with their causes — never a backtrace (whatever RUST_BACKTRACE says).
+    match run_cli() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("Error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run_cli() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
         Command::Fk { robot, joints, rad, json } => fk(&robot, &joints, rad, json),
@@ -859,6 +968,15 @@ fn main() -> Result<()> {
         }
         Command::Controller { node } => serve(node, false, false, None),
         Command::Netem { protocol, link } => netem(&protocol, &link),
+        Command::Status { at, once, json } => robot_command(at, robot::Robot::Status { once, json }),
+        Command::Power { state, at } => robot_command(at, robot::Robot::Power(state == "on")),
+        Command::Home { at } => robot_command(at, robot::Robot::Home),
+        Command::Mode { mode, at } => robot_command(at, robot::Robot::Mode(mode)),
+        Command::Reset { at } => robot_command(at, robot::Robot::Reset),
+        Command::Estop { release, at } => robot_command(at, robot::Robot::Estop { release }),
+        Command::MoveJ { joints, speed, at } => robot_command(at, robot::Robot::MoveJ { joints, speed }),
+        Command::MoveL { pose, speed_mm_s, at } => robot_command(at, robot::Robot::MoveL { pose, speed_mm_s }),
+        Command::Stop { at } => robot_command(at, robot::Robot::Stop),
         Command::Demo { which: DemoCommand::LegacyCircle { udp, connect, json } } => legacy_circle(udp, connect, json),
         Command::Bridge { which: BridgeCommand::Udp { udp, connect, zenoh_config } } => {
             bridge_udp(&udp, connect, zenoh_config)

@@ -33,7 +33,26 @@ fn readme_commands_run() {
         let cmd = rest.split('#').next().unwrap_or("").trim();
         let cmd = cmd.split('>').next().unwrap_or("").trim(); // drop a shell redirection
         let mut args: Vec<&str> = cmd.split_whitespace().collect();
-        if matches!(args.first(), Some(&"kinematics" | &"up" | &"controller" | &"demo" | &"bridge" | &"netem")) {
+        if matches!(
+            args.first(),
+            Some(
+                &"kinematics"
+                    | &"up"
+                    | &"controller"
+                    | &"demo"
+                    | &"bridge"
+                    | &"netem"
+                    | &"status"
+                    | &"power"
+                    | &"home"
+                    | &"mode"
+                    | &"reset"
+                    | &"estop"
+                    | &"move-j"
+                    | &"move-l"
+                    | &"stop"
+            )
+        ) {
             // Nodes run until Ctrl-C and demos need them: `kinematics_node_process_answers_over_zenoh`,
             // `up_serves_state_and_kinematics`, `up_demo_draws_the_circle_through_remote_ik` and
             // `secure_deployment_runs_as_separate_processes` run them.
@@ -470,4 +489,86 @@ fn netem_delays_traffic_and_refuses_other_addresses() {
     let o = zenarm(&["netem", "udp", "--listen", "0.0.0.0:7000", "--upstream", "127.0.0.1:7001"]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("loopback endpoints only"), "{}", stderr(&o));
+}
+
+/// The robot commands against `zenarm up`: each one's happy path and its clearest error.
+#[test]
+fn robot_commands_drive_the_robot_and_say_what_to_do_next() {
+    let port = zenarm_nodes::net::free_loopback_port().expect("port");
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let _up = Killed(
+        Command::new(env!("CARGO_BIN_EXE_zenarm"))
+            .args(["up", "--no-realtime", "--listen", &ep, "--udp-listen", "127.0.0.1:0"])
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .expect("spawn zenarm up"),
+    );
+    let z = |args: &[&str]| {
+        let mut a = args.to_vec();
+        a.extend(["--connect", &ep]);
+        zenarm(&a)
+    };
+    let ok = |args: &[&str]| {
+        let o = z(args);
+        assert!(o.status.success(), "`zenarm {}` failed: {}", args.join(" "), stderr(&o));
+        stdout(&o)
+    };
+    let state = || -> serde_json::Value { serde_json::from_str(ok(&["status", "--json"]).trim()).expect("JSON state") };
+    // Wait for the controller (bounded).
+    let mut up = false;
+    for _ in 0..50 {
+        if z(&["status", "--once"]).status.success() {
+            up = true;
+            break;
+        }
+    }
+    assert!(up, "zenarm up did not come up");
+    assert!(ok(&["status", "--once"]).contains("disabled"));
+    // Not homed yet: the error says what to do next.
+    let o = z(&["move-j", "0", "30", "90", "0", "45", "0"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("run `zenarm home`"), "{}", stderr(&o));
+    assert!(ok(&["power", "on"]).contains("next: `zenarm home`"));
+    ok(&["home"]);
+    ok(&["mode", "t1"]);
+    assert!(ok(&["move-j", "10", "30", "90", "0", "45", "0", "--speed", "0.8"]).starts_with("done"));
+    let s = state();
+    let q1 = s["state"]["joints"][0].as_f64().expect("joint 1").to_degrees();
+    assert!((q1 - 10.0).abs() < 0.1, "joint 1 at {q1}°");
+    assert!(ok(&["move-l", "400", "0", "350", "180", "0", "0", "--speed-mm-s", "150"]).starts_with("done"));
+    let tcp: Vec<f64> = state()["state"]["tcp_m"].as_array().expect("tcp").iter().filter_map(|v| v.as_f64()).collect();
+    assert!((tcp[0] - 0.4).abs() < 1e-3 && tcp[1].abs() < 1e-3 && (tcp[2] - 0.35).abs() < 1e-3, "{tcp:?}");
+    // An unreachable target is refused before anything moves.
+    let o = z(&["move-l", "2000", "0", "350", "180", "0", "0"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("not reachable"), "{}", stderr(&o));
+    // Single point of control: while one invocation moves the robot, another is refused
+    // (and told who holds it); `stop` works for anyone.
+    let mut mover = Killed(
+        Command::new(env!("CARGO_BIN_EXE_zenarm"))
+            .args(["move-j", "-60", "30", "90", "0", "45", "0", "--speed", "0.05", "--connect", &ep])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .expect("spawn move-j"),
+    );
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let o = z(&["power", "off"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("controlled by zenarm-cli"), "{}", stderr(&o));
+    assert!(ok(&["stop"]).contains("stopped"));
+    let _ = mover.0.wait();
+    // Emergency stop: the robot stops, says why, and needs release + reset.
+    assert!(ok(&["estop"]).contains("zenarm reset"));
+    assert!(ok(&["status", "--once"]).contains("STOPPED: emergency-stop"));
+    let o = z(&["reset"]);
+    assert!(!o.status.success(), "reset while the e-stop is pressed must be refused");
+    ok(&["estop", "--release"]);
+    ok(&["reset"]);
+    assert!(ok(&["stop"]).contains("nothing is moving"));
+    // No controller: a clear error.
+    let other = format!("tcp/127.0.0.1:{}", zenarm_nodes::net::free_loopback_port().expect("port"));
+    let o = zenarm(&["status", "--once", "--connect", &other]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("is `zenarm up` running"), "{}", stderr(&o));
 }
