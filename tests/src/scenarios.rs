@@ -603,7 +603,33 @@ async fn run_kinematics(s: &Scenario) -> Result<Outcome, String> {
         proxy.impair(s.link.clone())?;
     }
     let from = rig.len();
-    rig.command("move_linear", mv.clone()).await?;
+    if let Err(e) = rig.command("move_linear", mv.clone()).await {
+        // Over a lossy best-effort link the end-of-path check itself may go unanswered: the
+        // controller refuses the move before anything moves — a stop with its reason.
+        if !e.contains("no kinematics node") {
+            return Err(e);
+        }
+        let stats = proxy.stats();
+        let _ = kstop.send(true);
+        return Ok(Outcome {
+            name: s.name.to_string(),
+            pair: s.pair,
+            expect: s.expect,
+            lookahead_ms: s.lookahead_ms,
+            result: Expect::Stops,
+            cause: Some("refused before moving (no answer from the kinematics node)".into()),
+            setpoint_rate_hz: 0.0,
+            starved: 0,
+            path_dev_mm: 0.0,
+            joint_step_ratio: rig.step_ratio(&rig.since(from)),
+            latency_p50_ms: f64::NAN,
+            latency_p99_ms: f64::NAN,
+            resumed_only_on_command: None,
+            resumed_move_completed: None,
+            max_queue: stats.max_queue.load(std::sync::atomic::Ordering::Relaxed),
+            impaired: stats.dropped.load(std::sync::atomic::Ordering::Relaxed),
+        });
+    }
     if !s.impair_after.is_zero() {
         tokio::time::sleep(s.impair_after).await;
         proxy.impair(s.link.clone())?;
