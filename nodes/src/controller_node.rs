@@ -626,6 +626,7 @@ async fn start_linear(
             let sent = Instant::now();
             tokio::spawn(async move { (batch_within(&session, &key, &req, timeout).await, sent.elapsed()) })
         };
+        let debug = std::env::var_os("ZENARM_DEBUG_PIPELINE").is_some(); // once per motion
         let mut prev: Option<[f64; 6]> = None;
         // A batch covers half the look-ahead, or two of the slowest recent round trips if
         // that is more (the first: of the end-of-path check), so that the loop does not run
@@ -651,7 +652,7 @@ async fn start_linear(
             rtts[k % rtts.len()] = rtt;
             k += 1;
             let slowest = rtts.iter().max().copied().unwrap_or(rtt);
-            if std::env::var_os("ZENARM_DEBUG_PIPELINE").is_some() {
+            if debug {
                 eprintln!("pipeline: batch at {from}: {} poses in {:.1} ms", r.results.len(), rtt.as_secs_f64() * 1e3);
             }
             let next = from + r.results.len();

@@ -5,55 +5,18 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // test code
 
-use std::time::{Duration, Instant};
+mod common;
 
+use std::time::Duration;
+
+use common::{cmd, joints, spawn_kin, wait};
 use zenarm_controller::config::ControllerConfig;
 use zenarm_kinematics::model::presets;
 use zenarm_nodes::controller_node;
-use zenarm_nodes::kinematics_node::{self, SolverKind};
 use zenarm_nodes::net::{NetConfig, free_loopback_port};
-use zenarm_wire::codec::{decode, encode};
+use zenarm_wire::codec::decode;
 use zenarm_wire::keys;
 use zenarm_wire::msg::*;
-
-type StateRx = tokio::sync::watch::Receiver<Option<StateMsg>>;
-
-fn spawn_kin(node: &zenoh::Session) -> tokio::sync::watch::Sender<bool> {
-    let (stop, mut rx) = tokio::sync::watch::channel(false);
-    let s = node.clone();
-    let solver = SolverKind::Analytic.build(presets::rx60()).unwrap();
-    tokio::spawn(async move {
-        kinematics_node::run(s, "rx60", solver, async move {
-            let _ = rx.changed().await;
-        })
-        .await
-        .unwrap();
-    });
-    stop
-}
-
-async fn cmd(c: &zenoh::Session, verb: &str, req: &impl zenarm_wire::Message) -> Vec<u8> {
-    let replies = c.get(keys::cmd("rx60", verb)).payload(encode(req)).timeout(Duration::from_secs(3)).await.unwrap();
-    let r = replies.recv_async().await.unwrap();
-    r.result().unwrap().payload().to_bytes().into_owned()
-}
-
-async fn wait(st: &StateRx, secs: f64, mut pred: impl FnMut(&serde_json::Value) -> bool) -> serde_json::Value {
-    let end = Instant::now() + Duration::from_secs_f64(secs);
-    loop {
-        if let Some(m) = st.borrow().clone() {
-            if pred(&m.state) {
-                return m.state;
-            }
-        }
-        assert!(Instant::now() < end, "not reached: {:?}", st.borrow().as_ref().map(|m| &m.state));
-        tokio::time::sleep(Duration::from_millis(5)).await;
-    }
-}
-
-fn joints(s: &serde_json::Value) -> Vec<f64> {
-    s["joints"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect()
-}
 
 #[tokio::test(flavor = "multi_thread")]
 async fn linear_moves_through_the_remote_node_and_a_lost_node_stops_the_robot() {
