@@ -19,7 +19,7 @@
 //! The control thread never waits on the network: commands reach it through a channel it
 //! polls without blocking, and it hands out its state through a slot it only `try_lock`s.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -101,7 +101,12 @@ struct Shared {
     stop: AtomicBool,
     /// The id of the last Cartesian motion the control loop ended (completed or stopped):
     /// its producer and any older one stop solving and handing over.
-    ended: std::sync::atomic::AtomicU64,
+    ended: AtomicU64,
+    /// How many times the group has halted (a stop began, or power went off). Client
+    /// set-points carry the count at their arrival; the control loop drops those that
+    /// arrived before the latest halt, so a stop is never followed by motion from
+    /// set-points that were already on their way (or queued for IK) when it began.
+    halts: AtomicU64,
 }
 
 fn json<M: Message>() -> Encoding {
@@ -169,12 +174,14 @@ pub async fn run_with(
         snapshot: Mutex::new(None),
         inputs: Mutex::new(SafetyInputs::all_clear()),
         stop: AtomicBool::new(false),
-        ended: std::sync::atomic::AtomicU64::new(0),
+        ended: AtomicU64::new(0),
+        halts: AtomicU64::new(0),
     });
     let (tx, rx) = mpsc::channel::<Request>();
     let (pipe_tx, pipe_rx) = mpsc::sync_channel::<Pipe>(lookahead);
     // Client joint set-points: bounded; the control thread takes the newest each cycle.
-    let (stream_tx, stream_rx) = mpsc::sync_channel::<[f64; 6]>(64);
+    // Each carries the halt count at its arrival (see `Shared::halts`).
+    let (stream_tx, stream_rx) = mpsc::sync_channel::<(u64, [f64; 6])>(64);
     let period = cfg.period_ns;
     let cfg_stream_timeout_ms = cfg.stream_timeout_ms;
     let sh = shared.clone();
@@ -197,6 +204,8 @@ pub async fn run_with(
             let mut pending_end = false;
             let mut stats = PipelineStats::default();
             let mut started_at = 0u64;
+            let mut halts = 0u64;
+            let mut halted = true;
             run_fixed_rate(period, u64::MAX, spin, &sh.stop, |deadline| {
                 let t = deadline - *t0.get_or_insert(deadline) + period;
                 if let Ok(i) = sh.inputs.try_lock() {
@@ -219,8 +228,9 @@ pub async fn run_with(
                     };
                     let _ = r.reply.send(res.map_err(|e| e.to_string()));
                 }
-                // The remote-IK pipeline: one set-point per cycle while its motion is active.
                 use zenarm_controller::group::GroupState as G;
+                note_halt(c.group_state(), &mut halted, &mut halts, &sh.halts);
+                // The remote-IK pipeline: one set-point per cycle while its motion is active.
                 if matches!(c.group_state(), G::Stopping | G::ErrorStop | G::Disabled) {
                     if let Some(id) = active.take() {
                         sh.ended.fetch_max(id, Ordering::Relaxed);
@@ -228,8 +238,10 @@ pub async fn run_with(
                 }
                 // The client's joint stream: the newest set-point of this cycle, if any.
                 let mut newest = None;
-                while let Ok(q) = stream_rx.try_recv() {
-                    newest = Some(q);
+                while let Ok((h, q)) = stream_rx.try_recv() {
+                    if h == halts {
+                        newest = Some(q);
+                    }
                 }
                 if let Some(q) = newest {
                     let _ = c.stream_setpoint(&q, None, SetpointSource::Client, t);
@@ -270,6 +282,7 @@ pub async fn run_with(
                     pending_end = false;
                 }
                 c.step(t);
+                note_halt(c.group_state(), &mut halted, &mut halts, &sh.halts);
                 n += 1;
                 if n % 10 == 0 {
                     if let Ok(mut g) = sh.snapshot.try_lock() {
@@ -310,7 +323,7 @@ pub async fn run_with(
     let lease = Arc::new(Mutex::new(Lease::default()));
     let solver = Arc::new(Mutex::new("analytic".to_string()));
     // The Cartesian client stream: poses → batch IK on the selected node → joint stream.
-    let (pose_tx, pose_rx) = tokio::sync::mpsc::channel::<Pose>(256);
+    let (pose_tx, pose_rx) = tokio::sync::mpsc::channel::<(u64, Pose)>(256);
     let pose_task = tokio::spawn(pose_stream(
         session.clone(),
         robot.to_string(),
@@ -389,7 +402,7 @@ pub async fn run_with(
                     last_seq = (m.lease, m.seq);
                     let mut q = [0.0; 6];
                     q.copy_from_slice(&m.joints);
-                    let _ = stream_tx.try_send(q);
+                    let _ = stream_tx.try_send((shared.halts.load(Ordering::Acquire), q));
                 }
             }
             s = pose_sub.recv_async() => {
@@ -400,7 +413,7 @@ pub async fn run_with(
                 if holder == Some(m.lease) && newer {
                     if let Ok(p) = m.pose.to_pose() {
                         last_pose_seq = (m.lease, m.seq);
-                        let _ = pose_tx.try_send(p);
+                        let _ = pose_tx.try_send((shared.halts.load(Ordering::Acquire), p));
                     }
                 }
             }
@@ -693,6 +706,17 @@ async fn start_linear(
     CommandReply::ok()
 }
 
+/// Counts a halt when the group has just entered a stop, error stop or power-off.
+fn note_halt(g: zenarm_controller::group::GroupState, halted: &mut bool, halts: &mut u64, shared: &AtomicU64) {
+    use zenarm_controller::group::GroupState as G;
+    let now = matches!(g, G::Stopping | G::ErrorStop | G::Disabled);
+    if now && !*halted {
+        *halts += 1;
+        shared.store(*halts, Ordering::Release);
+    }
+    *halted = now;
+}
+
 /// Puts one message into the look-ahead buffer: at once while it has room (a solved batch
 /// goes in as one burst, so the loop never sees a gap between its points), polling every
 /// 0.5 ms while it is full. `false` when the control thread has gone.
@@ -726,8 +750,8 @@ async fn pose_stream(
     robot: String,
     shared: Arc<Shared>,
     solver: Arc<Mutex<String>>,
-    mut rx: tokio::sync::mpsc::Receiver<Pose>,
-    joints: mpsc::SyncSender<[f64; 6]>,
+    mut rx: tokio::sync::mpsc::Receiver<(u64, Pose)>,
+    joints: mpsc::SyncSender<(u64, [f64; 6])>,
     control: mpsc::Sender<Request>,
     timeout: Duration,
 ) {
@@ -738,13 +762,21 @@ async fn pose_stream(
     };
     let mut last: Option<[f64; 6]> = None;
     while let Some(first) = rx.recv().await {
-        let mut poses = vec![PoseMsg::from_pose(&first)];
-        while poses.len() < BATCH {
+        let mut batch = vec![first];
+        while batch.len() < BATCH {
             match rx.try_recv() {
-                Ok(p) => poses.push(PoseMsg::from_pose(&p)),
+                Ok(p) => batch.push(p),
                 Err(_) => break,
             }
         }
+        // Poses that arrived before the latest stop are not solved: the stop discarded them.
+        let halts = shared.halts.load(Ordering::Acquire);
+        batch.retain(|(h, _)| *h == halts);
+        if batch.is_empty() {
+            last = None;
+            continue;
+        }
+        let poses: Vec<PoseMsg> = batch.iter().map(|(_, p)| PoseMsg::from_pose(p)).collect();
         let Some((snap, _, _)) = shared.snapshot.lock().ok().and_then(|g| g.clone()) else { continue };
         if !matches!(snap.group, GroupState::Standby | GroupState::Moving) {
             last = None; // stopped or not powered: the set-points would be refused anyway
@@ -774,7 +806,7 @@ async fn pose_stream(
                 (IkStatusMsg::Exact, Some(j)) if j.len() == 6 => {
                     let mut q = [0.0; 6];
                     q.copy_from_slice(j);
-                    let _ = joints.try_send(q);
+                    let _ = joints.try_send((halts, q));
                     last = Some(q);
                 }
                 _ => {

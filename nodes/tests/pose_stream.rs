@@ -119,3 +119,70 @@ async fn a_streamed_circle_is_followed_and_bad_streams_stop_in_a_controlled_way(
     assert_ne!(s["group"], "moving");
     let _ = cstop.send(true);
 }
+
+/// A stop discards the poses already on their way: with IK answers 40 ms late (a relay
+/// queryable in front of the analytic node), stopping right after the last pose leaves
+/// solutions in flight. They must not start the robot again after the stop ramp.
+#[tokio::test(flavor = "multi_thread")]
+async fn a_stop_is_not_followed_by_motion_from_poses_solved_after_it() {
+    let ep = format!("tcp/127.0.0.1:{}", free_loopback_port().unwrap());
+    let node =
+        zenoh::open(NetConfig { listen: vec![ep.clone()], connect: vec![], config_file: None }.to_zenoh().unwrap())
+            .await
+            .unwrap();
+    let cstop = spawn_controller(&node, None);
+    let _kin = spawn_kin(&node);
+    // The slow solver: forwards each batch to the analytic node and answers 40 ms late.
+    let relay = node.declare_queryable("zenarm/rx60/kin/slow/ik_batch").await.unwrap();
+    let rs = node.clone();
+    tokio::spawn(async move {
+        while let Ok(q) = relay.recv_async().await {
+            let rs = rs.clone();
+            tokio::spawn(async move {
+                let body = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+                tokio::time::sleep(Duration::from_millis(40)).await;
+                let replies = rs.get("zenarm/rx60/kin/analytic/ik_batch").payload(body).await.unwrap();
+                if let Ok(r) = replies.recv_async().await {
+                    if let Ok(s) = r.result() {
+                        let _ = q.reply(q.key_expr().clone(), s.payload().to_bytes().into_owned()).await;
+                    }
+                }
+            });
+        }
+    });
+    let client = zenoh::open(NetConfig::connect_to(ep).to_zenoh().unwrap()).await.unwrap();
+    let (st, history) = watch_state(&client).await;
+    wait(&st, 5.0, |_| true).await;
+    let lease = acquire(&client, "streamer").await.unwrap().lease;
+    let _alive = keep_alive(&client, "streamer", lease);
+    let s0 = power_and_home(&client, &st, lease).await;
+    let r =
+        command(&client, "select_solver", lease, CommandRequest { solver: Some("slow".into()), ..Default::default() })
+            .await;
+    assert!(r.ok, "{r:?}");
+    let m = presets::rx60();
+    let start = m.fk(&joints(&s0)).unwrap();
+    for seq in 1..=30u64 {
+        let p = Pose::from_parts(
+            Translation3::from(start.translation.vector + Vector3::new(0.0, 0.0, -0.0002 * seq as f64)),
+            start.rotation,
+        );
+        send_pose(&client, lease, seq, &p).await;
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    // Stop at once: the last batches are still being solved.
+    assert!(command(&client, "stop", lease, CommandRequest::default()).await.ok);
+    let stopped = wait(&st, 2.0, |s| s["group"] == "standby").await;
+    let t_stop = stopped["time_ns"].as_f64().unwrap();
+    let n0 = history.lock().unwrap().len();
+    tokio::time::sleep(Duration::from_millis(400)).await;
+    let after = wait(&st, 1.0, |_| true).await;
+    assert!(after["time_ns"].as_f64().unwrap() > t_stop + 3e8, "{after}");
+    assert_eq!(after["group"], "standby", "the robot moved again after the stop: {after}");
+    assert!(after["latched"].is_null(), "{after}");
+    let h = history.lock().unwrap().clone();
+    let q_stop = joints(&stopped);
+    let drift = h[n0..].iter().flat_map(|q| q.iter().zip(&q_stop).map(|(a, b)| (a - b).abs())).fold(0.0, f64::max);
+    assert!(drift < 1e-4, "joints moved by {drift} rad after the stop");
+    let _ = cstop.send(true);
+}
