@@ -14,6 +14,7 @@
 //! | [`group`] | axis and group states (PLCopen) |
 //! | [`safety`] | safety inputs, modes, stop categories and causes |
 //! | [`motion`] | motion sources: synchronised joint moves, set-point streams |
+//! | [`program`] | G-code programs: parser, path planner, check |
 //! | [`controller`] | the control cycle: supervision, interpolation, stops |
 //! | [`rt`] | the fixed-rate loop: absolute deadlines, real-time scheduling, jitter statistics |
 //! | [`sim`] | a ready simulated RX60 |
@@ -26,6 +27,7 @@ pub mod drive;
 pub mod error;
 pub mod group;
 pub mod motion;
+pub mod program;
 pub mod rt;
 pub mod safety;
 pub mod sim;
