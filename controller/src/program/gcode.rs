@@ -351,7 +351,7 @@ impl Program {
     /// ```
     /// use zenarm_controller::program::gcode::{Command, Program};
     /// let p = Program::parse("G90\nG01 X100 Y300 Z30 A30 B40 C00 SEG=5 F6000\nM30\n").unwrap();
-    /// assert_eq!(p.blocks.len(), 2);
+    /// assert_eq!(p.blocks.len(), 3); // G90, the move, the end
     /// let e = Program::parse("G01 X100 R5\n").unwrap_err();
     /// assert_eq!((e.line, e.col), (1, 10));
     /// ```
