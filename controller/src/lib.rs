@@ -19,12 +19,14 @@
 //! | [`rt`] | the fixed-rate loop: absolute deadlines, real-time scheduling, jitter statistics |
 //! | [`sim`] | a ready simulated RX60 |
 //! | [`error`] | command and configuration errors |
+//! | [`feed`] | the feed hold: pause and resume along a path |
 
 pub mod clock;
 pub mod config;
 pub mod controller;
 pub mod drive;
 pub mod error;
+pub mod feed;
 pub mod group;
 pub mod motion;
 pub mod program;

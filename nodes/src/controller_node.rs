@@ -27,6 +27,7 @@ use std::time::{Duration, Instant};
 use tokio::sync::oneshot;
 use zenarm_controller::config::ControllerConfig;
 use zenarm_controller::controller::Snapshot;
+use zenarm_controller::feed::{FeedHold, FeedStep};
 use zenarm_controller::motion::SetpointSource;
 use zenarm_controller::rt::{run_fixed_rate, setup_realtime};
 use zenarm_controller::safety::{Enabling, Mode, SafetyInputs, StopCause};
@@ -48,8 +49,8 @@ pub const MAX_LEASE_TTL_MS: f64 = 5000.0;
 enum Pipe {
     /// A Cartesian motion starts (its id).
     Start(u64),
-    /// One joint set-point and its feed-forward velocity, for one cycle.
-    Point(u64, [f64; 6], [f64; 6]),
+    /// One joint set-point, one control period after the previous at full feed.
+    Point(u64, [f64; 6]),
     /// The motion's last point was sent: stop on it.
     End(u64),
     /// The producer gave up (no answer in time, or a pose without a solution): once the
@@ -77,6 +78,10 @@ enum Cmd {
     Stop,
     /// A controlled stop with this cause (lease lapsed, remote IK failed).
     External(StopCause),
+    /// Feed hold of the running path: pause (`0`) or resume (`1`).
+    Feed(f64),
+    /// Decelerate along the path, then end the motion (a controlled stop on the path).
+    Abort,
 }
 
 struct Request {
@@ -183,6 +188,7 @@ pub async fn run_with(
     // Each carries the halt count at its arrival (see `Shared::halts`).
     let (stream_tx, stream_rx) = mpsc::sync_channel::<(u64, [f64; 6])>(64);
     let period = cfg.period_ns;
+    let accel = cfg.acceleration_deg_s2.map(f64::to_radians);
     let cfg_stream_timeout_ms = cfg.stream_timeout_ms;
     let sh = shared.clone();
     let control = std::thread::Builder::new()
@@ -201,11 +207,11 @@ pub async fn run_with(
             let mut t0 = None;
             let mut n = 0u64;
             let mut active: Option<u64> = None;
-            let mut pending_end = false;
             let mut stats = PipelineStats::default();
-            let mut started_at = 0u64;
             let mut halts = 0u64;
             let mut halted = true;
+            let mut feed = FeedHold::new(period as f64 * 1e-9, accel);
+            let mut aborting = false;
             run_fixed_rate(period, u64::MAX, spin, &sh.stop, |deadline| {
                 let t = deadline - *t0.get_or_insert(deadline) + period;
                 if let Ok(i) = sh.inputs.try_lock() {
@@ -215,22 +221,35 @@ pub async fn run_with(
                 for _ in 0..8 {
                     let Ok(r) = rx.try_recv() else { break };
                     let res = match r.cmd {
-                        Cmd::Power(on) => c.power(on, t),
-                        Cmd::Home => c.home(t),
-                        Cmd::Reset => c.reset(t),
-                        Cmd::Mode(m) => c.set_mode(m, t),
-                        Cmd::MoveJoint(q, f) => c.move_joints(&q, f, t),
-                        Cmd::Stop => c.stop(t),
+                        Cmd::Power(on) => c.power(on, t).map_err(|e| e.to_string()),
+                        Cmd::Home => c.home(t).map_err(|e| e.to_string()),
+                        Cmd::Reset => c.reset(t).map_err(|e| e.to_string()),
+                        Cmd::Mode(m) => c.set_mode(m, t).map_err(|e| e.to_string()),
+                        Cmd::MoveJoint(q, f) => c.move_joints(&q, f, t).map_err(|e| e.to_string()),
+                        Cmd::Stop => c.stop(t).map_err(|e| e.to_string()),
                         Cmd::External(cause) => {
                             c.external_stop(cause, t);
                             Ok(())
                         }
+                        Cmd::Feed(rate) if active.is_some() => {
+                            feed.set_target(rate);
+                            Ok(())
+                        }
+                        Cmd::Abort if active.is_some() => {
+                            feed.set_target(0.0);
+                            aborting = true;
+                            Ok(())
+                        }
+                        Cmd::Feed(_) | Cmd::Abort => {
+                            Err("no path is running (pause, resume and abort act on move_linear and programs)"
+                                .to_string())
+                        }
                     };
-                    let _ = r.reply.send(res.map_err(|e| e.to_string()));
+                    let _ = r.reply.send(res);
                 }
                 use zenarm_controller::group::GroupState as G;
                 note_halt(c.group_state(), &mut halted, &mut halts, &sh.halts);
-                // The remote-IK pipeline: one set-point per cycle while its motion is active.
+                // The remote-IK pipeline: its set-points through the feed hold while its motion is active.
                 if matches!(c.group_state(), G::Stopping | G::ErrorStop | G::Disabled) {
                     if let Some(id) = active.take() {
                         sh.ended.fetch_max(id, Ordering::Relaxed);
@@ -246,40 +265,77 @@ pub async fn run_with(
                 if let Some(q) = newest {
                     let _ = c.stream_setpoint(&q, None, SetpointSource::Client, t);
                 }
-                let got = pipe_rx.try_recv();
-                if active.is_some() && stats.points > started_at && got.is_err() {
-                    // A cycle of an active Cartesian motion with no set-point: the look-ahead ran dry.
-                    stats.starved_cycles += 1;
-                }
-                match got {
-                    Ok(Pipe::Start(id)) if c.group_state() == G::Standby => {
-                        active = Some(id);
-                        pending_end = false;
-                        stats.motions += 1;
-                        started_at = stats.points;
+                if active.is_none() {
+                    // Between motions: the next one's start (older ids' leftovers are dropped).
+                    while let Ok(m) = pipe_rx.try_recv() {
+                        let Pipe::Start(id) = m else { continue };
+                        if c.group_state() == G::Standby {
+                            active = Some(id);
+                            feed.reset();
+                            aborting = false;
+                            stats.motions += 1;
+                            stats.motion_id = id;
+                            stats.motion_points = 0;
+                        } else {
+                            sh.ended.fetch_max(id, Ordering::Relaxed); // not started: its producer stops
+                        }
+                        break;
                     }
-                    Ok(Pipe::Point(id, q, ff)) if active == Some(id) => {
-                        stats.points += 1;
-                        if c.stream_setpoint(&q, Some(&ff), SetpointSource::IkPipeline, t).is_err() {
-                            active = None;
-                            sh.ended.fetch_max(id, Ordering::Relaxed);
+                }
+                if let Some(id) = active {
+                    let mut fail = None;
+                    let before = feed.passed();
+                    let step = feed.step(|| {
+                        loop {
+                            match pipe_rx.try_recv() {
+                                Ok(Pipe::Point(p, q)) if p == id => return Ok(q),
+                                Ok(Pipe::End(p)) if p == id => return Err(true),
+                                Ok(Pipe::Fail(p, cause)) if p == id => {
+                                    fail = Some(cause);
+                                    return Err(false);
+                                }
+                                Ok(_) => continue, // a stale message of an ended motion
+                                Err(_) => return Err(false),
+                            }
+                        }
+                    });
+                    stats.points += feed.passed() - before;
+                    stats.motion_points = feed.passed();
+                    stats.held = feed.held();
+                    let mut end = false;
+                    if let Some(cause) = fail {
+                        // The producer gave up: the points before it were used.
+                        c.external_stop(cause, t);
+                        end = true;
+                    } else {
+                        match step {
+                            FeedStep::Setpoint(q, ff) => {
+                                if c.stream_setpoint(&q, Some(&ff), SetpointSource::IkPipeline, t).is_err() {
+                                    end = true;
+                                }
+                            }
+                            // No set-point: the core's IK-pipeline watchdog stops the robot in time.
+                            FeedStep::Starved => {
+                                if feed.passed() > 0 {
+                                    stats.starved_cycles += 1;
+                                }
+                            }
+                            FeedStep::Done => {
+                                let _ = c.stop(t); // on its last point (no latch)
+                                end = true;
+                            }
                         }
                     }
-                    Ok(Pipe::End(id)) if active == Some(id) => pending_end = true,
-                    Ok(Pipe::Fail(id, cause)) if active == Some(id) => {
-                        c.external_stop(cause, t);
+                    if aborting && feed.held() {
+                        let _ = c.stop(t); // at rest on the path
+                        end = true;
+                    }
+                    if end {
                         active = None;
+                        aborting = false;
+                        stats.held = false;
                         sh.ended.fetch_max(id, Ordering::Relaxed);
                     }
-                    _ => {}
-                }
-                if pending_end && active.is_some() {
-                    // The path is done: a controlled stop on its last point (no latch).
-                    let _ = c.stop(t);
-                    if let Some(id) = active.take() {
-                        sh.ended.fetch_max(id, Ordering::Relaxed);
-                    }
-                    pending_end = false;
                 }
                 c.step(t);
                 note_halt(c.group_state(), &mut halted, &mut halts, &sh.halts);
@@ -618,20 +674,66 @@ async fn start_linear(
         Some(_) => return CommandReply::err("refused", "the target is not reachable"),
         None => return CommandReply::err("refused", format!("no kinematics node `{solver_name}` answered")),
     }
-    if !hand_over(pipe, Pipe::Start(id)).await {
+    let targets: Vec<PathPoint> = (1..=steps).map(|i| PathPoint::Pose(at(i))).collect();
+    if !start_path(session, &key, shared, pipe, id, lookahead, Arc::new(targets), snap.joints, rtt0).await {
         return CommandReply::err("refused", "the control thread has stopped");
     }
-    let (session, pipe) = (session.clone(), pipe.clone());
-    let seed0 = snap.joints;
-    let shared = shared.clone();
+    CommandReply::ok()
+}
+
+/// One set-point of a path for the pipeline: a flange pose to solve, or joints as they are.
+#[derive(Debug, Clone)]
+enum PathPoint {
+    /// Solved by the kinematics node (chained, keep configuration).
+    Pose(PoseMsg),
+    /// Passed through (joint moves, dwells).
+    Joints([f64; 6]),
+}
+
+/// Starts a path in the control loop and its producer: runs of poses go to the kinematics
+/// node at `key` in chained batches, one request in flight while the previous batch is
+/// handed over; runs of joints are handed over as they are (and the first batch of the run
+/// of poses after them is asked for meanwhile, seeded by their last joints). `false` when
+/// the control thread has gone.
+#[allow(clippy::too_many_arguments)]
+async fn start_path(
+    session: &Session,
+    key: &str,
+    shared: &Arc<Shared>,
+    pipe: &mpsc::SyncSender<Pipe>,
+    id: u64,
+    lookahead: usize,
+    targets: Arc<Vec<PathPoint>>,
+    seed0: [f64; 6],
+    rtt0: Duration,
+) -> bool {
+    if !hand_over(pipe, Pipe::Start(id)).await {
+        return false;
+    }
+    let (session, pipe, shared, key) = (session.clone(), pipe.clone(), shared.clone(), key.to_string());
+    let dt = 1e-3;
+    // A request may take as long as the look-ahead covers (at least 200 ms).
+    let timeout = Duration::from_secs_f64((lookahead as f64 * 1e-3).max(0.2));
     tokio::spawn(async move {
-        // One request in flight while the previous batch is handed over; each batch sized
-        // to cover 1.5 round trips of the last one (at least BATCH, at most MAX_BATCH).
-        let request = |from: usize, n: usize, seed: Vec<f64>| {
+        let len = targets.len();
+        // The end of the run of the same kind that starts at `from`.
+        let run_end = |from: usize| {
+            let pose = matches!(targets.get(from), Some(PathPoint::Pose(_)));
+            (from..len).find(|&i| matches!(targets[i], PathPoint::Pose(_)) != pose).unwrap_or(len)
+        };
+        let request = |from: usize, n: usize, seed: [f64; 6]| {
+            let end = (from + n).min(run_end(from));
+            let poses = targets[from..end]
+                .iter()
+                .filter_map(|p| match p {
+                    PathPoint::Pose(m) => Some(*m),
+                    PathPoint::Joints(_) => None,
+                })
+                .collect();
             let req = IkBatchRequest {
                 v: VERSION,
-                poses: (from..(from + n).min(steps + 1)).map(at).collect(),
-                seed,
+                poses,
+                seed: seed.to_vec(),
                 chain: true,
                 options: IkOptionsMsg { keep_configuration: true, ..Default::default() },
             };
@@ -640,70 +742,101 @@ async fn start_linear(
             tokio::spawn(async move { (batch_within(&session, &key, &req, timeout).await, sent.elapsed()) })
         };
         let debug = std::env::var_os("ZENARM_DEBUG_PIPELINE").is_some(); // once per motion
-        let mut prev: Option<[f64; 6]> = None;
         // A batch covers half the look-ahead, or two of the slowest recent round trips if
-        // that is more (the first: of the end-of-path check), so that the loop does not run
-        // dry while the next one is on its way; the look-ahead is the user's statement of
-        // the link's worst round trip (docs/network.md).
+        // that is more, so that the loop does not run dry while the next one is on its
+        // way; the look-ahead is the user's statement of the link's worst round trip
+        // (docs/network.md). The slowest of the last eight round trips sizes the next batch
+        // (a jittery link's next answer may well be slower than its last).
         let size = |slowest: Duration| {
             ((slowest.as_secs_f64() / dt * 2.0).ceil() as usize).max(lookahead / 2).clamp(BATCH, MAX_BATCH)
         };
-        let first = size(rtt0);
-        let mut inflight = Some((0usize, request(0, first, seed0.to_vec())));
-        // The slowest of the last eight round trips sizes the next batch (a jittery link's
-        // next answer may well be slower than its last).
         let mut rtts = [rtt0; 8];
         let mut k = 0usize;
-        while let Some((from, handle)) = inflight.take() {
+        let mut last = seed0;
+        let mut inflight = None;
+        let mut from = 0usize;
+        let fail = |cause| {
+            let pipe = pipe.clone();
+            async move {
+                let _ = hand_over(&pipe, Pipe::Fail(id, cause)).await;
+            }
+        };
+        while from < len {
+            if shared.ended.load(Ordering::Relaxed) >= id {
+                return; // the motion ended (stopped): nothing more to solve for it
+            }
+            let end = run_end(from);
+            if let PathPoint::Joints(_) = targets[from] {
+                if let (Some(PathPoint::Joints(q)), true) = (targets.get(end - 1), end < len) {
+                    inflight = Some((end, request(end, size(rtt0), *q)));
+                }
+                for p in &targets[from..end] {
+                    if let PathPoint::Joints(q) = p {
+                        if shared.ended.load(Ordering::Relaxed) >= id || !hand_over(&pipe, Pipe::Point(id, *q)).await {
+                            return;
+                        }
+                        last = *q;
+                    }
+                }
+                from = end;
+                continue;
+            }
+            let (at, handle) = match inflight.take() {
+                Some((at, h)) if at == from => (at, h),
+                _ => {
+                    let slowest = rtts.iter().max().copied().unwrap_or(rtt0);
+                    (from, request(from, size(slowest), last))
+                }
+            };
             let Ok((Some(r), rtt)) = handle.await else {
-                let _ = hand_over(&pipe, Pipe::Fail(id, StopCause::IkPipelineWatchdog)).await;
+                fail(StopCause::IkPipelineWatchdog).await;
                 return;
             };
             if shared.ended.load(Ordering::Relaxed) >= id {
-                return; // the motion ended (stopped): nothing more to solve for it
+                return;
             }
             rtts[k % rtts.len()] = rtt;
             k += 1;
             let slowest = rtts.iter().max().copied().unwrap_or(rtt);
             if debug {
-                eprintln!("pipeline: batch at {from}: {} poses in {:.1} ms", r.results.len(), rtt.as_secs_f64() * 1e3);
+                eprintln!("pipeline: batch at {at}: {} poses in {:.1} ms", r.results.len(), rtt.as_secs_f64() * 1e3);
             }
-            let next = from + r.results.len();
             if r.results.is_empty() {
-                let _ = hand_over(&pipe, Pipe::Fail(id, StopCause::IkPipelineWatchdog)).await;
+                fail(StopCause::IkPipelineWatchdog).await;
                 return;
             }
-            if next <= steps {
-                let Some(seed) = r.results.last().and_then(|i| i.joints.clone()) else {
-                    let _ = hand_over(&pipe, Pipe::Fail(id, StopCause::Unreachable)).await;
+            let next = at + r.results.len();
+            let tail = r.results.last().and_then(|i| i.joints.as_ref()).filter(|j| j.len() == 6);
+            if next < len && matches!(targets[next], PathPoint::Pose(_)) {
+                let Some(j) = tail else {
+                    fail(StopCause::Unreachable).await;
                     return;
                 };
-                let n = size(slowest);
-                inflight = Some((next, request(next, n, seed)));
+                let mut seed = [0.0; 6];
+                seed.copy_from_slice(j);
+                inflight = Some((next, request(next, size(slowest), seed)));
             }
             for item in &r.results {
                 let (IkStatusMsg::Exact, Some(j)) = (&item.status, &item.joints) else {
-                    let _ = hand_over(&pipe, Pipe::Fail(id, StopCause::Unreachable)).await;
+                    fail(StopCause::Unreachable).await;
                     return;
                 };
-                let mut q = [0.0; 6];
-                q.copy_from_slice(&j[..6.min(j.len())]);
-                if let Some(p) = prev {
-                    let ff: [f64; 6] = std::array::from_fn(|k| (q[k] - p[k]) / dt);
-                    if shared.ended.load(Ordering::Relaxed) >= id || !hand_over(&pipe, Pipe::Point(id, p, ff)).await {
-                        return;
-                    }
+                if j.len() != 6 {
+                    fail(StopCause::Unreachable).await;
+                    return;
                 }
-                prev = Some(q);
+                let mut q = [0.0; 6];
+                q.copy_from_slice(j);
+                if shared.ended.load(Ordering::Relaxed) >= id || !hand_over(&pipe, Pipe::Point(id, q)).await {
+                    return;
+                }
+                last = q;
             }
+            from = next;
         }
-        if let Some(p) = prev {
-            if hand_over(&pipe, Pipe::Point(id, p, [0.0; 6])).await {
-                let _ = hand_over(&pipe, Pipe::End(id)).await;
-            }
-        }
+        let _ = hand_over(&pipe, Pipe::End(id)).await;
     });
-    CommandReply::ok()
+    true
 }
 
 /// Counts a halt when the group has just entered a stop, error stop or power-off.

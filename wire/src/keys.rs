@@ -100,6 +100,11 @@ pub fn stream_pose(robot: &str) -> String {
     format!("{ROOT}/{robot}/stream/pose")
 }
 
+/// `zenarm/<robot>/program`: the status of the running program.
+pub fn program(robot: &str) -> String {
+    format!("{ROOT}/{robot}/program")
+}
+
 /// `zenarm/<robot>/bridge/udp/status`.
 pub fn bridge_status(robot: &str) -> String {
     format!("{ROOT}/{robot}/bridge/udp/status")

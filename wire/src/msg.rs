@@ -510,6 +510,15 @@ pub struct PipelineStats {
     pub points: u64,
     /// Cycles of an active motion without a set-point (the look-ahead ran dry).
     pub starved_cycles: u64,
+    /// The id of the current (or last) Cartesian motion.
+    #[serde(default)]
+    pub motion_id: u64,
+    /// Set-points of that motion passed so far (its progress).
+    #[serde(default)]
+    pub motion_points: u64,
+    /// That motion is held by a feed hold (`pause`), at rest on its path.
+    #[serde(default)]
+    pub held: bool,
 }
 
 /// `io/safety` publication: the safety inputs (each message is also the heartbeat).
@@ -583,3 +592,107 @@ pub struct BridgeStatusMsg {
 }
 
 message!(BridgeStatusMsg);
+
+/// `cmd/program` request: check a G-code program, or check and run it (`docs/programs.md`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProgramRequest {
+    /// Version.
+    #[serde(default = "v1")]
+    pub v: u32,
+    /// The lease id of the control holder (not needed for `check_only`).
+    #[serde(default)]
+    pub lease: Option<u64>,
+    /// A name for reports (a file name).
+    #[serde(default)]
+    pub name: String,
+    /// The program text.
+    pub text: String,
+    /// Only check; nothing moves.
+    #[serde(default)]
+    pub check_only: bool,
+}
+
+/// A problem the check found, or a remark, with its place in the program.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProblemMsg {
+    /// Line (from 1).
+    pub line: usize,
+    /// Column (from 1).
+    pub col: usize,
+    /// `syntax`, `geometry`, `unreachable`, `joint-limit`, `workspace`, `singularity`, `speed`, `too-long`, `ik`.
+    pub kind: String,
+    /// What and where, in words.
+    pub message: String,
+}
+
+/// `cmd/program` reply.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProgramReply {
+    /// Version.
+    pub v: u32,
+    /// Checked (and, unless `check_only`, started).
+    pub ok: bool,
+    /// Error code (`check-failed`, `not-holder`, `refused`, `malformed`, …).
+    pub code: Option<String>,
+    /// For people.
+    pub message: Option<String>,
+    /// Every problem found (empty when ok).
+    pub problems: Vec<ProblemMsg>,
+    /// Remarks that do not stop the program.
+    pub notes: Vec<ProblemMsg>,
+    /// Segments planned.
+    pub segments: usize,
+    /// Planned duration (s).
+    pub duration_s: f64,
+    /// Cartesian path length (mm).
+    pub length_mm: f64,
+}
+
+impl ProgramReply {
+    /// Refused before any check.
+    pub fn err(code: &str, message: impl Into<String>) -> Self {
+        Self {
+            v: VERSION,
+            ok: false,
+            code: Some(code.into()),
+            message: Some(message.into()),
+            problems: vec![],
+            notes: vec![],
+            segments: 0,
+            duration_s: 0.0,
+            length_mm: 0.0,
+        }
+    }
+}
+
+/// `zenarm/<robot>/program`: the running (or last) program, at the state rate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProgramStatusMsg {
+    /// Version.
+    #[serde(default = "v1")]
+    pub v: u32,
+    /// The program's name.
+    pub name: String,
+    /// `running`, `paused`, `done`, `aborted` or `stopped`.
+    pub state: String,
+    /// The line being executed (or where it ended).
+    pub line: usize,
+    /// The segment being executed (from 1).
+    pub segment: usize,
+    /// Segments in all.
+    pub segments: usize,
+    /// Time into the program (s, planned time of the set-point reached).
+    pub elapsed_s: f64,
+    /// Planned duration (s).
+    pub total_s: f64,
+    /// Largest distance of the TCP from the planned path so far (mm, sampled at the state rate).
+    pub max_path_dev_mm: f64,
+    /// Why it stopped (the stop cause), for `stopped`.
+    pub cause: Option<String>,
+}
+
+message!(ProgramRequest, ProgramReply, ProgramStatusMsg);
