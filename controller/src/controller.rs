@@ -205,6 +205,11 @@ impl<D: Drive> Controller<D> {
         &self.drives
     }
 
+    /// The measured joints of the last cycle (rad).
+    pub fn joints(&self) -> [f64; AXES] {
+        self.q
+    }
+
     /// The group state.
     pub fn group_state(&self) -> GroupState {
         self.group

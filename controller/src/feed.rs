@@ -3,8 +3,10 @@
 //! where it stopped — the set-points are interpolated, never skipped.
 //!
 //! # Math
-//! With the path position p = k + u (set-point k, fraction u ∈ [0, 1)), each cycle
-//! p ← p + r and the reference is θ_ref = θₖ + u (θₖ₊₁ − θₖ), θ̇_ff = r (θₖ₊₁ − θₖ)/Δt.
+//! With the path position x = k + u (set-point k, fraction u ∈ [0, 1)), each cycle
+//! x ← x + r and the reference is θ_ref = P(x) = θₖ + u (θₖ₊₁ − θₖ), the feed-forward
+//! θ̇_ff = r (P(x + λ + ½) − P(x + λ − ½))/Δt, the path's velocity λ set-points ahead
+//! ([`LEAD_SAMPLES`]).
 //! r follows its target (0: pause, 1: run) at a rate bounded so that no joint decelerates
 //! faster than half its acceleration limit: |ṙ| ≤ minᵢ (aᵢ/2) / |θ̇ᵢ(r = 1)|, and at most
 //! over 0.3 s from full feed.
@@ -22,11 +24,14 @@ pub enum FeedStep {
     Done,
 }
 
+/// Set-points read ahead of the reference (for the feed-forward's look-ahead).
+const AHEAD: usize = 4;
+
 /// The feed hold of one path.
 #[derive(Debug, Clone)]
 pub struct FeedHold {
-    cur: Option<[f64; AXES]>,
-    next: Option<[f64; AXES]>,
+    /// pts[0] is set-point k (the one the reference has passed), then k+1, …
+    pts: std::collections::VecDeque<[f64; AXES]>,
     u: f64,
     rate: f64,
     target: f64,
@@ -35,17 +40,37 @@ pub struct FeedHold {
     ended: bool,
     dt: f64,
     accel: [f64; AXES],
+    lead: f64,
 }
 
 impl FeedHold {
     /// A hold for a loop of period `dt` (s) and joint accelerations `accel` (rad/s²).
     pub fn new(dt: f64, accel: [f64; AXES]) -> Self {
-        Self { cur: None, next: None, u: 0.0, rate: 1.0, target: 1.0, passed: 0, ended: false, dt, accel }
+        Self {
+            pts: std::collections::VecDeque::with_capacity(AHEAD + 1),
+            u: 0.0,
+            rate: 1.0,
+            target: 1.0,
+            passed: 0,
+            ended: false,
+            dt,
+            accel,
+            lead: LEAD_SAMPLES,
+        }
+    }
+
+    /// The feed-forward's lead (set-points): θ̇_ff is the path's velocity this far ahead of
+    /// the reference, to make up for the drives' delay.
+    pub fn with_lead(mut self, samples: f64) -> Self {
+        self.lead = samples.clamp(0.0, (AHEAD - 2) as f64);
+        self
     }
 
     /// Starts a new path at full feed.
     pub fn reset(&mut self) {
+        let lead = self.lead;
         *self = Self::new(self.dt, self.accel);
+        self.lead = lead;
     }
 
     /// Pause (`0`) or run (`1`); values in between slow the path down.
@@ -63,99 +88,108 @@ impl FeedHold {
         self.target == 0.0 && self.rate == 0.0
     }
 
+    /// The last set-point reached (the path's end once it is done).
+    pub fn last(&self) -> Option<[f64; AXES]> {
+        self.pts.front().copied()
+    }
+
     /// Set-points passed so far (the path's progress).
     pub fn passed(&self) -> u64 {
         self.passed
     }
 
-    /// One cycle. `pull` gives the next set-point of the path, `Err(true)` when the path
-    /// has ended, `Err(false)` when the next one has not arrived yet.
-    pub fn step(&mut self, pull: impl FnMut() -> Result<[f64; AXES], bool>) -> FeedStep {
-        let (r, ended) = self.step_inner(pull);
-        self.ended = ended;
-        r
+    fn fill(&mut self, pull: &mut impl FnMut() -> Result<[f64; AXES], bool>) {
+        while self.pts.len() < AHEAD + 1 && !self.ended {
+            match pull() {
+                Ok(q) => self.pts.push_back(q),
+                Err(e) => {
+                    self.ended |= e;
+                    break;
+                }
+            }
+        }
     }
 
-    fn step_inner(&mut self, mut pull: impl FnMut() -> Result<[f64; AXES], bool>) -> (FeedStep, bool) {
-        let mut ended = self.ended;
-        let mut fetch = |ended: &mut bool| {
-            if *ended {
-                return None; // the end is final: nothing is pulled after it
+    /// The path at position k + x (x ≥ 0 from the current set-point), piecewise linear,
+    /// held at the last set-point read.
+    fn at(&self, x: f64) -> [f64; AXES] {
+        let n = self.pts.len();
+        if n == 0 {
+            return [0.0; AXES];
+        }
+        let x = x.clamp(0.0, (n - 1) as f64);
+        let i = (x.floor() as usize).min(n - 1);
+        let f = x - i as f64;
+        let a = self.pts[i];
+        if i + 1 >= n || f == 0.0 {
+            return a;
+        }
+        let b = self.pts[i + 1];
+        std::array::from_fn(|j| a[j] + f * (b[j] - a[j]))
+    }
+
+    /// One cycle. `pull` gives the next set-point of the path, `Err(true)` when the path
+    /// has ended, `Err(false)` when the next one has not arrived yet.
+    pub fn step(&mut self, mut pull: impl FnMut() -> Result<[f64; AXES], bool>) -> FeedStep {
+        if self.pts.is_empty() {
+            self.fill(&mut pull);
+            if self.pts.is_empty() {
+                return if self.ended { FeedStep::Done } else { FeedStep::Starved };
             }
-            match pull() {
-                Ok(q) => Some(q),
-                Err(e) => {
-                    *ended |= e;
-                    None
-                }
-            }
-        };
-        let Some(mut cur) = self.cur else {
-            match fetch(&mut ended) {
-                Some(q) => {
-                    self.cur = Some(q);
-                    self.passed = 1;
-                    self.next = fetch(&mut ended);
-                    return (FeedStep::Setpoint(q, self.ff(q)), ended);
-                }
-                None if ended => return (FeedStep::Done, ended),
-                None => return (FeedStep::Starved, ended),
-            }
-        };
+            self.passed = 1;
+            self.u = 0.0;
+            let q = self.at(0.0);
+            return FeedStep::Setpoint(q, self.ff());
+        }
         // The feed rate follows its target, bounded by the joints' decelerations.
-        let dv = match self.next {
-            Some(n) => {
-                let mut lim = self.dt / 0.3;
-                for i in 0..AXES {
-                    let w = (n[i] - cur[i]).abs() / self.dt;
-                    if w > 1e-12 {
-                        lim = lim.min(0.5 * self.accel[i] / w * self.dt);
-                    }
+        let mut dv = 1.0;
+        if self.pts.len() >= 2 {
+            dv = self.dt / 0.3;
+            for i in 0..AXES {
+                let w = (self.pts[1][i] - self.pts[0][i]).abs() / self.dt;
+                if w > 1e-12 {
+                    dv = f64::min(dv, 0.5 * self.accel[i] / w * self.dt);
                 }
-                lim
             }
-            None => 1.0,
-        };
+        }
         self.rate += (self.target - self.rate).clamp(-dv, dv);
         self.u += self.rate;
         while self.u >= 1.0 - 1e-12 {
-            let n = match self.next.take() {
-                Some(n) => Some(n),
-                None => fetch(&mut ended),
-            };
-            match n {
-                Some(n) => {
-                    cur = n;
-                    self.cur = Some(n);
-                    self.passed += 1;
-                    self.u = (self.u - 1.0).max(0.0);
-                }
-                None => {
-                    self.u = 0.0;
-                    return (if ended { FeedStep::Done } else { FeedStep::Starved }, ended);
-                }
+            if self.pts.len() < 2 {
+                self.fill(&mut pull);
+            }
+            if self.pts.len() >= 2 {
+                self.pts.pop_front();
+                self.passed += 1;
+                self.u = (self.u - 1.0).max(0.0);
+            } else {
+                self.u = 0.0;
+                return if self.ended { FeedStep::Done } else { FeedStep::Starved };
             }
         }
-        if self.next.is_none() {
-            self.next = fetch(&mut ended);
-        }
-        match self.next {
-            Some(n) => {
-                let q = std::array::from_fn(|i| cur[i] + self.u * (n[i] - cur[i]));
-                (FeedStep::Setpoint(q, self.ff(cur)), ended)
-            }
-            // The last set-point (or the next one is late): hold it.
-            None => (FeedStep::Setpoint(cur, [0.0; AXES]), ended),
-        }
+        self.fill(&mut pull);
+        FeedStep::Setpoint(self.at(self.u), self.ff())
     }
 
-    fn ff(&self, cur: [f64; AXES]) -> [f64; AXES] {
-        match self.next {
-            Some(n) => std::array::from_fn(|i| self.rate * (n[i] - cur[i]) / self.dt),
-            None => [0.0; AXES],
+    /// θ̇_ff = r (P(x + λ + ½) − P(x + λ − ½)) / Δt at path position x = k + u, with the
+    /// lead λ: the path's velocity λ set-points ahead of the reference.
+    fn ff(&self) -> [f64; AXES] {
+        if self.pts.len() < 2 {
+            return [0.0; AXES];
         }
+        let x = self.u + self.lead;
+        let (a, b) = (self.at((x - 0.5).max(0.0)), self.at(x + 0.5));
+        let span = (x + 0.5) - (x - 0.5).max(0.0);
+        std::array::from_fn(|i| self.rate * (b[i] - a[i]) / (span * self.dt))
     }
 }
+
+/// The default lead of the feed-forward: one period. The drives are read at the start of
+/// a cycle and commanded at its end, so a velocity commanded now acts one period later.
+/// Measured on the simulated RX60 at 250 mm/s, 4 m/s² (`nodes/tests/program.rs`): a lead
+/// of ½ period (a forward difference) overshoots a line's end by 0.081 mm, one period
+/// 0.014 mm, 1½ periods 0.010 mm on the line but 0.033 mm on an arc.
+pub const LEAD_SAMPLES: f64 = 1.0;
 
 #[cfg(test)]
 #[allow(clippy::unwrap_used, clippy::panic)]
@@ -191,7 +225,7 @@ mod tests {
             match run(&mut f, &pts, &mut at, true) {
                 FeedStep::Setpoint(q, ff) => {
                     assert!((q[0] - k as f64 * 1e-3).abs() < 1e-12, "cycle {k}: {}", q[0]);
-                    if k < 99 {
+                    if k < 98 {
                         assert!((ff[0] - 1.0).abs() < 1e-9, "{}", ff[0]);
                     }
                 }
@@ -222,7 +256,7 @@ mod tests {
             let v = (q[0] - last) / 1e-3;
             if k > 1 {
                 // Never backwards, never faster than the path, deceleration within a/2.
-                assert!(v >= -1e-9 && v <= 1.0 + 1e-9, "cycle {k}: {v}");
+                assert!((-1e-9..=1.0 + 1e-9).contains(&v), "cycle {k}: {v}");
                 assert!(
                     (v - v_prev).abs() / 1e-3 <= 0.5 * accel[0] + 1e-6,
                     "cycle {k}: {} rad/s²",

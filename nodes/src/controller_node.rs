@@ -45,6 +45,8 @@ use crate::NodeError;
 /// Longest lease time to live a client may ask for (ms).
 pub const MAX_LEASE_TTL_MS: f64 = 5000.0;
 
+mod program;
+
 /// Messages of the remote-IK pipeline to the control thread.
 enum Pipe {
     /// A Cartesian motion starts (its id).
@@ -189,6 +191,14 @@ pub async fn run_with(
     let (stream_tx, stream_rx) = mpsc::sync_channel::<(u64, [f64; 6])>(64);
     let period = cfg.period_ns;
     let accel = cfg.acceleration_deg_s2.map(f64::to_radians);
+    let plan_cfg = program::PlanConfig {
+        accel,
+        t1_scale: cfg.t1_speed_scale,
+        auto_scale: cfg.auto_speed_scale,
+        t1_tcp_mm_s: cfg.t1_tcp_speed_mm_s,
+        workspace: cfg.workspace.map(|w| (w.min_mm, w.max_mm)),
+        dt: period as f64 * 1e-9,
+    };
     let cfg_stream_timeout_ms = cfg.stream_timeout_ms;
     let sh = shared.clone();
     let control = std::thread::Builder::new()
@@ -212,6 +222,7 @@ pub async fn run_with(
             let mut halted = true;
             let mut feed = FeedHold::new(period as f64 * 1e-9, accel);
             let mut aborting = false;
+            let mut settle: Option<u64> = None;
             run_fixed_rate(period, u64::MAX, spin, &sh.stop, |deadline| {
                 let t = deadline - *t0.get_or_insert(deadline) + period;
                 if let Ok(i) = sh.inputs.try_lock() {
@@ -273,6 +284,7 @@ pub async fn run_with(
                             active = Some(id);
                             feed.reset();
                             aborting = false;
+                            settle = None;
                             stats.motions += 1;
                             stats.motion_id = id;
                             stats.motion_points = 0;
@@ -321,8 +333,19 @@ pub async fn run_with(
                                 }
                             }
                             FeedStep::Done => {
-                                let _ = c.stop(t); // on its last point (no latch)
-                                end = true;
+                                // In position: hold the last point until the joints have
+                                // settled on it (or 300 ms), then end on it (no latch).
+                                let q = feed.last().unwrap_or_else(|| c.joints());
+                                let until = *settle.get_or_insert(t + 300_000_000);
+                                let here = c.joints();
+                                let off = q.iter().zip(&here).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                                if off < 2e-5 || t >= until {
+                                    let _ = c.stop(t);
+                                    end = true;
+                                } else if c.stream_setpoint(&q, Some(&[0.0; 6]), SetpointSource::IkPipeline, t).is_err()
+                                {
+                                    end = true;
+                                }
                             }
                         }
                     }
@@ -333,6 +356,7 @@ pub async fn run_with(
                     if end {
                         active = None;
                         aborting = false;
+                        settle = None;
                         stats.held = false;
                         sh.ended.fetch_max(id, Ordering::Relaxed);
                     }
@@ -392,6 +416,19 @@ pub async fn run_with(
     ));
     let model = zenarm_kinematics::model::presets::rx60();
     let mut pipeline_id = 0u64;
+    let programs = Arc::new(program::ProgramCtx {
+        session: session.clone(),
+        robot: robot.to_string(),
+        model: model.clone(),
+        shared: shared.clone(),
+        solver: solver.clone(),
+        pipe: pipe_tx.clone(),
+        lookahead,
+        cfg: plan_cfg,
+        running: Arc::new(Mutex::new(None)),
+        planning: Arc::new(AtomicBool::new(false)),
+    });
+    let program_task = tokio::spawn(program::publish(programs.clone(), state_rate_hz));
     let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / state_rate_hz.clamp(0.1, 1000.0)));
     tokio::pin!(shutdown);
     let send = |cmd: Cmd| {
@@ -485,6 +522,29 @@ pub async fn run_with(
                     }
                     continue;
                 }
+                if verb == "program" {
+                    let req = match program::request(&bytes) {
+                        Ok(r) => r,
+                        Err(e) => { program::reply(&q, &ProgramReply::err("malformed", e)).await; continue; }
+                    };
+                    if !req.check_only {
+                        let refusal = {
+                            let l = lease.lock().map_err(|_| NodeError::Zenoh("lease lock".into()))?;
+                            match (&l.holder, req.lease) {
+                                (Some((_, id, _, _)), Some(x)) if *id == x => None,
+                                (Some((who, _, _, _)), _) => Some(ProgramReply::err("not-holder", format!("controlled by {who}"))),
+                                (None, _) => Some(ProgramReply::err("no-lease", "acquire control first (cmd/lease)")),
+                            }
+                        };
+                        if let Some(e) = refusal {
+                            program::reply(&q, &e).await;
+                            continue;
+                        }
+                    }
+                    pipeline_id += 1;
+                    tokio::spawn(program::handle(programs.clone(), q, req, pipeline_id));
+                    continue;
+                }
                 let req: CommandRequest = match decode(&bytes) {
                     Ok(r) => r,
                     Err(e) => { answer(&q, &CommandReply::err("malformed", e.to_string())).await; continue; }
@@ -521,6 +581,10 @@ pub async fn run_with(
                     continue;
                 }
                 if verb == "move_linear" {
+                    if programs.planning.load(Ordering::Acquire) {
+                        answer(&q, &CommandReply::err("refused", "a program is being planned")).await;
+                        continue;
+                    }
                     pipeline_id += 1;
                     let reply = start_linear(&session, robot, &model, &shared, &solver, &pipe_tx, pipeline_id, lookahead, &req).await;
                     answer(&q, &reply).await;
@@ -531,20 +595,30 @@ pub async fn run_with(
                     ("home", _) => Cmd::Home,
                     ("reset", _) => Cmd::Reset,
                     ("stop", _) => Cmd::Stop,
+                    ("pause", _) => Cmd::Feed(0.0),
+                    ("resume", _) => Cmd::Feed(1.0),
+                    ("abort", _) => Cmd::Abort,
                     ("mode", CommandRequest { mode: Some(m), .. }) if m == "t1" => Cmd::Mode(Mode::T1),
                     ("mode", CommandRequest { mode: Some(m), .. }) if m == "auto" => Cmd::Mode(Mode::Auto),
                     ("move_joint", CommandRequest { target: Some(t), speed_fraction, .. }) => Cmd::MoveJoint(t.clone(), speed_fraction.unwrap_or(0.5)),
                     ("power" | "mode" | "move_joint", _) => { answer(&q, &CommandReply::err("malformed", format!("`{verb}` needs its arguments (see docs/protocol.md)"))).await; continue; }
                     _ => { answer(&q, &CommandReply::err("unknown-verb", format!("no command `{verb}`"))).await; continue; }
                 };
+                let abort = matches!(cmd, Cmd::Abort);
                 match send(cmd).await {
-                    Ok(()) => answer(&q, &CommandReply::ok()).await,
+                    Ok(()) => {
+                        if abort {
+                            program::note_abort(&programs);
+                        }
+                        answer(&q, &CommandReply::ok()).await
+                    }
                     Err(e) => answer(&q, &CommandReply::err("refused", e)).await,
                 }
             }
         }
     }
     pose_task.abort();
+    program_task.abort();
     shared.stop.store(true, Ordering::Relaxed);
     let _ = tokio::task::spawn_blocking(move || control.join()).await;
     Ok(())

@@ -649,6 +649,8 @@ pub struct ProgramReply {
     pub duration_s: f64,
     /// Cartesian path length (mm).
     pub length_mm: f64,
+    /// The run id its status carries on `program` (when started).
+    pub id: Option<u64>,
 }
 
 impl ProgramReply {
@@ -664,6 +666,7 @@ impl ProgramReply {
             segments: 0,
             duration_s: 0.0,
             length_mm: 0.0,
+            id: None,
         }
     }
 }
@@ -675,6 +678,8 @@ pub struct ProgramStatusMsg {
     /// Version.
     #[serde(default = "v1")]
     pub v: u32,
+    /// The program's run id (as in its [`ProgramReply`]).
+    pub id: u64,
     /// The program's name.
     pub name: String,
     /// `running`, `paused`, `done`, `aborted` or `stopped`.

@@ -1,0 +1,360 @@
+//! Programs in the controller node (`docs/programs.md`): `cmd/program` parses a G-code
+//! program, plans it and checks every sample through the selected kinematics node, and —
+//! only when the check passes — runs it through the remote-IK pipeline; the feed hold
+//! (`cmd/pause`, `cmd/resume`, `cmd/abort`) acts on it; `program` reports its progress.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use nalgebra::Vector3;
+use zenarm_controller::group::GroupState;
+use zenarm_controller::program::plan::{SegmentKind, Target};
+use zenarm_controller::program::{Context, Limits, PathIk, Plan, Problem, ProblemKind, Program, Reach, plan};
+use zenarm_controller::safety::Mode;
+use zenarm_kinematics::ik::Rejection;
+use zenarm_kinematics::{Pose, RobotModel};
+use zenarm_wire::codec::{decode, encode};
+use zenarm_wire::keys;
+use zenarm_wire::msg::*;
+use zenoh::Session;
+use zenoh::query::Query;
+
+use super::{PathPoint, Pipe, Shared, batch_within, json, start_path};
+
+/// What planning needs from the controller's configuration.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct PlanConfig {
+    pub accel: [f64; 6],
+    pub t1_scale: f64,
+    pub auto_scale: f64,
+    pub t1_tcp_mm_s: f64,
+    pub workspace: Option<([f64; 3], [f64; 3])>,
+    pub dt: f64,
+}
+
+/// The program being run (or the last one), for its status.
+pub(super) struct Running {
+    name: String,
+    plan: Arc<Plan>,
+    /// Ideal flange positions of the Cartesian samples (None for joint moves and dwells).
+    flange: Vec<Option<Vector3<f64>>>,
+    id: u64,
+    started_ns: Option<u64>,
+    max_dev_mm: f64,
+    pub aborted: bool,
+    done: Option<ProgramStatusMsg>,
+}
+
+/// The IK of the planner's check, asked of a kinematics node (from a blocking thread).
+struct RemoteIk {
+    session: Session,
+    key: String,
+    handle: tokio::runtime::Handle,
+    last_rtt: Duration,
+}
+
+impl PathIk for RemoteIk {
+    fn solve_path(&mut self, poses: &[Pose], seed: &[f64; 6]) -> Result<Vec<Reach>, String> {
+        let mut out = Vec::with_capacity(poses.len());
+        let mut seed = *seed;
+        for chunk in poses.chunks(2000) {
+            let req = IkBatchRequest {
+                v: VERSION,
+                poses: chunk.iter().map(PoseMsg::from_pose).collect(),
+                seed: seed.to_vec(),
+                chain: true,
+                options: IkOptionsMsg { keep_configuration: true, ..Default::default() },
+            };
+            let t = Instant::now();
+            let reply = self
+                .handle
+                .block_on(batch_within(&self.session, &self.key, &req, Duration::from_secs(5)))
+                .ok_or_else(|| format!("no kinematics node answered on {}", self.key))?;
+            self.last_rtt = t.elapsed();
+            if reply.results.len() != chunk.len() {
+                return Err(format!("the kinematics node answered {} of {} poses", reply.results.len(), chunk.len()));
+            }
+            for item in &reply.results {
+                let r = match (&item.status, &item.joints) {
+                    (IkStatusMsg::Exact, Some(j)) if j.len() == 6 => {
+                        seed.copy_from_slice(j);
+                        Reach::Solved(seed)
+                    }
+                    (IkStatusMsg::Unreachable { distance_m }, _) => Reach::OutOfReach(*distance_m),
+                    (IkStatusMsg::NoAdmissible { reason: Rejection::JointLimits }, _) => Reach::JointLimits,
+                    (IkStatusMsg::NoAdmissible { reason: Rejection::Configuration }, _) => Reach::ConfigurationChange,
+                    _ => Reach::Failed,
+                };
+                out.push(r);
+            }
+        }
+        Ok(out)
+    }
+}
+
+fn problem_msg(p: &Problem) -> ProblemMsg {
+    let kind = serde_json::to_value(p.kind).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default();
+    ProblemMsg { line: p.line, col: p.col, kind, message: p.message.clone() }
+}
+
+pub(super) async fn reply(q: &Query, r: &ProgramReply) {
+    let _ = q.reply(q.key_expr().clone(), encode(r)).encoding(json::<ProgramReply>()).await;
+}
+
+/// Everything `cmd/program` needs from the node.
+pub(super) struct ProgramCtx {
+    pub session: Session,
+    pub robot: String,
+    pub model: RobotModel,
+    pub shared: Arc<Shared>,
+    pub solver: Arc<Mutex<String>>,
+    pub pipe: std::sync::mpsc::SyncSender<Pipe>,
+    pub lookahead: usize,
+    pub cfg: PlanConfig,
+    pub running: Arc<Mutex<Option<Running>>>,
+    /// A program or line is being planned: a second one waits its turn by being refused.
+    pub planning: Arc<AtomicBool>,
+}
+
+/// `cmd/program`: answers the query itself (planning may take a while; the node's loop
+/// goes on publishing state meanwhile).
+pub(super) async fn handle(ctx: Arc<ProgramCtx>, q: Query, req: ProgramRequest, id: u64) {
+    if ctx.planning.swap(true, Ordering::AcqRel) {
+        reply(&q, &ProgramReply::err("refused", "another motion is being planned")).await;
+        return;
+    }
+    let r = check_and_start(&ctx, &req, id).await;
+    ctx.planning.store(false, Ordering::Release);
+    reply(&q, &r).await;
+}
+
+async fn check_and_start(ctx: &ProgramCtx, req: &ProgramRequest, id: u64) -> ProgramReply {
+    let program = match Program::parse(&req.text) {
+        Ok(p) => p,
+        Err(e) => {
+            let p = Problem { line: e.line, col: e.col, kind: ProblemKind::Syntax, message: e.message };
+            let mut r = ProgramReply::err("check-failed", format!("{}: {p}", req.name));
+            r.problems = vec![problem_msg(&p)];
+            return r;
+        }
+    };
+    let Some((snap, _, _)) = ctx.shared.snapshot.lock().ok().and_then(|g| g.clone()) else {
+        return ProgramReply::err("refused", "the controller has not started yet");
+    };
+    if !snap.homed {
+        return ProgramReply::err("refused", "home the robot first: a program is planned from the current joints");
+    }
+    if !req.check_only && snap.group != GroupState::Standby {
+        return ProgramReply::err("refused", format!("a program needs the robot in standby (it is {:?})", snap.group));
+    }
+    let scale = if snap.mode == Mode::T1 { ctx.cfg.t1_scale } else { ctx.cfg.auto_scale };
+    let mut limits = Limits::of(&ctx.model, ctx.cfg.accel);
+    limits.joint_speed = limits.joint_speed.map(|v| v * scale);
+    limits.dt = ctx.cfg.dt;
+    if snap.mode == Mode::T1 {
+        // Under the T1 monitor (250 mm/s) with a margin for the drives' overshoot.
+        limits.tcp_speed_cap_mm_s = 0.96 * ctx.cfg.t1_tcp_mm_s;
+    }
+    let solver = ctx.solver.lock().map(|s| s.clone()).unwrap_or_else(|_| "analytic".into());
+    let key = keys::kin(&ctx.robot, &solver, keys::KinService::IkBatch);
+    let mut ik = RemoteIk {
+        session: ctx.session.clone(),
+        key: key.clone(),
+        handle: tokio::runtime::Handle::current(),
+        last_rtt: Duration::from_millis(5),
+    };
+    let (model, start, workspace) = (ctx.model.clone(), snap.joints, ctx.cfg.workspace);
+    let planned = tokio::task::spawn_blocking(move || {
+        let c = Context { model: &model, start, limits, workspace_mm: workspace };
+        let r = plan(&program, &c, &mut ik);
+        (r, ik.last_rtt)
+    })
+    .await;
+    let (result, rtt) = match planned {
+        Ok(x) => x,
+        Err(e) => return ProgramReply::err("internal", format!("planning failed: {e}")),
+    };
+    let p = match result {
+        Ok(p) => p,
+        Err(problems) => {
+            let mut r = ProgramReply::err(
+                "check-failed",
+                format!("{}: {} problem(s); nothing moved", req.name, problems.len()),
+            );
+            r.problems = problems.iter().map(problem_msg).collect();
+            return r;
+        }
+    };
+    let mut r = ProgramReply {
+        v: VERSION,
+        ok: true,
+        code: None,
+        message: None,
+        problems: vec![],
+        notes: p.notes.iter().map(problem_msg).collect(),
+        segments: p.segments.len(),
+        duration_s: p.duration_s(),
+        length_mm: p.segments.iter().map(|s| s.length_mm).sum(),
+        id: None,
+    };
+    if req.check_only {
+        r.message = Some(format!("{}: the check passed ({} segments, {:.1} s)", req.name, r.segments, r.duration_s));
+        return r;
+    }
+    if p.samples.is_empty() {
+        r.message = Some("nothing to do".into());
+        return r;
+    }
+    // The robot may have moved while we planned: the plan starts where it was.
+    let now = ctx.shared.snapshot.lock().ok().and_then(|g| g.as_ref().map(|(s, _, _)| (s.group, s.joints)));
+    match now {
+        Some((GroupState::Standby, q)) if q.iter().zip(&start).all(|(a, b)| (a - b).abs() < 1e-4) => {}
+        _ => return ProgramReply::err("refused", "the robot moved while the program was being checked: run it again"),
+    }
+    let targets: Vec<PathPoint> = p
+        .samples
+        .iter()
+        .map(|s| match s.target {
+            Target::Flange(f) => PathPoint::Pose(PoseMsg::from_pose(&f)),
+            Target::Joints(q) => PathPoint::Joints(q),
+        })
+        .collect();
+    let flange = p
+        .samples
+        .iter()
+        .map(|s| match (s.target, p.segments.get(s.segment as usize).map(|g| g.kind)) {
+            (Target::Flange(f), Some(k)) if k != SegmentKind::Joint && k != SegmentKind::Dwell => {
+                Some(f.translation.vector)
+            }
+            _ => None,
+        })
+        .collect();
+    let plan = Arc::new(p);
+    if let Ok(mut g) = ctx.running.lock() {
+        *g = Some(Running {
+            name: req.name.clone(),
+            plan: plan.clone(),
+            flange,
+            id,
+            started_ns: Some(snap.time_ns),
+            max_dev_mm: 0.0,
+            aborted: false,
+            done: None,
+        });
+    }
+    if !start_path(&ctx.session, &key, &ctx.shared, &ctx.pipe, id, ctx.lookahead, Arc::new(targets), start, rtt).await {
+        return ProgramReply::err("refused", "the control thread has stopped");
+    }
+    r.message = Some(format!("{}: running ({} segments, {:.1} s)", req.name, r.segments, r.duration_s));
+    r.id = Some(id);
+    r
+}
+
+fn segment_distance(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+    let ab = b - a;
+    let l = ab.norm_squared();
+    let t = if l > 0.0 { ((p - a).dot(&ab) / l).clamp(0.0, 1.0) } else { 0.0 };
+    (a + ab * t - p).norm()
+}
+
+/// The status of the running program from the controller's snapshot; `None` without one.
+pub(super) fn status(ctx: &ProgramCtx) -> Option<ProgramStatusMsg> {
+    let (snap, log, stats) = ctx.shared.snapshot.lock().ok().and_then(|g| g.clone())?;
+    let mut g = ctx.running.lock().ok()?;
+    let run = g.as_mut()?;
+    if let Some(d) = &run.done {
+        return Some(d.clone());
+    }
+    let n = run.plan.samples.len();
+    let this = stats.motion_id == run.id;
+    let passed = if this { stats.motion_points as usize } else { 0 };
+    let started = *run.started_ns.get_or_insert(snap.time_ns);
+    let i = passed.saturating_sub(1).min(n.saturating_sub(1));
+    let seg = run.plan.segment_at(i);
+    // Distance of the flange from the planned path, around where the plan is.
+    if this && passed > 0 {
+        if let Ok(f) = ctx.model.fk(&snap.joints) {
+            let x = f.translation.vector;
+            let (lo, hi) = (i.saturating_sub(200), (i + 50).min(n.saturating_sub(1)));
+            let mut best = f64::INFINITY;
+            for k in lo..hi {
+                if let (Some(a), Some(b)) = (&run.flange[k], &run.flange[k + 1]) {
+                    best = best.min(segment_distance(&x, a, b));
+                }
+            }
+            if best.is_finite() {
+                run.max_dev_mm = run.max_dev_mm.max(best * 1e3);
+            }
+        }
+    }
+    let ended = ctx.shared.ended.load(Ordering::Relaxed) >= run.id;
+    let resting = matches!(snap.group, GroupState::Standby | GroupState::ErrorStop | GroupState::Disabled);
+    let cause = log.iter().find(|(t, _)| *t >= started).map(|(_, c)| cause_name(c));
+    let state = if !ended {
+        if stats.held && this { "paused" } else { "running" }
+    } else if !resting {
+        "running" // the last stop ramp
+    } else if run.aborted {
+        "aborted"
+    } else if passed >= n && snap.latched.is_none() {
+        "done"
+    } else {
+        "stopped"
+    };
+    let msg = ProgramStatusMsg {
+        v: VERSION,
+        id: run.id,
+        name: run.name.clone(),
+        state: state.to_string(),
+        line: seg.map_or(0, |s| s.line),
+        segment: if n > 0 { run.plan.samples[i].segment as usize + 1 } else { 0 },
+        segments: run.plan.segments.len(),
+        elapsed_s: passed as f64 * run.plan.dt,
+        total_s: run.plan.duration_s(),
+        max_path_dev_mm: run.max_dev_mm,
+        cause: if state == "stopped" { cause.or_else(|| snap.latched.map(|c| cause_name(&c))) } else { None },
+    };
+    if matches!(state, "done" | "aborted" | "stopped") {
+        run.done = Some(msg.clone());
+    }
+    Some(msg)
+}
+
+/// Publishes the program's status at `rate_hz` until the session closes.
+pub(super) async fn publish(ctx: Arc<ProgramCtx>, rate_hz: f64) {
+    let key = keys::program(&ctx.robot);
+    let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / rate_hz.clamp(1.0, 1000.0)));
+    loop {
+        tick.tick().await;
+        if let Some(m) = status(&ctx) {
+            if ctx.session.put(&key, encode(&m)).encoding(json::<ProgramStatusMsg>()).await.is_err() {
+                break;
+            }
+        }
+    }
+}
+
+/// Decodes a `cmd/program` payload.
+pub(super) fn request(bytes: &[u8]) -> Result<ProgramRequest, String> {
+    decode::<ProgramRequest>(bytes).map_err(|e| e.to_string())
+}
+
+/// An abort was accepted: the running program ends as `aborted`.
+pub(super) fn note_abort(ctx: &ProgramCtx) {
+    if let Ok(mut g) = ctx.running.lock() {
+        if let Some(r) = g.as_mut() {
+            if r.done.is_none() {
+                r.aborted = true;
+            }
+        }
+    }
+}
+
+/// The cause's name as in `state.latched.cause` (`emergency-stop`, `ik-pipeline-watchdog`).
+fn cause_name(c: &zenarm_controller::safety::StopCause) -> String {
+    serde_json::to_value(c)
+        .ok()
+        .and_then(|v| v.get("cause").and_then(|x| x.as_str()).map(str::to_string))
+        .unwrap_or_else(|| c.to_string())
+}
