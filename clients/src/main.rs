@@ -6,6 +6,7 @@
 use std::path::PathBuf;
 
 mod demo;
+mod program;
 mod robot;
 mod sim;
 
@@ -173,6 +174,32 @@ enum Command {
         #[command(flatten)]
         at: ConnectArgs,
     },
+    /// Check a G-code program, or check and run it (docs/programs.md): a progress line;
+    /// p, r, a (Enter) pause, resume, abort; Ctrl-C aborts; a report at the end.
+    Run {
+        /// The program (.ngc).
+        file: PathBuf,
+        /// Only check it: syntax, reach, joint limits, workspace, singularities, speeds.
+        #[arg(long)]
+        check: bool,
+        /// With --check: plan here with the kinematics library, no controller needed.
+        #[arg(long, requires = "check")]
+        offline: bool,
+        /// With --offline: the joints to start from (degrees; default the simulated RX60's).
+        #[arg(long, allow_negative_numbers = true, num_args = 6, requires = "offline")]
+        joints: Option<Vec<f64>>,
+        /// With --offline: the mode whose speed limits apply (t1 or auto).
+        #[arg(long, default_value = "t1", value_parser = ["t1", "auto"], requires = "offline")]
+        mode: String,
+        /// With --offline: the IK solver (analytic or jacobian).
+        #[arg(long, default_value = "analytic", requires = "offline")]
+        solver: String,
+        /// Print JSON (the reply of the check, the final status of a run).
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        at: ConnectArgs,
+    },
     /// Client demos against a running controller (`zenarm up`).
     Demo {
         #[command(subcommand)]
@@ -282,6 +309,15 @@ struct ConnectArgs {
 }
 
 fn robot_command(at: ConnectArgs, cmd: robot::Robot) -> Result<()> {
+    with_session(at, move |s| async move { robot::run(&s, "rx60", cmd).await })
+}
+
+/// Runs `f` with a zenoh session to the controller, then closes the session.
+fn with_session<F, Fut>(at: ConnectArgs, f: F) -> Result<()>
+where
+    F: FnOnce(zenoh::Session) -> Fut,
+    Fut: std::future::Future<Output = Result<()>>,
+{
     use zenarm_nodes::net::{DEFAULT_LISTEN, NetConfig};
     let net = match at.zenoh_config {
         Some(p) => NetConfig { listen: vec![], connect: vec![], config_file: Some(p) },
@@ -290,7 +326,7 @@ fn robot_command(at: ConnectArgs, cmd: robot::Robot) -> Result<()> {
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     rt.block_on(async move {
         let s = zenoh::open(net.to_zenoh()?).await.map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
-        let r = robot::run(&s, "rx60", cmd).await;
+        let r = f(s.clone()).await;
         let _ = s.close().await;
         r
     })
@@ -977,6 +1013,13 @@ fn run_cli() -> Result<()> {
         Command::MoveJ { joints, speed, at } => robot_command(at, robot::Robot::MoveJ { joints, speed }),
         Command::MoveL { pose, speed_mm_s, at } => robot_command(at, robot::Robot::MoveL { pose, speed_mm_s }),
         Command::Stop { at } => robot_command(at, robot::Robot::Stop),
+        Command::Run { file, check, offline, joints, mode, solver, json, at } => {
+            if offline {
+                let q = joints.unwrap_or_else(|| zenarm_controller::sim::START_JOINTS.map(f64::to_degrees).to_vec());
+                return program::check_offline(&file, &q, mode == "t1", &solver, json);
+            }
+            with_session(at, move |s| async move { program::run(&s, "rx60", &file, check, json).await })
+        }
         Command::Demo { which: DemoCommand::LegacyCircle { udp, connect, json } } => legacy_circle(udp, connect, json),
         Command::Bridge { which: BridgeCommand::Udp { udp, connect, zenoh_config } } => {
             bridge_udp(&udp, connect, zenoh_config)

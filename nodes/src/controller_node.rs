@@ -191,14 +191,7 @@ pub async fn run_with(
     let (stream_tx, stream_rx) = mpsc::sync_channel::<(u64, [f64; 6])>(64);
     let period = cfg.period_ns;
     let accel = cfg.acceleration_deg_s2.map(f64::to_radians);
-    let plan_cfg = program::PlanConfig {
-        accel,
-        t1_scale: cfg.t1_speed_scale,
-        auto_scale: cfg.auto_speed_scale,
-        t1_tcp_mm_s: cfg.t1_tcp_speed_mm_s,
-        workspace: cfg.workspace.map(|w| (w.min_mm, w.max_mm)),
-        dt: period as f64 * 1e-9,
-    };
+    let plan_cfg = cfg.clone();
     let cfg_stream_timeout_ms = cfg.stream_timeout_ms;
     let sh = shared.clone();
     let control = std::thread::Builder::new()

@@ -332,3 +332,18 @@ async fn an_emergency_stop_and_a_lost_kinematics_node_stop_the_program_with_the_
     }
     let _ = &r.node;
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn the_thesis_examples_run_end_to_end_on_their_path() {
+    // programs/thesis-examples.ngc: every example of 5.1.1 in one program, joint moves
+    // between them; in AUTO at its programmed feeds.
+    let r = rig().await;
+    let end = r.run(include_str!("../../programs/thesis-examples.ngc")).await;
+    eprintln!("{end:?}");
+    assert_eq!(end.state, "done", "{end:?}");
+    assert_eq!(end.segments, 11);
+    assert!(end.max_path_dev_mm < 0.1, "{end:?}");
+    let s = wait(&r.st, 1.0, |_| true).await;
+    assert_eq!(s["group"], "standby");
+    assert!(s["latched"].is_null());
+}

@@ -68,6 +68,23 @@ impl Limits {
     }
 }
 
+impl Limits {
+    /// The limits a controller with configuration `cfg` allows in a mode: joint speeds
+    /// scaled as its interpolation scales them, joint accelerations from `cfg`, and in T1
+    /// the TCP speed capped at 96 % of the T1 monitor's limit (a margin for the drives'
+    /// overshoot).
+    pub fn for_controller(model: &RobotModel, cfg: &crate::config::ControllerConfig, t1: bool) -> Self {
+        let mut l = Self::of(model, cfg.acceleration_deg_s2.map(f64::to_radians));
+        let scale = if t1 { cfg.t1_speed_scale } else { cfg.auto_speed_scale };
+        l.joint_speed = l.joint_speed.map(|v| v * scale);
+        l.dt = cfg.period_ns as f64 * 1e-9;
+        if t1 {
+            l.tcp_speed_cap_mm_s = 0.96 * cfg.t1_tcp_speed_mm_s;
+        }
+        l
+    }
+}
+
 /// What the IK said for one pose of a path.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Reach {
@@ -761,15 +778,39 @@ fn run_segment(s: Seg, st: &mut St, ctx: &Context, ik: &mut dyn PathIk, out: &mu
         }
         Seg::Joint { line, col, q1, fraction } => {
             let q0 = st.q;
-            let m = JointMove::plan(q0, q1, lim.joint_speed.map(|v| v * fraction), lim.joint_accel, 0);
-            let n = (m.duration() / dt).ceil().max(1.0) as usize;
+            // Synchronised trapezoid; slowed as a whole (v·s, a·s²: the same path in time
+            // scaled by 1/s) until the TCP stays under the Cartesian cap (T1).
+            let cap = lim.tcp_speed_cap_mm_s * 1e-3;
+            let tcp_of = |q: &[f64; AXES]| model.fk(q).map(|p| (p * st.tool).translation.vector).unwrap_or_default();
+            let mut scale = 1.0;
+            let mut planned = Vec::new();
+            for _ in 0..4 {
+                let m = JointMove::plan(
+                    q0,
+                    q1,
+                    lim.joint_speed.map(|v| v * fraction * scale),
+                    lim.joint_accel.map(|a| a * scale * scale),
+                    0,
+                );
+                let n = (m.duration() / dt).ceil().max(1.0) as usize;
+                planned = (1..=n).map(|k| if k == n { q1 } else { m.sample((k as f64 * dt * 1e9) as u64).0 }).collect();
+                let mut prev = tcp_of(&q0);
+                let mut peak: f64 = 0.0;
+                for q in &planned {
+                    let x = tcp_of(q);
+                    peak = peak.max((x - prev).norm() / dt);
+                    prev = x;
+                }
+                if peak <= cap {
+                    break;
+                }
+                scale *= 0.98 * cap / peak;
+            }
             let seg = out.segments.len() as u32;
             let first = out.samples.len();
             let mut reported = false;
-            for k in 1..=n {
-                let (q, _) = m.sample((k as f64 * dt * 1e9) as u64);
-                let q = if k == n { q1 } else { q };
-                let tcp = model.fk(&q).map(|p| (p * st.tool).translation.vector).unwrap_or_default();
+            for q in &planned {
+                let tcp = tcp_of(q);
                 if !reported {
                     if let Some(w) = spaces.iter().find(|w| !inside(&(w.0, w.1), &tcp)) {
                         out.problem(
@@ -781,8 +822,9 @@ fn run_segment(s: Seg, st: &mut St, ctx: &Context, ik: &mut dyn PathIk, out: &mu
                         reported = true;
                     }
                 }
-                out.samples.push(Sample { segment: seg, target: Target::Joints(q), tcp });
+                out.samples.push(Sample { segment: seg, target: Target::Joints(*q), tcp });
             }
+            let n = planned.len();
             out.segments.push(SegmentInfo {
                 line,
                 kind: SegmentKind::Joint,

@@ -22,17 +22,6 @@ use zenoh::query::Query;
 
 use super::{PathPoint, Pipe, Shared, batch_within, json, start_path};
 
-/// What planning needs from the controller's configuration.
-#[derive(Debug, Clone, Copy)]
-pub(super) struct PlanConfig {
-    pub accel: [f64; 6],
-    pub t1_scale: f64,
-    pub auto_scale: f64,
-    pub t1_tcp_mm_s: f64,
-    pub workspace: Option<([f64; 3], [f64; 3])>,
-    pub dt: f64,
-}
-
 /// The program being run (or the last one), for its status.
 pub(super) struct Running {
     name: String,
@@ -111,7 +100,7 @@ pub(super) struct ProgramCtx {
     pub solver: Arc<Mutex<String>>,
     pub pipe: std::sync::mpsc::SyncSender<Pipe>,
     pub lookahead: usize,
-    pub cfg: PlanConfig,
+    pub cfg: zenarm_controller::config::ControllerConfig,
     pub running: Arc<Mutex<Option<Running>>>,
     /// A program or line is being planned: a second one waits its turn by being refused.
     pub planning: Arc<AtomicBool>,
@@ -148,14 +137,7 @@ async fn check_and_start(ctx: &ProgramCtx, req: &ProgramRequest, id: u64) -> Pro
     if !req.check_only && snap.group != GroupState::Standby {
         return ProgramReply::err("refused", format!("a program needs the robot in standby (it is {:?})", snap.group));
     }
-    let scale = if snap.mode == Mode::T1 { ctx.cfg.t1_scale } else { ctx.cfg.auto_scale };
-    let mut limits = Limits::of(&ctx.model, ctx.cfg.accel);
-    limits.joint_speed = limits.joint_speed.map(|v| v * scale);
-    limits.dt = ctx.cfg.dt;
-    if snap.mode == Mode::T1 {
-        // Under the T1 monitor (250 mm/s) with a margin for the drives' overshoot.
-        limits.tcp_speed_cap_mm_s = 0.96 * ctx.cfg.t1_tcp_mm_s;
-    }
+    let limits = Limits::for_controller(&ctx.model, &ctx.cfg, snap.mode == Mode::T1);
     let solver = ctx.solver.lock().map(|s| s.clone()).unwrap_or_else(|_| "analytic".into());
     let key = keys::kin(&ctx.robot, &solver, keys::KinService::IkBatch);
     let mut ik = RemoteIk {
@@ -164,7 +146,7 @@ async fn check_and_start(ctx: &ProgramCtx, req: &ProgramRequest, id: u64) -> Pro
         handle: tokio::runtime::Handle::current(),
         last_rtt: Duration::from_millis(5),
     };
-    let (model, start, workspace) = (ctx.model.clone(), snap.joints, ctx.cfg.workspace);
+    let (model, start, workspace) = (ctx.model.clone(), snap.joints, ctx.cfg.workspace.map(|w| (w.min_mm, w.max_mm)));
     let planned = tokio::task::spawn_blocking(move || {
         let c = Context { model: &model, start, limits, workspace_mm: workspace };
         let r = plan(&program, &c, &mut ik);
@@ -272,19 +254,27 @@ pub(super) fn status(ctx: &ProgramCtx) -> Option<ProgramStatusMsg> {
     let started = *run.started_ns.get_or_insert(snap.time_ns);
     let i = passed.saturating_sub(1).min(n.saturating_sub(1));
     let seg = run.plan.segment_at(i);
-    // Distance of the flange from the planned path, around where the plan is.
-    if this && passed > 0 {
-        if let Ok(f) = ctx.model.fk(&snap.joints) {
-            let x = f.translation.vector;
-            let (lo, hi) = (i.saturating_sub(200), (i + 50).min(n.saturating_sub(1)));
-            let mut best = f64::INFINITY;
-            for k in lo..hi {
-                if let (Some(a), Some(b)) = (&run.flange[k], &run.flange[k + 1]) {
-                    best = best.min(segment_distance(&x, a, b));
+    // Distance of the flange from the planned path of the current Cartesian segment
+    // (from its start point, the previous set-point), around where the plan is.
+    if let (true, true, Some(sg)) = (this, passed > 0, seg) {
+        if run.flange[i].is_some() {
+            if let Ok(f) = ctx.model.fk(&snap.joints) {
+                let x = f.translation.vector;
+                let lo = sg.first.saturating_sub(1).max(i.saturating_sub(200));
+                let hi = (sg.first + sg.len).min(n).min(i + 50);
+                let mut best = f64::INFINITY;
+                for k in lo..hi.saturating_sub(1) {
+                    let a = run.flange[k].or_else(|| match run.plan.samples[k].target {
+                        Target::Joints(q) => ctx.model.fk(&q).ok().map(|p| p.translation.vector),
+                        Target::Flange(f) => Some(f.translation.vector),
+                    });
+                    if let (Some(a), Some(b)) = (a, &run.flange[k + 1]) {
+                        best = best.min(segment_distance(&x, &a, b));
+                    }
                 }
-            }
-            if best.is_finite() {
-                run.max_dev_mm = run.max_dev_mm.max(best * 1e3);
+                if best.is_finite() {
+                    run.max_dev_mm = run.max_dev_mm.max(best * 1e3);
+                }
             }
         }
     }

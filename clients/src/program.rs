@@ -1,0 +1,297 @@
+//! `zenarm run [--check] prog.ngc`: G-code programs (`docs/programs.md`).
+//!
+//! - `--check --offline`: parse and plan here with the kinematics library, from given joints
+//!   (no controller needed);
+//! - `--check`: the controller checks it from the robot's joints through its kinematics node;
+//! - otherwise the controller checks and runs it; a progress line follows it, `p`/`r`/`a`
+//!   (then Enter) pause, resume and abort it, Ctrl-C aborts it; a report ends it.
+
+use std::io::{IsTerminal, Write};
+use std::path::Path;
+use std::time::Duration;
+
+use anyhow::{Result, anyhow, bail};
+use zenarm_controller::config::ControllerConfig;
+use zenarm_controller::program::{Context, Limits, LocalIk, Problem, ProblemKind, Program, plan};
+use zenarm_kinematics::ik::IkSolver;
+use zenarm_kinematics::model::presets;
+use zenarm_wire::codec::{decode, encode};
+use zenarm_wire::keys;
+use zenarm_wire::msg::*;
+
+use crate::demo::{Client, lease_as, take_control_as};
+
+/// Prints one problem like a compiler: `file:line:col: kind: message`, the line, a caret.
+fn show(file: &str, text: &str, line: usize, col: usize, kind: &str, message: &str) {
+    eprintln!("{file}:{line}:{col}: {kind}: {message}");
+    if let Some(src) = text.split('\n').nth(line.saturating_sub(1)) {
+        let src = src.trim_end_matches('\r');
+        eprintln!("{line:5} | {src}");
+        eprintln!("      | {}^", " ".repeat(col.saturating_sub(1).min(src.chars().count())));
+    }
+}
+
+fn read(path: &Path) -> Result<(String, String)> {
+    let text = std::fs::read_to_string(path).map_err(|e| anyhow!("cannot read {}: {e}", path.display()))?;
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "program".into());
+    Ok((name, text))
+}
+
+/// Offline check: plans with the library's `solver` from `joints_deg`, in T1 or AUTO.
+pub fn check_offline(path: &Path, joints_deg: &[f64], t1: bool, solver: &str, json: bool) -> Result<()> {
+    let (name, text) = read(path)?;
+    if joints_deg.len() != 6 {
+        bail!("--joints needs 6 angles (degrees), got {}", joints_deg.len());
+    }
+    let model = presets::rx60();
+    let s: Box<dyn IkSolver> = match solver {
+        "analytic" => Box::new(zenarm_kinematics::ik::analytic::AnalyticSolver::new(model.clone())?),
+        "jacobian" => Box::new(zenarm_kinematics::ik::iterative::IterativeSolver::new(model.clone())),
+        other => bail!("unknown solver `{other}` (analytic, jacobian)"),
+    };
+    let mut start = [0.0; 6];
+    for (x, d) in start.iter_mut().zip(joints_deg) {
+        *x = d.to_radians();
+    }
+    let cfg = ControllerConfig::default();
+    let result = match Program::parse(&text) {
+        Err(e) => Err(vec![Problem { line: e.line, col: e.col, kind: ProblemKind::Syntax, message: e.message }]),
+        Ok(p) => {
+            let ctx = Context {
+                model: &model,
+                start,
+                limits: Limits::for_controller(&model, &cfg, t1),
+                workspace_mm: cfg.workspace.map(|w| (w.min_mm, w.max_mm)),
+            };
+            plan(&p, &ctx, &mut LocalIk(s.as_ref()))
+        }
+    };
+    let kind =
+        |k: ProblemKind| serde_json::to_value(k).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default();
+    match result {
+        Ok(p) => {
+            if json {
+                let v = serde_json::json!({
+                    "ok": true, "segments": p.segments, "duration_s": p.duration_s(),
+                    "notes": p.notes,
+                });
+                println!("{v}");
+            } else {
+                for n in &p.notes {
+                    show(&name, &text, n.line, n.col, "note", &n.message);
+                }
+                let len: f64 = p.segments.iter().map(|s| s.length_mm).sum();
+                println!(
+                    "{name}: the check passed — {} segments, {len:.1} mm of path, {:.2} s{}",
+                    p.segments.len(),
+                    p.duration_s(),
+                    if t1 { " in T1" } else { " in AUTO" }
+                );
+            }
+            Ok(())
+        }
+        Err(problems) => {
+            if json {
+                println!("{}", serde_json::json!({ "ok": false, "problems": problems }));
+            } else {
+                for p in &problems {
+                    show(&name, &text, p.line, p.col, &kind(p.kind), &p.message);
+                }
+            }
+            bail!("{name}: the check found {} problem(s)", problems.len())
+        }
+    }
+}
+
+async fn ask(s: &zenoh::Session, robot: &str, req: &ProgramRequest) -> Result<ProgramReply> {
+    let replies = s
+        .get(keys::cmd(robot, "program"))
+        .payload(encode(req))
+        .timeout(Duration::from_secs(60))
+        .await
+        .map_err(|e| anyhow!("zenoh: {e}"))?;
+    let r =
+        replies.recv_async().await.map_err(|_| anyhow!("no controller answered on {}", keys::cmd(robot, "program")))?;
+    Ok(decode(&r.result().map_err(|_| anyhow!("program: an error reply"))?.payload().to_bytes())?)
+}
+
+fn refused(name: &str, text: &str, r: &ProgramReply, json: bool) -> anyhow::Error {
+    if json {
+        println!("{}", serde_json::to_string(r).unwrap_or_default());
+    } else {
+        for p in &r.problems {
+            show(name, text, p.line, p.col, &p.kind, &p.message);
+        }
+    }
+    match r.code.as_deref() {
+        Some("check-failed") => anyhow!("{name}: the check found {} problem(s); nothing moved", r.problems.len()),
+        _ => anyhow!(
+            "{name}: refused: {} ({})",
+            r.message.clone().unwrap_or_default(),
+            r.code.clone().unwrap_or_default()
+        ),
+    }
+}
+
+fn bar(p: &ProgramStatusMsg) -> String {
+    let f = if p.total_s > 0.0 { (p.elapsed_s / p.total_s).clamp(0.0, 1.0) } else { 1.0 };
+    let n = (f * 30.0).round() as usize;
+    format!(
+        "[{}{}] {:3.0} %  line {:<4} segment {}/{}  {:.1} s of {:.1} s ({:.1} s left)  path dev {:.3} mm  {}",
+        "#".repeat(n),
+        ".".repeat(30 - n),
+        f * 100.0,
+        p.line,
+        p.segment,
+        p.segments,
+        p.elapsed_s,
+        p.total_s,
+        (p.total_s - p.elapsed_s).max(0.0),
+        p.max_path_dev_mm,
+        p.state
+    )
+}
+
+/// Checks (and, unless `check_only`, runs) a program on the controller of `robot`.
+pub async fn run(s: &zenoh::Session, robot: &str, path: &Path, check_only: bool, json: bool) -> Result<()> {
+    let (name, text) = read(path)?;
+    if check_only {
+        let r = ask(
+            s,
+            robot,
+            &ProgramRequest { v: VERSION, lease: None, name: name.clone(), text: text.clone(), check_only: true },
+        )
+        .await?;
+        if !r.ok {
+            return Err(refused(&name, &text, &r, json));
+        }
+        if json {
+            println!("{}", serde_json::to_string(&r)?);
+        } else {
+            for n in &r.notes {
+                show(&name, &text, n.line, n.col, "note", &n.message);
+            }
+            println!(
+                "{name}: the check passed — {} segments, {:.1} mm of path, {:.2} s",
+                r.segments, r.length_mm, r.duration_s
+            );
+        }
+        return Ok(());
+    }
+    let client = format!("zenarm-cli {}", std::process::id());
+    let (l, hb_stop, heartbeat) = take_control_as(s, robot, &client).await?;
+    let c = Client { s, robot, lease: l.lease };
+    let result = execute(s, &c, robot, &name, &text, json).await;
+    let _ = hb_stop.send(true);
+    let _ = heartbeat.await;
+    let _ = lease_as(s, robot, &client, LeaseAction::Release, Some(l.lease)).await;
+    result
+}
+
+async fn execute(s: &zenoh::Session, c: &Client<'_>, robot: &str, name: &str, text: &str, json: bool) -> Result<()> {
+    let sub = s.declare_subscriber(keys::program(robot)).await.map_err(|e| anyhow!("zenoh: {e}"))?;
+    let r = ask(
+        s,
+        robot,
+        &ProgramRequest { v: VERSION, lease: Some(c.lease), name: name.into(), text: text.into(), check_only: false },
+    )
+    .await?;
+    if !r.ok {
+        return Err(refused(name, text, &r, json));
+    }
+    let id = r.id.unwrap_or(0);
+    let tty = std::io::stdout().is_terminal();
+    if !json {
+        for n in &r.notes {
+            show(name, text, n.line, n.col, "note", &n.message);
+        }
+        println!(
+            "{name}: checked, running — {} segments, {:.1} mm of path, {:.2} s (p Enter: pause, r: resume, a: abort; Ctrl-C aborts)",
+            r.segments, r.length_mm, r.duration_s
+        );
+    }
+    // Keys from the terminal: p, r, a (each followed by Enter).
+    let (ktx, mut krx) = tokio::sync::mpsc::channel::<char>(8);
+    if std::io::stdin().is_terminal() {
+        std::thread::spawn(move || {
+            let mut line = String::new();
+            while std::io::stdin().read_line(&mut line).is_ok_and(|n| n > 0) {
+                if let Some(ch) = line.trim().chars().next() {
+                    if ktx.blocking_send(ch).is_err() {
+                        break;
+                    }
+                }
+                line.clear();
+            }
+        });
+    }
+    let mut last_line = 0;
+    let mut aborting = false;
+    let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(r.duration_s * 20.0 + 600.0);
+    let end = loop {
+        tokio::select! {
+            _ = tokio::time::sleep_until(deadline) => bail!("{name}: no end reported in time"),
+            _ = tokio::signal::ctrl_c(), if !aborting => {
+                aborting = true;
+                eprintln!("\nCtrl-C: aborting (a controlled stop on the path)");
+                if let Err(e) = c.cmd("abort", CommandRequest::default()).await {
+                    eprintln!("{e:#}");
+                }
+            }
+            k = krx.recv() => {
+                let verb = match k { Some('p') => "pause", Some('r') => "resume", Some('a') => "abort", _ => continue };
+                if let Err(e) = c.cmd(verb, CommandRequest::default()).await {
+                    eprintln!("{e:#}");
+                }
+            }
+            m = sub.recv_async() => {
+                let Ok(m) = m else { bail!("the status stream closed") };
+                let Ok(p) = decode::<ProgramStatusMsg>(&m.payload().to_bytes()) else { continue };
+                if p.id != id {
+                    continue;
+                }
+                if !json {
+                    if tty {
+                        print!("\r{}   ", bar(&p));
+                        let _ = std::io::stdout().flush();
+                    } else if p.line != last_line {
+                        println!("{}", bar(&p));
+                        last_line = p.line;
+                    }
+                }
+                if matches!(p.state.as_str(), "done" | "aborted" | "stopped") {
+                    break p;
+                }
+            }
+        }
+    };
+    if json {
+        println!("{}", serde_json::to_string(&end)?);
+    } else {
+        if tty {
+            println!();
+        }
+        match end.state.as_str() {
+            "done" => println!(
+                "{name}: done in {:.2} s, {} segments, max path deviation {:.3} mm",
+                end.elapsed_s, end.segments, end.max_path_dev_mm
+            ),
+            "aborted" => println!(
+                "{name}: aborted at line {} (segment {}/{}) after {:.2} s; stopped on the path, max path deviation {:.3} mm",
+                end.line, end.segment, end.segments, end.elapsed_s, end.max_path_dev_mm
+            ),
+            _ => {}
+        }
+    }
+    if end.state == "stopped" {
+        bail!(
+            "{name}: stopped at line {} (segment {}/{}) after {:.2} s: {} — once it is clear, `zenarm reset`",
+            end.line,
+            end.segment,
+            end.segments,
+            end.elapsed_s,
+            end.cause.unwrap_or_else(|| "stop".into())
+        );
+    }
+    Ok(())
+}
