@@ -572,3 +572,80 @@ fn robot_commands_drive_the_robot_and_say_what_to_do_next() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("is `zenarm up` running"), "{}", stderr(&o));
 }
+
+#[test]
+fn programs_are_checked_offline_and_run_against_up() {
+    let dir = std::env::temp_dir().join(format!("zenarm-programs-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let examples = concat!(env!("CARGO_MANIFEST_DIR"), "/../programs/thesis-examples.ngc");
+    // Offline: the thesis's examples pass; a bad program is refused with file:line:col.
+    let o = zenarm(&["run", "--check", "--offline", examples]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("the check passed — 11 segments"), "{}", stdout(&o));
+    let bad = dir.join("bad.ngc");
+    std::fs::write(&bad, "G92 X350 Y0 Z350\nG01 X0 Y0 Z0 F6000\nG01 X600\nG01 Q3=170\n").expect("write");
+    let o = zenarm(&["run", "--check", "--offline", bad.to_str().expect("path")]);
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(e.contains("bad.ngc:3:1: unreachable:"), "{e}");
+    assert!(e.contains("bad.ngc:4:1: joint-limit:"), "{e}");
+    assert!(e.contains("    3 | G01 X600"), "the line is shown: {e}");
+    assert!(e.contains("2 problem(s)"), "{e}");
+    let typo = dir.join("typo.ngc");
+    std::fs::write(&typo, "G01 X10 Y0 Y0\n").expect("write");
+    let o = zenarm(&["run", "--check", "--offline", typo.to_str().expect("path")]);
+    assert!(stderr(&o).contains("typo.ngc:1:12: syntax: `Y` appears twice"), "{}", stderr(&o));
+
+    // Against `zenarm up`: the controller checks from the robot's joints, then runs.
+    let port = zenarm_nodes::net::free_loopback_port().expect("port");
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let _up = Killed(
+        Command::new(env!("CARGO_BIN_EXE_zenarm"))
+            .args(["up", "--no-realtime", "--listen", &ep, "--no-bridge"])
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .expect("spawn zenarm up"),
+    );
+    let z = |args: &[&str]| {
+        let mut a = args.to_vec();
+        a.extend(["--connect", &ep]);
+        zenarm(&a)
+    };
+    let mut up = false;
+    for _ in 0..50 {
+        if z(&["status", "--once"]).status.success() {
+            up = true;
+            break;
+        }
+    }
+    assert!(up, "zenarm up did not come up");
+    let o = z(&["run", bad.to_str().expect("path")]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("home the robot first"), "{}", stderr(&o));
+    assert!(z(&["power", "on"]).status.success());
+    assert!(z(&["home"]).status.success());
+    let o = z(&["run", bad.to_str().expect("path")]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("nothing moved"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("bad.ngc:3:1: unreachable:"), "{}", stderr(&o));
+    let o = z(&["run", "--check", examples]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let square = dir.join("square.ngc");
+    std::fs::write(&square, "G92 X350 Y0 Z350\nG101 X0 Y0 Z0\nF9000\nG01 X40\nY40\nX0\nY0\nM30\n").expect("write");
+    let o = z(&["run", square.to_str().expect("path")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(out.contains("square.ngc: done in"), "{out}");
+    let dev: f64 = out
+        .split("max path deviation ")
+        .nth(1)
+        .and_then(|s| s.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .expect("a deviation in the report");
+    assert!(dev < 0.1, "{dev} mm");
+    let o = z(&["run", "--json", square.to_str().expect("path")]);
+    let end: serde_json::Value = serde_json::from_str(stdout(&o).trim()).expect("JSON");
+    assert_eq!(end["state"], "done", "{end}");
+    assert_eq!(end["segments"], 5);
+    let _ = std::fs::remove_dir_all(&dir);
+}
