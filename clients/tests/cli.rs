@@ -52,10 +52,12 @@ fn readme_commands_run() {
                     | &"move-l"
                     | &"stop"
             )
-        ) {
+        ) || (args.first() == Some(&"run") && !args.contains(&"--offline"))
+        {
             // Nodes run until Ctrl-C and demos need them: `kinematics_node_process_answers_over_zenoh`,
             // `up_serves_state_and_kinematics`, `up_demo_draws_the_circle_through_remote_ik` and
-            // `secure_deployment_runs_as_separate_processes` run them.
+            // `secure_deployment_runs_as_separate_processes` run them (`run` without
+            // `--offline`: `programs_are_checked_offline_and_run_against_up`).
             n += 1;
             continue;
         }
@@ -306,6 +308,37 @@ impl Drop for Killed {
     }
 }
 
+/// `zenarm up` on a free loopback port (killed when dropped), with commands against it.
+struct Up {
+    _child: Killed,
+    ep: String,
+}
+
+impl Up {
+    /// Starts it with `extra` arguments and waits (bounded) until it answers.
+    fn start(extra: &[&str]) -> Self {
+        let port = zenarm_nodes::net::free_loopback_port().expect("port");
+        let ep = format!("tcp/127.0.0.1:{port}");
+        let mut args = vec!["up", "--no-realtime", "--listen", &ep];
+        args.extend(extra);
+        let child = Command::new(env!("CARGO_BIN_EXE_zenarm"))
+            .args(&args)
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .expect("spawn zenarm up");
+        let up = Up { _child: Killed(child), ep };
+        assert!((0..50).any(|_| up.z(&["status", "--once"]).status.success()), "zenarm up did not come up");
+        up
+    }
+
+    /// `zenarm <args> --connect <its endpoint>`.
+    fn z(&self, args: &[&str]) -> Output {
+        let mut a = args.to_vec();
+        a.extend(["--connect", &self.ep]);
+        zenarm(&a)
+    }
+}
+
 fn radius_error(out: &str) -> f64 {
     let line = out.lines().find(|l| l.contains("radius_error_max_mm")).unwrap_or_else(|| panic!("no result in {out}"));
     let v: serde_json::Value = serde_json::from_str(line).expect("JSON result");
@@ -494,35 +527,15 @@ fn netem_delays_traffic_and_refuses_other_addresses() {
 /// The robot commands against `zenarm up`: each one's happy path and its clearest error.
 #[test]
 fn robot_commands_drive_the_robot_and_say_what_to_do_next() {
-    let port = zenarm_nodes::net::free_loopback_port().expect("port");
-    let ep = format!("tcp/127.0.0.1:{port}");
-    let _up = Killed(
-        Command::new(env!("CARGO_BIN_EXE_zenarm"))
-            .args(["up", "--no-realtime", "--listen", &ep, "--udp-listen", "127.0.0.1:0"])
-            .stdout(std::process::Stdio::null())
-            .spawn()
-            .expect("spawn zenarm up"),
-    );
-    let z = |args: &[&str]| {
-        let mut a = args.to_vec();
-        a.extend(["--connect", &ep]);
-        zenarm(&a)
-    };
+    let up = Up::start(&["--udp-listen", "127.0.0.1:0"]);
+    let ep = up.ep.clone();
+    let z = |args: &[&str]| up.z(args);
     let ok = |args: &[&str]| {
         let o = z(args);
         assert!(o.status.success(), "`zenarm {}` failed: {}", args.join(" "), stderr(&o));
         stdout(&o)
     };
     let state = || -> serde_json::Value { serde_json::from_str(ok(&["status", "--json"]).trim()).expect("JSON state") };
-    // Wait for the controller (bounded).
-    let mut up = false;
-    for _ in 0..50 {
-        if z(&["status", "--once"]).status.success() {
-            up = true;
-            break;
-        }
-    }
-    assert!(up, "zenarm up did not come up");
     assert!(ok(&["status", "--once"]).contains("disabled"));
     // Not homed yet: the error says what to do next.
     let o = z(&["move-j", "0", "30", "90", "0", "45", "0"]);
@@ -597,28 +610,8 @@ fn programs_are_checked_offline_and_run_against_up() {
     assert!(stderr(&o).contains("typo.ngc:1:12: syntax: `Y` appears twice"), "{}", stderr(&o));
 
     // Against `zenarm up`: the controller checks from the robot's joints, then runs.
-    let port = zenarm_nodes::net::free_loopback_port().expect("port");
-    let ep = format!("tcp/127.0.0.1:{port}");
-    let _up = Killed(
-        Command::new(env!("CARGO_BIN_EXE_zenarm"))
-            .args(["up", "--no-realtime", "--listen", &ep, "--no-bridge"])
-            .stdout(std::process::Stdio::null())
-            .spawn()
-            .expect("spawn zenarm up"),
-    );
-    let z = |args: &[&str]| {
-        let mut a = args.to_vec();
-        a.extend(["--connect", &ep]);
-        zenarm(&a)
-    };
-    let mut up = false;
-    for _ in 0..50 {
-        if z(&["status", "--once"]).status.success() {
-            up = true;
-            break;
-        }
-    }
-    assert!(up, "zenarm up did not come up");
+    let up = Up::start(&["--no-bridge"]);
+    let z = |args: &[&str]| up.z(args);
     let o = z(&["run", bad.to_str().expect("path")]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("home the robot first"), "{}", stderr(&o));

@@ -12,7 +12,6 @@ use common::*;
 use nalgebra::{Translation3, Vector3};
 use zenarm_kinematics::Pose;
 use zenarm_kinematics::model::presets;
-use zenarm_nodes::net::{NetConfig, free_loopback_port};
 use zenarm_wire::codec::encode;
 use zenarm_wire::msg::*;
 
@@ -23,15 +22,11 @@ async fn send_pose(c: &zenoh::Session, lease: u64, seq: u64, p: &Pose) {
 
 #[tokio::test(flavor = "multi_thread")]
 async fn a_streamed_circle_is_followed_and_bad_streams_stop_in_a_controlled_way() {
-    let ep = format!("tcp/127.0.0.1:{}", free_loopback_port().unwrap());
-    let node =
-        zenoh::open(NetConfig { listen: vec![ep.clone()], connect: vec![], config_file: None }.to_zenoh().unwrap())
-            .await
-            .unwrap();
+    let (node, ep) = listening_session().await;
     let cstop = spawn_controller(&node, None);
     let kin = spawn_kin(&node);
-    let client = zenoh::open(NetConfig::connect_to(ep.clone()).to_zenoh().unwrap()).await.unwrap();
-    let other = zenoh::open(NetConfig::connect_to(ep).to_zenoh().unwrap()).await.unwrap();
+    let client = client_of(&ep).await;
+    let other = client_of(&ep).await;
     let (st, history) = watch_state(&client).await;
     wait(&st, 5.0, |_| true).await;
     let lease = acquire(&client, "streamer").await.unwrap().lease;
@@ -125,11 +120,7 @@ async fn a_streamed_circle_is_followed_and_bad_streams_stop_in_a_controlled_way(
 /// solutions in flight. They must not start the robot again after the stop ramp.
 #[tokio::test(flavor = "multi_thread")]
 async fn a_stop_is_not_followed_by_motion_from_poses_solved_after_it() {
-    let ep = format!("tcp/127.0.0.1:{}", free_loopback_port().unwrap());
-    let node =
-        zenoh::open(NetConfig { listen: vec![ep.clone()], connect: vec![], config_file: None }.to_zenoh().unwrap())
-            .await
-            .unwrap();
+    let (node, ep) = listening_session().await;
     let cstop = spawn_controller(&node, None);
     let _kin = spawn_kin(&node);
     // The slow solver: forwards each batch to the analytic node and answers 40 ms late.
@@ -150,7 +141,7 @@ async fn a_stop_is_not_followed_by_motion_from_poses_solved_after_it() {
             });
         }
     });
-    let client = zenoh::open(NetConfig::connect_to(ep).to_zenoh().unwrap()).await.unwrap();
+    let client = client_of(&ep).await;
     let (st, history) = watch_state(&client).await;
     wait(&st, 5.0, |_| true).await;
     let lease = acquire(&client, "streamer").await.unwrap().lease;

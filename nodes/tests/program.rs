@@ -15,7 +15,6 @@ use common::*;
 use nalgebra::Vector3;
 use zenarm_controller::program::path::{End, Spline};
 use zenarm_kinematics::model::presets;
-use zenarm_nodes::net::{NetConfig, free_loopback_port};
 use zenarm_wire::codec::{decode, encode};
 use zenarm_wire::msg::*;
 
@@ -34,14 +33,10 @@ struct Rig {
 }
 
 async fn rig() -> Rig {
-    let ep = format!("tcp/127.0.0.1:{}", free_loopback_port().unwrap());
-    let node =
-        zenoh::open(NetConfig { listen: vec![ep.clone()], connect: vec![], config_file: None }.to_zenoh().unwrap())
-            .await
-            .unwrap();
+    let (node, ep) = listening_session().await;
     let ctl = spawn_controller(&node, None);
     let kin = spawn_kin(&node);
-    let client = zenoh::open(NetConfig::connect_to(ep).to_zenoh().unwrap()).await.unwrap();
+    let client = client_of(&ep).await;
     let (st, history) = watch_state(&client).await;
     let prog = Arc::new(Mutex::new(None));
     let sub = client.declare_subscriber("zenarm/rx60/program").await.unwrap();

@@ -9,23 +9,18 @@ mod common;
 
 use std::time::Duration;
 
-use common::{cmd, joints, spawn_kin, wait};
+use common::{cmd, joints, listening_session, spawn_kin, wait};
 use zenarm_controller::config::ControllerConfig;
 use zenarm_kinematics::model::presets;
 use zenarm_nodes::controller_node;
-use zenarm_nodes::net::{NetConfig, free_loopback_port};
+use zenarm_nodes::net::NetConfig;
 use zenarm_wire::codec::decode;
 use zenarm_wire::keys;
 use zenarm_wire::msg::*;
 
 #[tokio::test(flavor = "multi_thread")]
 async fn linear_moves_through_the_remote_node_and_a_lost_node_stops_the_robot() {
-    let port = free_loopback_port().unwrap();
-    let ep = format!("tcp/127.0.0.1:{port}");
-    let node =
-        zenoh::open(NetConfig { listen: vec![ep.clone()], connect: vec![], config_file: None }.to_zenoh().unwrap())
-            .await
-            .unwrap();
+    let (node, ep) = listening_session().await;
     let (cstop, mut crx) = tokio::sync::watch::channel(false);
     let n2 = node.clone();
     tokio::spawn(async move {

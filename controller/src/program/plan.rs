@@ -233,6 +233,22 @@ pub struct SegmentInfo {
     pub chord_error_mm: Option<f64>,
 }
 
+impl SegmentInfo {
+    /// A segment without a Cartesian path (a joint move, a dwell).
+    fn at_rest_of_path(line: usize, kind: SegmentKind, first: usize, len: usize, dt: f64) -> Self {
+        Self {
+            line,
+            kind,
+            first,
+            len,
+            length_mm: 0.0,
+            duration_s: len as f64 * dt,
+            peak_speed_mm_s: 0.0,
+            chord_error_mm: None,
+        }
+    }
+}
+
 /// A checked, time-parameterised program.
 #[derive(Debug, Clone)]
 pub struct Plan {
@@ -749,16 +765,7 @@ fn run_segment(s: Seg, st: &mut St, ctx: &Context, ik: &mut dyn PathIk, out: &mu
             let seg = out.segments.len() as u32;
             let first = out.samples.len();
             out.samples.extend((0..n).map(|_| Sample { segment: seg, target: Target::Joints(st.q), tcp }));
-            out.segments.push(SegmentInfo {
-                line,
-                kind: SegmentKind::Dwell,
-                first,
-                len: n,
-                length_mm: 0.0,
-                duration_s: n as f64 * dt,
-                peak_speed_mm_s: 0.0,
-                chord_error_mm: None,
-            });
+            out.segments.push(SegmentInfo::at_rest_of_path(line, SegmentKind::Dwell, first, n, dt));
         }
         Seg::JointToPose { line, col, tcp, fraction } => {
             let flange = tcp * tool_inv;
@@ -825,16 +832,7 @@ fn run_segment(s: Seg, st: &mut St, ctx: &Context, ik: &mut dyn PathIk, out: &mu
                 out.samples.push(Sample { segment: seg, target: Target::Joints(*q), tcp });
             }
             let n = planned.len();
-            out.segments.push(SegmentInfo {
-                line,
-                kind: SegmentKind::Joint,
-                first,
-                len: n,
-                length_mm: 0.0,
-                duration_s: n as f64 * dt,
-                peak_speed_mm_s: 0.0,
-                chord_error_mm: None,
-            });
+            out.segments.push(SegmentInfo::at_rest_of_path(line, SegmentKind::Joint, first, n, dt));
             st.q = q1;
         }
         Seg::Cart { line, col, kind, geo, r0, r1, feed_mm_s, ce_mm, seg } => {

@@ -16,6 +16,18 @@ use zenarm_wire::msg::*;
 /// The newest state message.
 pub type StateRx = tokio::sync::watch::Receiver<Option<StateMsg>>;
 
+/// A session listening on a free loopback port (for the nodes) and its endpoint.
+pub async fn listening_session() -> (zenoh::Session, String) {
+    let ep = format!("tcp/127.0.0.1:{}", zenarm_nodes::net::free_loopback_port().unwrap());
+    let net = zenarm_nodes::net::NetConfig { listen: vec![ep.clone()], connect: vec![], config_file: None };
+    (zenoh::open(net.to_zenoh().unwrap()).await.unwrap(), ep)
+}
+
+/// A client session connected to `ep`.
+pub async fn client_of(ep: &str) -> zenoh::Session {
+    zenoh::open(zenarm_nodes::net::NetConfig::connect_to(ep.to_string()).to_zenoh().unwrap()).await.unwrap()
+}
+
 /// Starts a controller node (optionally with a read-only mirror session); send `true` to stop it.
 pub fn spawn_controller(session: &zenoh::Session, mirror: Option<zenoh::Session>) -> tokio::sync::watch::Sender<bool> {
     let (stop, mut rx) = tokio::sync::watch::channel(false);
