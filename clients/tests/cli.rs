@@ -642,3 +642,29 @@ fn programs_are_checked_offline_and_run_against_up() {
     assert_eq!(end["segments"], 5);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `python3 <script> <args>` from the repository root; the Python client needs
+/// `eclipse-zenoh` (`clients/python/requirements.txt`, installed by `.ci/run`).
+fn python(script: &str, args: &[&str]) -> Output {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    Command::new("python3").current_dir(root).arg(script).args(args).output().expect("python3 runs")
+}
+
+#[test]
+fn python_client_and_its_circle_run_against_up() {
+    let up = Up::start(&["--no-bridge"]);
+    let o = python("clients/python/tests/test_client.py", &[&up.ep]);
+    assert!(o.status.success(), "{}\n{}", stdout(&o), stderr(&o));
+    assert!(stdout(&o).contains("python client: ok"));
+    let o = python("clients/python/examples/circle.py", &["--connect", &up.ep, "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(stdout(&o).trim()).expect("JSON result");
+    let err = v["radius_error_max_mm"].as_f64().expect("radius error");
+    assert!(err < 0.1, "the Python circle's radius error is {err} mm");
+    assert_eq!(v["points"], 600);
+    // No controller: the error says what to check.
+    let other = format!("tcp/127.0.0.1:{}", zenarm_nodes::net::free_loopback_port().expect("port"));
+    let o = python("clients/python/examples/circle.py", &["--connect", &other]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("is `zenarm up` running?"), "{}", stderr(&o));
+}

@@ -272,6 +272,12 @@ impl<D: Drive> Controller<D> {
         if self.group != GroupState::Standby {
             return Err(self.refuse("home", ": power on first (`zenarm power on`)"));
         }
+        if self.homed {
+            // Already referenced: homing again here would redefine the encoders' zero at a
+            // position that is not the reference one. Going home is a joint move to it.
+            let target = self.reference_joints;
+            return self.move_joints(&target, 0.5, now_ns);
+        }
         self.motion = Motion::Homing { until_ns: now_ns + (self.cfg.drive.homing_ms * 1e6) as u64 };
         self.group = GroupState::Homing;
         Ok(())
@@ -324,7 +330,12 @@ impl<D: Drive> Controller<D> {
         }
         let scale = self.speed_scale() * speed_fraction;
         let v = self.vmax.map(|v| v * scale);
-        self.motion = Motion::Joint(JointMove::plan(self.q, t, v, self.amax, now_ns));
+        // In T1 the whole move is slowed so that the TCP stays under the limiter's speed
+        // (otherwise the limiter would hold the joints back and the reference run ahead).
+        let cap = if self.mode == Mode::T1 { self.cfg.t1_tcp_speed_mm_s * 1e-3 * 0.96 } else { f64::INFINITY };
+        let model = &self.model;
+        let tcp = |q: &[f64; AXES]| model.fk_tcp(q).map(|p| p.translation.vector).unwrap_or_default();
+        self.motion = Motion::Joint(JointMove::plan_capped(self.q, t, v, self.amax, now_ns, cap, tcp));
         self.group = GroupState::Moving;
         Ok(())
     }

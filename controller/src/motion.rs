@@ -56,6 +56,51 @@ impl JointMove {
         Self { start, delta, t0_ns, ta, tc, sv, sa }
     }
 
+    /// [`JointMove::plan`], slowed as a whole until the TCP stays under `cap` (m/s): speeds
+    /// × s and accelerations × s² give the same path in time scaled by 1/s, and the TCP
+    /// speed (from `tcp`, the TCP position of joints, on 200 samples) scales by s.
+    ///
+    /// # Example
+    /// ```
+    /// use zenarm_controller::motion::JointMove;
+    /// // One joint turning a 0.5 m lever at up to 2 rad/s: 1 m/s at the TCP, capped at 0.25.
+    /// let tcp = |q: &[f64; 6]| nalgebra::Vector3::new(0.5 * q[0].cos(), 0.5 * q[0].sin(), 0.0);
+    /// let m = JointMove::plan_capped([0.0; 6], [1.0, 0.0, 0.0, 0.0, 0.0, 0.0], [2.0; 6], [20.0; 6], 0, 0.25, tcp);
+    /// let peak = (0..1000).map(|k| m.sample(k * m.duration_ns() / 1000).1[0].abs() * 0.5).fold(0.0, f64::max);
+    /// assert!(peak <= 0.25 + 1e-9 && peak > 0.2, "{peak}");
+    /// ```
+    pub fn plan_capped(
+        start: [f64; AXES],
+        target: [f64; AXES],
+        v: [f64; AXES],
+        a: [f64; AXES],
+        t0_ns: u64,
+        cap: f64,
+        tcp: impl Fn(&[f64; AXES]) -> nalgebra::Vector3<f64>,
+    ) -> Self {
+        let mut scale = 1.0;
+        let mut m = Self::plan(start, target, v, a, t0_ns);
+        for _ in 0..4 {
+            let n = 200;
+            let d = m.duration();
+            let mut prev = tcp(&start);
+            let mut peak: f64 = 0.0;
+            for k in 1..=n {
+                let t = d * k as f64 / n as f64;
+                let (q, _) = m.sample(t0_ns + (t * 1e9) as u64);
+                let x = tcp(&q);
+                peak = peak.max((x - prev).norm() / (d / n as f64));
+                prev = x;
+            }
+            if !(peak > cap) {
+                break;
+            }
+            scale *= 0.98 * cap / peak;
+            m = Self::plan(start, target, v.map(|x| x * scale), a.map(|x| x * scale * scale), t0_ns);
+        }
+        m
+    }
+
     /// Total duration (s).
     pub fn duration(&self) -> f64 {
         2.0 * self.ta + self.tc

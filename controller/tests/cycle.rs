@@ -55,6 +55,29 @@ fn power_on_sequence_then_homing_then_motion() {
     for k in 0..6 {
         assert!((r.snap().joints[k] - target[k]).abs() < 1e-3, "J{} ended at {}", k + 1, r.snap().joints[k]);
     }
+    // `home` again, away from the reference position: a joint move back to it (T1: under
+    // the TCP limit), never a redefinition of the encoders' zero here.
+    r.c.set_mode(Mode::T1, r.t).unwrap();
+    r.c.home(r.t).unwrap();
+    r.cycle();
+    assert_eq!(r.snap().group, GroupState::Moving);
+    let mut last = r.snap().joints;
+    let mut fastest = 0.0f64;
+    r.run_until(20_000.0, |s| {
+        let step = s.joints.iter().zip(&last).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        fastest = fastest.max(s.tcp_speed_m_s);
+        assert!(step < 0.01, "a joint jumped by {step} rad");
+        last = s.joints;
+        s.group == GroupState::Standby
+    });
+    r.run_ms(300.0);
+    let (q, truth) = (r.snap().joints, r.true_joints());
+    for k in 0..6 {
+        assert!((q[k] - START_JOINTS[k]).abs() < 1e-3, "J{} at {} after going home", k + 1, q[k]);
+        assert!((q[k] - truth[k]).abs() < 1e-4, "J{}: the encoders still read the truth", k + 1);
+    }
+    assert!(r.snap().latched.is_none(), "{:?}", r.snap().latched);
+    assert!(fastest <= 0.25, "TCP at {fastest} m/s in T1");
 }
 
 #[test]

@@ -15,10 +15,18 @@ use zenarm_controller::sim;
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    /// Only the test's own thread is counted: the harness's threads (output capture,
+    /// timers) allocate whenever they like, and a count of theirs is not the loop's.
+    static WATCHED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
 // SAFETY: forwards to the system allocator unchanged; only counts calls.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        if WATCHED.with(|w| w.get()) {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
         // SAFETY: same layout contract as the caller's.
         unsafe { System.alloc(l) }
     }
@@ -50,6 +58,7 @@ fn the_control_cycle_does_not_allocate() {
     }
     c.set_mode(Mode::T1, t).unwrap();
     let mut q = sim::START_JOINTS;
+    WATCHED.with(|w| w.set(true));
     let before = ALLOCS.load(Ordering::Relaxed);
     for i in 0..10_000u64 {
         t += p;
@@ -61,6 +70,7 @@ fn the_control_cycle_does_not_allocate() {
         c.step(t); // the stream stops at 8 s: the watchdog stop runs in here too
     }
     let after = ALLOCS.load(Ordering::Relaxed);
+    WATCHED.with(|w| w.set(false));
     assert_eq!(after - before, 0, "{} allocations in 10 000 cycles", after - before);
     assert!(c.stop_log().count() >= 1, "the watchdog stop happened inside the measured cycles");
 }

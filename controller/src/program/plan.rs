@@ -785,34 +785,13 @@ fn run_segment(s: Seg, st: &mut St, ctx: &Context, ik: &mut dyn PathIk, out: &mu
         }
         Seg::Joint { line, col, q1, fraction } => {
             let q0 = st.q;
-            // Synchronised trapezoid; slowed as a whole (v·s, a·s²: the same path in time
-            // scaled by 1/s) until the TCP stays under the Cartesian cap (T1).
-            let cap = lim.tcp_speed_cap_mm_s * 1e-3;
+            // Synchronised trapezoid, slowed as a whole until the TCP stays under the cap (T1).
             let tcp_of = |q: &[f64; AXES]| model.fk(q).map(|p| (p * st.tool).translation.vector).unwrap_or_default();
-            let mut scale = 1.0;
-            let mut planned = Vec::new();
-            for _ in 0..4 {
-                let m = JointMove::plan(
-                    q0,
-                    q1,
-                    lim.joint_speed.map(|v| v * fraction * scale),
-                    lim.joint_accel.map(|a| a * scale * scale),
-                    0,
-                );
-                let n = (m.duration() / dt).ceil().max(1.0) as usize;
-                planned = (1..=n).map(|k| if k == n { q1 } else { m.sample((k as f64 * dt * 1e9) as u64).0 }).collect();
-                let mut prev = tcp_of(&q0);
-                let mut peak: f64 = 0.0;
-                for q in &planned {
-                    let x = tcp_of(q);
-                    peak = peak.max((x - prev).norm() / dt);
-                    prev = x;
-                }
-                if peak <= cap {
-                    break;
-                }
-                scale *= 0.98 * cap / peak;
-            }
+            let v = lim.joint_speed.map(|v| v * fraction);
+            let m = JointMove::plan_capped(q0, q1, v, lim.joint_accel, 0, lim.tcp_speed_cap_mm_s * 1e-3, tcp_of);
+            let n = (m.duration() / dt).ceil().max(1.0) as usize;
+            let planned: Vec<[f64; AXES]> =
+                (1..=n).map(|k| if k == n { q1 } else { m.sample((k as f64 * dt * 1e9) as u64).0 }).collect();
             let seg = out.segments.len() as u32;
             let first = out.samples.len();
             let mut reported = false;
