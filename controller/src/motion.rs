@@ -92,7 +92,7 @@ impl JointMove {
                 peak = peak.max((x - prev).norm() / (d / n as f64));
                 prev = x;
             }
-            if !(peak > cap) {
+            if peak.is_nan() || peak <= cap {
                 break;
             }
             scale *= 0.98 * cap / peak;
