@@ -7,6 +7,7 @@ use std::path::PathBuf;
 
 mod demo;
 mod program;
+mod record;
 mod robot;
 mod sim;
 
@@ -171,6 +172,40 @@ enum Command {
     },
     /// Controlled stop (anyone may stop the robot).
     Stop {
+        #[command(flatten)]
+        at: ConnectArgs,
+    },
+    /// Record the robot into an MCAP file Foxglove opens (docs/recording.md): state, link
+    /// frames, stop events, commands, set-points, safety I/O, programs (Ctrl-C ends it).
+    Record {
+        /// The file to write (.mcap).
+        file: PathBuf,
+        /// Stop after this many seconds.
+        #[arg(long)]
+        seconds: Option<f64>,
+        /// The robot to record (`replay` records a replay).
+        #[arg(long, default_value = "rx60")]
+        robot: String,
+        #[command(flatten)]
+        at: ConnectArgs,
+    },
+    /// Save the complete part of a recording whose writer was killed into a valid file.
+    Recover {
+        /// The cut-off recording.
+        broken: PathBuf,
+        /// The file to write.
+        out: PathBuf,
+    },
+    /// Play a recording's states back on zenarm/<robot>/state (default robot `replay`).
+    Replay {
+        /// The recording (.mcap).
+        file: PathBuf,
+        /// The robot name to publish as (`replay` keeps it apart from a live controller).
+        #[arg(long, default_value = "replay")]
+        robot: String,
+        /// Playback speed (1 = as recorded).
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
         #[command(flatten)]
         at: ConnectArgs,
     },
@@ -494,6 +529,10 @@ struct ControllerArgs {
     /// shared machines and tests; the loop's jitter is then the scheduler's.
     #[arg(long)]
     no_realtime: bool,
+    /// Record into this MCAP file while serving (docs/recording.md), on the controller's
+    /// own session: everything published to it too.
+    #[arg(long)]
+    record: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -756,8 +795,16 @@ fn ik(robot: &RobotArgs, pose: &[f64], current: Option<&[f64]>, nearest: bool, w
 fn serve(args: ControllerArgs, with_kinematics: bool, run_demo: bool, bridge: Option<UdpArgs>) -> Result<()> {
     use zenarm_nodes::kinematics_node::{self, SolverKind};
     use zenarm_nodes::net::{DEFAULT_LISTEN, NetConfig};
-    let ControllerArgs { listen, connect, zenoh_config, public_listen, state_rate_hz, lookahead_ms, no_realtime } =
-        args;
+    let ControllerArgs {
+        listen,
+        connect,
+        zenoh_config,
+        public_listen,
+        state_rate_hz,
+        lookahead_ms,
+        no_realtime,
+        record: record_to,
+    } = args;
     if !(lookahead_ms.is_finite() && (1.0..=60_000.0).contains(&lookahead_ms)) {
         bail!("--lookahead-ms must be in [1, 60000], got {lookahead_ms}");
     }
@@ -824,6 +871,15 @@ fn serve(args: ControllerArgs, with_kinematics: bool, run_demo: bool, bridge: Op
             })
             .await
         }));
+        let recorder = record_to.map(|path| {
+            let (s, mut rrx) = (session.clone(), rx.clone());
+            tokio::spawn(async move {
+                record::record(&s, "rx60", &path, None, async move {
+                    let _ = rrx.changed().await;
+                })
+                .await
+            })
+        });
         if with_kinematics {
             println!("zenarm up: simulated Stäubli RX60 — controller node and kinematics nodes (analytic, jacobian)");
         } else {
@@ -870,6 +926,11 @@ fn serve(args: ControllerArgs, with_kinematics: bool, run_demo: bool, bridge: Op
         }
         let _ = tokio::signal::ctrl_c().await;
         let _ = stop.send(true);
+        if let Some(r) = recorder {
+            if let Ok(Err(e)) = r.await {
+                eprintln!("recording failed: {e:#}");
+            }
+        }
         for t in tasks {
             if let Ok(Err(e)) = t.await {
                 eprintln!("node ended with: {e}");
@@ -1013,6 +1074,24 @@ fn run_cli() -> Result<()> {
         Command::MoveJ { joints, speed, at } => robot_command(at, robot::Robot::MoveJ { joints, speed }),
         Command::MoveL { pose, speed_mm_s, at } => robot_command(at, robot::Robot::MoveL { pose, speed_mm_s }),
         Command::Stop { at } => robot_command(at, robot::Robot::Stop),
+        Command::Record { file, seconds, robot, at } => {
+            if !zenarm_wire::keys::valid_name(&robot) {
+                bail!("--robot: `{robot}` is not a valid name");
+            }
+            with_session(at, move |s| async move {
+                record::record(&s, &robot, &file, seconds, async {
+                    let _ = tokio::signal::ctrl_c().await;
+                })
+                .await
+            })
+        }
+        Command::Recover { broken, out } => record::recover(&broken, &out),
+        Command::Replay { file, robot, speed, at } => {
+            if !zenarm_wire::keys::valid_name(&robot) {
+                bail!("--robot: `{robot}` is not a valid name");
+            }
+            with_session(at, move |s| async move { record::replay(&s, &file, &robot, speed).await })
+        }
         Command::Run { file, check, offline, joints, mode, solver, json, at } => {
             if offline {
                 let q = joints.unwrap_or_else(|| zenarm_controller::sim::START_JOINTS.map(f64::to_degrees).to_vec());

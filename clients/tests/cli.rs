@@ -331,6 +331,19 @@ impl Up {
         up
     }
 
+    /// Ctrl-C (SIGINT) and wait for it to end, at most 10 s; whether it ended by itself.
+    fn interrupt(&mut self) -> bool {
+        let pid = self._child.0.id().to_string();
+        let _ = Command::new("kill").args(["-INT", &pid]).status();
+        for _ in 0..100 {
+            if let Ok(Some(status)) = self._child.0.try_wait() {
+                return status.success();
+            }
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
+        false
+    }
+
     /// `zenarm <args> --connect <its endpoint>`.
     fn z(&self, args: &[&str]) -> Output {
         let mut a = args.to_vec();
@@ -667,4 +680,122 @@ fn python_client_and_its_circle_run_against_up() {
     let o = python("clients/python/examples/circle.py", &["--connect", &other]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("is `zenarm up` running?"), "{}", stderr(&o));
+}
+
+/// The Python `mcap` reader's view of a recording (`clients/python/tests/read_mcap.py`).
+fn read_mcap(path: &std::path::Path) -> serde_json::Value {
+    let o = python("clients/python/tests/read_mcap.py", &[path.to_str().expect("path")]);
+    assert!(o.status.success(), "the mcap reader failed: {}", stderr(&o));
+    serde_json::from_str(stdout(&o).trim()).expect("JSON from read_mcap.py")
+}
+
+#[test]
+fn recordings_are_read_by_an_independent_reader_survive_sigkill_and_replay() {
+    let dir = std::env::temp_dir().join(format!("zenarm-rec-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let rec = dir.join("session.mcap");
+    // `up --record`: the recorder on the controller's own session sees everything.
+    let mut up = Up::start(&["--no-bridge", "--record", rec.to_str().expect("path")]);
+    let spawn_record = |file: &std::path::Path, ep: &str, extra: &[&str]| {
+        let mut a = vec!["record", file.to_str().expect("path"), "--connect", ep];
+        a.extend(extra);
+        Killed(
+            Command::new(env!("CARGO_BIN_EXE_zenarm"))
+                .args(&a)
+                .stdout(std::process::Stdio::null())
+                .stderr(std::process::Stdio::null())
+                .spawn()
+                .expect("spawn record"),
+        )
+    };
+    // A separate recorder, killed with SIGKILL half-way.
+    let cut = dir.join("cut.mcap");
+    let mut killed = spawn_record(&cut, &up.ep, &[]);
+    for args in [
+        &["power", "on"][..],
+        &["home"],
+        &["move-j", "10", "30", "90", "0", "45", "0"],
+        &["estop"],
+        &["estop", "--release"],
+        &["reset"],
+    ] {
+        let o = up.z(args);
+        assert!(o.status.success(), "`zenarm {}`: {}", args.join(" "), stderr(&o));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(2000));
+    let kill_ns = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).expect("clock").as_nanos() as f64;
+    let _ = Command::new("kill").args(["-9", &killed.0.id().to_string()]).status();
+    let _ = killed.0.wait();
+    assert!(up.interrupt(), "zenarm up ends on Ctrl-C and finishes its recording");
+
+    let v = read_mcap(&rec);
+    let count = |v: &serde_json::Value, topic: &str| v["channels"][topic].as_u64().unwrap_or(0);
+    assert!(count(&v, "/zenarm/rx60/state") > 100, "{v}");
+    assert_eq!(count(&v, "/tf"), count(&v, "/zenarm/rx60/state"), "a frame set per state: {v}");
+    assert!(count(&v, "/zenarm/rx60/events") >= 4, "power, home, move_joint, reset: {v}");
+    assert!(count(&v, "/zenarm/rx60/io/safety") >= 2, "the e-stop's safety I/O: {v}");
+    let stops = count(&v, "/zenarm/rx60/stops");
+    assert!((1..=3).contains(&stops), "the e-stop as one stop event: {v}");
+    assert_eq!(v["schemas"]["/tf"], "foxglove.FrameTransforms");
+    assert_eq!(v["schemas"]["/zenarm/rx60/state"], "zenarm.StateMsg");
+    assert_eq!(v["not_json"], 0);
+    assert_eq!(v["has_summary"], true);
+
+    // The killed recording: `recover` keeps all but (at most) its last second.
+    let fixed = dir.join("fixed.mcap");
+    let o = zenarm(&["recover", cut.to_str().expect("path"), fixed.to_str().expect("path")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let f = read_mcap(&fixed);
+    let last = f["last_ns"].as_f64().expect("messages recovered");
+    assert!(kill_ns - last < 1.5e9, "lost {:.2} s before the kill", (kill_ns - last) * 1e-9);
+    assert!(count(&f, "/zenarm/rx60/state") > 50, "{f}");
+
+    // Replay into a session of this test: the recorded states come back, in order.
+    let ep = format!("tcp/127.0.0.1:{}", zenarm_nodes::net::free_loopback_port().expect("port"));
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().expect("runtime");
+    let got = rt.block_on(async {
+        let net = zenarm_nodes::net::NetConfig { listen: vec![ep.clone()], connect: vec![], config_file: None };
+        let s = zenoh::open(net.to_zenoh().expect("config")).await.expect("session");
+        let sub = s.declare_subscriber("zenarm/replay/state").await.expect("subscriber");
+        let replay = tokio::task::spawn_blocking({
+            let (rec, ep) = (rec.clone(), ep.clone());
+            move || zenarm(&["replay", rec.to_str().expect("path"), "--speed", "8", "--connect", &ep])
+        });
+        let mut times = Vec::new();
+        let end = tokio::time::Instant::now() + std::time::Duration::from_secs(30);
+        loop {
+            tokio::select! {
+                m = sub.recv_async() => {
+                    let Ok(m) = m else { break };
+                    let v: serde_json::Value = serde_json::from_slice(&m.payload().to_bytes()).expect("JSON");
+                    times.push(v["state"]["time_ns"].as_u64().unwrap_or(0));
+                }
+                _ = tokio::time::sleep_until(end) => break,
+                _ = tokio::time::sleep(std::time::Duration::from_millis(300)) => {
+                    if replay.is_finished() {
+                        break; // and nothing arrived for 300 ms
+                    }
+                }
+            }
+        }
+        let o = replay.await.expect("replay");
+        assert!(o.status.success(), "{}", stderr(&o));
+        times
+    });
+    assert!(
+        got.len() as f64 >= 0.95 * count(&v, "/zenarm/rx60/state") as f64,
+        "{} of {}",
+        got.len(),
+        count(&v, "/zenarm/rx60/state")
+    );
+    assert!(got.windows(2).all(|w| w[0] <= w[1]), "in order");
+    // Not an MCAP file: a clear error.
+    let o = zenarm(&["recover", examples_path(), fixed.to_str().expect("path")]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("not an MCAP file"), "{}", stderr(&o));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn examples_path() -> &'static str {
+    concat!(env!("CARGO_MANIFEST_DIR"), "/../programs/thesis-examples.ngc")
 }

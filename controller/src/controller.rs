@@ -474,6 +474,9 @@ impl<D: Drive> Controller<D> {
     }
 
     fn begin_stop(&mut self, cause: StopCause, now_ns: u64) {
+        if self.stop.is_some_and(|s| s.cause == cause) {
+            return; // the same cause again while its stop runs: one event, not one per cycle
+        }
         if self.log.len() == STOP_LOG_LEN {
             self.log.pop_front();
         }

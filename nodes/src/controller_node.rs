@@ -114,6 +114,8 @@ struct Shared {
     /// arrived before the latest halt, so a stop is never followed by motion from
     /// set-points that were already on their way (or queued for IK) when it began.
     halts: AtomicU64,
+    /// The round trip of the remote IK's latest batch (µs).
+    ik_rtt_us: AtomicU64,
 }
 
 fn json<M: Message>() -> Encoding {
@@ -183,6 +185,7 @@ pub async fn run_with(
         stop: AtomicBool::new(false),
         ended: AtomicU64::new(0),
         halts: AtomicU64::new(0),
+        ik_rtt_us: AtomicU64::new(0),
     });
     let (tx, rx) = mpsc::channel::<Request>();
     let (pipe_tx, pipe_rx) = mpsc::sync_channel::<Pipe>(lookahead);
@@ -388,6 +391,7 @@ pub async fn run_with(
     let mut last_seq: (u64, u64) = (0, 0); // (lease, seq) of the last accepted set-point
     let mut last_pose_seq: (u64, u64) = (0, 0);
     let state_key = keys::state(robot);
+    let events_key = keys::events(robot);
     let _token = session.liveliness().declare_token(keys::alive(robot, "controller")).await?;
     let _mirror_token = match &mirror {
         Some(m) => Some(m.liveliness().declare_token(keys::alive(robot, "controller")).await?),
@@ -460,7 +464,7 @@ pub async fn run_with(
                         holder,
                         state: serde_json::to_value(&s).unwrap_or(serde_json::Value::Null),
                         stops: stops.iter().map(|(t, c)| (*t, serde_json::to_value(c).unwrap_or(serde_json::Value::Null))).collect(),
-                        pipeline: Some(pipeline),
+                        pipeline: Some(PipelineStats { ik_rtt_us: shared.ik_rtt_us.load(Ordering::Relaxed), ..pipeline }),
                     };
                     let bytes = encode(&m);
                     if let Some(mirror) = &mirror {
@@ -540,7 +544,7 @@ pub async fn run_with(
                 }
                 let req: CommandRequest = match decode(&bytes) {
                     Ok(r) => r,
-                    Err(e) => { answer(&q, &CommandReply::err("malformed", e.to_string())).await; continue; }
+                    Err(e) => { answer_cmd(&session, &events_key, &verb, &q, &CommandReply::err("malformed", e.to_string())).await; continue; }
                 };
                 // Everything but `stop` needs the lease.
                 if verb != "stop" {
@@ -553,7 +557,7 @@ pub async fn run_with(
                         }
                     };
                     if let Some(e) = refusal {
-                        answer(&q, &e).await;
+                        answer_cmd(&session, &events_key, &verb, &q, &e).await;
                         continue;
                     }
                 }
@@ -570,17 +574,17 @@ pub async fn run_with(
                         }
                         _ => CommandReply::err("malformed", "`select_solver` needs `solver`"),
                     };
-                    answer(&q, &reply).await;
+                    answer_cmd(&session, &events_key, &verb, &q, &reply).await;
                     continue;
                 }
                 if verb == "move_linear" {
                     if programs.planning.load(Ordering::Acquire) {
-                        answer(&q, &CommandReply::err("refused", "a program is being planned")).await;
+                        answer_cmd(&session, &events_key, &verb, &q, &CommandReply::err("refused", "a program is being planned")).await;
                         continue;
                     }
                     pipeline_id += 1;
                     let reply = start_linear(&session, robot, &model, &shared, &solver, &pipe_tx, pipeline_id, lookahead, &req).await;
-                    answer(&q, &reply).await;
+                    answer_cmd(&session, &events_key, &verb, &q, &reply).await;
                     continue;
                 }
                 let cmd = match (verb.as_str(), &req) {
@@ -594,8 +598,8 @@ pub async fn run_with(
                     ("mode", CommandRequest { mode: Some(m), .. }) if m == "t1" => Cmd::Mode(Mode::T1),
                     ("mode", CommandRequest { mode: Some(m), .. }) if m == "auto" => Cmd::Mode(Mode::Auto),
                     ("move_joint", CommandRequest { target: Some(t), speed_fraction, .. }) => Cmd::MoveJoint(t.clone(), speed_fraction.unwrap_or(0.5)),
-                    ("power" | "mode" | "move_joint", _) => { answer(&q, &CommandReply::err("malformed", format!("`{verb}` needs its arguments (see docs/protocol.md)"))).await; continue; }
-                    _ => { answer(&q, &CommandReply::err("unknown-verb", format!("no command `{verb}`"))).await; continue; }
+                    ("power" | "mode" | "move_joint", _) => { answer_cmd(&session, &events_key, &verb, &q, &CommandReply::err("malformed", format!("`{verb}` needs its arguments (see docs/protocol.md)"))).await; continue; }
+                    _ => { answer_cmd(&session, &events_key, &verb, &q, &CommandReply::err("unknown-verb", format!("no command `{verb}`"))).await; continue; }
                 };
                 let abort = matches!(cmd, Cmd::Abort);
                 match send(cmd).await {
@@ -603,9 +607,9 @@ pub async fn run_with(
                         if abort {
                             program::note_abort(&programs);
                         }
-                        answer(&q, &CommandReply::ok()).await
+                        answer_cmd(&session, &events_key, &verb, &q, &CommandReply::ok()).await
                     }
-                    Err(e) => answer(&q, &CommandReply::err("refused", e)).await,
+                    Err(e) => answer_cmd(&session, &events_key, &verb, &q, &CommandReply::err("refused", e)).await,
                 }
             }
         }
@@ -864,6 +868,7 @@ async fn start_path(
             }
             rtts[k % rtts.len()] = rtt;
             k += 1;
+            shared.ik_rtt_us.store(rtt.as_micros() as u64, Ordering::Relaxed);
             let slowest = rtts.iter().max().copied().unwrap_or(rtt);
             if debug {
                 eprintln!("pipeline: batch at {at}: {} poses in {:.1} ms", r.results.len(), rtt.as_secs_f64() * 1e3);
@@ -904,6 +909,14 @@ async fn start_path(
         let _ = hand_over(&pipe, Pipe::End(id)).await;
     });
     true
+}
+
+/// Answers a command and publishes it as an event (`events`): what was asked, and the answer.
+async fn answer_cmd(session: &Session, events_key: &str, verb: &str, q: &Query, r: &CommandReply) {
+    answer(q, r).await;
+    let ev =
+        EventMsg { v: VERSION, verb: verb.to_string(), ok: r.ok, code: r.code.clone(), message: r.message.clone() };
+    let _ = session.put(events_key, encode(&ev)).encoding(json::<EventMsg>()).await;
 }
 
 /// Counts a halt when the group has just entered a stop, error stop or power-off.

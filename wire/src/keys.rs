@@ -100,6 +100,11 @@ pub fn stream_pose(robot: &str) -> String {
     format!("{ROOT}/{robot}/stream/pose")
 }
 
+/// `zenarm/<robot>/events`: every command the controller answered.
+pub fn events(robot: &str) -> String {
+    format!("{ROOT}/{robot}/events")
+}
+
 /// `zenarm/<robot>/program`: the status of the running program.
 pub fn program(robot: &str) -> String {
     format!("{ROOT}/{robot}/program")

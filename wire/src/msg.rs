@@ -519,6 +519,9 @@ pub struct PipelineStats {
     /// That motion is held by a feed hold (`pause`), at rest on its path.
     #[serde(default)]
     pub held: bool,
+    /// Round trip of the latest batch of remote IK (µs): the IK timing in recordings.
+    #[serde(default)]
+    pub ik_rtt_us: u64,
 }
 
 /// `io/safety` publication: the safety inputs (each message is also the heartbeat).
@@ -701,3 +704,22 @@ pub struct ProgramStatusMsg {
 }
 
 message!(ProgramRequest, ProgramReply, ProgramStatusMsg);
+
+/// `zenarm/<robot>/events`: a command the controller answered (for logs and recordings).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EventMsg {
+    /// Version.
+    #[serde(default = "v1")]
+    pub v: u32,
+    /// The command's verb (`power`, `move_linear`, …).
+    pub verb: String,
+    /// Accepted.
+    pub ok: bool,
+    /// The refusal's code.
+    pub code: Option<String>,
+    /// The refusal's words.
+    pub message: Option<String>,
+}
+
+message!(EventMsg);

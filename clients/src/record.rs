@@ -1,0 +1,319 @@
+//! Recordings: `zenarm record` writes MCAP files Foxglove opens, `zenarm recover` saves the
+//! complete part of one whose writer was killed, `zenarm replay` plays one back.
+//!
+//! Channels (JSON messages with JSON-schema schemas, `docs/recording.md`):
+//! the controller's state, `/tf` (`foxglove.FrameTransforms`: base → link 1 … 6 → flange
+//! from the recorded joints, for Foxglove's 3-D panel), stop events, commands, set-point
+//! streams, safety I/O, program status and the legacy bridge's status. The file is chunked
+//! and each chunk closed and flushed every second, so a recording cut off by SIGKILL keeps
+//! all but (at most) its last second.
+
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::Path;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use anyhow::{Context, Result, anyhow, bail};
+use zenarm_kinematics::model::presets;
+use zenarm_kinematics::transform::to_isometry;
+
+/// One channel: its topic, schema name and JSON schema.
+struct Chan {
+    topic: String,
+    schema: &'static str,
+    json_schema: &'static str,
+}
+
+const ANY_OBJECT: &str = r#"{"type": "object"}"#;
+
+const STATE_SCHEMA: &str = r#"{"type": "object", "title": "zenarm.StateMsg", "properties": {
+ "v": {"type": "integer"}, "holder": {"type": ["string", "null"]},
+ "state": {"type": "object", "properties": {
+   "group": {"type": "string"}, "mode": {"type": "string"}, "homed": {"type": "boolean"},
+   "time_ns": {"type": "integer"},
+   "joints": {"type": "array", "items": {"type": "number"}},
+   "velocities": {"type": "array", "items": {"type": "number"}},
+   "reference": {"type": "array", "items": {"type": "number"}},
+   "following_error": {"type": "array", "items": {"type": "number"}},
+   "tcp_m": {"type": "array", "items": {"type": "number"}},
+   "tcp_speed_m_s": {"type": "number"}}},
+ "pipeline": {"type": ["object", "null"]}}}"#;
+
+/// foxglove.FrameTransforms, as Foxglove's JSON schema describes it.
+const FRAME_TRANSFORMS_SCHEMA: &str = r#"{"type": "object", "title": "foxglove.FrameTransforms", "properties": {
+ "transforms": {"type": "array", "items": {"type": "object", "title": "foxglove.FrameTransform", "properties": {
+   "timestamp": {"type": "object", "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}}},
+   "parent_frame_id": {"type": "string"},
+   "child_frame_id": {"type": "string"},
+   "translation": {"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}},
+   "rotation": {"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}, "w": {"type": "number"}}}}}}}}"#;
+
+const STOP_SCHEMA: &str = r#"{"type": "object", "title": "zenarm.StopEvent", "properties": {
+ "time_ns": {"type": "integer"}, "cause": {"type": "string"}, "detail": {"type": "object"}}}"#;
+
+fn channels(robot: &str) -> Vec<(&'static str, Chan)> {
+    let t = |s: &str| format!("/zenarm/{robot}/{s}");
+    vec![
+        ("state", Chan { topic: t("state"), schema: "zenarm.StateMsg", json_schema: STATE_SCHEMA }),
+        ("tf", Chan { topic: "/tf".into(), schema: "foxglove.FrameTransforms", json_schema: FRAME_TRANSFORMS_SCHEMA }),
+        ("stops", Chan { topic: t("stops"), schema: "zenarm.StopEvent", json_schema: STOP_SCHEMA }),
+        ("events", Chan { topic: t("events"), schema: "zenarm.EventMsg", json_schema: ANY_OBJECT }),
+        (
+            "stream/joints",
+            Chan { topic: t("stream/joints"), schema: "zenarm.JointSetpointMsg", json_schema: ANY_OBJECT },
+        ),
+        ("stream/pose", Chan { topic: t("stream/pose"), schema: "zenarm.PoseSetpointMsg", json_schema: ANY_OBJECT }),
+        ("io/safety", Chan { topic: t("io/safety"), schema: "zenarm.SafetyIoMsg", json_schema: ANY_OBJECT }),
+        ("program", Chan { topic: t("program"), schema: "zenarm.ProgramStatusMsg", json_schema: ANY_OBJECT }),
+        (
+            "bridge/udp/status",
+            Chan { topic: t("bridge/udp/status"), schema: "zenarm.BridgeStatusMsg", json_schema: ANY_OBJECT },
+        ),
+    ]
+}
+
+fn now_ns() -> u64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(0)
+}
+
+/// An open recording.
+struct Writer {
+    w: mcap::Writer<BufWriter<File>>,
+    ids: HashMap<&'static str, u16>,
+    seq: u32,
+    counts: BTreeMap<String, u64>,
+    topics: HashMap<&'static str, String>,
+    model: zenarm_kinematics::RobotModel,
+    stops_seen: Option<u64>,
+    last_flush: Instant,
+}
+
+impl Writer {
+    fn create(path: &Path, robot: &str) -> Result<Self> {
+        let f = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+        let opts = mcap::WriteOptions::new().compression(None).profile("").library("zenarm");
+        let mut w = opts.create(BufWriter::new(f)).map_err(|e| anyhow!("mcap: {e}"))?;
+        let mut ids = HashMap::new();
+        let mut topics = HashMap::new();
+        for (key, c) in channels(robot) {
+            let schema =
+                w.add_schema(c.schema, "jsonschema", c.json_schema.as_bytes()).map_err(|e| anyhow!("mcap: {e}"))?;
+            let id = w.add_channel(schema, &c.topic, "json", &BTreeMap::new()).map_err(|e| anyhow!("mcap: {e}"))?;
+            ids.insert(key, id);
+            topics.insert(key, c.topic);
+        }
+        Ok(Self {
+            w,
+            ids,
+            seq: 0,
+            counts: BTreeMap::new(),
+            topics,
+            model: presets::rx60(),
+            stops_seen: None,
+            last_flush: Instant::now(),
+        })
+    }
+
+    fn put(&mut self, key: &'static str, t: u64, data: &[u8]) -> Result<()> {
+        let Some(&channel_id) = self.ids.get(key) else { return Ok(()) };
+        self.seq = self.seq.wrapping_add(1);
+        let h = mcap::records::MessageHeader { channel_id, sequence: self.seq, log_time: t, publish_time: t };
+        self.w.write_to_known_channel(&h, data).map_err(|e| anyhow!("mcap: {e}"))?;
+        if let Some(topic) = self.topics.get(key) {
+            *self.counts.entry(topic.clone()).or_default() += 1;
+        }
+        // Close the chunk and flush every second: a crash loses at most that second.
+        if self.last_flush.elapsed() >= Duration::from_secs(1) {
+            self.w.flush().map_err(|e| anyhow!("mcap: {e}"))?;
+            self.last_flush = Instant::now();
+        }
+        Ok(())
+    }
+
+    /// A state message: itself, the link frames of its joints, and new stop events.
+    fn state(&mut self, t: u64, data: &[u8]) -> Result<()> {
+        self.put("state", t, data)?;
+        let Ok(m) = serde_json::from_slice::<serde_json::Value>(data) else { return Ok(()) };
+        let q: Vec<f64> =
+            m["state"]["joints"].as_array().map(|a| a.iter().filter_map(|v| v.as_f64()).collect()).unwrap_or_default();
+        if let Ok(frames) = self.model.link_frames(&q) {
+            let (sec, nsec) = (t / 1_000_000_000, t % 1_000_000_000);
+            let mut prev = zenarm_kinematics::Pose::identity();
+            let mut parent = "base".to_string();
+            let mut transforms = Vec::new();
+            for (i, f) in frames.iter().enumerate() {
+                let rel = to_isometry(&(prev.inverse() * f));
+                let child = format!("link{}", i + 1);
+                let (tr, r) = (rel.translation.vector, rel.rotation);
+                transforms.push(serde_json::json!({
+                    "timestamp": {"sec": sec, "nsec": nsec},
+                    "parent_frame_id": parent, "child_frame_id": child,
+                    "translation": {"x": tr.x, "y": tr.y, "z": tr.z},
+                    "rotation": {"x": r.i, "y": r.j, "z": r.k, "w": r.w},
+                }));
+                prev = *f;
+                parent = child;
+            }
+            let tf = serde_json::json!({ "transforms": transforms });
+            self.put("tf", t, tf.to_string().as_bytes())?;
+        }
+        // Stop events: the state's stop log, each entry once.
+        if let Some(stops) = m["stops"].as_array() {
+            for s in stops {
+                let ts = s[0].as_u64().unwrap_or(0);
+                if self.stops_seen.is_none_or(|seen| ts > seen) {
+                    let cause = s[1]["cause"].as_str().unwrap_or("?").to_string();
+                    let ev = serde_json::json!({ "time_ns": ts, "cause": cause, "detail": s[1] });
+                    self.put("stops", t, ev.to_string().as_bytes())?;
+                    self.stops_seen = Some(ts);
+                }
+            }
+            if self.stops_seen.is_none() {
+                self.stops_seen = Some(0);
+            }
+        }
+        Ok(())
+    }
+
+    fn finish(mut self) -> Result<BTreeMap<String, u64>> {
+        self.w.finish().map_err(|e| anyhow!("mcap: {e}"))?;
+        Ok(self.counts)
+    }
+}
+
+/// Records everything of `robot` that `s` sees into `path` until `stop` resolves or
+/// `seconds` pass. In the controller's own session (`zenarm up --record`) that is every
+/// publication to the controller too (set-points, safety I/O); a separate session sees
+/// what the controller publishes, and the others' too when a zenoh router brokers them.
+pub async fn record(
+    s: &zenoh::Session,
+    robot: &str,
+    path: &Path,
+    seconds: Option<f64>,
+    stop: impl std::future::Future<Output = ()>,
+) -> Result<()> {
+    let mut w = Writer::create(path, robot)?;
+    let sub = s.declare_subscriber(format!("zenarm/{robot}/**")).await.map_err(|e| anyhow!("zenoh: {e}"))?;
+    let prefix = format!("zenarm/{robot}/");
+    let until = seconds.map(|x| tokio::time::Instant::now() + Duration::from_secs_f64(x.max(0.0)));
+    eprintln!("recording zenarm/{robot} into {} (Ctrl-C ends it)", path.display());
+    tokio::pin!(stop);
+    loop {
+        let sleep = async {
+            match until {
+                Some(u) => tokio::time::sleep_until(u).await,
+                None => std::future::pending().await,
+            }
+        };
+        tokio::select! {
+            _ = &mut stop => break,
+            _ = sleep => break,
+            m = sub.recv_async() => {
+                let Ok(m) = m else { break };
+                let key = m.key_expr().as_str().strip_prefix(prefix.as_str()).unwrap_or("").to_string();
+                let bytes = m.payload().to_bytes();
+                let t = now_ns();
+                match key.as_str() {
+                    "state" => w.state(t, &bytes)?,
+                    "events" => w.put("events", t, &bytes)?,
+                    "stream/joints" => w.put("stream/joints", t, &bytes)?,
+                    "stream/pose" => w.put("stream/pose", t, &bytes)?,
+                    "io/safety" => w.put("io/safety", t, &bytes)?,
+                    "program" => w.put("program", t, &bytes)?,
+                    "bridge/udp/status" => w.put("bridge/udp/status", t, &bytes)?,
+                    _ => {}
+                }
+            }
+        }
+    }
+    let counts = w.finish()?;
+    println!("{}: {}", path.display(), summary(&counts));
+    Ok(())
+}
+
+fn summary(counts: &BTreeMap<String, u64>) -> String {
+    let parts: Vec<String> = counts.iter().map(|(k, v)| format!("{k} {v}")).collect();
+    format!("{} messages ({})", counts.values().sum::<u64>(), parts.join(", "))
+}
+
+/// Copies the complete part of a recording whose writer died (no footer, maybe a torn
+/// last chunk) into a valid MCAP file.
+pub fn recover(broken: &Path, out: &Path) -> Result<()> {
+    let bytes = std::fs::read(broken).with_context(|| format!("cannot read {}", broken.display()))?;
+    if !bytes.starts_with(mcap::MAGIC) {
+        bail!("{}: not an MCAP file (it does not start with the MCAP magic)", broken.display());
+    }
+    let stream = mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())
+        .map_err(|e| anyhow!("{}: not an MCAP file ({e})", broken.display()))?;
+    let f = File::create(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let mut w = mcap::WriteOptions::new()
+        .compression(None)
+        .profile("")
+        .library("zenarm")
+        .create(BufWriter::new(f))
+        .map_err(|e| anyhow!("mcap: {e}"))?;
+    let mut counts: BTreeMap<String, u64> = BTreeMap::new();
+    let (mut first, mut last) = (u64::MAX, 0u64);
+    let mut cut = None;
+    for m in stream {
+        match m {
+            Ok(m) => {
+                first = first.min(m.log_time);
+                last = last.max(m.log_time);
+                *counts.entry(m.channel.topic.clone()).or_default() += 1;
+                w.write(&m).map_err(|e| anyhow!("mcap: {e}"))?;
+            }
+            Err(e) => {
+                cut = Some(e.to_string());
+                break;
+            }
+        }
+    }
+    w.finish().map_err(|e| anyhow!("mcap: {e}"))?;
+    if counts.is_empty() {
+        bail!("{}: no complete chunk to recover", broken.display());
+    }
+    println!(
+        "{}: {} over {:.1} s{}",
+        out.display(),
+        summary(&counts),
+        (last.saturating_sub(first)) as f64 * 1e-9,
+        cut.map(|c| format!("; the rest was cut off ({c})")).unwrap_or_default()
+    );
+    Ok(())
+}
+
+/// Plays the state messages of a recording back on `zenarm/<robot>/state` (by default the
+/// robot `replay`, so that a live controller is never confused with its past) at `speed`.
+pub async fn replay(s: &zenoh::Session, path: &Path, robot: &str, speed: f64) -> Result<()> {
+    if !(speed.is_finite() && speed > 0.0 && speed <= 100.0) {
+        bail!("--speed must be in (0, 100]");
+    }
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    if !bytes.starts_with(mcap::MAGIC) {
+        bail!("{}: not an MCAP file (it does not start with the MCAP magic)", path.display());
+    }
+    let stream = mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())
+        .map_err(|e| anyhow!("{}: not an MCAP file ({e})", path.display()))?;
+    let key = format!("zenarm/{robot}/state");
+    let encoding = zenoh::bytes::Encoding::from("application/json;zenarm.StateMsg.v1");
+    let (mut t0, start) = (None, tokio::time::Instant::now());
+    let mut n = 0u64;
+    for m in stream {
+        let Ok(m) = m else { break }; // a cut-off recording plays up to its cut
+        if !m.channel.topic.ends_with("/state") {
+            continue;
+        }
+        let t = *t0.get_or_insert(m.log_time);
+        let at = start + Duration::from_secs_f64((m.log_time.saturating_sub(t)) as f64 * 1e-9 / speed);
+        tokio::select! {
+            _ = tokio::signal::ctrl_c() => break,
+            _ = tokio::time::sleep_until(at) => {}
+        }
+        s.put(&key, m.data.to_vec()).encoding(encoding.clone()).await.map_err(|e| anyhow!("zenoh: {e}"))?;
+        n += 1;
+    }
+    println!("replayed {n} states of {} on {key}", path.display());
+    Ok(())
+}
