@@ -51,13 +51,17 @@ fn readme_commands_run() {
                     | &"move-j"
                     | &"move-l"
                     | &"stop"
+                    | &"record"
+                    | &"replay"
+                    | &"recover"
             )
         ) || (args.first() == Some(&"run") && !args.contains(&"--offline"))
         {
             // Nodes run until Ctrl-C and demos need them: `kinematics_node_process_answers_over_zenoh`,
             // `up_serves_state_and_kinematics`, `up_demo_draws_the_circle_through_remote_ik` and
             // `secure_deployment_runs_as_separate_processes` run them (`run` without
-            // `--offline`: `programs_are_checked_offline_and_run_against_up`).
+            // `--offline`: `programs_are_checked_offline_and_run_against_up`; recordings:
+            // `recordings_are_read_by_an_independent_reader_survive_sigkill_and_replay`).
             n += 1;
             continue;
         }
