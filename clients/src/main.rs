@@ -6,6 +6,7 @@
 use std::path::PathBuf;
 
 mod demo;
+mod jog;
 mod program;
 mod record;
 mod robot;
@@ -172,6 +173,23 @@ enum Command {
     },
     /// Controlled stop (anyone may stop the robot).
     Stop {
+        #[command(flatten)]
+        at: ConnectArgs,
+    },
+    /// Cartesian jog of the flange: along an axis (x+, x-, y+, …, rz-) for some seconds, or
+    /// from the keyboard without an axis (w/s a/d r/f, j/l i/k u/o; space stops, q quits).
+    Jog {
+        /// x+, x-, y+, y-, z+, z-, rx+, rx-, ry+, ry-, rz+, rz- (none: the keyboard).
+        axis: Option<String>,
+        /// Linear speed (mm/s; the controller caps it at 240 in T1).
+        #[arg(long, default_value_t = 20.0)]
+        speed_mm_s: f64,
+        /// Turning speed (deg/s).
+        #[arg(long, default_value_t = 10.0)]
+        speed_deg_s: f64,
+        /// With an axis: for how long (s).
+        #[arg(long, default_value_t = 1.0)]
+        seconds: f64,
         #[command(flatten)]
         at: ConnectArgs,
     },
@@ -1086,6 +1104,9 @@ fn run_cli() -> Result<()> {
             })
         }
         Command::Recover { broken, out } => record::recover(&broken, &out),
+        Command::Jog { axis, speed_mm_s, speed_deg_s, seconds, at } => with_session(at, move |s| async move {
+            jog::run(&s, "rx60", axis.as_deref(), speed_mm_s, speed_deg_s, seconds).await
+        }),
         Command::Replay { file, robot, speed, at } => {
             if !zenarm_wire::keys::valid_name(&robot) {
                 bail!("--robot: `{robot}` is not a valid name");

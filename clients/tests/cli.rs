@@ -51,6 +51,7 @@ fn readme_commands_run() {
                     | &"move-j"
                     | &"move-l"
                     | &"stop"
+                    | &"jog"
                     | &"record"
                     | &"replay"
                     | &"recover"
@@ -568,6 +569,25 @@ fn robot_commands_drive_the_robot_and_say_what_to_do_next() {
     assert!(ok(&["move-l", "400", "0", "350", "180", "0", "0", "--speed-mm-s", "150"]).starts_with("done"));
     let tcp: Vec<f64> = state()["state"]["tcp_m"].as_array().expect("tcp").iter().filter_map(|v| v.as_f64()).collect();
     assert!((tcp[0] - 0.4).abs() < 1e-3 && tcp[1].abs() < 1e-3 && (tcp[2] - 0.35).abs() < 1e-3, "{tcp:?}");
+    // Jogging: 50 mm/s for 1 s is 50 mm; asked for 1000 mm/s in T1, the controller caps it
+    // at 240 mm/s; into the edge of reach the arm waits there, no stop latched.
+    let tcp_now = || -> Vec<f64> {
+        state()["state"]["tcp_m"].as_array().expect("tcp").iter().filter_map(|v| v.as_f64()).collect()
+    };
+    let before = tcp_now();
+    assert!(ok(&["jog", "y+", "--speed-mm-s", "50", "--seconds", "1"]).contains("jogged"));
+    let after = tcp_now();
+    let dy = (after[1] - before[1]) * 1e3;
+    assert!((dy - 50.0).abs() < 2.0 && (after[0] - before[0]).abs() < 1e-3, "jogged {dy} mm");
+    assert!(ok(&["jog", "z-", "--speed-mm-s", "1000", "--seconds", "0.5"]).contains("jogged"));
+    let dz = (after[2] - tcp_now()[2]) * 1e3;
+    assert!(dz > 100.0 && dz <= 0.96 * 250.0 * 0.5 + 2.0, "T1 cap: {dz} mm in 0.5 s");
+    assert!(ok(&["jog", "x+", "--speed-mm-s", "240", "--seconds", "3"]).contains("jogged"));
+    let s = state();
+    assert!(s["state"]["latched"].is_null(), "waits at the edge of reach: {s}");
+    let o = z(&["jog", "q+"]);
+    assert!(!o.status.success() && stderr(&o).contains("an axis is x+"), "{}", stderr(&o));
+    ok(&["move-l", "400", "0", "350", "180", "0", "0", "--speed-mm-s", "150"]);
     // An unreachable target is refused before anything moves.
     let o = z(&["move-l", "2000", "0", "350", "180", "0", "0"]);
     assert!(!o.status.success());

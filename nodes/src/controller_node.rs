@@ -46,6 +46,7 @@ use crate::NodeError;
 pub const MAX_LEASE_TTL_MS: f64 = 5000.0;
 
 mod program;
+mod teleop;
 
 /// Messages of the remote-IK pipeline to the control thread.
 enum Pipe {
@@ -195,6 +196,7 @@ pub async fn run_with(
     let period = cfg.period_ns;
     let accel = cfg.acceleration_deg_s2.map(f64::to_radians);
     let plan_cfg = cfg.clone();
+    let t1_tcp_mm_s = cfg.t1_tcp_speed_mm_s;
     let cfg_stream_timeout_ms = cfg.stream_timeout_ms;
     let sh = shared.clone();
     let control = std::thread::Builder::new()
@@ -426,6 +428,20 @@ pub async fn run_with(
         planning: Arc::new(AtomicBool::new(false)),
     });
     let program_task = tokio::spawn(program::publish(programs.clone(), state_rate_hz));
+    // Jogging: twists from the control holder, integrated into the Cartesian stream.
+    let twist_sub = session.declare_subscriber(keys::teleop_twist(robot)).await?;
+    let twist = Arc::new(Mutex::new(None::<teleop::Twist>));
+    let mut last_twist_seq: (u64, u64) = (0, 0);
+    let jog_solver = zenarm_kinematics::ik::analytic::AnalyticSolver::new(model.clone())
+        .map_err(|e| NodeError::Zenoh(format!("jog solver: {e}")))?;
+    let teleop_task = tokio::spawn(teleop::run(
+        shared.clone(),
+        Box::new(jog_solver),
+        twist.clone(),
+        pose_tx.clone(),
+        tx.clone(),
+        t1_tcp_mm_s,
+    ));
     let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / state_rate_hz.clamp(0.1, 1000.0)));
     tokio::pin!(shutdown);
     let send = |cmd: Cmd| {
@@ -493,6 +509,23 @@ pub async fn run_with(
                     let mut q = [0.0; 6];
                     q.copy_from_slice(&m.joints);
                     let _ = stream_tx.try_send((shared.halts.load(Ordering::Acquire), q));
+                }
+            }
+            s = twist_sub.recv_async() => {
+                let Ok(s) = s else { break };
+                let Ok(m) = decode::<TwistMsg>(&s.payload().to_bytes()) else { continue };
+                let holder = lease.lock().ok().and_then(|l| l.holder.as_ref().map(|h| h.1));
+                let newer = m.lease != last_twist_seq.0 || m.seq > last_twist_seq.1;
+                let finite = m.linear_m_s.iter().chain(&m.angular_rad_s).all(|v| v.is_finite());
+                if holder == Some(m.lease) && newer && finite {
+                    last_twist_seq = (m.lease, m.seq);
+                    if let Ok(mut g) = twist.lock() {
+                        *g = Some(teleop::Twist {
+                            linear: nalgebra::Vector3::from(m.linear_m_s),
+                            angular: nalgebra::Vector3::from(m.angular_rad_s),
+                            at: Instant::now(),
+                        });
+                    }
                 }
             }
             s = pose_sub.recv_async() => {
@@ -616,6 +649,7 @@ pub async fn run_with(
     }
     pose_task.abort();
     program_task.abort();
+    teleop_task.abort();
     shared.stop.store(true, Ordering::Relaxed);
     let _ = tokio::task::spawn_blocking(move || control.join()).await;
     Ok(())

@@ -100,6 +100,11 @@ pub fn stream_pose(robot: &str) -> String {
     format!("{ROOT}/{robot}/stream/pose")
 }
 
+/// `zenarm/<robot>/teleop/twist`: Cartesian velocities for jogging and teleoperation.
+pub fn teleop_twist(robot: &str) -> String {
+    format!("{ROOT}/{robot}/teleop/twist")
+}
+
 /// `zenarm/<robot>/events`: every command the controller answered.
 pub fn events(robot: &str) -> String {
     format!("{ROOT}/{robot}/events")

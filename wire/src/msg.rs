@@ -723,3 +723,26 @@ pub struct EventMsg {
 }
 
 message!(EventMsg);
+
+/// `zenarm/<robot>/teleop/twist`: a Cartesian velocity of the flange (base frame) from the
+/// control holder, for jogging and teleoperation (keyboard, 3-D mouse, gamepad, vision).
+/// Publish at 20 Hz or more while moving (a twist counts for 100 ms); silence for 100 ms
+/// and then 300 ms without motion, or a zero twist for 300 ms, ends the jog with a
+/// controlled stop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TwistMsg {
+    /// Version.
+    #[serde(default = "v1")]
+    pub v: u32,
+    /// The control holder's lease id.
+    pub lease: u64,
+    /// Increasing per sender.
+    pub seq: u64,
+    /// Linear velocity (m/s), base frame.
+    pub linear_m_s: [f64; 3],
+    /// Angular velocity (rad/s), base frame, about the flange.
+    pub angular_rad_s: [f64; 3],
+}
+
+message!(TwistMsg);

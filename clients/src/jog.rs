@@ -1,0 +1,201 @@
+//! `zenarm jog`: Cartesian jogging through `teleop/twist` (docs/protocol.md).
+//!
+//! `zenarm jog x+ --seconds 1` moves the flange along +x for a second; `zenarm jog` alone
+//! reads the keyboard (w/s ±x, a/d ±y, r/f ±z, j/l ±yaw, i/k ±pitch, u/o ±roll, space
+//! stops, q quits). The controller caps the speed (T1: 240 mm/s) and ends the jog with a
+//! controlled stop when the twists stop.
+
+use std::io::{IsTerminal, Read};
+use std::time::Duration;
+
+use anyhow::{Result, anyhow, bail};
+use zenarm_wire::codec::encode;
+use zenarm_wire::keys;
+use zenarm_wire::msg::*;
+
+use crate::demo::{Watch, lease_as, take_control_as};
+
+/// A twist: linear (m/s) and angular (rad/s) velocity.
+type Twist = ([f64; 3], [f64; 3]);
+
+/// The twist of an axis name (`x+`, `rz-`, …) at `mm_s` / `deg_s`.
+pub fn axis_twist(axis: &str, mm_s: f64, deg_s: f64) -> Result<Twist> {
+    let (name, sign) = match axis.strip_suffix('+') {
+        Some(n) => (n, 1.0),
+        None => match axis.strip_suffix('-') {
+            Some(n) => (n, -1.0),
+            None => bail!("`{axis}`: an axis is x+, x-, y+, y-, z+, z-, rx+, rx-, ry+, ry-, rz+ or rz-"),
+        },
+    };
+    let (v, w) = (mm_s * 1e-3 * sign, deg_s.to_radians() * sign);
+    Ok(match name {
+        "x" => ([v, 0.0, 0.0], [0.0; 3]),
+        "y" => ([0.0, v, 0.0], [0.0; 3]),
+        "z" => ([0.0, 0.0, v], [0.0; 3]),
+        "rx" => ([0.0; 3], [w, 0.0, 0.0]),
+        "ry" => ([0.0; 3], [0.0, w, 0.0]),
+        "rz" => ([0.0; 3], [0.0, 0.0, w]),
+        _ => bail!("`{axis}`: an axis is x+, x-, y+, y-, z+, z-, rx+, rx-, ry+, ry-, rz+ or rz-"),
+    })
+}
+
+fn key_twist(k: u8) -> Option<&'static str> {
+    Some(match k {
+        b'w' => "x+",
+        b's' => "x-",
+        b'a' => "y+",
+        b'd' => "y-",
+        b'r' => "z+",
+        b'f' => "z-",
+        b'j' => "rz+",
+        b'l' => "rz-",
+        b'i' => "ry+",
+        b'k' => "ry-",
+        b'u' => "rx+",
+        b'o' => "rx-",
+        _ => return None,
+    })
+}
+
+/// Jogs `robot`: along `axis` for `seconds`, or from the keyboard when `axis` is `None`.
+pub async fn run(
+    s: &zenoh::Session,
+    robot: &str,
+    axis: Option<&str>,
+    mm_s: f64,
+    deg_s: f64,
+    seconds: f64,
+) -> Result<()> {
+    if !(mm_s.is_finite() && mm_s > 0.0 && mm_s <= 1000.0) {
+        bail!("--speed-mm-s must be in (0, 1000]");
+    }
+    if !(deg_s.is_finite() && deg_s > 0.0 && deg_s <= 90.0) {
+        bail!("--speed-deg-s must be in (0, 90]");
+    }
+    if !(seconds.is_finite() && seconds > 0.0 && seconds <= 600.0) {
+        bail!("--seconds must be in (0, 600]");
+    }
+    let fixed = axis.map(|a| axis_twist(a, mm_s, deg_s)).transpose()?;
+    let w = Watch::new(s, robot).await?;
+    let first = w.first().await?;
+    if first.state["homed"] != true {
+        bail!("the robot is not homed: run `zenarm power on` and `zenarm home` first");
+    }
+    if first.state.get("latched").is_some_and(|l| !l.is_null()) {
+        bail!(
+            "the robot has a latched stop ({}): run `zenarm reset` once it is clear",
+            first.state["latched"]["cause"]
+        );
+    }
+    let client = format!("zenarm-cli {}", std::process::id());
+    let (l, hb_stop, heartbeat) = take_control_as(s, robot, &client).await?;
+    let key = keys::teleop_twist(robot);
+    let mut seq = 0u64;
+    let mut publish = |lin: [f64; 3], ang: [f64; 3]| {
+        seq += 1;
+        let m = TwistMsg { v: VERSION, lease: l.lease, seq, linear_m_s: lin, angular_rad_s: ang };
+        let (s, key) = (s.clone(), key.clone());
+        async move { s.put(key, encode(&m)).await.map_err(|e| anyhow!("zenoh: {e}")) }
+    };
+    let result: Result<()> = async {
+        match fixed {
+            Some((lin, ang)) => {
+                let end = tokio::time::Instant::now() + Duration::from_secs_f64(seconds);
+                let mut tick = tokio::time::interval(Duration::from_millis(20));
+                while tokio::time::Instant::now() < end {
+                    tokio::select! {
+                        _ = tokio::signal::ctrl_c() => break,
+                        _ = tick.tick() => publish(lin, ang).await?,
+                    }
+                }
+            }
+            None => keyboard(&mut publish, mm_s, deg_s).await?,
+        }
+        publish([0.0; 3], [0.0; 3]).await?;
+        let s = w.wait("the jog to end", 3.0, |s| s["group"] != "moving").await?;
+        if let Some(c) = s.get("latched").filter(|l| !l.is_null()) {
+            bail!("the jog stopped: {} — once it is clear, `zenarm reset`", c["cause"].as_str().unwrap_or("?"));
+        }
+        let t: Vec<f64> =
+            s["tcp_m"].as_array().map(|a| a.iter().filter_map(|v| v.as_f64()).collect()).unwrap_or_default();
+        if t.len() == 3 {
+            println!("jogged; flange at ({:.1}, {:.1}, {:.1}) mm", t[0] * 1e3, t[1] * 1e3, t[2] * 1e3);
+        }
+        Ok(())
+    }
+    .await;
+    let _ = hb_stop.send(true);
+    let _ = heartbeat.await;
+    let _ = lease_as(s, robot, &client, LeaseAction::Release, Some(l.lease)).await;
+    result
+}
+
+/// The terminal in raw mode (single keys, no echo) while it lives.
+struct Raw;
+
+impl Raw {
+    fn new() -> Result<Self> {
+        let ok = std::process::Command::new("stty")
+            .args(["raw", "-echo"])
+            .stdin(std::process::Stdio::inherit())
+            .status()
+            .is_ok_and(|s| s.success());
+        if !ok {
+            bail!("cannot put the terminal into raw mode (stty)");
+        }
+        Ok(Raw)
+    }
+}
+
+impl Drop for Raw {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("stty").arg("sane").stdin(std::process::Stdio::inherit()).status();
+    }
+}
+
+async fn keyboard<F, Fut>(publish: &mut F, mm_s: f64, deg_s: f64) -> Result<()>
+where
+    F: FnMut([f64; 3], [f64; 3]) -> Fut,
+    Fut: std::future::Future<Output = Result<()>>,
+{
+    if !std::io::stdin().is_terminal() {
+        bail!("jogging from the keyboard needs a terminal; give an axis instead, e.g. `zenarm jog x+ --seconds 1`");
+    }
+    println!("jog: w/s ±x, a/d ±y, r/f ±z, j/l ±yaw, i/k ±pitch, u/o ±roll (hold the key); space stops, q quits");
+    let _raw = Raw::new()?;
+    let (ktx, mut krx) = tokio::sync::mpsc::channel::<u8>(16);
+    std::thread::spawn(move || {
+        let mut b = [0u8; 1];
+        while std::io::stdin().read(&mut b).is_ok_and(|n| n == 1) {
+            if ktx.blocking_send(b[0]).is_err() {
+                break;
+            }
+        }
+    });
+    let mut current: Option<(Twist, tokio::time::Instant)> = None;
+    let mut tick = tokio::time::interval(Duration::from_millis(20));
+    loop {
+        tokio::select! {
+            k = krx.recv() => match k {
+                None | Some(b'q') | Some(3) => break, // q, Ctrl-C (raw mode delivers it as a byte)
+                Some(b' ') => current = None,
+                Some(k) => if let Some(a) = key_twist(k) {
+                    current = Some((axis_twist(a, mm_s, deg_s)?, tokio::time::Instant::now()));
+                },
+            },
+            _ = tick.tick() => {
+                // A key held down repeats; without a repeat for 250 ms the jog pauses.
+                if let Some((t, at)) = current {
+                    if at.elapsed() > Duration::from_millis(250) {
+                        current = None;
+                    } else {
+                        publish(t.0, t.1).await?;
+                        continue;
+                    }
+                }
+                publish([0.0; 3], [0.0; 3]).await?;
+            }
+        }
+    }
+    Ok(())
+}
