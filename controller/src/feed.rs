@@ -40,7 +40,6 @@ pub struct FeedHold {
     ended: bool,
     dt: f64,
     accel: [f64; AXES],
-    lead: f64,
 }
 
 impl FeedHold {
@@ -55,32 +54,22 @@ impl FeedHold {
             ended: false,
             dt,
             accel,
-            lead: LEAD_SAMPLES,
         }
     }
 
-    /// The feed-forward's lead (set-points): θ̇_ff is the path's velocity this far ahead of
-    /// the reference, to make up for the drives' delay.
-    pub fn with_lead(mut self, samples: f64) -> Self {
-        self.lead = samples.clamp(0.0, (AHEAD - 2) as f64);
-        self
-    }
-
-    /// Starts a new path at full feed.
+    /// Starts a new path at full feed (in place: the control loop does not allocate).
     pub fn reset(&mut self) {
-        let lead = self.lead;
-        *self = Self::new(self.dt, self.accel);
-        self.lead = lead;
+        self.pts.clear();
+        self.u = 0.0;
+        self.rate = 1.0;
+        self.target = 1.0;
+        self.passed = 0;
+        self.ended = false;
     }
 
     /// Pause (`0`) or run (`1`); values in between slow the path down.
     pub fn set_target(&mut self, r: f64) {
         self.target = r.clamp(0.0, 1.0);
-    }
-
-    /// The feed rate now.
-    pub fn rate(&self) -> f64 {
-        self.rate
     }
 
     /// At rest with a pause requested.
@@ -172,19 +161,19 @@ impl FeedHold {
     }
 
     /// θ̇_ff = r (P(x + λ + ½) − P(x + λ − ½)) / Δt at path position x = k + u, with the
-    /// lead λ: the path's velocity λ set-points ahead of the reference.
+    /// lead λ ([`LEAD_SAMPLES`]): the path's velocity λ set-points ahead of the reference.
     fn ff(&self) -> [f64; AXES] {
         if self.pts.len() < 2 {
             return [0.0; AXES];
         }
-        let x = self.u + self.lead;
+        let x = self.u + LEAD_SAMPLES;
         let (a, b) = (self.at((x - 0.5).max(0.0)), self.at(x + 0.5));
         let span = (x + 0.5) - (x - 0.5).max(0.0);
         std::array::from_fn(|i| self.rate * (b[i] - a[i]) / (span * self.dt))
     }
 }
 
-/// The default lead of the feed-forward: one period. The drives are read at the start of
+/// The lead of the feed-forward: one period. The drives are read at the start of
 /// a cycle and commanded at its end, so a velocity commanded now acts one period later.
 /// Measured on the simulated RX60 at 250 mm/s, 4 m/s² (`nodes/tests/program.rs`): a lead
 /// of ½ period (a forward difference) overshoots a line's end by 0.081 mm, one period

@@ -4,28 +4,32 @@
 #![allow(unsafe_code, clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // test code
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use zenarm_controller::config::ControllerConfig;
+use zenarm_controller::feed::{FeedHold, FeedStep};
 use zenarm_controller::group::GroupState;
 use zenarm_controller::motion::SetpointSource;
 use zenarm_controller::safety::{Mode, SafetyInputs};
 use zenarm_controller::sim;
 
 struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
 
 thread_local! {
-    /// Only the test's own thread is counted: the harness's threads (output capture,
-    /// timers) allocate whenever they like, and a count of theirs is not the loop's.
+    /// Only the test's own thread is counted (each test's on its own): the harness's
+    /// threads (output capture, timers) and the other test allocate whenever they like.
     static WATCHED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+    static ALLOCS: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+}
+
+fn allocs() -> usize {
+    ALLOCS.with(|a| a.get())
 }
 
 // SAFETY: forwards to the system allocator unchanged; only counts calls.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
         if WATCHED.with(|w| w.get()) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
+            ALLOCS.with(|a| a.set(a.get() + 1));
         }
         // SAFETY: same layout contract as the caller's.
         unsafe { System.alloc(l) }
@@ -59,7 +63,7 @@ fn the_control_cycle_does_not_allocate() {
     c.set_mode(Mode::T1, t).unwrap();
     let mut q = sim::START_JOINTS;
     WATCHED.with(|w| w.set(true));
-    let before = ALLOCS.load(Ordering::Relaxed);
+    let before = allocs();
     for i in 0..10_000u64 {
         t += p;
         c.set_safety_inputs(SafetyInputs::all_clear(), t);
@@ -69,8 +73,38 @@ fn the_control_cycle_does_not_allocate() {
         }
         c.step(t); // the stream stops at 8 s: the watchdog stop runs in here too
     }
-    let after = ALLOCS.load(Ordering::Relaxed);
+    let after = allocs();
     WATCHED.with(|w| w.set(false));
     assert_eq!(after - before, 0, "{} allocations in 10 000 cycles", after - before);
     assert!(c.stop_log().count() >= 1, "the watchdog stop happened inside the measured cycles");
+}
+
+#[test]
+fn the_feed_hold_does_not_allocate_per_cycle_or_per_path() {
+    let mut f = FeedHold::new(1e-3, [10.0; 6]);
+    let mut k = 0u64;
+    let mut pull = |n: &mut u64| -> Result<[f64; 6], bool> {
+        *n += 1;
+        if *n % 500 == 0 { Err(true) } else { Ok([*n as f64 * 1e-4, 0.0, 0.0, 0.0, 0.0, 0.0]) }
+    };
+    let _ = f.step(|| pull(&mut k)); // its buffer exists before the count starts
+    WATCHED.with(|w| w.set(true));
+    let before = allocs();
+    let mut paths = 0;
+    for i in 0..5_000 {
+        if i % 1000 == 300 {
+            f.set_target(0.0); // a pause …
+        }
+        if i % 1000 == 700 {
+            f.set_target(1.0); // … and a resume
+        }
+        if f.step(|| pull(&mut k)) == FeedStep::Done {
+            f.reset(); // the next path
+            paths += 1;
+        }
+    }
+    let after = allocs();
+    WATCHED.with(|w| w.set(false));
+    assert_eq!(after - before, 0, "{} allocations", after - before);
+    assert!(paths >= 3, "several paths ended and restarted in the measured cycles ({paths})");
 }

@@ -267,9 +267,4 @@ impl Spline {
         let s = d1.norm();
         if s < 1e-12 { 0.0 } else { d1.cross(&d2).norm() / (s * s * s) }
     }
-
-    /// The knots (the points it interpolates).
-    pub fn knots(&self) -> &[Vector3<f64>] {
-        &self.p
-    }
 }

@@ -262,8 +262,6 @@ pub struct Plan {
     pub notes: Vec<Problem>,
     /// The joints at the end.
     pub end_joints: [f64; AXES],
-    /// The tool at the end (flange → TCP).
-    pub tool: Pose,
 }
 
 impl Plan {
@@ -418,7 +416,7 @@ pub fn plan(program: &Program, ctx: &Context, ik: &mut dyn PathIk) -> Result<Pla
         problems.sort_by_key(|p| (p.line, p.col));
         return Err(problems);
     }
-    Ok(Plan { dt: lim.dt, samples, segments, notes, end_joints: st.q, tool: st.tool })
+    Ok(Plan { dt: lim.dt, samples, segments, notes, end_joints: st.q })
 }
 
 fn geo_err(b: &Block, msg: impl Into<String>) -> Problem {
