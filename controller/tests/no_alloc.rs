@@ -83,7 +83,7 @@ fn the_control_cycle_does_not_allocate() {
 fn the_feed_hold_does_not_allocate_per_cycle_or_per_path() {
     let mut f = FeedHold::new(1e-3, [10.0; 6]);
     let mut k = 0u64;
-    let mut pull = |n: &mut u64| -> Result<[f64; 6], bool> {
+    let pull = |n: &mut u64| -> Result<[f64; 6], bool> {
         *n += 1;
         if *n % 500 == 0 { Err(true) } else { Ok([*n as f64 * 1e-4, 0.0, 0.0, 0.0, 0.0, 0.0]) }
     };
