@@ -558,16 +558,8 @@ pub async fn run_with(
                         Err(e) => { program::reply(&q, &ProgramReply::err("malformed", e)).await; continue; }
                     };
                     if !req.check_only {
-                        let refusal = {
-                            let l = lease.lock().map_err(|_| NodeError::Zenoh("lease lock".into()))?;
-                            match (&l.holder, req.lease) {
-                                (Some((_, id, _, _)), Some(x)) if *id == x => None,
-                                (Some((who, _, _, _)), _) => Some(ProgramReply::err("not-holder", format!("controlled by {who}"))),
-                                (None, _) => Some(ProgramReply::err("no-lease", "acquire control first (cmd/lease)")),
-                            }
-                        };
-                        if let Some(e) = refusal {
-                            program::reply(&q, &e).await;
+                        if let Some((code, why)) = lease_refusal(&lease, req.lease)? {
+                            program::reply(&q, &ProgramReply::err(code, why)).await;
                             continue;
                         }
                     }
@@ -581,16 +573,8 @@ pub async fn run_with(
                 };
                 // Everything but `stop` needs the lease.
                 if verb != "stop" {
-                    let refusal = {
-                        let l = lease.lock().map_err(|_| NodeError::Zenoh("lease lock".into()))?;
-                        match (&l.holder, req.lease) {
-                            (Some((_, id, _, _)), Some(x)) if *id == x => None,
-                            (Some((who, _, _, _)), _) => Some(CommandReply::err("not-holder", format!("controlled by {who}"))),
-                            (None, _) => Some(CommandReply::err("no-lease", "acquire control first (cmd/lease)")),
-                        }
-                    };
-                    if let Some(e) = refusal {
-                        answer_cmd(&session, &events_key, &verb, &q, &e).await;
+                    if let Some((code, why)) = lease_refusal(&lease, req.lease)? {
+                        answer_cmd(&session, &events_key, &verb, &q, &CommandReply::err(code, why)).await;
                         continue;
                     }
                 }
@@ -653,6 +637,16 @@ pub async fn run_with(
     shared.stop.store(true, Ordering::Relaxed);
     let _ = tokio::task::spawn_blocking(move || control.join()).await;
     Ok(())
+}
+
+/// Why a request with lease id `given` may not command the robot (code, words), if it may not.
+fn lease_refusal(lease: &Mutex<Lease>, given: Option<u64>) -> Result<Option<(&'static str, String)>, NodeError> {
+    let l = lease.lock().map_err(|_| NodeError::Zenoh("lease lock".into()))?;
+    Ok(match (&l.holder, given) {
+        (Some((_, id, _, _)), Some(x)) if *id == x => None,
+        (Some((who, _, _, _)), _) => Some(("not-holder", format!("controlled by {who}"))),
+        (None, _) => Some(("no-lease", "acquire control first (cmd/lease)".to_string())),
+    })
 }
 
 fn handle_lease(lease: &Mutex<Lease>, bytes: &[u8]) -> Result<LeaseReply, CommandReply> {
