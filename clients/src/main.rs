@@ -7,6 +7,7 @@ use std::path::PathBuf;
 
 mod demo;
 mod jog;
+mod pendant;
 mod program;
 mod record;
 mod robot;
@@ -99,10 +100,26 @@ enum Command {
         /// Do not start the legacy UDP bridge.
         #[arg(long)]
         no_bridge: bool,
+        /// The browser pendant's address (docs/pendant.md): default 127.0.0.1:8080; port 0
+        /// picks a free one. Under --zenoh-config it starts only when given.
+        #[arg(long)]
+        pendant_addr: Option<std::net::SocketAddr>,
+        /// Do not serve the browser pendant.
+        #[arg(long, conflicts_with = "pendant_addr")]
+        no_pendant: bool,
         /// Once up, run the thesis's circle test through zenoh as a client (remote IK),
         /// print its radius error, and keep serving.
         #[arg(long)]
         demo: bool,
+    },
+    /// Serve the browser pendant for a controller running elsewhere (`zenarm up` serves
+    /// one itself), until Ctrl-C.
+    Pendant {
+        /// Where to serve it (port 0 picks a free one).
+        #[arg(long, default_value = pendant::DEFAULT_ADDR)]
+        pendant_addr: std::net::SocketAddr,
+        #[command(flatten)]
+        at: ConnectArgs,
     },
     /// The controller's state: live, updating in place (Ctrl-C ends), or once.
     Status {
@@ -810,7 +827,13 @@ fn ik(robot: &RobotArgs, pose: &[f64], current: Option<&[f64]>, nearest: bool, w
 }
 
 /// `zenarm up` (controller and both kinematics nodes in one process) and `zenarm controller`.
-fn serve(args: ControllerArgs, with_kinematics: bool, run_demo: bool, bridge: Option<UdpArgs>) -> Result<()> {
+fn serve(
+    args: ControllerArgs,
+    with_kinematics: bool,
+    run_demo: bool,
+    bridge: Option<UdpArgs>,
+    pendant_at: Option<std::net::SocketAddr>,
+) -> Result<()> {
     use zenarm_nodes::kinematics_node::{self, SolverKind};
     use zenarm_nodes::net::{DEFAULT_LISTEN, NetConfig};
     let ControllerArgs {
@@ -874,6 +897,24 @@ fn serve(args: ControllerArgs, with_kinematics: bool, run_demo: bool, bridge: Op
                     .map_err(|e| zenarm_nodes::NodeError::Zenoh(e.to_string()))
             }));
         }
+        let mut pendant_url = None;
+        if let Some(addr) = pendant_at {
+            let bound = pendant::bind(addr).await?;
+            let at = bound.local_addr()?;
+            pendant_url = Some(format!("http://{at}/"));
+            if !at.ip().is_loopback() {
+                println!("  warning: the pendant has no authentication: anyone who reaches {at} can move the robot");
+            }
+            let (s, mut prx) = (session.clone(), rx.clone());
+            tasks.push(tokio::spawn(async move {
+                bound
+                    .run(s, "rx60", presets::rx60(), async move {
+                        let _ = prx.changed().await;
+                    })
+                    .await
+                    .map_err(|e| zenarm_nodes::NodeError::Zenoh(format!("{e:#}")))
+            }));
+        }
         let (s, mut crx) = (session.clone(), rx.clone());
         let opts = zenarm_nodes::controller_node::Options {
             robot: "rx60".into(),
@@ -917,6 +958,9 @@ fn serve(args: ControllerArgs, with_kinematics: bool, run_demo: bool, bridge: Op
         }
         if let Some(a) = bridge_addr {
             println!("  legacy UDP bridge on {a} (the thesis's protocol; docs/bridge.md)");
+        }
+        if let Some(u) = &pendant_url {
+            println!("  pendant: {u} (open it in a browser; docs/pendant.md)");
         }
         println!("  state: zenarm/rx60/state, commands: zenarm/rx60/cmd/<verb>, control: zenarm/rx60/cmd/lease,");
         println!("  kinematics: zenarm/rx60/kin/<solver>/{{fk,ik,ik_batch}} (docs/protocol.md); Ctrl-C stops");
@@ -1070,7 +1114,7 @@ fn run_cli() -> Result<()> {
             Ok(())
         }
         Command::Sim { json } => sim::run(json),
-        Command::Up { node, demo, udp, no_bridge } => {
+        Command::Up { node, demo, udp, no_bridge, pendant_addr, no_pendant } => {
             // The legacy protocol has no authentication: not beside a secure zenoh
             // configuration unless asked for by address.
             let secure_default = node.zenoh_config.is_some() && udp.udp_listen.is_none();
@@ -1079,9 +1123,31 @@ fn run_cli() -> Result<()> {
                     "legacy UDP bridge off under --zenoh-config (it has no authentication); --udp-listen starts it"
                 );
             }
-            serve(node, true, demo, (!no_bridge && !secure_default).then_some(udp))
+            // The pendant acts with the controller's own session, past zenoh's access
+            // control: likewise only when asked for under a secure configuration.
+            let pendant_at = match (pendant_addr, no_pendant) {
+                (_, true) => None,
+                (Some(a), false) => Some(a),
+                (None, false) if node.zenoh_config.is_some() => {
+                    println!(
+                        "browser pendant off under --zenoh-config (it has no authentication); --pendant-addr starts it"
+                    );
+                    None
+                }
+                (None, false) => Some(pendant::DEFAULT_ADDR.parse()?),
+            };
+            serve(node, true, demo, (!no_bridge && !secure_default).then_some(udp), pendant_at)
         }
-        Command::Controller { node } => serve(node, false, false, None),
+        Command::Controller { node } => serve(node, false, false, None, None),
+        Command::Pendant { pendant_addr, at } => with_session(at, move |s| async move {
+            let bound = pendant::bind(pendant_addr).await?;
+            println!("pendant: http://{}/ (Ctrl-C stops)", bound.local_addr()?);
+            bound
+                .run(s, "rx60", presets::rx60(), async {
+                    let _ = tokio::signal::ctrl_c().await;
+                })
+                .await
+        }),
         Command::Netem { protocol, link } => netem(&protocol, &link),
         Command::Status { at, once, json } => robot_command(at, robot::Robot::Status { once, json }),
         Command::Power { state, at } => robot_command(at, robot::Robot::Power(state == "on")),

@@ -5,21 +5,8 @@
 
 use std::process::{Command, Output};
 
-fn zenarm(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_zenarm"))
-        .args(args)
-        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
-        .output()
-        .expect("the zenarm binary runs")
-}
-
-fn stdout(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+mod common;
+use common::{Killed, python, stderr, stdout, zenarm};
 
 /// Every `cargo run --release -p zenarm -- …` line of the README runs and succeeds.
 #[test]
@@ -259,7 +246,7 @@ fn up_serves_state_and_kinematics() {
     let port = zenarm_nodes::net::free_loopback_port().expect("port");
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let mut child = Command::new(env!("CARGO_BIN_EXE_zenarm"))
-        .args(["up", "--no-realtime", "--listen", &endpoint, "--udp-listen", "127.0.0.1:0"])
+        .args(["up", "--no-realtime", "--no-pendant", "--listen", &endpoint, "--udp-listen", "127.0.0.1:0"])
         .stdout(std::process::Stdio::null())
         .spawn()
         .expect("spawn zenarm up");
@@ -303,16 +290,6 @@ fn up_serves_state_and_kinematics() {
     assert_eq!(solvers, ["analytic", "jacobian"]);
 }
 
-/// Kills a child process when dropped (a failing test leaves no node behind).
-struct Killed(std::process::Child);
-
-impl Drop for Killed {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
 /// `zenarm up` on a free loopback port (killed when dropped), with commands against it.
 struct Up {
     _child: Killed,
@@ -324,7 +301,7 @@ impl Up {
     fn start(extra: &[&str]) -> Self {
         let port = zenarm_nodes::net::free_loopback_port().expect("port");
         let ep = format!("tcp/127.0.0.1:{port}");
-        let mut args = vec!["up", "--no-realtime", "--listen", &ep];
+        let mut args = vec!["up", "--no-realtime", "--no-pendant", "--listen", &ep];
         args.extend(extra);
         let child = Command::new(env!("CARGO_BIN_EXE_zenarm"))
             .args(&args)
@@ -372,7 +349,17 @@ fn up_demo_draws_the_circle_through_remote_ik() {
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let mut child = Killed(
         Command::new(env!("CARGO_BIN_EXE_zenarm"))
-            .args(["up", "--demo", "--no-realtime", "--listen", &endpoint, "--udp-listen", "127.0.0.1:0"])
+            .args([
+                "up",
+                "--demo",
+                "--no-realtime",
+                "--listen",
+                &endpoint,
+                "--udp-listen",
+                "127.0.0.1:0",
+                "--pendant-addr",
+                "127.0.0.1:0",
+            ])
             .stdout(std::process::Stdio::piped())
             .spawn()
             .expect("spawn zenarm up --demo"),
@@ -403,6 +390,8 @@ fn up_demo_draws_the_circle_through_remote_ik() {
     for err in results {
         assert!(err <= 0.5, "radius error {err} mm");
     }
+    // It says where the pendant is, on loopback.
+    assert!(seen.lines().any(|l| l.trim_start().starts_with("pendant: http://127.0.0.1:")), "{seen}");
 }
 
 /// The secure deployment as three processes: `zenarm controller` under the shipped secure
@@ -468,7 +457,7 @@ fn legacy_circle_demo_runs_against_up() {
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let mut child = Killed(
         Command::new(env!("CARGO_BIN_EXE_zenarm"))
-            .args(["up", "--no-realtime", "--listen", &endpoint, "--udp-listen", "127.0.0.1:0"])
+            .args(["up", "--no-realtime", "--no-pendant", "--listen", &endpoint, "--udp-listen", "127.0.0.1:0"])
             .stdout(std::process::Stdio::piped())
             .spawn()
             .expect("spawn zenarm up"),
@@ -678,13 +667,6 @@ fn programs_are_checked_offline_and_run_against_up() {
     assert_eq!(end["state"], "done", "{end}");
     assert_eq!(end["segments"], 5);
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-/// `python3 <script> <args>` from the repository root; the Python client needs
-/// `eclipse-zenoh` (`clients/python/requirements.txt`, installed by `.ci/run`).
-fn python(script: &str, args: &[&str]) -> Output {
-    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
-    Command::new("python3").current_dir(root).arg(script).args(args).output().expect("python3 runs")
 }
 
 #[test]

@@ -1,0 +1,832 @@
+//! The browser pendant (docs/pendant.md): a web page served by `zenarm up` on
+//! `http://127.0.0.1:8080` — a 3-D view of the arm from the live joint states with the TCP
+//! trail, joint and TCP readouts, a plot of the joint angles, the safety state in plain
+//! words, and buttons for power, home, reset, mode, stop, emergency stop and jogging.
+//!
+//! The page and its script are embedded in the binary (no build step, no CDN). The server
+//! is a zenoh client of the controller like any other: it subscribes to
+//! `zenarm/*/state` (so a recording played by `zenarm replay` shows as robot `replay`),
+//! computes the link frames of each state with the robot model (forward kinematics, thesis
+//! eq. 3.1) and streams a view to the page as server-sent events; the buttons are `POST`s
+//! that it turns into `cmd/<verb>` queries under a control lease held as `pendant`, into
+//! twists on `teleop/twist` (jogging), and into `io/safety` messages (the emergency stop
+//! and the simulated safety inputs — an emergency stop needs no lease).
+//!
+//! The lease is taken when a button that needs it is pressed and given back after
+//! [`IDLE_RELEASE`] without a pendant action while the robot is at rest, so the command line
+//! and other clients are refused only while someone is using the pendant.
+//!
+//! HTTP API (JSON bodies; every `POST` must be `application/json` and, when the browser
+//! sends an `Origin`, come from the pendant's own origin — a page elsewhere cannot drive
+//! the robot):
+//! - `GET /` the page, `GET /pendant.js`, `GET /pendant.css`;
+//! - `GET /api/robots` the robots whose state has been seen;
+//! - `GET /api/view?robot=R` one [`View`], `GET /api/stream?robot=R` views as events;
+//! - `POST /api/cmd/{power|home|reset|mode|stop}?robot=R` with `{"on": bool}` (power) or
+//!   `{"mode": "t1"|"auto"}` (mode), `{}` otherwise;
+//! - `POST /api/jog?robot=R` with `{"linear_mm_s": [x, y, z], "angular_deg_s": [x, y, z]}`;
+//! - `POST /api/release?robot=R` with `{}`: gives control back now;
+//! - `POST /api/estop?robot=R` with `{"pressed": bool}`;
+//! - `POST /api/io?robot=R` with any of `{"enabling": "released"|"enabled"|"panic",
+//!   "light_curtain_clear": bool, "door_closed": bool}`.
+//!
+//! Every reply to a `POST` is `{"ok": bool, "message": "…"}`: 200 when done, 400 for a
+//! malformed request (nothing is sent to the robot), 409 when the controller refuses (its
+//! words), 504 when no controller answers.
+
+use std::collections::HashMap;
+use std::net::SocketAddr;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{Result, anyhow};
+use axum::Router;
+use axum::extract::{Path, Query, State};
+use axum::http::{HeaderMap, StatusCode, header};
+use axum::response::sse::{Event, KeepAlive, Sse};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use serde::{Deserialize, Serialize};
+use zenarm_controller::safety::StopCause;
+use zenarm_kinematics::model::RobotModel;
+use zenarm_kinematics::rotation::rotation_to_rpy;
+use zenarm_wire::codec::{decode, encode};
+use zenarm_wire::keys;
+use zenarm_wire::msg::*;
+
+/// The pendant's address unless `--pendant-addr` says otherwise.
+pub const DEFAULT_ADDR: &str = "127.0.0.1:8080";
+/// Its name as a control holder.
+pub const HOLDER: &str = "pendant";
+/// The lease is given back after this long without a pendant action (robot at rest).
+pub const IDLE_RELEASE: Duration = Duration::from_secs(10);
+/// Views are sent at most this often (≈ 30 per second).
+const VIEW_PERIOD: Duration = Duration::from_millis(33);
+/// A robot whose last state is older than this is shown as not connected.
+const STALE: Duration = Duration::from_secs(1);
+/// Jog speeds accepted from the page (the controller caps them further, T1: 240 mm/s).
+const JOG_MAX_MM_S: f64 = 250.0;
+const JOG_MAX_DEG_S: f64 = 45.0;
+
+const INDEX_HTML: &str = include_str!("pendant/index.html");
+const PENDANT_JS: &str = include_str!("pendant/pendant.js");
+const PENDANT_CSS: &str = include_str!("pendant/pendant.css");
+
+/// What the page draws, for one robot at one instant.
+#[derive(Debug, Clone, Serialize)]
+pub struct View {
+    /// The robot's name (`rx60`, `replay`, …).
+    pub robot: String,
+    /// A state arrived within the last second.
+    pub live: bool,
+    /// Age of the last state (ms).
+    pub age_ms: u64,
+    /// Controller time of that state (ns).
+    pub time_ns: u64,
+    /// Who holds control (`pendant`, `zenarm-cli 1234`, …), if anyone.
+    pub holder: Option<String>,
+    /// Group state (`disabled`, `standby`, `moving`, `stopping`, `error-stop`, …).
+    pub group: String,
+    /// Operating mode (`t1`, `auto`).
+    pub mode: String,
+    /// All axes homed.
+    pub homed: bool,
+    /// All power stages on.
+    pub powered: bool,
+    /// Joint angles (deg).
+    pub joints_deg: Vec<f64>,
+    /// Commanded joint velocities (deg/s).
+    pub velocities_deg_s: Vec<f64>,
+    /// Following errors (deg).
+    pub following_error_deg: Vec<f64>,
+    /// TCP position (mm, world).
+    pub tcp_mm: [f64; 3],
+    /// TCP orientation: roll, pitch, yaw (deg; R = R_z(yaw) R_y(pitch) R_x(roll)).
+    pub tcp_rpy_deg: [f64; 3],
+    /// TCP speed (mm/s).
+    pub tcp_speed_mm_s: f64,
+    /// The arm as a polyline (mm): the base, every link frame's origin, the TCP.
+    pub links_mm: Vec<[f64; 3]>,
+    /// The TCP's x, y and z axes as unit vectors (world), for the triad.
+    pub tcp_axes: [[f64; 3]; 3],
+    /// The safety state in plain words.
+    pub safety: Safety,
+    /// The safety inputs as the controller last saw them.
+    pub inputs: serde_json::Value,
+    /// The latest batch of remote IK took this long (µs), when known.
+    pub ik_rtt_us: Option<u64>,
+}
+
+/// The safety state for people.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Safety {
+    /// `ok` (motion allowed), `info` (nothing wrong, e.g. drives off), `stopping`,
+    /// `stopped` (a latched stop: reset needed) or `input` (an input forbids motion).
+    pub level: String,
+    /// What it is and what to do.
+    pub text: String,
+}
+
+/// The safety state of a controller snapshot in plain words: which input stopped the robot
+/// and what to do next.
+pub fn safety_words(state: &serde_json::Value) -> Safety {
+    let cause = |v: &serde_json::Value| -> Option<String> {
+        if v.is_null() {
+            return None;
+        }
+        Some(match serde_json::from_value::<StopCause>(v.clone()) {
+            Ok(c) => c.describe(),
+            Err(_) => v["cause"].as_str().unwrap_or("unknown cause").to_string(),
+        })
+    };
+    // Each input that forbids motion now: what it is, and what clears it.
+    let inputs = &state["inputs"];
+    let mode = state["mode"].as_str().unwrap_or("");
+    let mut blocked: Vec<(&str, &str)> = Vec::new();
+    if inputs["estop_pressed"] == true {
+        blocked.push(("emergency stop pressed", "release the emergency stop"));
+    }
+    if inputs["enabling"] == "panic" {
+        blocked.push(("enabling device squeezed (panic)", "let go of the enabling device"));
+    }
+    if mode == "t1" && inputs["enabling"] == "released" {
+        blocked.push(("enabling device released", "hold the enabling device (T1)"));
+    }
+    if mode == "auto" && inputs["door_closed"] == false {
+        blocked.push(("cage door open", "close the cage door (AUTO)"));
+    }
+    if mode == "auto" && inputs["light_curtain_clear"] == false {
+        blocked.push(("light curtain interrupted", "clear the light curtain (AUTO)"));
+    }
+    let todo = || blocked.iter().map(|b| b.1).collect::<Vec<_>>().join(" and ");
+    let s = |level: &str, text: String| Safety { level: level.into(), text };
+    if let Some(c) = cause(&state["stopping"]) {
+        return s("stopping", format!("Stopping: {c}."));
+    }
+    if let Some(c) = cause(&state["latched"]) {
+        return s(
+            "stopped",
+            if blocked.is_empty() {
+                format!("Stopped: {c}. The inputs are clear: press Reset.")
+            } else {
+                let mut t = todo();
+                t[..1].make_ascii_uppercase();
+                format!("Stopped: {c}. {t}, then press Reset.")
+            },
+        );
+    }
+    if !blocked.is_empty() {
+        let what = blocked.iter().map(|b| b.0).collect::<Vec<_>>().join("; ");
+        return s("input", format!("Motion not allowed: {what}. To move: {}.", todo()));
+    }
+    match state["group"].as_str().unwrap_or("") {
+        "disabled" => s("info", "Safe: drives off. Press Power on.".into()),
+        _ if state["homed"] != true => s("info", "Safety inputs clear. Not homed: press Home.".into()),
+        _ => s("ok", "Safety inputs clear: the robot may move.".into()),
+    }
+}
+
+fn numbers(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array().map(|a| a.iter().map(|x| x.as_f64().unwrap_or(f64::NAN)).collect()).unwrap_or_default()
+}
+
+/// The view of a state message, with the link frames from `model`.
+pub fn view_of(model: &RobotModel, robot: &str, msg: &StateMsg, age: Duration) -> View {
+    let st = &msg.state;
+    let q = numbers(&st["joints"]);
+    let deg = |v: Vec<f64>| v.into_iter().map(f64::to_degrees).collect::<Vec<_>>();
+    let mut links_mm = Vec::new();
+    let mut tcp_mm = [f64::NAN; 3];
+    let mut tcp_rpy_deg = [f64::NAN; 3];
+    let mut tcp_axes = [[0.0; 3]; 3];
+    if let (Ok(frames), Ok(tcp)) = (model.link_frames(&q), model.fk_tcp(&q)) {
+        let mm = |p: &nalgebra::Vector3<f64>| [p.x * 1e3, p.y * 1e3, p.z * 1e3];
+        links_mm.push(mm(&model.base().translation.vector));
+        links_mm.extend(frames.iter().map(|f| mm(&f.translation.vector)));
+        tcp_mm = mm(&tcp.translation.vector);
+        links_mm.push(tcp_mm);
+        let r = rotation_to_rpy(&tcp.rotation).first;
+        tcp_rpy_deg = [r.roll.to_degrees(), r.pitch.to_degrees(), r.yaw.to_degrees()];
+        let m = tcp.rotation.matrix();
+        for (i, axis) in tcp_axes.iter_mut().enumerate() {
+            *axis = [m[(0, i)], m[(1, i)], m[(2, i)]];
+        }
+    }
+    let powered = st["powered"].as_array().is_some_and(|a| !a.is_empty() && a.iter().all(|p| p == true));
+    View {
+        robot: robot.to_string(),
+        live: age < STALE,
+        age_ms: age.as_millis().min(u128::from(u64::MAX)) as u64,
+        time_ns: st["time_ns"].as_u64().unwrap_or(0),
+        holder: msg.holder.clone(),
+        group: st["group"].as_str().unwrap_or("?").to_string(),
+        mode: st["mode"].as_str().unwrap_or("?").to_string(),
+        homed: st["homed"] == true,
+        powered,
+        joints_deg: deg(q),
+        velocities_deg_s: deg(numbers(&st["velocities"])),
+        following_error_deg: deg(numbers(&st["following_error"])),
+        tcp_mm,
+        tcp_rpy_deg,
+        tcp_speed_mm_s: st["tcp_speed_m_s"].as_f64().unwrap_or(0.0) * 1e3,
+        links_mm,
+        tcp_axes,
+        safety: safety_words(st),
+        inputs: st["inputs"].clone(),
+        ik_rtt_us: msg.pipeline.map(|p| p.ik_rtt_us),
+    }
+}
+
+/// The pendant's lease on one robot.
+struct Held {
+    lease: u64,
+    last_use: Instant,
+    seq: u64,
+}
+
+struct Inner {
+    session: zenoh::Session,
+    model: RobotModel,
+    robot: String,
+    latest: Mutex<HashMap<String, (Instant, StateMsg)>>,
+    held: Mutex<HashMap<String, Held>>,
+    /// One lease acquisition at a time per pendant.
+    acquiring: tokio::sync::Mutex<()>,
+}
+
+#[derive(Clone)]
+struct App(Arc<Inner>);
+
+/// A bound pendant, ready to serve.
+pub struct Pendant {
+    listener: tokio::net::TcpListener,
+}
+
+/// Binds the pendant's address; a clear error when it is taken.
+pub async fn bind(addr: SocketAddr) -> Result<Pendant> {
+    let listener = tokio::net::TcpListener::bind(addr).await.map_err(|e| {
+        anyhow!("pendant: cannot listen on {addr}: {e} (choose another with --pendant-addr, e.g. 127.0.0.1:0, or --no-pendant)")
+    })?;
+    Ok(Pendant { listener })
+}
+
+impl Pendant {
+    /// The address it listens on.
+    pub fn local_addr(&self) -> Result<SocketAddr> {
+        Ok(self.listener.local_addr()?)
+    }
+
+    /// Serves the pendant of `robot` (model `model`) on `session` until `shutdown`.
+    pub async fn run(
+        self,
+        session: zenoh::Session,
+        robot: &str,
+        model: RobotModel,
+        shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+    ) -> Result<()> {
+        let app = App(Arc::new(Inner {
+            session: session.clone(),
+            model,
+            robot: robot.to_string(),
+            latest: Mutex::new(HashMap::new()),
+            held: Mutex::new(HashMap::new()),
+            acquiring: tokio::sync::Mutex::new(()),
+        }));
+        let sub =
+            session.declare_subscriber(format!("{}/*/state", keys::ROOT)).await.map_err(|e| anyhow!("zenoh: {e}"))?;
+        let a = app.clone();
+        let states = tokio::spawn(async move {
+            while let Ok(s) = sub.recv_async().await {
+                let key = s.key_expr().as_str();
+                let Some(name) = key.split('/').nth(1).map(str::to_string) else { continue };
+                if let Ok(m) = decode::<StateMsg>(&s.payload().to_bytes()) {
+                    if let Ok(mut l) = a.0.latest.lock() {
+                        l.insert(name, (Instant::now(), m));
+                    }
+                }
+            }
+        });
+        let a = app.clone();
+        let keeper = tokio::spawn(async move { keep_leases(a).await });
+        let router = Router::new()
+            .route("/", get(|| async { ([(header::CONTENT_TYPE, "text/html; charset=utf-8")], INDEX_HTML) }))
+            .route(
+                "/pendant.js",
+                get(|| async { ([(header::CONTENT_TYPE, "text/javascript; charset=utf-8")], PENDANT_JS) }),
+            )
+            .route("/pendant.css", get(|| async { ([(header::CONTENT_TYPE, "text/css; charset=utf-8")], PENDANT_CSS) }))
+            .route("/api/robots", get(robots))
+            .route("/api/view", get(view))
+            .route("/api/stream", get(stream))
+            .route("/api/cmd/{verb}", post(command))
+            .route("/api/jog", post(jog))
+            .route("/api/estop", post(estop))
+            .route("/api/io", post(io))
+            .route("/api/release", post(release))
+            .with_state(app.clone());
+        let served = axum::serve(self.listener, router).with_graceful_shutdown(shutdown).await;
+        states.abort();
+        keeper.abort();
+        // Give control back on the way out.
+        let held: Vec<(String, u64)> = match app.0.held.lock() {
+            Ok(mut h) => h.drain().map(|(r, h)| (r, h.lease)).collect(),
+            Err(_) => Vec::new(),
+        };
+        for (r, lease) in held {
+            let _ = lease_request(&app.0.session, &r, LeaseAction::Release, Some(lease)).await;
+        }
+        served.map_err(|e| anyhow!("pendant: {e}"))
+    }
+}
+
+/// `?robot=` (default: the robot of `zenarm up`).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Which {
+    robot: Option<String>,
+}
+
+impl App {
+    fn robot(&self, w: &Which) -> Result<String, Reply> {
+        let r = w.robot.clone().unwrap_or_else(|| self.0.robot.clone());
+        if !keys::valid_name(&r) {
+            return Err(Reply::bad(format!("`{r}` is not a robot name")));
+        }
+        Ok(r)
+    }
+
+    fn view(&self, robot: &str) -> Option<View> {
+        let l = self.0.latest.lock().ok()?;
+        let (at, m) = l.get(robot)?;
+        Some(view_of(&self.0.model, robot, m, at.elapsed()))
+    }
+
+    fn state(&self, robot: &str) -> Option<serde_json::Value> {
+        let l = self.0.latest.lock().ok()?;
+        l.get(robot).filter(|(at, _)| at.elapsed() < STALE).map(|(_, m)| m.state.clone())
+    }
+
+    /// The pendant's lease on `robot`: the one it holds, or a new one.
+    async fn lease(&self, robot: &str) -> Result<u64, Reply> {
+        let _one = self.0.acquiring.lock().await;
+        if let Some(l) = self.touch(robot) {
+            return Ok(l);
+        }
+        let l = lease_request(&self.0.session, robot, LeaseAction::Acquire, None).await?;
+        if let Ok(mut h) = self.0.held.lock() {
+            h.insert(robot.to_string(), Held { lease: l, last_use: Instant::now(), seq: 0 });
+        }
+        Ok(l)
+    }
+
+    /// The lease held on `robot`, marked as just used.
+    fn touch(&self, robot: &str) -> Option<u64> {
+        let mut h = self.0.held.lock().ok()?;
+        let held = h.get_mut(robot)?;
+        held.last_use = Instant::now();
+        Some(held.lease)
+    }
+}
+
+/// Keeps the pendant's leases alive while they are in use, and gives each back once the
+/// pendant has been idle for [`IDLE_RELEASE`] with the robot at rest.
+async fn keep_leases(app: App) {
+    let mut tick = tokio::time::interval(Duration::from_millis(250));
+    loop {
+        tick.tick().await;
+        let held: Vec<(String, u64, Duration)> = match app.0.held.lock() {
+            Ok(h) => h.iter().map(|(r, h)| (r.clone(), h.lease, h.last_use.elapsed())).collect(),
+            Err(_) => return,
+        };
+        for (robot, lease, idle) in held {
+            let at_rest = app.state(&robot).is_none_or(|s| s["group"] != "moving" && s["group"] != "stopping");
+            let action = if idle > IDLE_RELEASE && at_rest { LeaseAction::Release } else { LeaseAction::Heartbeat };
+            let ok = lease_request(&app.0.session, &robot, action, Some(lease)).await.is_ok();
+            if action == LeaseAction::Release || !ok {
+                if let Ok(mut h) = app.0.held.lock() {
+                    if h.get(&robot).is_some_and(|h| h.lease == lease) {
+                        h.remove(&robot);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// A reply to the page: `{"ok", "message"}` with a status.
+struct Reply {
+    status: StatusCode,
+    message: String,
+}
+
+impl Reply {
+    fn ok(message: impl Into<String>) -> Self {
+        Self { status: StatusCode::OK, message: message.into() }
+    }
+    fn bad(message: impl Into<String>) -> Self {
+        Self { status: StatusCode::BAD_REQUEST, message: message.into() }
+    }
+    fn refused(message: impl Into<String>) -> Self {
+        Self { status: StatusCode::CONFLICT, message: message.into() }
+    }
+    fn silent(message: impl Into<String>) -> Self {
+        Self { status: StatusCode::GATEWAY_TIMEOUT, message: message.into() }
+    }
+}
+
+impl IntoResponse for Reply {
+    fn into_response(self) -> Response {
+        let body = serde_json::json!({ "ok": self.status == StatusCode::OK, "message": self.message });
+        (self.status, axum::Json(body)).into_response()
+    }
+}
+
+/// One query to the controller, decoded as `T`; its refusal as a [`Reply`].
+async fn query<T: zenarm_wire::Message>(s: &zenoh::Session, key: String, payload: Vec<u8>) -> Result<T, Reply> {
+    let replies = s
+        .get(&key)
+        .payload(payload)
+        .timeout(Duration::from_secs(3))
+        .await
+        .map_err(|e| Reply::silent(format!("zenoh: {e}")))?;
+    let r = replies
+        .recv_async()
+        .await
+        .map_err(|_| Reply::silent(format!("no controller answered on {key}: is it running?")))?;
+    let sample = r.result().map_err(|_| Reply::silent(format!("{key}: an error reply")))?;
+    let bytes = sample.payload().to_bytes();
+    match decode::<T>(&bytes) {
+        Ok(t) => Ok(t),
+        Err(_) => match decode::<CommandReply>(&bytes) {
+            Ok(c) => Err(Reply::refused(c.message.unwrap_or_else(|| "refused".into()))),
+            Err(e) => Err(Reply::silent(format!("{key}: an unreadable reply ({e})"))),
+        },
+    }
+}
+
+async fn lease_request(s: &zenoh::Session, robot: &str, action: LeaseAction, lease: Option<u64>) -> Result<u64, Reply> {
+    let req = LeaseRequest { v: VERSION, action, client: HOLDER.into(), lease, ttl_ms: Some(1000.0) };
+    let r: LeaseReply = query(s, keys::cmd(robot, "lease"), encode(&req)).await?;
+    Ok(r.lease)
+}
+
+/// A `POST` must be JSON (a cross-site form cannot send that without the browser asking
+/// first) and, when the browser names its origin, come from the pendant's own.
+fn same_origin(h: &HeaderMap) -> Result<(), Reply> {
+    let json = h
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| v.split(';').next().is_some_and(|t| t.trim().eq_ignore_ascii_case("application/json")));
+    if !json {
+        return Err(Reply::bad("the request body must be JSON (Content-Type: application/json)"));
+    }
+    if let Some(origin) = h.get(header::ORIGIN) {
+        let origin = origin.to_str().unwrap_or("");
+        let host = h.get(header::HOST).and_then(|v| v.to_str().ok()).unwrap_or("");
+        let from = origin.split_once("://").map(|(_, rest)| rest).unwrap_or(origin);
+        if host.is_empty() || from != host {
+            return Err(Reply {
+                status: StatusCode::FORBIDDEN,
+                message: format!("requests from {origin} are refused"),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// The body as `T`, with serde's words for what is wrong.
+fn body<T: serde::de::DeserializeOwned>(b: &[u8]) -> Result<T, Reply> {
+    let b = if b.iter().all(u8::is_ascii_whitespace) { b"{}".as_slice() } else { b };
+    serde_json::from_slice(b).map_err(|e| Reply::bad(format!("malformed request: {e}")))
+}
+
+async fn robots(State(app): State<App>) -> impl IntoResponse {
+    let mut names: Vec<String> = app.0.latest.lock().map(|l| l.keys().cloned().collect()).unwrap_or_default();
+    if !names.contains(&app.0.robot) {
+        names.push(app.0.robot.clone());
+    }
+    names.sort();
+    axum::Json(serde_json::json!({ "default": app.0.robot, "robots": names }))
+}
+
+async fn view(State(app): State<App>, Query(w): Query<Which>) -> Response {
+    let robot = match app.robot(&w) {
+        Ok(r) => r,
+        Err(e) => return e.into_response(),
+    };
+    match app.view(&robot) {
+        Some(v) => axum::Json(v).into_response(),
+        None => {
+            Reply { status: StatusCode::NOT_FOUND, message: format!("no state of `{robot}` seen yet") }.into_response()
+        }
+    }
+}
+
+async fn stream(State(app): State<App>, Query(w): Query<Which>) -> Response {
+    let robot = match app.robot(&w) {
+        Ok(r) => r,
+        Err(e) => return e.into_response(),
+    };
+    // A view whenever a new state has arrived (at most every VIEW_PERIOD), and one a
+    // second while none does, so the page can say that the controller is gone.
+    let s = futures_util::stream::unfold(
+        (app, robot, None::<u64>, Instant::now()),
+        |(app, robot, last, sent)| async move {
+            let mut tick = tokio::time::interval(VIEW_PERIOD);
+            loop {
+                tick.tick().await;
+                let v = app.view(&robot);
+                let fresh = v.as_ref().is_some_and(|v| Some(v.time_ns) != last && v.live);
+                if fresh || sent.elapsed() >= Duration::from_secs(1) {
+                    let data = match &v {
+                        Some(v) => serde_json::to_string(v).unwrap_or_default(),
+                        None => serde_json::json!({ "robot": robot, "live": false }).to_string(),
+                    };
+                    let t = v.as_ref().map(|v| v.time_ns).or(last);
+                    let ev = Event::default().event("view").data(data);
+                    return Some((Ok::<_, std::convert::Infallible>(ev), (app, robot, t, Instant::now())));
+                }
+            }
+        },
+    );
+    Sse::new(s).keep_alive(KeepAlive::default()).into_response()
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CmdBody {
+    on: Option<bool>,
+    mode: Option<String>,
+}
+
+async fn command(
+    State(app): State<App>,
+    Path(verb): Path<String>,
+    Query(w): Query<Which>,
+    h: HeaderMap,
+    b: axum::body::Bytes,
+) -> Reply {
+    match command_inner(&app, &verb, &w, &h, &b).await {
+        Ok(r) | Err(r) => r,
+    }
+}
+
+async fn command_inner(app: &App, verb: &str, w: &Which, h: &HeaderMap, b: &[u8]) -> Result<Reply, Reply> {
+    same_origin(h)?;
+    let robot = app.robot(w)?;
+    let c: CmdBody = body(b)?;
+    let req = match verb {
+        "power" => CommandRequest {
+            on: Some(c.on.ok_or_else(|| Reply::bad("power needs {\"on\": true|false}"))?),
+            ..Default::default()
+        },
+        "mode" => match c.mode.as_deref() {
+            Some(m @ ("t1" | "auto")) => CommandRequest { mode: Some(m.into()), ..Default::default() },
+            _ => return Err(Reply::bad("mode needs {\"mode\": \"t1\"|\"auto\"}")),
+        },
+        "home" | "reset" | "stop" => CommandRequest::default(),
+        other => {
+            return Err(Reply {
+                status: StatusCode::NOT_FOUND,
+                message: format!("no command `{other}` (power, home, reset, mode, stop)"),
+            });
+        }
+    };
+    if (verb != "power" && c.on.is_some()) || (verb != "mode" && c.mode.is_some()) {
+        return Err(Reply::bad(format!("`{verb}` takes no such field")));
+    }
+    // Anyone may stop the robot; the rest needs control.
+    let lease = if verb == "stop" { app.touch(&robot) } else { Some(app.lease(&robot).await?) };
+    let req = CommandRequest { lease, ..req };
+    let reply: CommandReply = query(&app.0.session, keys::cmd(&robot, verb), encode(&req)).await?;
+    if reply.ok {
+        Ok(Reply::ok(format!("{verb}: done")))
+    } else {
+        Err(Reply::refused(format!("{verb}: {}", reply.message.unwrap_or_else(|| "refused".into()))))
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct JogBody {
+    #[serde(default)]
+    linear_mm_s: [f64; 3],
+    #[serde(default)]
+    angular_deg_s: [f64; 3],
+}
+
+async fn jog(State(app): State<App>, Query(w): Query<Which>, h: HeaderMap, b: axum::body::Bytes) -> Reply {
+    let inner = async {
+        same_origin(&h)?;
+        let robot = app.robot(&w)?;
+        let j: JogBody = body(&b)?;
+        let fine = |v: &[f64; 3], max: f64| v.iter().all(|x| x.is_finite() && x.abs() <= max);
+        if !fine(&j.linear_mm_s, JOG_MAX_MM_S) || !fine(&j.angular_deg_s, JOG_MAX_DEG_S) {
+            return Err(Reply::bad(format!(
+                "a jog is at most {JOG_MAX_MM_S} mm/s and {JOG_MAX_DEG_S} °/s per axis, finite"
+            )));
+        }
+        let still = j.linear_mm_s.iter().chain(&j.angular_deg_s).all(|x| *x == 0.0);
+        // A zero twist ends a jog: no lease is taken for it.
+        let lease = if still {
+            match app.touch(&robot) {
+                Some(l) => l,
+                None => return Ok(Reply::ok("not jogging")),
+            }
+        } else {
+            app.lease(&robot).await?
+        };
+        let seq = match app.0.held.lock() {
+            Ok(mut hm) => hm.get_mut(&robot).map(|h| {
+                h.seq += 1;
+                h.seq
+            }),
+            Err(_) => None,
+        }
+        .unwrap_or(1);
+        let m = TwistMsg {
+            v: VERSION,
+            lease,
+            seq,
+            linear_m_s: j.linear_mm_s.map(|x| x * 1e-3),
+            angular_rad_s: j.angular_deg_s.map(f64::to_radians),
+        };
+        app.0
+            .session
+            .put(keys::teleop_twist(&robot), encode(&m))
+            .await
+            .map_err(|e| Reply::silent(format!("zenoh: {e}")))?;
+        Ok(Reply::ok("jog"))
+    };
+    match inner.await {
+        Ok(r) | Err(r) => r,
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Empty {}
+
+async fn release(State(app): State<App>, Query(w): Query<Which>, h: HeaderMap, b: axum::body::Bytes) -> Reply {
+    let inner = async {
+        same_origin(&h)?;
+        let robot = app.robot(&w)?;
+        let _: Empty = body(&b)?;
+        let held = app.0.held.lock().ok().and_then(|mut h| h.remove(&robot));
+        match held {
+            Some(h) => {
+                lease_request(&app.0.session, &robot, LeaseAction::Release, Some(h.lease)).await?;
+                Ok(Reply::ok("control released"))
+            }
+            None => Ok(Reply::ok("the pendant does not hold control")),
+        }
+    };
+    match inner.await {
+        Ok(r) | Err(r) => r,
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EstopBody {
+    pressed: bool,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct IoBody {
+    enabling: Option<String>,
+    light_curtain_clear: Option<bool>,
+    door_closed: Option<bool>,
+}
+
+/// The safety inputs as the controller last reported them (all clear, enabling held, when
+/// none is known).
+fn inputs_now(app: &App, robot: &str) -> SafetyIoMsg {
+    let i = app.state(robot).map(|s| s["inputs"].clone()).unwrap_or(serde_json::Value::Null);
+    SafetyIoMsg {
+        v: VERSION,
+        estop_pressed: i["estop_pressed"] == true,
+        enabling: i["enabling"].as_str().unwrap_or("enabled").to_string(),
+        light_curtain_clear: i["light_curtain_clear"].as_bool().unwrap_or(true),
+        door_closed: i["door_closed"].as_bool().unwrap_or(true),
+    }
+}
+
+async fn put_io(app: &App, robot: &str, io: &SafetyIoMsg) -> Result<(), Reply> {
+    app.0
+        .session
+        .put(format!("{}/{robot}/io/safety", keys::ROOT), encode(io))
+        .await
+        .map_err(|e| Reply::silent(format!("zenoh: {e}")))
+}
+
+async fn estop(State(app): State<App>, Query(w): Query<Which>, h: HeaderMap, b: axum::body::Bytes) -> Reply {
+    let inner = async {
+        same_origin(&h)?;
+        let robot = app.robot(&w)?;
+        let e: EstopBody = body(&b)?;
+        let io = SafetyIoMsg { estop_pressed: e.pressed, ..inputs_now(&app, &robot) };
+        put_io(&app, &robot, &io).await?;
+        Ok(Reply::ok(if e.pressed {
+            "emergency stop pressed"
+        } else {
+            "emergency stop released: press Reset to clear the stop"
+        }))
+    };
+    match inner.await {
+        Ok(r) | Err(r) => r,
+    }
+}
+
+async fn io(State(app): State<App>, Query(w): Query<Which>, h: HeaderMap, b: axum::body::Bytes) -> Reply {
+    let inner = async {
+        same_origin(&h)?;
+        let robot = app.robot(&w)?;
+        let i: IoBody = body(&b)?;
+        let mut io = inputs_now(&app, &robot);
+        if let Some(e) = i.enabling {
+            if !matches!(e.as_str(), "released" | "enabled" | "panic") {
+                return Err(Reply::bad("enabling is \"released\", \"enabled\" or \"panic\""));
+            }
+            io.enabling = e;
+        }
+        if let Some(c) = i.light_curtain_clear {
+            io.light_curtain_clear = c;
+        }
+        if let Some(d) = i.door_closed {
+            io.door_closed = d;
+        }
+        put_io(&app, &robot, &io).await?;
+        Ok(Reply::ok("inputs set"))
+    };
+    match inner.await {
+        Ok(r) | Err(r) => r,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn the_safety_words_name_the_input_and_the_next_step() {
+        let st = serde_json::json!({
+            "group": "error-stop", "mode": "t1", "homed": true,
+            "inputs": { "estop_pressed": true, "enabling": "enabled", "light_curtain_clear": true, "door_closed": true },
+            "stopping": null, "latched": { "cause": "emergency-stop" },
+        });
+        let s = safety_words(&st);
+        assert_eq!(s.level, "stopped");
+        assert_eq!(s.text, "Stopped: emergency stop pressed. Release the emergency stop, then press Reset.");
+        let mut clear = st.clone();
+        clear["inputs"]["estop_pressed"] = false.into();
+        assert!(safety_words(&clear).text.contains("inputs are clear: press Reset"));
+        clear["latched"] = serde_json::Value::Null;
+        assert_eq!(safety_words(&clear).level, "ok");
+        clear["mode"] = "auto".into();
+        clear["inputs"]["door_closed"] = false.into();
+        let s = safety_words(&clear);
+        assert_eq!(s.level, "input");
+        assert_eq!(s.text, "Motion not allowed: cage door open. To move: close the cage door (AUTO).");
+        clear["latched"] = serde_json::json!({ "cause": "soft-limit", "joint": 3 });
+        assert!(safety_words(&clear).text.contains("joint 3 at its soft limit"));
+    }
+
+    #[test]
+    fn the_view_draws_the_arm_from_forward_kinematics() {
+        let model = zenarm_kinematics::model::presets::rx60();
+        let q = [0.1, -0.4, 1.9, 0.2, 0.5, -0.3];
+        let msg = StateMsg {
+            v: VERSION,
+            holder: None,
+            state: serde_json::json!({ "joints": q, "group": "standby", "mode": "t1", "homed": true, "inputs": {} }),
+            stops: vec![],
+            pipeline: None,
+        };
+        let v = view_of(&model, "rx60", &msg, Duration::ZERO);
+        assert_eq!(v.links_mm.len(), 6 + 2);
+        let tcp = model.fk_tcp(&q).unwrap().translation.vector * 1e3;
+        assert_eq!(v.links_mm.last().copied().unwrap(), [tcp.x, tcp.y, tcp.z]);
+        // The triad is orthonormal and right-handed.
+        let a = v.tcp_axes.map(nalgebra::Vector3::from);
+        assert!((a[0].cross(&a[1]) - a[2]).norm() < 1e-12);
+        assert!((v.joints_deg[2] - 1.9f64.to_degrees()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn only_json_from_the_pendant_s_own_origin_is_accepted() {
+        let mut h = HeaderMap::new();
+        assert_eq!(same_origin(&h).err().unwrap().status, StatusCode::BAD_REQUEST);
+        h.insert(header::CONTENT_TYPE, "application/json".parse().unwrap());
+        h.insert(header::HOST, "127.0.0.1:8080".parse().unwrap());
+        assert!(same_origin(&h).is_ok());
+        h.insert(header::ORIGIN, "http://127.0.0.1:8080".parse().unwrap());
+        assert!(same_origin(&h).is_ok());
+        h.insert(header::ORIGIN, "http://evil.example".parse().unwrap());
+        assert_eq!(same_origin(&h).err().unwrap().status, StatusCode::FORBIDDEN);
+        h.insert(header::CONTENT_TYPE, "text/plain".parse().unwrap());
+        assert_eq!(same_origin(&h).err().unwrap().status, StatusCode::BAD_REQUEST);
+    }
+}

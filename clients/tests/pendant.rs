@@ -1,0 +1,275 @@
+//! The browser pendant served by `zenarm up`: its HTTP API (bad requests change nothing),
+//! a replay shown in it, and the page itself in a real headless Chromium
+//! (`pendant_browser.py`, Selenium; `.ci/run` installs Debian's chromium and
+//! chromium-driver and the Python packages).
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // test code: a failed expectation is a failed test
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::{SocketAddr, TcpStream};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+mod common;
+use common::{Killed, python, stderr, stdout, zenarm};
+
+/// `zenarm up` with the pendant on a free port: its zenoh endpoint and the pendant's address.
+struct Up {
+    _child: Killed,
+    ep: String,
+    http: SocketAddr,
+}
+
+impl Up {
+    fn start() -> Self {
+        let port = zenarm_nodes::net::free_loopback_port().expect("port");
+        let ep = format!("tcp/127.0.0.1:{port}");
+        let mut child = Command::new(env!("CARGO_BIN_EXE_zenarm"))
+            .args(["up", "--no-realtime", "--no-bridge", "--listen", &ep, "--pendant-addr", "127.0.0.1:0"])
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("spawn zenarm up");
+        let out = child.stdout.take().expect("stdout");
+        let mut lines = BufReader::new(out).lines();
+        let mut http = None;
+        let mut seen = String::new();
+        for line in lines.by_ref() {
+            let line = line.expect("a line");
+            seen.push_str(&line);
+            seen.push('\n');
+            if let Some(rest) = line.trim_start().strip_prefix("pendant: http://") {
+                http = rest.split('/').next().and_then(|a| a.parse().ok());
+            }
+            if line.contains("Ctrl-C stops") {
+                break;
+            }
+        }
+        // Keep reading, so that the child never blocks on a full pipe.
+        std::thread::spawn(move || for _ in lines {});
+        let up = Up { _child: Killed(child), ep, http: http.unwrap_or_else(|| panic!("no pendant address in {seen}")) };
+        let start = Instant::now();
+        while up.get("/api/view").0 != 200 {
+            assert!(start.elapsed() < Duration::from_secs(10), "the pendant shows no state");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        up
+    }
+
+    fn z(&self, args: &[&str]) -> std::process::Output {
+        let mut a = args.to_vec();
+        a.extend(["--connect", &self.ep]);
+        zenarm(&a)
+    }
+
+    /// One HTTP/1.1 request; status and body.
+    fn request(&self, method: &str, path: &str, headers: &[(&str, &str)], body: &str) -> (u16, String) {
+        let mut s = TcpStream::connect_timeout(&self.http, Duration::from_secs(2)).expect("connect to the pendant");
+        s.set_read_timeout(Some(Duration::from_secs(10))).expect("timeout");
+        let mut req = format!("{method} {path} HTTP/1.1\r\nHost: {}\r\nConnection: close\r\n", self.http);
+        for (k, v) in headers {
+            req.push_str(&format!("{k}: {v}\r\n"));
+        }
+        req.push_str(&format!("Content-Length: {}\r\n\r\n{body}", body.len()));
+        s.write_all(req.as_bytes()).expect("send");
+        let mut resp = String::new();
+        s.read_to_string(&mut resp).expect("a response");
+        let status = resp.split(' ').nth(1).and_then(|c| c.parse().ok()).unwrap_or(0);
+        let body = resp.split_once("\r\n\r\n").map(|(_, b)| b.to_string()).unwrap_or_default();
+        (status, body)
+    }
+
+    fn get(&self, path: &str) -> (u16, String) {
+        self.request("GET", path, &[], "")
+    }
+
+    fn post(&self, path: &str, body: &str) -> (u16, serde_json::Value) {
+        let (st, b) = self.request("POST", path, &[("Content-Type", "application/json")], body);
+        (st, serde_json::from_str(&b).unwrap_or_else(|_| panic!("not JSON from {path}: {b}")))
+    }
+
+    fn view(&self, robot: &str) -> serde_json::Value {
+        let (st, b) = self.get(&format!("/api/view?robot={robot}"));
+        assert_eq!(st, 200, "{b}");
+        serde_json::from_str(&b).expect("a view")
+    }
+}
+
+/// The page and its assets are served from the binary; the API refuses what is wrong with
+/// a clear message and the robot does not move; a command it accepts acts.
+#[test]
+fn the_pendant_api_refuses_bad_requests_and_changes_nothing() {
+    let up = Up::start();
+    let (st, page) = up.get("/");
+    assert_eq!(st, 200);
+    assert!(page.contains("<title>zenarm pendant</title>") && page.contains("/pendant.js"));
+    assert!(!page.contains("http://") && !page.contains("https://"), "no CDN: everything is served locally");
+    let (st, js) = up.get("/pendant.js");
+    assert_eq!(st, 200);
+    assert!(js.contains("EventSource") && js.contains("/api/cmd/"));
+    assert_eq!(up.get("/pendant.css").0, 200);
+    assert_eq!(up.get("/nothing-here").0, 404);
+
+    // The view: the arm from forward kinematics, the safety state in words.
+    let v = up.view("rx60");
+    assert_eq!(v["live"], true);
+    assert_eq!(v["links_mm"].as_array().expect("links").len(), 8);
+    assert_eq!(v["group"], "disabled");
+    assert_eq!(v["safety"]["text"], "Safe: drives off. Press Power on.");
+
+    // Power on, home: accepted, and the pendant holds control.
+    let (st, r) = up.post("/api/cmd/power", r#"{"on": true}"#);
+    assert_eq!((st, r["ok"].clone()), (200, true.into()), "{r}");
+    let end = Instant::now() + Duration::from_secs(5);
+    while up.view("rx60")["group"] != "standby" {
+        assert!(Instant::now() < end, "no standby after power-on");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let o = up.z(&["home"]);
+    assert!(!o.status.success(), "the command line is refused while the pendant holds control");
+    assert!(stderr(&o).contains("pendant"), "{}", stderr(&o));
+    let (st, r) = up.post("/api/cmd/home", "{}");
+    assert_eq!(st, 200, "{r}");
+    let end = Instant::now() + Duration::from_secs(30);
+    while !(up.view("rx60")["homed"] == true && up.view("rx60")["group"] == "standby") {
+        assert!(Instant::now() < end, "not homed");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let before = up.view("rx60");
+    assert_eq!(before["holder"], "pendant");
+
+    // Each bad request: its status and words, and nothing moves.
+    let cases: &[(&str, &str, u16, &str)] = &[
+        ("/api/cmd/fly", "{}", 404, "no command `fly`"),
+        ("/api/cmd/power", "{}", 400, "power needs"),
+        ("/api/cmd/power", r#"{"on": "yes"}"#, 400, "malformed request"),
+        ("/api/cmd/mode", r#"{"mode": "t2"}"#, 400, "mode needs"),
+        ("/api/cmd/home", r#"{"speed": 2}"#, 400, "unknown field `speed`"),
+        ("/api/cmd/home", r#"{"on": true}"#, 400, "takes no such field"),
+        ("/api/jog", r#"{"linear_mm_s": [1e9, 0, 0]}"#, 400, "at most 250 mm/s"),
+        ("/api/jog", r#"{"linear_mm_s": [NaN, 0, 0]}"#, 400, "malformed request"),
+        ("/api/jog", r#"{"linear_mm_s": [1, 0]}"#, 400, "malformed request"),
+        ("/api/jog", "[", 400, "malformed request"),
+        ("/api/io", r#"{"enabling": "maybe"}"#, 400, "enabling is"),
+        ("/api/estop", "{}", 400, "missing field `pressed`"),
+        ("/api/cmd/home?robot=a/b", "{}", 400, "not a robot name"),
+        ("/api/cmd/power?robot=ghost", r#"{"on": true}"#, 504, "no controller answered"),
+    ];
+    for (path, body, status, words) in cases {
+        let (st, r) = up.post(path, body);
+        assert_eq!(st, *status, "{path} {body}: {r}");
+        assert_eq!(r["ok"], false);
+        assert!(r["message"].as_str().expect("message").contains(words), "{path} {body}: {r}");
+    }
+    // Not JSON, or from another site's page: refused before anything is read.
+    let (st, b) = up.request("POST", "/api/cmd/power", &[("Content-Type", "text/plain")], r#"{"on": false}"#);
+    assert_eq!(st, 400, "{b}");
+    assert!(b.contains("must be JSON"), "{b}");
+    let (st, b) = up.request(
+        "POST",
+        "/api/estop",
+        &[("Content-Type", "application/json"), ("Origin", "http://evil.example")],
+        r#"{"pressed": true}"#,
+    );
+    assert_eq!(st, 403, "{b}");
+    std::thread::sleep(Duration::from_millis(300));
+    let after = up.view("rx60");
+    for k in ["group", "mode", "homed", "inputs", "joints_deg"] {
+        assert_eq!(before[k], after[k], "{k} changed after refused requests");
+    }
+    assert!(after["safety"]["level"] == "ok", "{}", after["safety"]);
+
+    // The emergency stop from the API acts, and the words say so; release and reset.
+    let (st, _) = up.post("/api/estop", r#"{"pressed": true}"#);
+    assert_eq!(st, 200);
+    let end = Instant::now() + Duration::from_secs(5);
+    while up.view("rx60")["safety"]["level"] != "stopped" {
+        assert!(Instant::now() < end, "no stop: {}", up.view("rx60")["safety"]);
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(up.view("rx60")["safety"]["text"].as_str().expect("text").contains("emergency stop pressed"));
+    assert_eq!(up.post("/api/estop", r#"{"pressed": false}"#).0, 200);
+    std::thread::sleep(Duration::from_millis(200));
+    assert_eq!(up.post("/api/cmd/reset", "{}").0, 200);
+    // Released on request: the command line may take control again.
+    let (st, r) = up.post("/api/release", "{}");
+    assert_eq!(st, 200, "{r}");
+    let o = up.z(&["mode", "t1"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+/// `zenarm replay` into a running `zenarm up`: the pendant shows the recording as robot
+/// `replay`, beside the live robot, which it leaves alone.
+#[test]
+fn a_replay_shows_in_the_pendant() {
+    let up = Up::start();
+    let dir = std::env::temp_dir().join(format!("zenarm-pendant-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let rec = dir.join("moves.mcap");
+    let recorder = Command::new(env!("CARGO_BIN_EXE_zenarm"))
+        .args(["record", rec.to_str().expect("path"), "--seconds", "6", "--connect", &up.ep])
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("spawn record");
+    for args in [&["power", "on"][..], &["home"], &["move-j", "20", "10", "100", "0", "40", "0", "--speed", "0.5"]] {
+        let o = up.z(args);
+        assert!(o.status.success(), "`zenarm {}`: {}", args.join(" "), stderr(&o));
+    }
+    let o = recorder.wait_with_output().expect("record ends after --seconds");
+    assert!(o.status.success());
+    let live = up.view("rx60");
+    let replay = Command::new(env!("CARGO_BIN_EXE_zenarm"))
+        .args(["replay", rec.to_str().expect("path"), "--connect", &up.ep])
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("spawn replay");
+    let _replay = Killed(replay);
+    let end = Instant::now() + Duration::from_secs(15);
+    let mut seen = Vec::new();
+    while Instant::now() < end && seen.len() < 20 {
+        let (st, b) = up.get("/api/view?robot=replay");
+        if st == 200 {
+            let v: serde_json::Value = serde_json::from_str(&b).expect("view");
+            if v["live"] == true && !seen.contains(&v["joints_deg"]) {
+                assert_eq!(v["links_mm"].as_array().expect("links").len(), 8);
+                seen.push(v["joints_deg"].clone());
+            }
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(seen.len() >= 5, "the replayed motion shows in the pendant: {} distinct poses", seen.len());
+    let (_, robots) = up.get("/api/robots");
+    assert!(robots.contains("\"replay\"") && robots.contains("\"rx60\""), "{robots}");
+    // The live robot stayed where it was.
+    let now = up.view("rx60")["joints_deg"].clone();
+    for j in 0..6 {
+        let (a, b) = (now[j].as_f64().expect("deg"), live["joints_deg"][j].as_f64().expect("deg"));
+        assert!((a - b).abs() < 0.01, "joint {}: {b} → {a}°", j + 1);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The page in a real headless Chromium: it loads and draws the arm, Power on and Home
+/// change the state, a held jog button jogs, the e-stop stops a moving robot, a screenshot
+/// is not blank.
+#[test]
+fn the_pendant_works_in_a_real_browser() {
+    for tool in ["/usr/bin/chromium", "/usr/bin/chromedriver"] {
+        assert!(
+            std::path::Path::new(tool).exists(),
+            "{tool} is missing: install Debian's chromium and chromium-driver (as .ci/run does)"
+        );
+    }
+    let up = Up::start();
+    let shot = std::env::temp_dir().join(format!("zenarm-pendant-{}.png", std::process::id()));
+    let url = format!("http://{}/", up.http);
+    let o = python(
+        "clients/tests/pendant_browser.py",
+        &[&url, env!("CARGO_BIN_EXE_zenarm"), &up.ep, shot.to_str().expect("path")],
+    );
+    println!("{}", stdout(&o));
+    assert!(o.status.success(), "{}\n{}", stdout(&o), stderr(&o));
+    assert!(stdout(&o).contains("pendant: all checks passed"));
+    let png = std::fs::read(&shot).expect("the screenshot");
+    assert!(png.starts_with(b"\x89PNG") && png.len() > 20_000, "{} bytes", png.len());
+    let _ = std::fs::remove_file(&shot);
+}
