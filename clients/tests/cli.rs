@@ -42,6 +42,7 @@ fn readme_commands_run() {
                     | &"record"
                     | &"replay"
                     | &"recover"
+                    | &"pendant"
             )
         ) || (args.first() == Some(&"run") && !args.contains(&"--offline"))
         {
@@ -49,7 +50,8 @@ fn readme_commands_run() {
             // `up_serves_state_and_kinematics`, `up_demo_draws_the_circle_through_remote_ik` and
             // `secure_deployment_runs_as_separate_processes` run them (`run` without
             // `--offline`: `programs_are_checked_offline_and_run_against_up`; recordings:
-            // `recordings_are_read_by_an_independent_reader_survive_sigkill_and_replay`).
+            // `recordings_are_read_by_an_independent_reader_survive_sigkill_and_replay`; the pendant:
+            // `clients/tests/pendant.rs`).
             n += 1;
             continue;
         }

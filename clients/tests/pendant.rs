@@ -273,3 +273,45 @@ fn the_pendant_works_in_a_real_browser() {
     assert!(png.starts_with(b"\x89PNG") && png.len() > 20_000, "{} bytes", png.len());
     let _ = std::fs::remove_file(&shot);
 }
+
+/// `zenarm pendant` serves the pendant of a controller running elsewhere; an address in
+/// use is a clear error.
+#[test]
+fn a_pendant_of_its_own_serves_a_remote_controller() {
+    let port = zenarm_nodes::net::free_loopback_port().expect("port");
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let up = Killed(
+        Command::new(env!("CARGO_BIN_EXE_zenarm"))
+            .args(["up", "--no-realtime", "--no-bridge", "--no-pendant", "--listen", &ep])
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("spawn zenarm up"),
+    );
+    let mut child = Command::new(env!("CARGO_BIN_EXE_zenarm"))
+        .args(["pendant", "--connect", &ep, "--pendant-addr", "127.0.0.1:0"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("spawn zenarm pendant");
+    let mut lines = BufReader::new(child.stdout.take().expect("stdout")).lines();
+    let first = lines.next().expect("a line").expect("text");
+    let _pendant = Killed(child);
+    let addr: SocketAddr = first
+        .strip_prefix("pendant: http://")
+        .and_then(|r| r.split('/').next())
+        .and_then(|a| a.parse().ok())
+        .unwrap_or_else(|| panic!("no address in {first}"));
+    let fake = Up { _child: up, ep: ep.clone(), http: addr };
+    let end = Instant::now() + Duration::from_secs(15);
+    loop {
+        let (st, b) = fake.get("/api/view");
+        if st == 200 && b.contains("\"live\":true") {
+            break;
+        }
+        assert!(Instant::now() < end, "no live view through `zenarm pendant`: {st} {b}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    // Its address taken: the error says what to do.
+    let o = zenarm(&["pendant", "--connect", &ep, "--pendant-addr", &addr.to_string()]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("--pendant-addr"), "{}", stderr(&o));
+}

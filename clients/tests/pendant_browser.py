@@ -101,7 +101,12 @@ def run(driver):
     )
     if arm_pixels < 300:
         fail(f"only {arm_pixels} pixels of the arm's colour on the canvas")
-    print(f"page loaded: arm drawn ({arm_pixels} px), safety: {text(driver, 'safety')!r}")
+    v0, t0 = driver.execute_script("return window.zenarmPendant.views"), time.monotonic()
+    time.sleep(2.0)
+    rate = (driver.execute_script("return window.zenarmPendant.views") - v0) / (time.monotonic() - t0)
+    print(f"page loaded: arm drawn ({arm_pixels} px), {rate:.1f} views/s, safety: {text(driver, 'safety')!r}")
+    if rate < 5:
+        fail(f"the page is updated only {rate:.1f} times a second")
 
     # Power and home from the page.
     if text(driver, "group") != "disabled":
@@ -149,8 +154,13 @@ def run(driver):
         speed = max(abs(v) for v in moving["velocities"])
         if speed < 1e-3:
             fail(f"the robot should be moving (joint speeds {moving['velocities']})")
+        t_click = time.monotonic()
         driver.find_element(By.ID, "estop").click()
+        wait_for("the page to show the stop", lambda: "stop" in driver.find_element(By.ID, "safety").get_attribute("class"), 5)
+        t_shown = time.monotonic()
         wait_for("the stop", lambda: text(driver, "group") not in ("moving", "stopping"), 5)
+        t_still = time.monotonic()
+        in_page = wait_for("the page's own stop time", lambda: driver.execute_script("return window.zenarmPendant.estopShownMs"), 2)
         time.sleep(0.5)
         stopped = view(driver)
         out, err = move.communicate(timeout=15)
@@ -166,7 +176,11 @@ def run(driver):
     safety = text(driver, "safety")
     if safety != "Stopped: emergency stop pressed. Release the emergency stop, then press Reset.":
         fail(f"the safety banner should name the e-stop and the next step: {safety!r}")
-    print(f"e-stop during a move: stopped ({stopped['group']}); page: {safety!r}; cli: {err.strip()!r}")
+    print(
+        f"e-stop during a move: press → the page shows the stop {in_page:.0f} ms (in the page), "
+        f"click → shown {1e3 * (t_shown - t_click):.0f} ms (through WebDriver), "
+        f"→ at rest {1e3 * (t_still - t_click):.0f} ms; stopped ({stopped['group']}); page: {safety!r}; cli: {err.strip()!r}"
+    )
 
     # A screenshot, checked not to be blank: many colours, much of it not background.
     driver.save_screenshot(SHOT)

@@ -10,7 +10,7 @@ let source = null;
 let view = null;
 let trail = []; // TCP positions (mm)
 let samples = []; // { t (s), q (deg) }: the joint plot's
-const state = { views: 0, drawnLinks: 0, lastReply: null };
+const state = { views: 0, drawnLinks: 0, lastReply: null, estopAt: null, estopShownMs: null };
 window.zenarmPendant = state; // for tests and the curious
 
 function withRobot(path) {
@@ -48,6 +48,11 @@ function onView(v) {
   }
   view = v;
   setLink(true, `live: ${v.robot}`);
+  // How long the page took to show a stop after its own e-stop was pressed (ms).
+  if (state.estopAt !== null && (v.safety.level === 'stopping' || v.safety.level === 'stopped')) {
+    state.estopShownMs = performance.now() - state.estopAt;
+    state.estopAt = null;
+  }
   const last = trail[trail.length - 1];
   const p = v.tcp_mm;
   if (p.every(Number.isFinite) && (!last || Math.hypot(p[0] - last[0], p[1] - last[1], p[2] - last[2]) > 0.5)) {
@@ -271,8 +276,9 @@ function setupButtons() {
   on('stop', () => post('/api/cmd/stop'));
   on('release', () => post('/api/release'));
   // The emergency stop acts on press, not on release of the mouse button.
-  $('estop').addEventListener('pointerdown', () => post('/api/estop', { pressed: true }));
-  $('estop').addEventListener('keydown', (e) => { if (e.key === ' ' || e.key === 'Enter') post('/api/estop', { pressed: true }); });
+  const estop = () => { state.estopAt = performance.now(); post('/api/estop', { pressed: true }); };
+  $('estop').addEventListener('pointerdown', estop);
+  $('estop').addEventListener('keydown', (e) => { if (e.key === ' ' || e.key === 'Enter') estop(); });
   on('estop-release', () => post('/api/estop', { pressed: false }));
   on('trail-clear', () => { trail = []; drawArm(); });
   $('io-enabling').addEventListener('change', (e) => post('/api/io', { enabling: e.target.value }));
