@@ -41,6 +41,9 @@ struct ActiveStop {
     category: StopCategory,
     since_ns: u64,
     power_cut: bool,
+    /// It began with the arm holding still in standby: a category 2 stop then keeps the
+    /// held position (nothing moved, so nothing is redefined).
+    from_rest: bool,
 }
 
 /// Everything a client may want to know, each cycle.
@@ -490,7 +493,8 @@ impl<D: Drive> Controller<D> {
         if cause.latches() && self.latched.is_none() {
             self.latched = Some(cause);
         }
-        self.stop = Some(ActiveStop { cause, category, since_ns: now_ns, power_cut: false });
+        let from_rest = self.group == GroupState::Standby && matches!(self.motion, Motion::Hold);
+        self.stop = Some(ActiveStop { cause, category, since_ns: now_ns, power_cut: false, from_rest });
         self.motion = Motion::Hold;
         self.group = GroupState::Stopping;
         if category == StopCategory::Cat0 {
@@ -703,6 +707,7 @@ impl<D: Drive> Controller<D> {
         if self.group == GroupState::Disabled && self.power_cmd && self.all_powered() {
             self.group = GroupState::Standby;
             self.hold = self.q;
+            self.q_ref = self.q;
             self.q_cmd = self.q;
             self.v = [0.0; AXES];
         }
@@ -729,7 +734,12 @@ impl<D: Drive> Controller<D> {
             };
             if done {
                 self.stop = None;
-                self.hold = self.q;
+                if !(s.from_rest && s.category == StopCategory::Cat2) {
+                    self.hold = self.q;
+                }
+                // The reference is where the stop left the arm, from this cycle on (not the
+                // motion's last target, which the stop never reached).
+                self.q_ref = self.hold;
                 self.motion = Motion::Hold;
                 self.group = if self.latched.is_some() {
                     GroupState::ErrorStop

@@ -449,3 +449,50 @@ fn refused_commands_change_nothing() {
     assert!(matches!(r.c.move_joints(&START_JOINTS, 0.5, r.t), Err(CommandError::WrongState { .. })));
     assert!(matches!(r.c.power(false, r.t), Err(CommandError::WrongState { .. })));
 }
+
+/// The reported reference θ_ref is where a stop left the arm from the cycle the stop ends,
+/// not the motion's last target that the stop never reached (the node's clients compare it
+/// across a later stop to see that nothing moved).
+#[test]
+fn after_a_stop_the_reference_is_where_the_arm_stopped() {
+    let mut r = Rig::new(cfg());
+    r.ready(Mode::Auto);
+    let mut target = r.snap().joints;
+    target[0] += 1.5;
+    for _ in 0..100 {
+        r.c.stream_setpoint(&target, None, SetpointSource::Client, r.t).unwrap();
+        r.cycle();
+    }
+    assert_eq!(r.snap().group, GroupState::Moving);
+    r.c.stop(r.t).unwrap();
+    // From the cycle the stop ends: the reference is the joints of that cycle, far from
+    // the target, and stays there while the axes settle onto it.
+    r.run_until(3000.0, |s| s.group == GroupState::Standby);
+    let s0 = r.snap();
+    assert!(
+        s0.reference.iter().zip(&s0.joints).all(|(a, b)| (a - b).abs() < 1e-12),
+        "{:?} vs {:?}",
+        s0.reference,
+        s0.joints
+    );
+    assert!((s0.reference[0] - target[0]).abs() > 0.1);
+    for _ in 0..50 {
+        r.cycle();
+        let s = r.snap();
+        assert_eq!(s.group, GroupState::Standby);
+        assert_eq!(s.reference, s0.reference);
+        assert!(
+            s.reference.iter().zip(&s.joints).all(|(a, b)| (a - b).abs() < 1e-4),
+            "{:?} vs {:?}",
+            s.reference,
+            s.joints
+        );
+    }
+    // A category 2 stop from rest (an unreachable streamed pose) redefines nothing.
+    r.c.external_stop(StopCause::Unreachable, r.t);
+    r.run_until(1000.0, |s| s.group == GroupState::ErrorStop);
+    for _ in 0..20 {
+        assert_eq!(r.snap().reference, s0.reference);
+        r.cycle();
+    }
+}

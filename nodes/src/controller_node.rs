@@ -254,6 +254,9 @@ pub async fn run_with(
                                 .to_string())
                         }
                     };
+                    // A halt is counted before the command is answered: a set-point handled
+                    // after the answer carries the new count.
+                    note_halt(c.group_state(), &mut halted, &mut halts, &sh.halts);
                     let _ = r.reply.send(res);
                 }
                 use zenarm_controller::group::GroupState as G;
@@ -458,7 +461,12 @@ pub async fn run_with(
         }
     };
     loop {
+        // In order: the safety inputs and the client streams before commands, so that the
+        // set-points a client sent before a command (a stop) are taken before it — zenoh
+        // delivers one session's samples and queries in the order they were sent, and an
+        // unbiased select could take the stop first and a set-point sent before it after it.
         tokio::select! {
+            biased;
             _ = &mut shutdown => break,
             _ = tick.tick() => {
                 // Lease supervision, then the state publication.
@@ -985,6 +993,10 @@ async fn batch_within(session: &Session, key: &str, req: &IkBatchRequest, timeou
 /// solution, keeping the configuration), and each solution joins the joint set-point
 /// stream. No answer within `timeout` (80 % of the set-point watchdog) stops the robot
 /// with cause `ik-pipeline-watchdog`; a pose without a solution with cause `unreachable`.
+/// While the robot moves, the wait ends `timeout` after the last set-point delivered (the
+/// control loop's watchdog runs from that one, so the pipeline names the IK's silence
+/// before the loop would call it a silent stream), but never sooner than 3/8 of `timeout`
+/// after the request (a client that is itself late is the stream's fault, not the IK's).
 #[allow(clippy::too_many_arguments)]
 async fn pose_stream(
     session: Session,
@@ -1002,6 +1014,7 @@ async fn pose_stream(
         let _ = control.send(Request { cmd: Cmd::External(cause), reply: rtx });
     };
     let mut last: Option<[f64; 6]> = None;
+    let mut delivered: Option<Instant> = None;
     while let Some(first) = rx.recv().await {
         let mut batch = vec![first];
         while batch.len() < BATCH {
@@ -1014,13 +1027,13 @@ async fn pose_stream(
         let halts = shared.halts.load(Ordering::Acquire);
         batch.retain(|(h, _)| *h == halts);
         if batch.is_empty() {
-            last = None;
+            (last, delivered) = (None, None);
             continue;
         }
         let poses: Vec<PoseMsg> = batch.iter().map(|(_, p)| PoseMsg::from_pose(p)).collect();
         let Some((snap, _, _)) = shared.snapshot.lock().ok().and_then(|g| g.clone()) else { continue };
         if !matches!(snap.group, GroupState::Standby | GroupState::Moving) {
-            last = None; // stopped or not powered: the set-points would be refused anyway
+            (last, delivered) = (None, None); // stopped or not powered: the set-points would be refused anyway
             continue;
         }
         // Within a running stream, chain from the last solution; otherwise from the joints.
@@ -1037,9 +1050,15 @@ async fn pose_stream(
             chain: true,
             options: IkOptionsMsg { keep_configuration: true, ..Default::default() },
         };
-        let Some(reply) = batch_within(&session, &key, &req, timeout).await else {
+        let wait = match (snap.group, delivered) {
+            (GroupState::Moving, Some(t)) => {
+                (t + timeout).saturating_duration_since(Instant::now()).max(timeout * 3 / 8)
+            }
+            _ => timeout,
+        };
+        let Some(reply) = batch_within(&session, &key, &req, wait).await else {
             stop(StopCause::IkPipelineWatchdog);
-            last = None;
+            (last, delivered) = (None, None);
             continue;
         };
         for item in &reply.results {
@@ -1049,10 +1068,11 @@ async fn pose_stream(
                     q.copy_from_slice(j);
                     let _ = joints.try_send((halts, q));
                     last = Some(q);
+                    delivered = Some(Instant::now());
                 }
                 _ => {
                     stop(StopCause::Unreachable);
-                    last = None;
+                    (last, delivered) = (None, None);
                     break;
                 }
             }

@@ -88,7 +88,10 @@ async fn a_streamed_circle_is_followed_and_bad_streams_stop_in_a_controlled_way(
     seq += 1;
     send_pose(&client, lease, seq, &out).await;
     let s = wait(&st, 2.0, |s| s["latched"]["cause"] == "unreachable").await;
-    assert!(reference(&s).iter().zip(&before).all(|(a, b)| (a - b).abs() < 1e-9), "{s}");
+    assert!(
+        reference(&s).iter().zip(&before).all(|(a, b)| (a - b).abs() < 1e-9),
+        "the reference moved: {before:?} → {s}\n(before: {before_state})"
+    );
     assert!(joints(&s).iter().zip(&before).all(|(a, b)| (a - b).abs() < 1e-3), "{s}");
 
     // 3. The kinematics node goes away during a stream: cause `ik-pipeline-watchdog`.
