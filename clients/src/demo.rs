@@ -143,7 +143,7 @@ impl Watch {
         &self,
         what: &str,
         secs: f64,
-        pred: fn(&serde_json::Value) -> bool,
+        pred: impl Fn(&serde_json::Value) -> bool,
     ) -> Result<serde_json::Value> {
         let end = Instant::now() + Duration::from_secs_f64(secs);
         loop {
@@ -207,6 +207,12 @@ async fn prepare(c: &Client<'_>, w: &Watch, first: &StateMsg, say: &impl Fn(&str
     Ok(())
 }
 
+/// The state's TCP is within `tol` (m) of `goal`.
+fn tcp_within(s: &serde_json::Value, goal: &nalgebra::Vector3<f64>, tol: f64) -> bool {
+    let p: Vec<f64> = s["tcp_m"].as_array().map(|a| a.iter().filter_map(|v| v.as_f64()).collect()).unwrap_or_default();
+    p.len() == 3 && (nalgebra::Vector3::new(p[0], p[1], p[2]) - goal).norm() < tol
+}
+
 /// Runs the circle test against the controller of `robot` reachable from `s`.
 pub async fn circle(s: &zenoh::Session, robot: &str, progress: bool) -> Result<CircleResult> {
     let w = Watch::new(s, robot).await?;
@@ -238,8 +244,10 @@ pub async fn circle(s: &zenoh::Session, robot: &str, progress: bool) -> Result<C
             CommandRequest { pose: Some(PoseMsg::from_pose(&at(0))), speed_mm_s: Some(100.0), ..Default::default() },
         )
         .await?;
-        wait("the approach to start", 2.0, |s| s["group"] == "moving").await?;
-        wait("the approach to end", 30.0, |s| s["group"] == "standby").await?;
+        // Until the flange is there at rest (the approach may be a few micrometres long,
+        // ended before a state shows it moving: a second run starts where the first ended).
+        let goal = at(0).translation.vector;
+        w.wait("the approach", 30.0, |s| s["group"] == "standby" && tcp_within(s, &goal, 0.5e-3)).await?;
         tokio::time::sleep(Duration::from_millis(300)).await;
         say("600 Cartesian set-points every 20 ms on stream/pose (IK on the kinematics node)");
         let mut tcp = Vec::with_capacity(2000);
@@ -365,8 +373,16 @@ pub async fn legacy_circle(
                 CommandRequest { target: Some(target.to_vec()), speed_fraction: Some(0.3), ..Default::default() },
             )
             .await?;
-            w.wait("the move to start", 2.0, |s| s["group"] == "moving").await?;
-            w.wait("the move to end", 30.0, |s| s["group"] == "standby").await?;
+            // Until the joints are there at rest (after the zenoh circle the arm is already
+            // at this start: the move is then too short for a state to show it moving).
+            w.wait("the move to the circle's start", 30.0, |s| {
+                s["group"] == "standby"
+                    && s["joints"].as_array().is_some_and(|a| {
+                        a.len() == 6
+                            && a.iter().zip(target).all(|(v, t)| v.as_f64().is_some_and(|v| (v - t).abs() < 1e-3))
+                    })
+            })
+            .await?;
             tokio::time::sleep(Duration::from_millis(300)).await;
             Ok(())
         }

@@ -45,8 +45,9 @@ def main():
         c.mode("t1")
         start = (CENTRE[0] + RADIUS, CENTRE[1], CENTRE[2])
         c.move_linear(start, DOWN, speed_mm_s=150.0)
-        c.wait(lambda s: s["group"] == "moving", 2, "the approach starting")
-        c.wait(lambda s: s["group"] == "standby", 15, "the approach ending")
+        # Until the flange is there at rest: a second run starts where the first ended, and
+        # its approach is then too short for any state to show it moving.
+        c.wait(lambda s: s["group"] == "standby" and math.dist(s["tcp_m"], start) < 0.5e-3, 15, "the approach")
         samples = []
         t0 = time.monotonic()
         for k in range(POINTS + 1):
