@@ -403,7 +403,22 @@ pub async fn legacy_circle(
     };
     say(&format!("UDP handshake with the bridge at {udp}: 11, actual angles, echo"));
     sock.send_to(&encode_start(), udp).await?;
-    let actual = read("actual angles").await?;
+    let actual = match read("actual angles").await {
+        Ok(a) => a,
+        Err(e) => {
+            // The protocol has no refusal: say what the controller showed (the bridge answers
+            // only a ready robot whose control it could take).
+            let seen = w.rx.borrow().as_ref().map(|m| {
+                format!(
+                    "group {}, latched {}, holder {}",
+                    m.state["group"],
+                    m.state["latched"],
+                    m.holder.as_deref().unwrap_or("nobody")
+                )
+            });
+            bail!("{e}; the controller showed: {}", seen.unwrap_or_else(|| "no state".into()));
+        }
+    };
     let echo = round_to_wire(&actual).ok_or_else(|| anyhow!("actual angles out of int32 range"))?;
     sock.send_to(&encode_setpoint(&echo), udp).await?;
     let hold = solver.model().fk(&plc_to_joints(&actual))?.rotation;

@@ -477,10 +477,14 @@ fn legacy_circle_demo_runs_against_up() {
     // Keep reading what `up` prints after (a closed pipe would end it).
     std::thread::spawn(move || for _ in lines {});
     let udp = udp.expect("zenarm up prints the bridge's address");
-    let o = zenarm(&["demo", "legacy-circle", "--udp", &udp, "--connect", &endpoint, "--json"]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let err = radius_error(&stdout(&o));
-    assert!(err <= 0.5, "radius error {err} mm");
+    // Twice: the second run starts where the first ended, on the circle's start, so its
+    // move there is too short to be seen moving (the demo must wait for arrival instead).
+    for run in 1..=2 {
+        let o = zenarm(&["demo", "legacy-circle", "--udp", &udp, "--connect", &endpoint, "--json"]);
+        assert!(o.status.success(), "run {run}: {}", stderr(&o));
+        let err = radius_error(&stdout(&o));
+        assert!(err <= 0.5, "run {run}: radius error {err} mm");
+    }
 }
 
 /// `zenarm netem`: a TCP echo behind the proxy answers 2 × the one-way delay later; a
