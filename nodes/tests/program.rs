@@ -242,10 +242,12 @@ async fn pause_holds_on_the_path_resume_finishes_and_abort_ends_on_the_path() {
     r.until(5.0, |p| p.state == "running" && p.elapsed_s > 0.8).await;
     assert!(r.cmd("pause").await.ok);
     let held = r.until(3.0, |p| p.state == "paused").await;
-    tokio::time::sleep(Duration::from_millis(300)).await;
-    let s1 = wait(&r.st, 1.0, |_| true).await;
-    tokio::time::sleep(Duration::from_millis(300)).await;
-    let s2 = wait(&r.st, 1.0, |_| true).await;
+    // 300 ms of the controller's time to settle, then 300 ms more at rest (its time, not the
+    // wall's: on a loaded machine the control loop may run behind).
+    let t_paused = wait(&r.st, 1.0, |_| true).await["time_ns"].as_u64().expect("time");
+    let s1 = wait(&r.st, 5.0, |s| s["time_ns"].as_u64().is_some_and(|t| t >= t_paused + 300_000_000)).await;
+    let t1 = s1["time_ns"].as_u64().expect("time");
+    let s2 = wait(&r.st, 5.0, |s| s["time_ns"].as_u64().is_some_and(|t| t >= t1 + 300_000_000)).await;
     assert_eq!(s2["group"], "moving", "held by the feed hold, not stopped");
     let (q1, q2) = (joints(&s1), joints(&s2));
     let moved = q1.iter().zip(&q2).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);

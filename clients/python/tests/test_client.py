@@ -52,8 +52,10 @@ def main(ep):
         target = [0.2, 0.5, 1.5, 0.0, 0.8, 0.0]
         a.move_joint(target, 0.8)
         a.wait(lambda s: s["group"] == "moving", 2, "moving")
-        s = a.wait(lambda s: s["group"] == "standby", 15, "the move")
-        assert max(abs(x - y) for x, y in zip(s["joints"], target)) < 1e-3, s["joints"]
+        # Standby comes when the reference arrives; the axes then settle onto it.
+        a.wait(lambda s: s["group"] == "standby", 15, "the move")
+        s = a.wait(lambda s: max(abs(x - y) for x, y in zip(s["joints"], target)) < 1e-3, 5, "the axes on the target")
+        assert s["group"] == "standby" and not s["latched"], s
         e = expect_error("check-failed", a.run_program, "G92 X350 Y0 Z350\nG01 X600 F6000\n", check_only=True)
         assert "line 2" in e.message, e.message
         r = a.run_program("G92 X350 Y0 Z350\nG101 X0 Y0 Z0\n", check_only=True)
