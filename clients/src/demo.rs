@@ -46,16 +46,7 @@ impl Client<'_> {
     /// One command; a refusal is an error with the controller's words.
     pub(crate) async fn cmd(&self, verb: &str, req: CommandRequest) -> Result<()> {
         let req = CommandRequest { lease: Some(self.lease), ..req };
-        let replies = self
-            .s
-            .get(keys::cmd(self.robot, verb))
-            .payload(encode(&req))
-            .timeout(Duration::from_secs(3))
-            .await
-            .map_err(|e| anyhow!("zenoh: {e}"))?;
-        let r = replies.recv_async().await.map_err(|_| anyhow!("`{verb}`: the controller did not answer"))?;
-        let sample = r.result().map_err(|_| anyhow!("`{verb}`: an error reply"))?;
-        let reply: CommandReply = decode(&sample.payload().to_bytes())?;
+        let reply = crate::ask::command(self.s, self.robot, verb, &req).await.map_err(|e| anyhow!("`{verb}`: {e}"))?;
         if reply.ok {
             return Ok(());
         }
@@ -80,22 +71,12 @@ pub(crate) async fn lease_as(
     lease: Option<u64>,
 ) -> Result<LeaseReply> {
     let req = LeaseRequest { v: VERSION, action, client: client.into(), lease, ttl_ms: Some(1000.0) };
-    let replies = s
-        .get(keys::cmd(robot, "lease"))
-        .payload(encode(&req))
-        .timeout(Duration::from_secs(3))
-        .await
-        .map_err(|e| anyhow!("zenoh: {e}"))?;
-    let r =
-        replies.recv_async().await.map_err(|_| anyhow!("no controller answered on {}", keys::cmd(robot, "lease")))?;
-    let bytes = r.result().map_err(|_| anyhow!("lease: an error reply"))?.payload().to_bytes().into_owned();
-    match decode::<LeaseReply>(&bytes) {
-        Ok(l) => Ok(l),
-        Err(_) => {
-            let e: CommandReply = decode(&bytes)?;
-            bail!("cannot take control: {}", e.message.unwrap_or_default())
-        }
-    }
+    crate::ask::query::<LeaseReply>(s, keys::cmd(robot, "lease"), encode(&req), Duration::from_secs(3)).await.map_err(
+        |e| match e {
+            crate::ask::Refusal::Refused(m) => anyhow!("cannot take control: {m}"),
+            silent => anyhow!(silent),
+        },
+    )
 }
 
 /// The controller's state, as it arrives.

@@ -5,6 +5,7 @@
 
 use std::path::PathBuf;
 
+mod ask;
 mod demo;
 mod jog;
 mod pendant;

@@ -441,32 +441,18 @@ impl IntoResponse for Reply {
     }
 }
 
-/// One query to the controller, decoded as `T`; its refusal as a [`Reply`].
-async fn query<T: zenarm_wire::Message>(s: &zenoh::Session, key: String, payload: Vec<u8>) -> Result<T, Reply> {
-    let replies = s
-        .get(&key)
-        .payload(payload)
-        .timeout(Duration::from_secs(3))
-        .await
-        .map_err(|e| Reply::silent(format!("zenoh: {e}")))?;
-    let r = replies
-        .recv_async()
-        .await
-        .map_err(|_| Reply::silent(format!("no controller answered on {key}: is it running?")))?;
-    let sample = r.result().map_err(|_| Reply::silent(format!("{key}: an error reply")))?;
-    let bytes = sample.payload().to_bytes();
-    match decode::<T>(&bytes) {
-        Ok(t) => Ok(t),
-        Err(_) => match decode::<CommandReply>(&bytes) {
-            Ok(c) => Err(Reply::refused(c.message.unwrap_or_else(|| "refused".into()))),
-            Err(e) => Err(Reply::silent(format!("{key}: an unreadable reply ({e})"))),
-        },
+impl From<crate::ask::Refusal> for Reply {
+    fn from(r: crate::ask::Refusal) -> Self {
+        match r {
+            crate::ask::Refusal::Refused(m) => Reply::refused(m),
+            crate::ask::Refusal::Silent(m) => Reply::silent(m),
+        }
     }
 }
 
 async fn lease_request(s: &zenoh::Session, robot: &str, action: LeaseAction, lease: Option<u64>) -> Result<u64, Reply> {
     let req = LeaseRequest { v: VERSION, action, client: HOLDER.into(), lease, ttl_ms: Some(1000.0) };
-    let r: LeaseReply = query(s, keys::cmd(robot, "lease"), encode(&req)).await?;
+    let r: LeaseReply = crate::ask::query(s, keys::cmd(robot, "lease"), encode(&req), Duration::from_secs(3)).await?;
     Ok(r.lease)
 }
 
@@ -509,30 +495,21 @@ async fn robots(State(app): State<App>) -> impl IntoResponse {
     axum::Json(serde_json::json!({ "default": app.0.robot, "robots": names }))
 }
 
-async fn view(State(app): State<App>, Query(w): Query<Which>) -> Response {
-    let robot = match app.robot(&w) {
-        Ok(r) => r,
-        Err(e) => return e.into_response(),
-    };
-    match app.view(&robot) {
-        Some(v) => axum::Json(v).into_response(),
-        None => {
-            Reply { status: StatusCode::NOT_FOUND, message: format!("no state of `{robot}` seen yet") }.into_response()
-        }
-    }
+async fn view(State(app): State<App>, Query(w): Query<Which>) -> Result<axum::Json<View>, Reply> {
+    let robot = app.robot(&w)?;
+    app.view(&robot)
+        .map(axum::Json)
+        .ok_or_else(|| Reply { status: StatusCode::NOT_FOUND, message: format!("no state of `{robot}` seen yet") })
 }
 
-async fn stream(State(app): State<App>, Query(w): Query<Which>) -> Response {
-    let robot = match app.robot(&w) {
-        Ok(r) => r,
-        Err(e) => return e.into_response(),
-    };
+async fn stream(State(app): State<App>, Query(w): Query<Which>) -> Result<Response, Reply> {
+    let robot = app.robot(&w)?;
     // A view whenever a new state has arrived (at most every VIEW_PERIOD), and one a
     // second while none does, so the page can say that the controller is gone.
+    let tick = tokio::time::interval(VIEW_PERIOD);
     let s = futures_util::stream::unfold(
-        (app, robot, None::<u64>, Instant::now()),
-        |(app, robot, last, sent)| async move {
-            let mut tick = tokio::time::interval(VIEW_PERIOD);
+        (app, robot, tick, None::<u64>, Instant::now()),
+        |(app, robot, mut tick, last, sent)| async move {
             loop {
                 tick.tick().await;
                 let v = app.view(&robot);
@@ -544,12 +521,12 @@ async fn stream(State(app): State<App>, Query(w): Query<Which>) -> Response {
                     };
                     let t = v.as_ref().map(|v| v.time_ns).or(last);
                     let ev = Event::default().event("view").data(data);
-                    return Some((Ok::<_, std::convert::Infallible>(ev), (app, robot, t, Instant::now())));
+                    return Some((Ok::<_, std::convert::Infallible>(ev), (app, robot, tick, t, Instant::now())));
                 }
             }
         },
     );
-    Sse::new(s).keep_alive(KeepAlive::default()).into_response()
+    Ok(Sse::new(s).keep_alive(KeepAlive::default()).into_response())
 }
 
 #[derive(Deserialize)]
@@ -565,16 +542,11 @@ async fn command(
     Query(w): Query<Which>,
     h: HeaderMap,
     b: axum::body::Bytes,
-) -> Reply {
-    match command_inner(&app, &verb, &w, &h, &b).await {
-        Ok(r) | Err(r) => r,
-    }
-}
-
-async fn command_inner(app: &App, verb: &str, w: &Which, h: &HeaderMap, b: &[u8]) -> Result<Reply, Reply> {
-    same_origin(h)?;
-    let robot = app.robot(w)?;
-    let c: CmdBody = body(b)?;
+) -> Result<Reply, Reply> {
+    same_origin(&h)?;
+    let robot = app.robot(&w)?;
+    let c: CmdBody = body(&b)?;
+    let verb = verb.as_str();
     let req = match verb {
         "power" => CommandRequest {
             on: Some(c.on.ok_or_else(|| Reply::bad("power needs {\"on\": true|false}"))?),
@@ -598,7 +570,7 @@ async fn command_inner(app: &App, verb: &str, w: &Which, h: &HeaderMap, b: &[u8]
     // Anyone may stop the robot; the rest needs control.
     let lease = if verb == "stop" { app.touch(&robot) } else { Some(app.lease(&robot).await?) };
     let req = CommandRequest { lease, ..req };
-    let reply: CommandReply = query(&app.0.session, keys::cmd(&robot, verb), encode(&req)).await?;
+    let reply = crate::ask::command(&app.0.session, &robot, verb, &req).await?;
     if reply.ok {
         Ok(Reply::ok(format!("{verb}: done")))
     } else {
@@ -615,74 +587,74 @@ struct JogBody {
     angular_deg_s: [f64; 3],
 }
 
-async fn jog(State(app): State<App>, Query(w): Query<Which>, h: HeaderMap, b: axum::body::Bytes) -> Reply {
-    let inner = async {
-        same_origin(&h)?;
-        let robot = app.robot(&w)?;
-        let j: JogBody = body(&b)?;
-        let fine = |v: &[f64; 3], max: f64| v.iter().all(|x| x.is_finite() && x.abs() <= max);
-        if !fine(&j.linear_mm_s, JOG_MAX_MM_S) || !fine(&j.angular_deg_s, JOG_MAX_DEG_S) {
-            return Err(Reply::bad(format!(
-                "a jog is at most {JOG_MAX_MM_S} mm/s and {JOG_MAX_DEG_S} °/s per axis, finite"
-            )));
-        }
-        let still = j.linear_mm_s.iter().chain(&j.angular_deg_s).all(|x| *x == 0.0);
-        // A zero twist ends a jog: no lease is taken for it.
-        let lease = if still {
-            match app.touch(&robot) {
-                Some(l) => l,
-                None => return Ok(Reply::ok("not jogging")),
-            }
-        } else {
-            app.lease(&robot).await?
-        };
-        let seq = match app.0.held.lock() {
-            Ok(mut hm) => hm.get_mut(&robot).map(|h| {
-                h.seq += 1;
-                h.seq
-            }),
-            Err(_) => None,
-        }
-        .unwrap_or(1);
-        let m = TwistMsg {
-            v: VERSION,
-            lease,
-            seq,
-            linear_m_s: j.linear_mm_s.map(|x| x * 1e-3),
-            angular_rad_s: j.angular_deg_s.map(f64::to_radians),
-        };
-        app.0
-            .session
-            .put(keys::teleop_twist(&robot), encode(&m))
-            .await
-            .map_err(|e| Reply::silent(format!("zenoh: {e}")))?;
-        Ok(Reply::ok("jog"))
-    };
-    match inner.await {
-        Ok(r) | Err(r) => r,
+async fn jog(
+    State(app): State<App>,
+    Query(w): Query<Which>,
+    h: HeaderMap,
+    b: axum::body::Bytes,
+) -> Result<Reply, Reply> {
+    same_origin(&h)?;
+    let robot = app.robot(&w)?;
+    let j: JogBody = body(&b)?;
+    let fine = |v: &[f64; 3], max: f64| v.iter().all(|x| x.is_finite() && x.abs() <= max);
+    if !fine(&j.linear_mm_s, JOG_MAX_MM_S) || !fine(&j.angular_deg_s, JOG_MAX_DEG_S) {
+        return Err(Reply::bad(format!(
+            "a jog is at most {JOG_MAX_MM_S} mm/s and {JOG_MAX_DEG_S} °/s per axis, finite"
+        )));
     }
+    let still = j.linear_mm_s.iter().chain(&j.angular_deg_s).all(|x| *x == 0.0);
+    // A zero twist ends a jog: no lease is taken for it.
+    let lease = if still {
+        match app.touch(&robot) {
+            Some(l) => l,
+            None => return Ok(Reply::ok("not jogging")),
+        }
+    } else {
+        app.lease(&robot).await?
+    };
+    let seq = match app.0.held.lock() {
+        Ok(mut hm) => hm.get_mut(&robot).map(|h| {
+            h.seq += 1;
+            h.seq
+        }),
+        Err(_) => None,
+    }
+    .unwrap_or(1);
+    let m = TwistMsg {
+        v: VERSION,
+        lease,
+        seq,
+        linear_m_s: j.linear_mm_s.map(|x| x * 1e-3),
+        angular_rad_s: j.angular_deg_s.map(f64::to_radians),
+    };
+    app.0
+        .session
+        .put(keys::teleop_twist(&robot), encode(&m))
+        .await
+        .map_err(|e| Reply::silent(format!("zenoh: {e}")))?;
+    Ok(Reply::ok("jog"))
 }
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Empty {}
 
-async fn release(State(app): State<App>, Query(w): Query<Which>, h: HeaderMap, b: axum::body::Bytes) -> Reply {
-    let inner = async {
-        same_origin(&h)?;
-        let robot = app.robot(&w)?;
-        let _: Empty = body(&b)?;
-        let held = app.0.held.lock().ok().and_then(|mut h| h.remove(&robot));
-        match held {
-            Some(h) => {
-                lease_request(&app.0.session, &robot, LeaseAction::Release, Some(h.lease)).await?;
-                Ok(Reply::ok("control released"))
-            }
-            None => Ok(Reply::ok("the pendant does not hold control")),
+async fn release(
+    State(app): State<App>,
+    Query(w): Query<Which>,
+    h: HeaderMap,
+    b: axum::body::Bytes,
+) -> Result<Reply, Reply> {
+    same_origin(&h)?;
+    let robot = app.robot(&w)?;
+    let _: Empty = body(&b)?;
+    let held = app.0.held.lock().ok().and_then(|mut h| h.remove(&robot));
+    match held {
+        Some(h) => {
+            lease_request(&app.0.session, &robot, LeaseAction::Release, Some(h.lease)).await?;
+            Ok(Reply::ok("control released"))
         }
-    };
-    match inner.await {
-        Ok(r) | Err(r) => r,
+        None => Ok(Reply::ok("the pendant does not hold control")),
     }
 }
 
@@ -703,14 +675,7 @@ struct IoBody {
 /// The safety inputs as the controller last reported them (all clear, enabling held, when
 /// none is known).
 fn inputs_now(app: &App, robot: &str) -> SafetyIoMsg {
-    let i = app.state(robot).map(|s| s["inputs"].clone()).unwrap_or(serde_json::Value::Null);
-    SafetyIoMsg {
-        v: VERSION,
-        estop_pressed: i["estop_pressed"] == true,
-        enabling: i["enabling"].as_str().unwrap_or("enabled").to_string(),
-        light_curtain_clear: i["light_curtain_clear"].as_bool().unwrap_or(true),
-        door_closed: i["door_closed"].as_bool().unwrap_or(true),
-    }
+    crate::robot::safety_io_of(&app.state(robot).unwrap_or(serde_json::Value::Null))
 }
 
 async fn put_io(app: &App, robot: &str, io: &SafetyIoMsg) -> Result<(), Reply> {
@@ -721,48 +686,48 @@ async fn put_io(app: &App, robot: &str, io: &SafetyIoMsg) -> Result<(), Reply> {
         .map_err(|e| Reply::silent(format!("zenoh: {e}")))
 }
 
-async fn estop(State(app): State<App>, Query(w): Query<Which>, h: HeaderMap, b: axum::body::Bytes) -> Reply {
-    let inner = async {
-        same_origin(&h)?;
-        let robot = app.robot(&w)?;
-        let e: EstopBody = body(&b)?;
-        let io = SafetyIoMsg { estop_pressed: e.pressed, ..inputs_now(&app, &robot) };
-        put_io(&app, &robot, &io).await?;
-        Ok(Reply::ok(if e.pressed {
-            "emergency stop pressed"
-        } else {
-            "emergency stop released: press Reset to clear the stop"
-        }))
-    };
-    match inner.await {
-        Ok(r) | Err(r) => r,
-    }
+async fn estop(
+    State(app): State<App>,
+    Query(w): Query<Which>,
+    h: HeaderMap,
+    b: axum::body::Bytes,
+) -> Result<Reply, Reply> {
+    same_origin(&h)?;
+    let robot = app.robot(&w)?;
+    let e: EstopBody = body(&b)?;
+    let io = SafetyIoMsg { estop_pressed: e.pressed, ..inputs_now(&app, &robot) };
+    put_io(&app, &robot, &io).await?;
+    Ok(Reply::ok(if e.pressed {
+        "emergency stop pressed"
+    } else {
+        "emergency stop released: press Reset to clear the stop"
+    }))
 }
 
-async fn io(State(app): State<App>, Query(w): Query<Which>, h: HeaderMap, b: axum::body::Bytes) -> Reply {
-    let inner = async {
-        same_origin(&h)?;
-        let robot = app.robot(&w)?;
-        let i: IoBody = body(&b)?;
-        let mut io = inputs_now(&app, &robot);
-        if let Some(e) = i.enabling {
-            if !matches!(e.as_str(), "released" | "enabled" | "panic") {
-                return Err(Reply::bad("enabling is \"released\", \"enabled\" or \"panic\""));
-            }
-            io.enabling = e;
+async fn io(
+    State(app): State<App>,
+    Query(w): Query<Which>,
+    h: HeaderMap,
+    b: axum::body::Bytes,
+) -> Result<Reply, Reply> {
+    same_origin(&h)?;
+    let robot = app.robot(&w)?;
+    let i: IoBody = body(&b)?;
+    let mut io = inputs_now(&app, &robot);
+    if let Some(e) = i.enabling {
+        if !matches!(e.as_str(), "released" | "enabled" | "panic") {
+            return Err(Reply::bad("enabling is \"released\", \"enabled\" or \"panic\""));
         }
-        if let Some(c) = i.light_curtain_clear {
-            io.light_curtain_clear = c;
-        }
-        if let Some(d) = i.door_closed {
-            io.door_closed = d;
-        }
-        put_io(&app, &robot, &io).await?;
-        Ok(Reply::ok("inputs set"))
-    };
-    match inner.await {
-        Ok(r) | Err(r) => r,
+        io.enabling = e;
     }
+    if let Some(c) = i.light_curtain_clear {
+        io.light_curtain_clear = c;
+    }
+    if let Some(d) = i.door_closed {
+        io.door_closed = d;
+    }
+    put_io(&app, &robot, &io).await?;
+    Ok(Reply::ok("inputs set"))
 }
 
 #[cfg(test)]

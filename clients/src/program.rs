@@ -104,15 +104,7 @@ pub fn check_offline(path: &Path, joints_deg: &[f64], t1: bool, solver: &str, js
 }
 
 async fn ask(s: &zenoh::Session, robot: &str, req: &ProgramRequest) -> Result<ProgramReply> {
-    let replies = s
-        .get(keys::cmd(robot, "program"))
-        .payload(encode(req))
-        .timeout(Duration::from_secs(60))
-        .await
-        .map_err(|e| anyhow!("zenoh: {e}"))?;
-    let r =
-        replies.recv_async().await.map_err(|_| anyhow!("no controller answered on {}", keys::cmd(robot, "program")))?;
-    Ok(decode(&r.result().map_err(|_| anyhow!("program: an error reply"))?.payload().to_bytes())?)
+    Ok(crate::ask::query(s, keys::cmd(robot, "program"), encode(req), Duration::from_secs(60)).await?)
 }
 
 fn refused(name: &str, text: &str, r: &ProgramReply, json: bool) -> anyhow::Error {

@@ -83,6 +83,19 @@ fn describe(s: &serde_json::Value) -> String {
     )
 }
 
+/// The safety inputs of a controller state as an `io/safety` message, to change one of
+/// them and publish (all clear with the enabling device held where the state says nothing).
+pub(crate) fn safety_io_of(state: &serde_json::Value) -> SafetyIoMsg {
+    let i = &state["inputs"];
+    SafetyIoMsg {
+        v: VERSION,
+        estop_pressed: i["estop_pressed"] == true,
+        enabling: i["enabling"].as_str().unwrap_or("enabled").to_string(),
+        light_curtain_clear: i["light_curtain_clear"].as_bool().unwrap_or(true),
+        door_closed: i["door_closed"].as_bool().unwrap_or(true),
+    }
+}
+
 /// Runs `cmd` against the controller of `robot` reachable from `s`.
 pub async fn run(s: &zenoh::Session, robot: &str, cmd: Robot) -> Result<()> {
     let w = Watch::new(s, robot).await?;
@@ -117,15 +130,9 @@ pub async fn run(s: &zenoh::Session, robot: &str, cmd: Robot) -> Result<()> {
             Ok(())
         }
         Robot::Stop => {
-            let replies = s
-                .get(keys::cmd(robot, "stop"))
-                .payload(encode(&CommandRequest::default()))
-                .timeout(Duration::from_secs(3))
+            let reply = crate::ask::command(s, robot, "stop", &CommandRequest::default())
                 .await
-                .map_err(|e| anyhow!("zenoh: {e}"))?;
-            let r = replies.recv_async().await.map_err(|_| anyhow!("the controller did not answer `stop`"))?;
-            let reply: CommandReply =
-                zenarm_wire::codec::decode(&r.result().map_err(|_| anyhow!("error reply"))?.payload().to_bytes())?;
+                .map_err(|e| anyhow!("`stop`: {e}"))?;
             if !reply.ok {
                 // Nothing moving is not an error for the person who wanted it still.
                 let group = w.rx.borrow().as_ref().map(|m| m.state["group"].clone());
@@ -143,13 +150,7 @@ pub async fn run(s: &zenoh::Session, robot: &str, cmd: Robot) -> Result<()> {
             Ok(())
         }
         Robot::Estop { release } => {
-            let io = SafetyIoMsg {
-                v: VERSION,
-                estop_pressed: !release,
-                enabling: first.state["inputs"]["enabling"].as_str().unwrap_or("enabled").to_string(),
-                light_curtain_clear: first.state["inputs"]["light_curtain_clear"].as_bool().unwrap_or(true),
-                door_closed: first.state["inputs"]["door_closed"].as_bool().unwrap_or(true),
-            };
+            let io = SafetyIoMsg { estop_pressed: !release, ..safety_io_of(&first.state) };
             s.put(format!("{}/{robot}/io/safety", keys::ROOT), encode(&io)).await.map_err(|e| anyhow!("zenoh: {e}"))?;
             if release {
                 w.wait("the emergency stop to be released", 3.0, |s| s["inputs"]["estop_pressed"] == false).await.ok();
