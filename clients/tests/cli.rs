@@ -242,6 +242,7 @@ fn kinematics_node_process_answers_over_zenoh() {
 /// `zenarm up` as a process: the controller publishes state and both solvers answer.
 #[test]
 fn up_serves_state_and_kinematics() {
+    let _turn = common::one_controller_at_a_time();
     use zenarm_wire::codec::{decode, encode};
     use zenarm_wire::keys::{KinService, kin, state};
     use zenarm_wire::msg::*;
@@ -346,6 +347,7 @@ fn radius_error(out: &str) -> f64 {
 /// circle through zenoh with the IK on the kinematics node.
 #[test]
 fn up_demo_draws_the_circle_through_remote_ik() {
+    let _turn = common::one_controller_at_a_time();
     use std::io::{BufRead, BufReader};
     let port = zenarm_nodes::net::free_loopback_port().expect("port");
     let endpoint = format!("tcp/127.0.0.1:{port}");
@@ -401,6 +403,7 @@ fn up_demo_draws_the_circle_through_remote_ik() {
 /// `operator` — plus an unauthenticated demo, which cannot take control.
 #[test]
 fn secure_deployment_runs_as_separate_processes() {
+    let _turn = common::one_controller_at_a_time();
     let dir = std::env::temp_dir().join(format!("zenarm-secure-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
     let secure = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/secure");
@@ -454,6 +457,7 @@ fn secure_deployment_runs_as_separate_processes() {
 /// Issue "legacy bridge": the thesis's circle as its UDP client, against `zenarm up`.
 #[test]
 fn legacy_circle_demo_runs_against_up() {
+    let _turn = common::one_controller_at_a_time();
     use std::io::{BufRead, BufReader};
     let port = zenarm_nodes::net::free_loopback_port().expect("port");
     let endpoint = format!("tcp/127.0.0.1:{port}");
@@ -536,6 +540,7 @@ fn netem_delays_traffic_and_refuses_other_addresses() {
 /// The robot commands against `zenarm up`: each one's happy path and its clearest error.
 #[test]
 fn robot_commands_drive_the_robot_and_say_what_to_do_next() {
+    let _turn = common::one_controller_at_a_time();
     let up = Up::start(&["--udp-listen", "127.0.0.1:0"]);
     let ep = up.ep.clone();
     let z = |args: &[&str]| up.z(args);
@@ -620,6 +625,7 @@ fn robot_commands_drive_the_robot_and_say_what_to_do_next() {
 
 #[test]
 fn programs_are_checked_offline_and_run_against_up() {
+    let _turn = common::one_controller_at_a_time();
     let dir = std::env::temp_dir().join(format!("zenarm-programs-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
     let examples = concat!(env!("CARGO_MANIFEST_DIR"), "/../programs/thesis-examples.ngc");
@@ -677,6 +683,7 @@ fn programs_are_checked_offline_and_run_against_up() {
 
 #[test]
 fn python_client_and_its_circle_run_against_up() {
+    let _turn = common::one_controller_at_a_time();
     let up = Up::start(&["--no-bridge"]);
     let o = python("clients/python/tests/test_client.py", &[&up.ep]);
     assert!(o.status.success(), "{}\n{}", stdout(&o), stderr(&o));
@@ -703,6 +710,7 @@ fn read_mcap(path: &std::path::Path) -> serde_json::Value {
 
 #[test]
 fn recordings_are_read_by_an_independent_reader_survive_sigkill_and_replay() {
+    let _turn = common::one_controller_at_a_time();
     let dir = std::env::temp_dir().join(format!("zenarm-rec-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
     let rec = dir.join("session.mcap");

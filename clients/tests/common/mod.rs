@@ -39,3 +39,12 @@ pub fn python(script: &str, args: &[&str]) -> Output {
     let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
     Command::new("python3").current_dir(root).arg(script).args(args).output().expect("python3 runs")
 }
+
+/// One test at a time runs a controller (`zenarm up`, `zenarm controller`): each one is a
+/// 1 kHz control loop, and the tests that measure paths (the circles, jogs, moves) assume
+/// the machine gives it its cycles — on a 2-core CI machine several at once do not get them.
+/// Hold the guard for the whole test.
+pub fn one_controller_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static TURN: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    TURN.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
