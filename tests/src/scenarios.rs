@@ -130,7 +130,7 @@ impl Outcome {
             return Err(format!("{n}: moved after the link healed, before any command"));
         }
         if self.resumed_move_completed == Some(false) {
-            return Err(format!("{n}: the re-issued move did not complete"));
+            return Err(format!("{n} ({:?}): the re-issued move did not complete", self.pair));
         }
         if self.result == Expect::Completes && self.path_dev_mm > PATH_BOUND_MM {
             return Err(format!("{n}: path deviation {:.3} mm > {PATH_BOUND_MM} mm", self.path_dev_mm));
@@ -681,12 +681,23 @@ async fn run_kinematics(s: &Scenario) -> Result<Outcome, String> {
         rig.wait(3.0, |x| x.group == "standby" && x.latched.is_none()).await?;
         rig.command("move_linear", mv).await?;
         let r = rig.wait(20.0, |x| x.latched.is_some() || x.group == "standby" && x.points > done.points).await;
-        let ended_at_target = rig
-            .last()
-            .and_then(|x| rig.model.fk(&x.q).ok())
-            .map(|p| (p.translation.vector - b).norm() < 1e-3)
-            .unwrap_or(false);
-        resumed_move_completed = Some(r.map(|x| x.latched.is_none()).unwrap_or(false) && ended_at_target);
+        let off_mm = rig.last().and_then(|x| rig.model.fk(&x.q).ok()).map(|p| (p.translation.vector - b).norm() * 1e3);
+        let ended_at_target = off_mm.is_some_and(|d| d < 1.0);
+        let latched = r.as_ref().ok().and_then(|x| x.latched.clone());
+        resumed_move_completed = Some(r.is_ok() && latched.is_none() && ended_at_target);
+        if resumed_move_completed == Some(false) {
+            // Why, for the failure report: its stop, a timeout, or where it ended.
+            eprintln!(
+                "{} ({:?}): the re-issued move: {}, ended {off_mm:?} mm from its target",
+                s.name,
+                s.pair,
+                match (&r, &latched) {
+                    (Err(e), _) => format!("no end ({e})"),
+                    (Ok(_), Some(c)) => format!("stopped ({c:?})"),
+                    _ => "at rest".into(),
+                }
+            );
+        }
     }
     let stats = proxy.stats();
     let _ = kstop.send(true);
