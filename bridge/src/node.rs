@@ -13,7 +13,7 @@ use zenarm_wire::msg::*;
 use zenoh::Session as Zenoh;
 use zenoh::bytes::Encoding;
 
-use crate::session::{Action, Phase, RobotView, Session, SessionConfig};
+use crate::session::{Action, Actions, Phase, RobotView, Session, SessionConfig};
 
 /// How the bridge runs.
 #[derive(Debug, Clone)]
@@ -89,6 +89,7 @@ fn view(m: &StateMsg) -> Option<RobotView> {
     Some(RobotView { joints, ready })
 }
 
+#[derive(Clone)]
 struct Link {
     z: Zenoh,
     robot: String,
@@ -122,6 +123,25 @@ impl Link {
             let _ = replies.recv_async().await;
         }
     }
+
+    /// Heartbeats lease `id` at 4× its rate in a task of its own, so that a slow answer of
+    /// the controller never holds up the datagrams (the session's watchdog is 80 ms); a
+    /// withdrawn lease is reported on `lost`.
+    fn heartbeat(&self, id: u64, lost: tokio::sync::mpsc::UnboundedSender<u64>) -> tokio::task::JoinHandle<()> {
+        let link = self.clone();
+        tokio::spawn(async move {
+            let mut t = tokio::time::interval(Duration::from_millis(125));
+            t.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+            t.tick().await;
+            loop {
+                t.tick().await;
+                if let Some(Err(_)) = link.lease(LeaseAction::Heartbeat, Some(id)).await {
+                    let _ = lost.send(id);
+                    return;
+                }
+            }
+        })
+    }
 }
 
 impl Bound {
@@ -154,35 +174,31 @@ impl Bound {
         let mut buf = [0u8; 2048];
         let mut tick = tokio::time::interval(Duration::from_millis(5));
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-        let mut last_heartbeat = Instant::now();
+        let (lost_tx, mut lost_rx) = tokio::sync::mpsc::unbounded_channel::<u64>();
+        let mut heartbeat: Option<tokio::task::JoinHandle<()>> = None;
         let mut last_status = Instant::now() - Duration::from_secs(10);
         let mut last_phase = session.phase().name();
         tokio::pin!(shutdown);
         loop {
+            // Datagrams first: after a stall of this task, those that arrived meanwhile are
+            // taken before the watchdog looks at the clock.
             let actions = tokio::select! {
+                biased;
                 _ = &mut shutdown => break,
                 r = socket.recv_from(&mut buf) => {
                     let Ok((n, src)) = r else { continue };
                     let robot = robot_view.lock().ok().and_then(|g| *g);
                     session.on_datagram(src, &buf[..n], robot, Instant::now())
                 }
-                _ = tick.tick() => {
-                    let now = Instant::now();
-                    let mut a = session.on_tick(now);
-                    // Heartbeat the lease at 4× its rate while a session holds it.
-                    if let Some(id) = link.lease {
-                        if now.duration_since(last_heartbeat) > Duration::from_millis(125) {
-                            last_heartbeat = now;
-                            if let Some(Err(_)) = link.lease(LeaseAction::Heartbeat, Some(id)).await {
-                                eprintln!("bridge: the controller withdrew the lease; session ended");
-                                link.lease = None;
-                                session.on_lease_lost();
-                                a.clear();
-                            }
-                        }
+                Some(id) = lost_rx.recv() => {
+                    if link.lease == Some(id) {
+                        eprintln!("bridge: the controller withdrew the lease; session ended");
+                        link.lease = None;
+                        session.on_lease_lost();
                     }
-                    a
+                    Actions::new()
                 }
+                _ = tick.tick() => session.on_tick(Instant::now()),
             };
             for a in actions {
                 match a {
@@ -198,7 +214,9 @@ impl Bound {
                         let granted = match link.lease(LeaseAction::Acquire, None).await {
                             Some(Ok(l)) => {
                                 link.lease = Some(l.lease);
-                                last_heartbeat = Instant::now();
+                                if let Some(h) = heartbeat.replace(link.heartbeat(l.lease, lost_tx.clone())) {
+                                    h.abort();
+                                }
                                 true
                             }
                             Some(Err(e)) => {
@@ -221,6 +239,9 @@ impl Bound {
                                     let _ = socket.send_to(&bytes, to).await;
                                 }
                                 Action::Release { .. } => {
+                                    if let Some(h) = heartbeat.take() {
+                                        h.abort();
+                                    }
                                     let _ = link.lease(LeaseAction::Release, link.lease).await;
                                     link.lease = None;
                                 }
@@ -238,6 +259,9 @@ impl Bound {
                             .await;
                     }
                     Action::Release { stop } => {
+                        if let Some(h) = heartbeat.take() {
+                            h.abort();
+                        }
                         if stop {
                             link.stop().await;
                         }
@@ -264,6 +288,9 @@ impl Bound {
                 };
                 let _ = z.put(&status_key, encode(&m)).encoding(Encoding::from(encoding_of::<BridgeStatusMsg>())).await;
             }
+        }
+        if let Some(h) = heartbeat.take() {
+            h.abort();
         }
         if matches!(session.phase(), Phase::Streaming { .. }) {
             link.stop().await;

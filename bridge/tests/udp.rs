@@ -10,6 +10,8 @@
 mod common;
 
 use std::net::SocketAddr;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 use common::*;
@@ -19,7 +21,7 @@ use zenarm_bridge::node::{BridgeConfig, bind};
 use zenarm_bridge::session::SessionConfig;
 use zenarm_kinematics::model::presets;
 use zenarm_nodes::net::{NetConfig, free_loopback_port};
-use zenarm_wire::codec::decode;
+use zenarm_wire::codec::{decode, encode};
 use zenarm_wire::keys;
 use zenarm_wire::msg::*;
 
@@ -287,4 +289,110 @@ async fn a_far_setpoint_is_approached_within_the_limits_and_a_vanished_client_st
     let st = counters(&r, 3.0, |m| m.counters["watchdog_stops"] == 1 && m.phase == "idle").await;
     assert!(st.client.is_none());
     let _ = &r.client;
+}
+
+/// A stand-in controller whose lease heartbeats are answered only after `heartbeat_delay`
+/// (a loaded or distant controller); the state says "ready at `q`". Returns the number of
+/// joint set-points it received.
+async fn slow_controller(s: &zenoh::Session, q: [f64; 6], heartbeat_delay: Duration) -> Arc<AtomicUsize> {
+    let state = StateMsg {
+        v: VERSION,
+        holder: None,
+        state: serde_json::json!({
+            "joints": q, "powered": [true, true, true, true, true, true], "homed": true, "latched": null, "group": "standby"
+        }),
+        stops: vec![],
+        pipeline: None,
+    };
+    let pub_s = s.clone();
+    tokio::spawn(async move {
+        for _ in 0..2000 {
+            let _ = pub_s.put(keys::state("rx60"), encode(&state)).await;
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+    });
+    let leases = s.declare_queryable(keys::cmd("rx60", "lease")).await.unwrap();
+    tokio::spawn(async move {
+        while let Ok(q) = leases.recv_async().await {
+            tokio::spawn(async move {
+                let Some(req) = q.payload().and_then(|p| decode::<LeaseRequest>(&p.to_bytes()).ok()) else { return };
+                if req.action == LeaseAction::Heartbeat {
+                    tokio::time::sleep(heartbeat_delay).await;
+                }
+                let reply = LeaseReply { v: VERSION, lease: 7, holder: req.client, ttl_ms: 500.0 };
+                let _ = q.reply(q.key_expr().clone(), encode(&reply)).await;
+            });
+        }
+    });
+    let stops = s.declare_queryable(keys::cmd("rx60", "stop")).await.unwrap();
+    tokio::spawn(async move {
+        while let Ok(q) = stops.recv_async().await {
+            let _ = q.reply(q.key_expr().clone(), encode(&CommandReply::ok())).await;
+        }
+    });
+    let received = Arc::new(AtomicUsize::new(0));
+    let sub = s.declare_subscriber(keys::stream_joints("rx60")).await.unwrap();
+    let n = received.clone();
+    tokio::spawn(async move {
+        while sub.recv_async().await.is_ok() {
+            n.fetch_add(1, Ordering::Relaxed);
+        }
+    });
+    received
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_slow_answer_of_the_controller_never_holds_up_the_legacy_stream() {
+    // Heartbeats answered after 300 ms, every 125 ms: were they awaited in the datagram loop,
+    // the lock-step client would wait longer than the bridge's 80 ms watchdog and its
+    // session would end mid-stream.
+    let ep = format!("tcp/127.0.0.1:{}", free_loopback_port().unwrap());
+    let z = zenoh::open(NetConfig { listen: vec![ep], connect: vec![], config_file: None }.to_zenoh().unwrap())
+        .await
+        .unwrap();
+    let q = zenarm_controller::sim::START_JOINTS;
+    let received = slow_controller(&z, q, Duration::from_millis(300)).await;
+    let m = presets::rx60();
+    let limits: [(f64, f64); 6] = std::array::from_fn(|k| (m.joints()[k].limits.min, m.joints()[k].limits.max));
+    let cfg = BridgeConfig {
+        robot: "rx60".into(),
+        listen: "127.0.0.1:0".parse().unwrap(),
+        reply_port: None,
+        session: SessionConfig::for_limits(limits, 2.0),
+    };
+    let bound = bind(cfg).await.unwrap();
+    let bridge = bound.local_addr().unwrap();
+    let (_bstop, mut brx) = tokio::sync::watch::channel(false);
+    let zb = z.clone();
+    tokio::spawn(async move {
+        bound
+            .run(zb, async move {
+                let _ = brx.changed().await;
+            })
+            .await
+            .unwrap();
+    });
+    tokio::time::sleep(Duration::from_millis(100)).await; // the first state
+    let c = udp().await;
+    let actual = handshake(&c, bridge).await;
+    // 1.5 s of set-points at 10 ms: a dozen heartbeats fall into it.
+    let mut worst = Duration::ZERO;
+    let mut answered = 0;
+    for _ in 0..150 {
+        let t = Instant::now();
+        c.send_to(&setpoint(&actual), bridge).await.unwrap();
+        if recv(&c, 500).await.is_none() {
+            break; // the session ended: nothing more is answered
+        }
+        answered += 1;
+        worst = worst.max(t.elapsed());
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    assert_eq!(answered, 150, "every set-point answered (worst answer {worst:?})");
+    assert!(worst < Duration::from_millis(80), "an answer took {worst:?}, longer than the bridge's watchdog");
+    let end = Instant::now() + Duration::from_secs(2);
+    while received.load(Ordering::Relaxed) < 150 {
+        assert!(Instant::now() < end, "{} of 150 set-points reached the controller", received.load(Ordering::Relaxed));
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
 }

@@ -79,31 +79,39 @@ pub(crate) async fn lease_as(
     )
 }
 
-/// The controller's state, as it arrives.
-/// The controller's state, as it arrives.
-pub(crate) struct Watch {
-    pub(crate) rx: tokio::sync::watch::Receiver<Option<StateMsg>>,
+/// The newest message of type `T` on a key, as it arrives.
+pub(crate) struct Latest<T> {
+    pub(crate) rx: tokio::sync::watch::Receiver<Option<T>>,
     task: tokio::task::JoinHandle<()>,
 }
 
-impl Drop for Watch {
+impl<T> Drop for Latest<T> {
     fn drop(&mut self) {
         self.task.abort();
     }
 }
 
-impl Watch {
-    pub(crate) async fn new(s: &zenoh::Session, robot: &str) -> Result<Self> {
-        let sub = s.declare_subscriber(keys::state(robot)).await.map_err(|e| anyhow!("zenoh: {e}"))?;
-        let (tx, rx) = tokio::sync::watch::channel::<Option<StateMsg>>(None);
+impl<T: zenarm_wire::Message + Send + Sync + 'static> Latest<T> {
+    pub(crate) async fn on(s: &zenoh::Session, key: String) -> Result<Self> {
+        let sub = s.declare_subscriber(key).await.map_err(|e| anyhow!("zenoh: {e}"))?;
+        let (tx, rx) = tokio::sync::watch::channel::<Option<T>>(None);
         let task = tokio::spawn(async move {
             while let Ok(m) = sub.recv_async().await {
-                if let Ok(m) = decode::<StateMsg>(&m.payload().to_bytes()) {
+                if let Ok(m) = decode::<T>(&m.payload().to_bytes()) {
                     let _ = tx.send(Some(m));
                 }
             }
         });
         Ok(Self { rx, task })
+    }
+}
+
+/// The controller's state, as it arrives.
+pub(crate) type Watch = Latest<StateMsg>;
+
+impl Watch {
+    pub(crate) async fn new(s: &zenoh::Session, robot: &str) -> Result<Self> {
+        Self::on(s, keys::state(robot)).await
     }
 
     pub(crate) async fn first(&self) -> Result<StateMsg> {
@@ -330,6 +338,7 @@ pub async fn legacy_circle(
     };
     let solver = AnalyticSolver::new(zenarm_kinematics::model::presets::rx60())?;
     let w = Watch::new(s, robot).await?;
+    let bridge = Latest::<BridgeStatusMsg>::on(s, keys::bridge_status(robot)).await?;
     let first = w.first().await?;
     // The listing's path: linspace(0, 2π, 600) about (374, 49, 320) mm, r = 50 mm.
     let point = |i: usize| {
@@ -411,7 +420,21 @@ pub async fn legacy_circle(
     let mut tick = tokio::time::interval(Duration::from_millis(20));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
     for i in 0..POINTS {
-        let actual = plc_to_joints(&read("actual angles").await?);
+        let actual = match read("actual angles").await {
+            Ok(a) => plc_to_joints(&a),
+            Err(e) => {
+                // Mid-stream the bridge answers every accepted set-point; say why it did not.
+                let seen = bridge.rx.borrow().as_ref().map(|b| {
+                    let counts: Vec<String> =
+                        b.counters.iter().filter(|(_, n)| **n > 0).map(|(k, n)| format!("{k} {n}")).collect();
+                    format!("phase {}, counters: {}", b.phase, counts.join(", "))
+                });
+                bail!(
+                    "{e} after set-point {i} of {POINTS}; the bridge showed: {}",
+                    seen.unwrap_or_else(|| "no status".into())
+                );
+            }
+        };
         let r = solver.solve(&Pose::from_parts(point(i), hold), &actual, &o);
         let (IkStatus::Exact, Some(q)) = (&r.status, r.chosen_joints()) else {
             bail!("circle point {i} has no IK solution ({:?})", r.status);
