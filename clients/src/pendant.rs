@@ -41,7 +41,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Result, anyhow};
 use axum::Router;
-use axum::extract::{Path, Query, State};
+use axum::extract::{FromRequest, Path, Query, Request, State};
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
@@ -486,6 +486,32 @@ fn body<T: serde::de::DeserializeOwned>(b: &[u8]) -> Result<T, Reply> {
     serde_json::from_slice(b).map_err(|e| Reply::bad(format!("malformed request: {e}")))
 }
 
+/// The largest request body the pendant reads (its requests are a few dozen bytes).
+const BODY_LIMIT: usize = 64 * 1024;
+
+/// A pendant `POST`, taken apart and checked before any handler runs: JSON from the
+/// pendant's own origin ([`same_origin`]), the robot of `?robot=`, the body as `T`. What
+/// fails is the [`Reply`] the page shows.
+struct Post<T> {
+    robot: String,
+    body: T,
+}
+
+impl<T: serde::de::DeserializeOwned> FromRequest<App> for Post<T> {
+    type Rejection = Reply;
+
+    async fn from_request(req: Request, app: &App) -> Result<Self, Reply> {
+        let (parts, b) = req.into_parts();
+        same_origin(&parts.headers)?;
+        let Query(w) = Query::<Which>::try_from_uri(&parts.uri).map_err(|e| Reply::bad(format!("query: {e}")))?;
+        let robot = app.robot(&w)?;
+        let bytes = axum::body::to_bytes(b, BODY_LIMIT)
+            .await
+            .map_err(|e| Reply::bad(format!("the request body (at most {BODY_LIMIT} bytes): {e}")))?;
+        Ok(Post { robot, body: body(&bytes)? })
+    }
+}
+
 async fn robots(State(app): State<App>) -> impl IntoResponse {
     let mut names: Vec<String> = app.0.latest.lock().map(|l| l.keys().cloned().collect()).unwrap_or_default();
     if !names.contains(&app.0.robot) {
@@ -539,13 +565,8 @@ struct CmdBody {
 async fn command(
     State(app): State<App>,
     Path(verb): Path<String>,
-    Query(w): Query<Which>,
-    h: HeaderMap,
-    b: axum::body::Bytes,
+    Post { robot, body: c }: Post<CmdBody>,
 ) -> Result<Reply, Reply> {
-    same_origin(&h)?;
-    let robot = app.robot(&w)?;
-    let c: CmdBody = body(&b)?;
     let verb = verb.as_str();
     let req = match verb {
         "power" => CommandRequest {
@@ -587,15 +608,7 @@ struct JogBody {
     angular_deg_s: [f64; 3],
 }
 
-async fn jog(
-    State(app): State<App>,
-    Query(w): Query<Which>,
-    h: HeaderMap,
-    b: axum::body::Bytes,
-) -> Result<Reply, Reply> {
-    same_origin(&h)?;
-    let robot = app.robot(&w)?;
-    let j: JogBody = body(&b)?;
+async fn jog(State(app): State<App>, Post { robot, body: j }: Post<JogBody>) -> Result<Reply, Reply> {
     let fine = |v: &[f64; 3], max: f64| v.iter().all(|x| x.is_finite() && x.abs() <= max);
     if !fine(&j.linear_mm_s, JOG_MAX_MM_S) || !fine(&j.angular_deg_s, JOG_MAX_DEG_S) {
         return Err(Reply::bad(format!(
@@ -639,15 +652,7 @@ async fn jog(
 #[serde(deny_unknown_fields)]
 struct Empty {}
 
-async fn release(
-    State(app): State<App>,
-    Query(w): Query<Which>,
-    h: HeaderMap,
-    b: axum::body::Bytes,
-) -> Result<Reply, Reply> {
-    same_origin(&h)?;
-    let robot = app.robot(&w)?;
-    let _: Empty = body(&b)?;
+async fn release(State(app): State<App>, Post { robot, body: Empty {} }: Post<Empty>) -> Result<Reply, Reply> {
     let held = app.0.held.lock().ok().and_then(|mut h| h.remove(&robot));
     match held {
         Some(h) => {
@@ -686,15 +691,7 @@ async fn put_io(app: &App, robot: &str, io: &SafetyIoMsg) -> Result<(), Reply> {
         .map_err(|e| Reply::silent(format!("zenoh: {e}")))
 }
 
-async fn estop(
-    State(app): State<App>,
-    Query(w): Query<Which>,
-    h: HeaderMap,
-    b: axum::body::Bytes,
-) -> Result<Reply, Reply> {
-    same_origin(&h)?;
-    let robot = app.robot(&w)?;
-    let e: EstopBody = body(&b)?;
+async fn estop(State(app): State<App>, Post { robot, body: e }: Post<EstopBody>) -> Result<Reply, Reply> {
     let io = SafetyIoMsg { estop_pressed: e.pressed, ..inputs_now(&app, &robot) };
     put_io(&app, &robot, &io).await?;
     Ok(Reply::ok(if e.pressed {
@@ -704,15 +701,7 @@ async fn estop(
     }))
 }
 
-async fn io(
-    State(app): State<App>,
-    Query(w): Query<Which>,
-    h: HeaderMap,
-    b: axum::body::Bytes,
-) -> Result<Reply, Reply> {
-    same_origin(&h)?;
-    let robot = app.robot(&w)?;
-    let i: IoBody = body(&b)?;
+async fn io(State(app): State<App>, Post { robot, body: i }: Post<IoBody>) -> Result<Reply, Reply> {
     let mut io = inputs_now(&app, &robot);
     if let Some(e) = i.enabling {
         if !matches!(e.as_str(), "released" | "enabled" | "panic") {

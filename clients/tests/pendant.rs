@@ -153,6 +153,8 @@ fn the_pendant_api_refuses_bad_requests_and_changes_nothing() {
         ("/api/estop", "{}", 400, "missing field `pressed`"),
         ("/api/cmd/home?robot=a/b", "{}", 400, "not a robot name"),
         ("/api/cmd/power?robot=ghost", r#"{"on": true}"#, 504, "no controller answered"),
+        ("/api/release?robot=rx60&as=admin", "{}", 400, "unknown field `as`"),
+        ("/api/release", r#"{"force": true}"#, 400, "unknown field `force`"),
     ];
     for (path, body, status, words) in cases {
         let (st, r) = up.post(path, body);
@@ -160,6 +162,14 @@ fn the_pendant_api_refuses_bad_requests_and_changes_nothing() {
         assert_eq!(r["ok"], false);
         assert!(r["message"].as_str().expect("message").contains(words), "{path} {body}: {r}");
     }
+    // A body beyond the pendant's 64 KiB is not read at all (here an e-stop press with padding).
+    let big = format!(r#"{{"pressed": true, "pad": "{}"}}"#, "x".repeat(100_000));
+    let (st, r) = up.post("/api/estop", &big);
+    assert_eq!((st, r["ok"].clone()), (400, false.into()), "{r}");
+    assert!(r["message"].as_str().expect("message").contains("at most 65536 bytes"), "{r}");
+    std::thread::sleep(Duration::from_millis(300));
+    let v = up.view("rx60");
+    assert_eq!((v["inputs"]["estop_pressed"].clone(), v["group"].clone()), (false.into(), "standby".into()), "{v}");
     // Not JSON, or from another site's page: refused before anything is read.
     let (st, b) = up.request("POST", "/api/cmd/power", &[("Content-Type", "text/plain")], r#"{"on": false}"#);
     assert_eq!(st, 400, "{b}");
