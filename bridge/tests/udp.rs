@@ -43,26 +43,7 @@ async fn rig() -> Rig {
             .await
             .unwrap();
     let cstop = spawn_controller(&node, None);
-    let m = presets::rx60();
-    let limits: [(f64, f64); 6] = std::array::from_fn(|k| (m.joints()[k].limits.min, m.joints()[k].limits.max));
-    let cfg = BridgeConfig {
-        robot: "rx60".into(),
-        listen: "127.0.0.1:0".parse().unwrap(),
-        reply_port: None,
-        session: SessionConfig::for_limits(limits, 2.0),
-    };
-    let bound = bind(cfg).await.unwrap();
-    let bridge = bound.local_addr().unwrap();
-    let (bstop, mut brx) = tokio::sync::watch::channel(false);
-    let n2 = node.clone();
-    tokio::spawn(async move {
-        bound
-            .run(n2, async move {
-                let _ = brx.changed().await;
-            })
-            .await
-            .unwrap();
-    });
+    let (bridge, bstop) = start_bridge(&node).await;
     let client = zenoh::open(NetConfig::connect_to(ep).to_zenoh().unwrap()).await.unwrap();
     let (st, history) = watch_state(&client).await;
     let sub = client.declare_subscriber(keys::bridge_status("rx60")).await.unwrap();
@@ -87,6 +68,31 @@ async fn rig() -> Rig {
     };
     cmd(&client, "lease", &rel).await;
     Rig { client, st, history, bridge, status, _stops: vec![cstop, bstop] }
+}
+
+/// A bridge for the RX60 on `z`, on a free loopback port; send `true` to stop it.
+async fn start_bridge(z: &zenoh::Session) -> (SocketAddr, tokio::sync::watch::Sender<bool>) {
+    let m = presets::rx60();
+    let limits: [(f64, f64); 6] = std::array::from_fn(|k| (m.joints()[k].limits.min, m.joints()[k].limits.max));
+    let cfg = BridgeConfig {
+        robot: "rx60".into(),
+        listen: "127.0.0.1:0".parse().unwrap(),
+        reply_port: None,
+        session: SessionConfig::for_limits(limits, 2.0),
+    };
+    let bound = bind(cfg).await.unwrap();
+    let addr = bound.local_addr().unwrap();
+    let (stop, mut rx) = tokio::sync::watch::channel(false);
+    let z = z.clone();
+    tokio::spawn(async move {
+        bound
+            .run(z, async move {
+                let _ = rx.changed().await;
+            })
+            .await
+            .unwrap();
+    });
+    (addr, stop)
 }
 
 async fn udp() -> UdpSocket {
@@ -352,26 +358,7 @@ async fn a_slow_answer_of_the_controller_never_holds_up_the_legacy_stream() {
         .unwrap();
     let q = zenarm_controller::sim::START_JOINTS;
     let received = slow_controller(&z, q, Duration::from_millis(300)).await;
-    let m = presets::rx60();
-    let limits: [(f64, f64); 6] = std::array::from_fn(|k| (m.joints()[k].limits.min, m.joints()[k].limits.max));
-    let cfg = BridgeConfig {
-        robot: "rx60".into(),
-        listen: "127.0.0.1:0".parse().unwrap(),
-        reply_port: None,
-        session: SessionConfig::for_limits(limits, 2.0),
-    };
-    let bound = bind(cfg).await.unwrap();
-    let bridge = bound.local_addr().unwrap();
-    let (_bstop, mut brx) = tokio::sync::watch::channel(false);
-    let zb = z.clone();
-    tokio::spawn(async move {
-        bound
-            .run(zb, async move {
-                let _ = brx.changed().await;
-            })
-            .await
-            .unwrap();
-    });
+    let (bridge, _bstop) = start_bridge(&z).await;
     tokio::time::sleep(Duration::from_millis(100)).await; // the first state
     let c = udp().await;
     let actual = handshake(&c, bridge).await;
