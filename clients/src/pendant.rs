@@ -595,8 +595,16 @@ async fn command(
     if reply.ok {
         Ok(Reply::ok(format!("{verb}: done")))
     } else {
-        Err(Reply::refused(format!("{verb}: {}", reply.message.unwrap_or_else(|| "refused".into()))))
+        Err(Reply::refused(format!("{verb}: {}", in_buttons(&reply.message.unwrap_or_else(|| "refused".into())))))
     }
+}
+
+/// The controller's refusals name the command line's commands for the next step; on the
+/// page the same step is a button.
+fn in_buttons(message: &str) -> String {
+    [("run `zenarm home`", "press Home"), ("(`zenarm power on`)", "(press Power on)")]
+        .iter()
+        .fold(message.to_string(), |m, (cli, page)| m.replace(cli, page))
 }
 
 #[derive(Deserialize)]
@@ -723,6 +731,18 @@ async fn io(State(app): State<App>, Post { robot, body: i }: Post<IoBody>) -> Re
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
+
+    #[test]
+    fn refusals_name_the_pages_buttons() {
+        let not_homed = "`move joints` is not allowed while the robot is Standby: not homed; run `zenarm home`";
+        assert_eq!(
+            in_buttons(not_homed),
+            "`move joints` is not allowed while the robot is Standby: not homed; press Home"
+        );
+        let off = "`home` is not allowed while the robot is Disabled: power on first (`zenarm power on`)";
+        assert!(in_buttons(off).ends_with("power on first (press Power on)"));
+        assert_eq!(in_buttons("controlled by alice"), "controlled by alice");
+    }
 
     #[test]
     fn the_safety_words_name_the_input_and_the_next_step() {
