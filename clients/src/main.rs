@@ -58,7 +58,7 @@ enum Command {
         #[command(flatten)]
         robot: RobotArgs,
         /// x y z in millimetres.
-        #[arg(allow_negative_numbers = true, num_args = 3, required = true)]
+        #[arg(allow_negative_numbers = true, num_args = 3, required = true, value_names = ["X", "Y", "Z"])]
         point_mm: Vec<f64>,
         /// Print JSON instead of text.
         #[arg(long)]
@@ -69,7 +69,7 @@ enum Command {
         #[command(flatten)]
         robot: RobotArgs,
         /// x y z (mm) and roll pitch yaw (degrees; R = R_z(yaw) R_y(pitch) R_x(roll)).
-        #[arg(allow_negative_numbers = true, num_args = 6, required = true)]
+        #[arg(allow_negative_numbers = true, num_args = 6, required = true, value_names = ["X", "Y", "Z", "ROLL", "PITCH", "YAW"])]
         pose: Vec<f64>,
         /// Current joints (degrees), comma-separated; the nearest solution is chosen.
         #[arg(long, allow_negative_numbers = true, value_delimiter = ',')]
@@ -170,7 +170,7 @@ enum Command {
     /// Joint move to six angles (degrees), all axes arriving together.
     MoveJ {
         /// q1 … q6 in degrees.
-        #[arg(allow_negative_numbers = true, num_args = 6, required = true)]
+        #[arg(allow_negative_numbers = true, num_args = 6, required = true, value_names = ["Q1", "Q2", "Q3", "Q4", "Q5", "Q6"])]
         joints: Vec<f64>,
         /// Fraction of the joint speed limits, (0, 1].
         #[arg(long, default_value_t = 0.5)]
@@ -180,8 +180,8 @@ enum Command {
     },
     /// Straight-line move of the flange to x y z (mm) roll pitch yaw (deg), IK on the kinematics node.
     MoveL {
-        /// x y z roll pitch yaw.
-        #[arg(allow_negative_numbers = true, num_args = 6, required = true)]
+        /// x y z (mm) and roll pitch yaw (degrees; R = R_z(yaw) R_y(pitch) R_x(roll)).
+        #[arg(allow_negative_numbers = true, num_args = 6, required = true, value_names = ["X", "Y", "Z", "ROLL", "PITCH", "YAW"])]
         pose: Vec<f64>,
         /// TCP speed (mm/s).
         #[arg(long, default_value_t = 100.0)]
@@ -257,7 +257,7 @@ enum Command {
         #[arg(long, requires = "check")]
         offline: bool,
         /// With --offline: the joints to start from (degrees; default the simulated RX60's).
-        #[arg(long, allow_negative_numbers = true, num_args = 6, requires = "offline")]
+        #[arg(long, allow_negative_numbers = true, num_args = 6, requires = "offline", value_names = ["Q1", "Q2", "Q3", "Q4", "Q5", "Q6"])]
         joints: Option<Vec<f64>>,
         /// With --offline: the mode whose speed limits apply (t1 or auto).
         #[arg(long, default_value = "t1", value_parser = ["t1", "auto"], requires = "offline")]

@@ -602,9 +602,13 @@ async fn command(
 /// The controller's refusals name the command line's commands for the next step; on the
 /// page the same step is a button.
 fn in_buttons(message: &str) -> String {
-    [("run `zenarm home`", "press Home"), ("(`zenarm power on`)", "(press Power on)")]
-        .iter()
-        .fold(message.to_string(), |m, (cli, page)| m.replace(cli, page))
+    [
+        ("run `zenarm home`", "press Home"),
+        ("(`zenarm power on`)", "(press Power on)"),
+        ("(`zenarm power on`, then `zenarm home`)", "(press Power on, then Home)"),
+    ]
+    .iter()
+    .fold(message.to_string(), |m, (cli, page)| m.replace(cli, page))
 }
 
 #[derive(Deserialize)]
@@ -741,6 +745,8 @@ mod tests {
         );
         let off = "`home` is not allowed while the robot is Disabled: power on first (`zenarm power on`)";
         assert!(in_buttons(off).ends_with("power on first (press Power on)"));
+        let off = "`move joints` is not allowed while the robot is Disabled: not homed; power on and home first (`zenarm power on`, then `zenarm home`)";
+        assert!(in_buttons(off).ends_with("power on and home first (press Power on, then Home)"));
         assert_eq!(in_buttons("controlled by alice"), "controlled by alice");
     }
 

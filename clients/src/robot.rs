@@ -70,16 +70,22 @@ fn describe(s: &serde_json::Value) -> String {
         Some(l) => format!("  STOPPED: {} (run `zenarm reset` once it is clear)", l["cause"].as_str().unwrap_or("?")),
         None => String::new(),
     };
+    let homed = s["homed"].as_bool().unwrap_or(false);
+    // Before homing the encoders are not referenced: the joints are the homing reference
+    // the drives assume, and the controller computes no TCP.
+    let speed_mm_s = s["tcp_speed_m_s"].as_f64().unwrap_or(0.0) * 1e3;
+    let tcp = match tcp.as_slice() {
+        [x, y, z] if homed => {
+            format!("TCP ({:6.1} {:6.1} {:6.1}) mm  {speed_mm_s:5.1} mm/s", x * 1e3, y * 1e3, z * 1e3)
+        }
+        _ => "TCP unknown until homed".to_string(),
+    };
     format!(
-        "{:<10} {:<5} homed {:<5} joints° [{}]  TCP ({:6.1} {:6.1} {:6.1}) mm  {:5.1} mm/s{latched}",
+        "{:<10} {:<5} homed {:<5} joints° [{}]  {tcp}{latched}",
         s["group"].as_str().unwrap_or("?"),
         s["mode"].as_str().unwrap_or("?"),
-        s["homed"].as_bool().unwrap_or(false),
+        homed,
         q.join(" "),
-        tcp.first().copied().unwrap_or(f64::NAN) * 1e3,
-        tcp.get(1).copied().unwrap_or(f64::NAN) * 1e3,
-        tcp.get(2).copied().unwrap_or(f64::NAN) * 1e3,
-        s["tcp_speed_m_s"].as_f64().unwrap_or(0.0) * 1e3,
     )
 }
 

@@ -554,9 +554,16 @@ fn robot_commands_drive_the_robot_and_say_what_to_do_next() {
     // Not homed yet: the error says what to do next.
     let o = z(&["move-j", "0", "30", "90", "0", "45", "0"]);
     assert!(!o.status.success());
-    assert!(stderr(&o).contains("run `zenarm home`"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("power on and home first (`zenarm power on`, then `zenarm home`)"), "{}", stderr(&o));
+    assert!(ok(&["status", "--once"]).contains("TCP unknown until homed"));
     assert!(ok(&["power", "on"]).contains("next: `zenarm home`"));
+    let o = z(&["move-j", "0", "30", "90", "0", "45", "0"]);
+    assert!(stderr(&o).contains("not homed; run `zenarm home`"), "powered, not homed: {}", stderr(&o));
     ok(&["home"]);
+    assert!(
+        ok(&["status", "--once"]).contains("TCP ( 413.5   49.0  437.1) mm"),
+        "the TCP of the start pose once homed"
+    );
     ok(&["mode", "t1"]);
     assert!(ok(&["move-j", "10", "30", "90", "0", "45", "0", "--speed", "0.8"]).starts_with("done"));
     let s = state();

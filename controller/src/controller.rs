@@ -312,7 +312,13 @@ impl<D: Drive> Controller<D> {
     fn check_can_move(&self, command: &'static str) -> Result<(), CommandError> {
         self.check_no_stop(command)?;
         if !self.homed {
-            return Err(self.refuse(command, ": not homed; run `zenarm home`"));
+            // The next step: a robot without power is powered on before it can home.
+            let hint = if self.group == GroupState::Disabled {
+                ": not homed; power on and home first (`zenarm power on`, then `zenarm home`)"
+            } else {
+                ": not homed; run `zenarm home`"
+            };
+            return Err(self.refuse(command, hint));
         }
         if self.mode == Mode::T1 && self.inputs.enabling != crate::safety::Enabling::Enabled {
             return Err(self.refuse(command, ": T1 needs the enabling device held"));

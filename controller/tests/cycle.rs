@@ -25,7 +25,7 @@ fn power_on_sequence_then_homing_then_motion() {
     assert_eq!(r.snap().group, GroupState::Disabled);
     // Motion before power and homing is refused with what to do.
     let e = r.c.move_joints(&START_JOINTS, 0.5, r.t).unwrap_err();
-    assert!(e.to_string().contains("not homed"), "{e}");
+    assert!(e.to_string().contains("not homed; power on and home first (`zenarm power on`"), "{e}");
     r.c.power(true, r.t).unwrap();
     // The group waits until every axis reports powered with its brake released.
     r.cycle();
