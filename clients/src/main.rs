@@ -44,7 +44,7 @@ enum Command {
         #[command(flatten)]
         robot: RobotArgs,
         /// Joint values, one per joint (degrees, or radians with --rad).
-        #[arg(allow_negative_numbers = true, required = true)]
+        #[arg(value_parser = finite, allow_negative_numbers = true, required = true)]
         joints: Vec<f64>,
         /// Joint values are in radians.
         #[arg(long)]
@@ -58,7 +58,7 @@ enum Command {
         #[command(flatten)]
         robot: RobotArgs,
         /// x y z in millimetres.
-        #[arg(allow_negative_numbers = true, num_args = 3, required = true, value_names = ["X", "Y", "Z"])]
+        #[arg(value_parser = finite, allow_negative_numbers = true, num_args = 3, required = true, value_names = ["X", "Y", "Z"])]
         point_mm: Vec<f64>,
         /// Print JSON instead of text.
         #[arg(long)]
@@ -69,10 +69,10 @@ enum Command {
         #[command(flatten)]
         robot: RobotArgs,
         /// x y z (mm) and roll pitch yaw (degrees; R = R_z(yaw) R_y(pitch) R_x(roll)).
-        #[arg(allow_negative_numbers = true, num_args = 6, required = true, value_names = ["X", "Y", "Z", "ROLL", "PITCH", "YAW"])]
+        #[arg(value_parser = finite, allow_negative_numbers = true, num_args = 6, required = true, value_names = ["X", "Y", "Z", "ROLL", "PITCH", "YAW"])]
         pose: Vec<f64>,
         /// Current joints (degrees), comma-separated; the nearest solution is chosen.
-        #[arg(long, allow_negative_numbers = true, value_delimiter = ',')]
+        #[arg(value_parser = finite, long, allow_negative_numbers = true, value_delimiter = ',')]
         current: Option<Vec<f64>>,
         /// Outside the workspace, solve for the nearest reachable point (analytic solver).
         #[arg(long)]
@@ -170,10 +170,10 @@ enum Command {
     /// Joint move to six angles (degrees), all axes arriving together.
     MoveJ {
         /// q1 … q6 in degrees.
-        #[arg(allow_negative_numbers = true, num_args = 6, required = true, value_names = ["Q1", "Q2", "Q3", "Q4", "Q5", "Q6"])]
+        #[arg(value_parser = finite, allow_negative_numbers = true, num_args = 6, required = true, value_names = ["Q1", "Q2", "Q3", "Q4", "Q5", "Q6"])]
         joints: Vec<f64>,
         /// Fraction of the joint speed limits, (0, 1].
-        #[arg(long, default_value_t = 0.5)]
+        #[arg(value_parser = finite, long, default_value_t = 0.5)]
         speed: f64,
         #[command(flatten)]
         at: ConnectArgs,
@@ -181,10 +181,10 @@ enum Command {
     /// Straight-line move of the flange to x y z (mm) roll pitch yaw (deg), IK on the kinematics node.
     MoveL {
         /// x y z (mm) and roll pitch yaw (degrees; R = R_z(yaw) R_y(pitch) R_x(roll)).
-        #[arg(allow_negative_numbers = true, num_args = 6, required = true, value_names = ["X", "Y", "Z", "ROLL", "PITCH", "YAW"])]
+        #[arg(value_parser = finite, allow_negative_numbers = true, num_args = 6, required = true, value_names = ["X", "Y", "Z", "ROLL", "PITCH", "YAW"])]
         pose: Vec<f64>,
         /// TCP speed (mm/s).
-        #[arg(long, default_value_t = 100.0)]
+        #[arg(value_parser = finite, long, default_value_t = 100.0)]
         speed_mm_s: f64,
         #[command(flatten)]
         at: ConnectArgs,
@@ -200,13 +200,13 @@ enum Command {
         /// x+, x-, y+, y-, z+, z-, rx+, rx-, ry+, ry-, rz+, rz- (none: the keyboard).
         axis: Option<String>,
         /// Linear speed (mm/s; the controller caps it at 240 in T1).
-        #[arg(long, default_value_t = 20.0)]
+        #[arg(value_parser = finite, long, default_value_t = 20.0)]
         speed_mm_s: f64,
         /// Turning speed (deg/s).
-        #[arg(long, default_value_t = 10.0)]
+        #[arg(value_parser = finite, long, default_value_t = 10.0)]
         speed_deg_s: f64,
         /// With an axis: for how long (s).
-        #[arg(long, default_value_t = 1.0)]
+        #[arg(value_parser = finite, long, default_value_t = 1.0)]
         seconds: f64,
         #[command(flatten)]
         at: ConnectArgs,
@@ -217,7 +217,7 @@ enum Command {
         /// The file to write (.mcap).
         file: PathBuf,
         /// Stop after this many seconds.
-        #[arg(long)]
+        #[arg(value_parser = finite, long)]
         seconds: Option<f64>,
         /// The robot to record (`replay` records a replay).
         #[arg(long, default_value = "rx60")]
@@ -240,7 +240,7 @@ enum Command {
         #[arg(long, default_value = "replay")]
         robot: String,
         /// Playback speed (1 = as recorded).
-        #[arg(long, default_value_t = 1.0)]
+        #[arg(value_parser = finite, long, default_value_t = 1.0)]
         speed: f64,
         #[command(flatten)]
         at: ConnectArgs,
@@ -257,7 +257,7 @@ enum Command {
         #[arg(long, requires = "check")]
         offline: bool,
         /// With --offline: the joints to start from (degrees; default the simulated RX60's).
-        #[arg(long, allow_negative_numbers = true, num_args = 6, requires = "offline", value_names = ["Q1", "Q2", "Q3", "Q4", "Q5", "Q6"])]
+        #[arg(value_parser = finite, long, allow_negative_numbers = true, num_args = 6, requires = "offline", value_names = ["Q1", "Q2", "Q3", "Q4", "Q5", "Q6"])]
         joints: Option<Vec<f64>>,
         /// With --offline: the mode whose speed limits apply (t1 or auto).
         #[arg(long, default_value = "t1", value_parser = ["t1", "auto"], requires = "offline")]
@@ -412,25 +412,25 @@ struct NetemArgs {
     #[arg(long)]
     upstream: std::net::SocketAddr,
     /// One-way delay (ms).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(value_parser = finite, long, default_value_t = 0.0)]
     delay_ms: f64,
     /// Jitter (± ms, uniform).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(value_parser = finite, long, default_value_t = 0.0)]
     jitter_ms: f64,
     /// Loss probability (UDP: dropped; TCP: stalled for --tcp-stall-ms).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(value_parser = finite, long, default_value_t = 0.0)]
     loss: f64,
     /// Datagrams or chunks taken by each loss.
     #[arg(long, default_value_t = 1)]
     burst: usize,
     /// How long a lost TCP chunk stalls (ms).
-    #[arg(long, default_value_t = 200.0)]
+    #[arg(value_parser = finite, long, default_value_t = 200.0)]
     tcp_stall_ms: f64,
     /// Bandwidth cap (kbit/s).
     #[arg(long)]
     bandwidth_kbps: Option<u64>,
     /// Reordering probability (UDP).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(value_parser = finite, long, default_value_t = 0.0)]
     reorder: f64,
     /// An outage window `start_ms:end_ms` from the start (repeat).
     #[arg(long)]
@@ -443,12 +443,31 @@ struct NetemArgs {
     seed: u64,
 }
 
+/// `secs` seconds for a deadline or a wait, where the number may come from a file, a reply or
+/// a user: beyond a year (or not finite) it is a year — `Instant + Duration` would panic on
+/// an overflow, and `Duration::from_secs_f64` on a NaN.
+pub(crate) fn bounded_secs(secs: f64) -> std::time::Duration {
+    const YEAR_S: f64 = 365.0 * 86_400.0;
+    if secs.is_nan() || secs >= YEAR_S {
+        std::time::Duration::from_secs_f64(YEAR_S)
+    } else {
+        std::time::Duration::from_secs_f64(secs.max(0.0))
+    }
+}
+
+/// A number on the command line, which must be finite: a NaN or an infinity would reach the
+/// controller as JSON `null`, which the wire reads as "not given".
+fn finite(s: &str) -> std::result::Result<f64, String> {
+    let x: f64 = s.trim().parse().map_err(|e| format!("`{s}` is not a number ({e})"))?;
+    if x.is_finite() { Ok(x) } else { Err(format!("`{s}` is not a finite number")) }
+}
+
 fn ms_pair(s: &str, what: &str) -> Result<(std::time::Duration, std::time::Duration)> {
     let (a, b) = s.split_once(':').with_context(|| format!("{what} `{s}`: expected `A:B` in milliseconds"))?;
     let p = |v: &str| -> Result<std::time::Duration> {
         let x: f64 = v.trim().parse().with_context(|| format!("{what} `{s}`: `{v}` is not a number"))?;
-        if !(x.is_finite() && x >= 0.0) {
-            bail!("{what} `{s}`: `{v}` must be ≥ 0");
+        if !(x.is_finite() && (0.0..=3_600_000.0).contains(&x)) {
+            bail!("{what} `{s}`: `{v}` must be in [0, 3600000] ms");
         }
         Ok(std::time::Duration::from_secs_f64(x * 1e-3))
     };
@@ -463,8 +482,8 @@ fn netem(protocol: &str, a: &NetemArgs) -> Result<()> {
         }
     }
     for (what, v) in [("--delay-ms", a.delay_ms), ("--jitter-ms", a.jitter_ms), ("--tcp-stall-ms", a.tcp_stall_ms)] {
-        if !(v.is_finite() && v >= 0.0) {
-            bail!("{what} must be a number ≥ 0, got {v}");
+        if !(v.is_finite() && (0.0..=3_600_000.0).contains(&v)) {
+            bail!("{what} must be in [0, 3600000] ms, got {v}");
         }
     }
     let imp = Impairment {
@@ -555,11 +574,11 @@ struct ControllerArgs {
     #[arg(long)]
     public_listen: Option<String>,
     /// State publication rate (Hz).
-    #[arg(long, default_value_t = 50.0)]
+    #[arg(value_parser = finite, long, default_value_t = 50.0)]
     state_rate_hz: f64,
     /// Look-ahead of the remote-IK pipeline (ms of motion solved ahead; it must cover the
     /// worst round trip to the kinematics node: docs/network.md).
-    #[arg(long, default_value_t = 200.0)]
+    #[arg(value_parser = finite, long, default_value_t = 200.0)]
     lookahead_ms: f64,
     /// Run the control thread at normal priority (no SCHED_FIFO, no locked memory): for
     /// shared machines and tests; the loop's jitter is then the scheduler's.

@@ -219,7 +219,7 @@ async fn execute(s: &zenoh::Session, c: &Client<'_>, robot: &str, name: &str, te
     }
     let mut last_line = 0;
     let mut aborting = false;
-    let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(r.duration_s * 20.0 + 600.0);
+    let deadline = tokio::time::Instant::now() + crate::bounded_secs(r.duration_s * 20.0 + 600.0);
     let end = loop {
         tokio::select! {
             _ = tokio::time::sleep_until(deadline) => bail!("{name}: no end reported in time"),

@@ -125,6 +125,28 @@ fn errors_say_what_is_wrong() {
 
     let o = zenarm(&["workspace", "--robot", "rx60", "1"]);
     assert!(!o.status.success());
+
+    // A NaN or an infinity would reach the controller as JSON null ("not given"): every
+    // number is refused where it is typed, naming the argument, before anything is sent
+    // (the port below has no controller: the refusal must come first).
+    let none = ["--connect", "tcp/127.0.0.1:9"];
+    let cases: &[&[&str]] = &[
+        &["move-j", "0", "30", "90", "0", "45", "0", "--speed", "nan"],
+        &["move-j", "nan", "30", "90", "0", "45", "0"],
+        &["move-l", "400", "0", "400", "inf", "0", "0"],
+        &["jog", "x+", "--speed-mm-s", "inf"],
+        &["record", "/nonexistent/r.mcap", "--seconds", "NaN"],
+        &["ik", "400", "0", "400", "0", "0", "0", "--current", "0,nan,0,0,0,0"],
+    ];
+    for args in cases {
+        let args: Vec<&str> = args.iter().chain(if args[0] == "ik" { &[][..] } else { &none[..] }).copied().collect();
+        let o = zenarm(&args);
+        assert_eq!(o.status.code(), Some(2), "`zenarm {}`: {}", args.join(" "), stderr(&o));
+        let e = stderr(&o);
+        assert!(e.contains("is not a finite number") && e.contains("invalid value"), "`{}`: {e}", args.join(" "));
+    }
+    let o = zenarm(&["netem", "tcp", "--listen", "127.0.0.1:0", "--upstream", "127.0.0.1:9", "--delay-ms", "1e300"]);
+    assert!(stderr(&o).contains("--delay-ms must be in [0, 3600000] ms"), "{}", stderr(&o));
 }
 
 #[test]

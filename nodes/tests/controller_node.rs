@@ -231,6 +231,16 @@ async fn malformed_and_out_of_range_commands_are_refused_and_change_nothing() {
         ("power", br#"{"v":1,"on":true,"turbo":1}"#.to_vec(), "malformed"),
         ("warp", encode(&with_lease(a.lease)), "unknown-verb"),
         ("move_joint", format!(r#"{{"v":1,"lease":{},"target":[0,0,0,0,0,null]}}"#, a.lease).into_bytes(), "malformed"),
+        // A NaN speed from a Rust client arrives as null: refused, not read as "not given".
+        (
+            "move_joint",
+            encode(&CommandRequest {
+                target: Some(vec![0.3, 0.6, 1.4, 0.0, 0.7, 0.0]),
+                speed_fraction: Some(f64::NAN),
+                ..with_lease(a.lease)
+            }),
+            "malformed",
+        ),
         ("move_joint", encode(&CommandRequest { target: Some(vec![9.0; 6]), ..with_lease(a.lease) }), "refused"),
         ("move_joint", encode(&CommandRequest { target: Some(vec![0.0; 5]), ..with_lease(a.lease) }), "refused"),
         ("mode", encode(&CommandRequest { mode: Some("fast".into()), ..with_lease(a.lease) }), "malformed"),

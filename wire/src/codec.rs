@@ -72,7 +72,9 @@ pub fn encoding_of<M: Message>() -> String {
 /// Encodes a message as JSON bytes.
 ///
 /// Non-finite floats have no JSON form; serde_json writes them as `null`, which the
-/// decoder then refuses (a NaN never travels as a number).
+/// decoder then refuses — in a list, in a required field, and in an optional number, which
+/// is left out when absent and may not be `null` when present (a NaN never travels as a
+/// number, nor as "not given").
 pub fn encode<M: Message>(m: &M) -> Vec<u8> {
     serde_json::to_vec(m).unwrap_or_else(|e| format!("{{\"encode_error\":\"{e}\"}}").into_bytes())
 }

@@ -18,6 +18,13 @@ fn v1() -> u32 {
     VERSION
 }
 
+/// An optional number which, when present, must be a number: `null` is refused. serde_json
+/// writes a NaN or an infinity as `null`; read as "not given", a NaN speed would move the
+/// robot at the default speed. Fields using it are left out when `None`.
+fn number_if_present<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+    f64::deserialize(d).map(Some)
+}
+
 /// A pose: position (m) and unit quaternion (w, x, y, z).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -107,10 +114,13 @@ pub struct IkOptionsMsg {
     /// Per-joint weights of the selection distance.
     pub weights: Option<Vec<f64>>,
     /// Position tolerance (m).
+    #[serde(default, deserialize_with = "number_if_present", skip_serializing_if = "Option::is_none")]
     pub position_tolerance_m: Option<f64>,
     /// Orientation tolerance (rad).
+    #[serde(default, deserialize_with = "number_if_present", skip_serializing_if = "Option::is_none")]
     pub orientation_tolerance_rad: Option<f64>,
     /// Time budget of iterative solvers (ms).
+    #[serde(default, deserialize_with = "number_if_present", skip_serializing_if = "Option::is_none")]
     pub time_budget_ms: Option<f64>,
     /// Seed of the iterative solver's restarts.
     pub seed: Option<u64>,
@@ -375,7 +385,7 @@ pub struct LeaseRequest {
     #[serde(default)]
     pub lease: Option<u64>,
     /// How long the lease lives without a heartbeat (ms; default 500, at most 5000).
-    #[serde(default)]
+    #[serde(default, deserialize_with = "number_if_present", skip_serializing_if = "Option::is_none")]
     pub ttl_ms: Option<f64>,
 }
 
@@ -427,13 +437,13 @@ pub struct CommandRequest {
     #[serde(default)]
     pub target: Option<Vec<f64>>,
     /// `move_joint`: fraction of the joint speeds, (0, 1].
-    #[serde(default)]
+    #[serde(default, deserialize_with = "number_if_present", skip_serializing_if = "Option::is_none")]
     pub speed_fraction: Option<f64>,
     /// `move_linear`: target flange pose.
     #[serde(default)]
     pub pose: Option<PoseMsg>,
     /// `move_linear`: path speed (mm/s).
-    #[serde(default)]
+    #[serde(default, deserialize_with = "number_if_present", skip_serializing_if = "Option::is_none")]
     pub speed_mm_s: Option<f64>,
     /// `select_solver`: the kinematics node to use (`analytic`, `jacobian`).
     #[serde(default)]

@@ -64,6 +64,26 @@ fn hostile_payloads_are_typed_errors() {
     // NaN has no JSON form: encoded as null, refused on decode.
     let m = FkRequest { v: VERSION, joints: vec![f64::NAN; 6] };
     assert!(matches!(decode::<FkRequest>(&encode(&m)), Err(DecodeError::Malformed { .. })));
+    // Nor does an optional number read as "not given": a NaN speed is refused, not defaulted.
+    let nan_speed = CommandRequest { speed_fraction: Some(f64::NAN), ..Default::default() };
+    let e = decode::<CommandRequest>(&encode(&nan_speed)).unwrap_err();
+    assert!(e.to_string().contains("null"), "{e}");
+    let inf_ttl = LeaseRequest {
+        v: VERSION,
+        action: LeaseAction::Acquire,
+        client: "x".into(),
+        lease: None,
+        ttl_ms: Some(f64::INFINITY),
+    };
+    assert!(decode::<LeaseRequest>(&encode(&inf_ttl)).is_err());
+    let opts = IkOptionsMsg { time_budget_ms: Some(f64::NAN), ..Default::default() };
+    assert!(serde_json::from_slice::<IkOptionsMsg>(&serde_json::to_vec(&opts).unwrap()).is_err());
+    // Absent, they are left out and come back absent; present, they come back as sent.
+    let plain = CommandRequest { speed_mm_s: Some(250.0), ..Default::default() };
+    let text = String::from_utf8(encode(&plain)).unwrap();
+    assert!(!text.contains("speed_fraction") && text.contains("\"speed_mm_s\":250.0"), "{text}");
+    assert_eq!(decode::<CommandRequest>(text.as_bytes()).unwrap(), plain);
+    assert_eq!(serde_json::from_slice::<IkOptionsMsg>(b"{}").unwrap(), IkOptionsMsg::default());
     // Wrong types and unknown fields name the field.
     let e =
         decode::<IkRequest>(br#"{"v":1,"pose":{"position_m":[0,0,0],"quaternion_wxyz":[1,0,0,0]},"current":"zero"}"#)
