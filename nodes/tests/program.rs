@@ -242,16 +242,28 @@ async fn pause_holds_on_the_path_resume_finishes_and_abort_ends_on_the_path() {
     r.until(5.0, |p| p.state == "running" && p.elapsed_s > 0.8).await;
     assert!(r.cmd("pause").await.ok);
     let held = r.until(3.0, |p| p.state == "paused").await;
-    // 300 ms of the controller's time to settle, then 300 ms more at rest (its time, not the
-    // wall's: on a loaded machine the control loop may run behind).
+    // At rest — under 5e-5 rad in 300 ms of the controller's time (its time, not the wall's:
+    // on a loaded machine the loop may run behind) — within four such windows of the pause
+    // (the state seen when "paused" arrives may itself be a little old), and held by the feed
+    // hold all along, not stopped.
     let t_paused = wait(&r.st, 1.0, |_| true).await["time_ns"].as_u64().expect("time");
-    let s1 = wait(&r.st, 5.0, |s| s["time_ns"].as_u64().is_some_and(|t| t >= t_paused + 300_000_000)).await;
-    let t1 = s1["time_ns"].as_u64().expect("time");
-    let s2 = wait(&r.st, 5.0, |s| s["time_ns"].as_u64().is_some_and(|t| t >= t1 + 300_000_000)).await;
-    assert_eq!(s2["group"], "moving", "held by the feed hold, not stopped");
-    let (q1, q2) = (joints(&s1), joints(&s2));
-    let moved = q1.iter().zip(&q2).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-    assert!(moved < 5e-5, "at rest while paused (moved {moved} rad, the encoder resolution is 1e-5)");
+    let mut s1 = wait(&r.st, 5.0, |s| s["time_ns"].as_u64().is_some_and(|t| t >= t_paused + 300_000_000)).await;
+    let mut moves = Vec::new();
+    for _ in 0..4 {
+        let t1 = s1["time_ns"].as_u64().expect("time");
+        let s2 = wait(&r.st, 5.0, |s| s["time_ns"].as_u64().is_some_and(|t| t >= t1 + 300_000_000)).await;
+        assert_eq!(s2["group"], "moving", "held by the feed hold, not stopped");
+        let (q1, q2) = (joints(&s1), joints(&s2));
+        moves.push(q1.iter().zip(&q2).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max));
+        if moves.last().is_some_and(|m| *m < 5e-5) {
+            break;
+        }
+        s1 = s2;
+    }
+    assert!(
+        moves.last().is_some_and(|m| *m < 5e-5),
+        "at rest while paused (moved {moves:?} rad per 300 ms, the encoder resolution is 1e-5)"
+    );
     assert_eq!(held.line, 2);
     // Never off the line while decelerating and holding.
     let (a, b) = (o + Vector3::new(0.0, -100.0, 0.0), o + Vector3::new(0.0, 100.0, 0.0));
@@ -340,7 +352,7 @@ async fn the_thesis_examples_run_end_to_end_on_their_path() {
     assert_eq!(end.state, "done", "{end:?}");
     assert_eq!(end.segments, 11);
     assert!(end.max_path_dev_mm < 0.1, "{end:?}");
-    let s = wait(&r.st, 1.0, |_| true).await;
-    assert_eq!(s["group"], "standby");
+    // The state stream may lag the program's status by a sample: at rest within 1 s.
+    let s = wait(&r.st, 1.0, |s| s["group"] == "standby").await;
     assert!(s["latched"].is_null());
 }

@@ -280,7 +280,9 @@ pub(super) fn status(ctx: &ProgramCtx) -> Option<ProgramStatusMsg> {
     }
     let ended = ctx.shared.ended.load(Ordering::Relaxed) >= run.id;
     let resting = matches!(snap.group, GroupState::Standby | GroupState::ErrorStop | GroupState::Disabled);
-    let cause = log.iter().find(|(t, _)| *t >= started).map(|(_, c)| cause_name(c));
+    // Strictly after: the snapshot the program started from may be that of the very cycle
+    // in which the previous motion ended (its closing stop has that time).
+    let cause = log.iter().find(|(t, _)| *t > started).map(|(_, c)| cause_name(c));
     let state = if !ended {
         if stats.held && this { "paused" } else { "running" }
     } else if !resting {
