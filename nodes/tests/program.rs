@@ -30,9 +30,12 @@ struct Rig {
     _alive: tokio::sync::watch::Sender<bool>,
     _ctl: tokio::sync::watch::Sender<bool>,
     kin: Option<tokio::sync::watch::Sender<bool>>,
+    /// Last, so that it is given back after the nodes.
+    _turn: tokio::sync::MutexGuard<'static, ()>,
 }
 
 async fn rig() -> Rig {
+    let turn = one_rig_at_a_time().await;
     let (node, ep) = listening_session().await;
     let ctl = spawn_controller(&node, None);
     let kin = spawn_kin(&node);
@@ -65,6 +68,7 @@ async fn rig() -> Rig {
         _alive: alive,
         _ctl: ctl,
         kin: Some(kin),
+        _turn: turn,
     }
 }
 

@@ -159,3 +159,11 @@ pub fn keep_alive(c: &zenoh::Session, client: &str, lease: u64) -> tokio::sync::
     });
     stop
 }
+
+/// Held by a test whose measurements assume its control loop gets its cycles (path
+/// accuracy at 250 mm/s): such tests in one binary take turns instead of sharing the two
+/// cores five ways (a node in tests runs at normal priority).
+pub async fn one_rig_at_a_time() -> tokio::sync::MutexGuard<'static, ()> {
+    static TURN: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
+    TURN.lock().await
+}
