@@ -620,7 +620,14 @@ fn robot_commands_drive_the_robot_and_say_what_to_do_next() {
     // An unreachable target is refused before anything moves.
     let o = z(&["move-l", "2000", "0", "350", "180", "0", "0"]);
     assert!(!o.status.success());
-    assert!(stderr(&o).contains("not reachable"), "{}", stderr(&o));
+    // Said with the target and by how much: the RX60 reaches less than 1 m from its base.
+    let e = stderr(&o);
+    let by: f64 = e
+        .split_once("the target (2000.0, 0.0, 350.0) mm is out of reach (by ")
+        .and_then(|(_, rest)| rest.split_once(" mm)"))
+        .and_then(|(n, _)| n.parse().ok())
+        .unwrap_or_else(|| panic!("where and by how much: {e}"));
+    assert!(by > 1000.0 && by < 2000.0, "{e}");
     // Single point of control: while one invocation moves the robot, another is refused
     // (and told who holds it); `stop` works for anyone.
     let mut mover = Killed(

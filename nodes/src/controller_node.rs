@@ -776,9 +776,15 @@ async fn start_linear(
     let asked = Instant::now();
     let reply = batch_within(session, &key, &end_req, timeout).await;
     let rtt0 = asked.elapsed();
-    match reply {
-        Some(r) if r.results.first().is_some_and(|i| i.status == IkStatusMsg::Exact) => {}
-        Some(_) => return CommandReply::err("refused", "the target is not reachable"),
+    match reply.as_ref().map(|r| r.results.first().map(|i| &i.status)) {
+        Some(Some(IkStatusMsg::Exact)) => {}
+        Some(status) => {
+            let p = target.translation.vector * 1e3;
+            return CommandReply::err(
+                "refused",
+                format!("the target ({:.1}, {:.1}, {:.1}) mm {}", p.x, p.y, p.z, unreachable_words(status)),
+            );
+        }
         None => return CommandReply::err("refused", format!("no kinematics node `{solver_name}` answered")),
     }
     let targets: Vec<PathPoint> = (1..=steps).map(|i| PathPoint::Pose(at(i))).collect();
@@ -786,6 +792,25 @@ async fn start_linear(
         return CommandReply::err("refused", "the control thread has stopped");
     }
     CommandReply::ok()
+}
+
+/// Why a target the kinematics node did not solve exactly cannot be moved to, in words.
+fn unreachable_words(status: Option<&IkStatusMsg>) -> String {
+    use zenarm_kinematics::ik::Rejection;
+    match status {
+        Some(IkStatusMsg::Unreachable { distance_m }) => format!("is out of reach (by {:.1} mm)", distance_m * 1e3),
+        Some(IkStatusMsg::NoAdmissible { reason: Rejection::JointLimits }) => {
+            "is reachable only beyond a joint limit".into()
+        }
+        Some(IkStatusMsg::NoAdmissible { reason: Rejection::Configuration }) => {
+            "is reachable only in another arm configuration: a straight line cannot get there (use move_joint)".into()
+        }
+        Some(IkStatusMsg::Approximate { position_error_m, .. }) => {
+            format!("has no exact IK solution (the best misses by {:.3} mm)", position_error_m * 1e3)
+        }
+        Some(other) => format!("has no IK solution ({other:?})"),
+        None => "was not answered by the kinematics node".into(),
+    }
 }
 
 /// One set-point of a path for the pipeline: a flange pose to solve, or joints as they are.
