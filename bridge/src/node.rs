@@ -89,6 +89,15 @@ fn view(m: &StateMsg) -> Option<RobotView> {
     Some(RobotView { joints, ready })
 }
 
+/// The lease heartbeat's task, stopped when this is dropped (session over, lease given back).
+struct Heartbeat(tokio::task::JoinHandle<()>);
+
+impl Drop for Heartbeat {
+    fn drop(&mut self) {
+        self.0.abort();
+    }
+}
+
 #[derive(Clone)]
 struct Link {
     z: Zenoh,
@@ -127,9 +136,9 @@ impl Link {
     /// Heartbeats lease `id` at 4× its rate in a task of its own, so that a slow answer of
     /// the controller never holds up the datagrams (the session's watchdog is 80 ms); a
     /// withdrawn lease is reported on `lost`.
-    fn heartbeat(&self, id: u64, lost: tokio::sync::mpsc::UnboundedSender<u64>) -> tokio::task::JoinHandle<()> {
+    fn heartbeat(&self, id: u64, lost: tokio::sync::mpsc::UnboundedSender<u64>) -> Heartbeat {
         let link = self.clone();
-        tokio::spawn(async move {
+        Heartbeat(tokio::spawn(async move {
             let mut t = tokio::time::interval(Duration::from_millis(125));
             t.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
             t.tick().await;
@@ -140,7 +149,7 @@ impl Link {
                     return;
                 }
             }
-        })
+        }))
     }
 }
 
@@ -175,7 +184,7 @@ impl Bound {
         let mut tick = tokio::time::interval(Duration::from_millis(5));
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
         let (lost_tx, mut lost_rx) = tokio::sync::mpsc::unbounded_channel::<u64>();
-        let mut heartbeat: Option<tokio::task::JoinHandle<()>> = None;
+        let mut heartbeat: Option<Heartbeat> = None;
         let mut last_status = Instant::now() - Duration::from_secs(10);
         let mut last_phase = session.phase().name();
         tokio::pin!(shutdown);
@@ -194,6 +203,7 @@ impl Bound {
                     if link.lease == Some(id) {
                         eprintln!("bridge: the controller withdrew the lease; session ended");
                         link.lease = None;
+                        heartbeat = None;
                         session.on_lease_lost();
                     }
                     Actions::new()
@@ -214,9 +224,7 @@ impl Bound {
                         let granted = match link.lease(LeaseAction::Acquire, None).await {
                             Some(Ok(l)) => {
                                 link.lease = Some(l.lease);
-                                if let Some(h) = heartbeat.replace(link.heartbeat(l.lease, lost_tx.clone())) {
-                                    h.abort();
-                                }
+                                heartbeat = Some(link.heartbeat(l.lease, lost_tx.clone()));
                                 true
                             }
                             Some(Err(e)) => {
@@ -239,9 +247,7 @@ impl Bound {
                                     let _ = socket.send_to(&bytes, to).await;
                                 }
                                 Action::Release { .. } => {
-                                    if let Some(h) = heartbeat.take() {
-                                        h.abort();
-                                    }
+                                    heartbeat = None;
                                     let _ = link.lease(LeaseAction::Release, link.lease).await;
                                     link.lease = None;
                                 }
@@ -259,9 +265,7 @@ impl Bound {
                             .await;
                     }
                     Action::Release { stop } => {
-                        if let Some(h) = heartbeat.take() {
-                            h.abort();
-                        }
+                        heartbeat = None;
                         if stop {
                             link.stop().await;
                         }
@@ -289,9 +293,7 @@ impl Bound {
                 let _ = z.put(&status_key, encode(&m)).encoding(Encoding::from(encoding_of::<BridgeStatusMsg>())).await;
             }
         }
-        if let Some(h) = heartbeat.take() {
-            h.abort();
-        }
+        drop(heartbeat);
         if matches!(session.phase(), Phase::Streaming { .. }) {
             link.stop().await;
         }

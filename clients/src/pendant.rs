@@ -748,6 +748,14 @@ mod tests {
         let off = "`move joints` is not allowed while the robot is Disabled: not homed; power on and home first (`zenarm power on`, then `zenarm home`)";
         assert!(in_buttons(off).ends_with("power on and home first (press Power on, then Home)"));
         assert_eq!(in_buttons("controlled by alice"), "controlled by alice");
+        // The controller's own refusals, as they are worded today: no command line left.
+        let mut c = zenarm_controller::sim::rx60(Default::default(), zenarm_controller::sim::START_JOINTS).unwrap();
+        let q = zenarm_controller::sim::START_JOINTS;
+        let refusals = [c.home(0).unwrap_err().to_string(), c.move_joints(&q, 0.5, 0).unwrap_err().to_string()];
+        for r in &refusals {
+            let page = in_buttons(r);
+            assert!(!page.contains("zenarm") && page.contains("press Power on"), "{r} → {page}");
+        }
     }
 
     #[test]

@@ -29,6 +29,7 @@ use zenarm_controller::config::ControllerConfig;
 use zenarm_controller::controller::Snapshot;
 use zenarm_controller::feed::{FeedHold, FeedStep};
 use zenarm_controller::motion::SetpointSource;
+use zenarm_controller::program::Reach;
 use zenarm_controller::rt::{run_fixed_rate, setup_realtime};
 use zenarm_controller::safety::{Enabling, Mode, SafetyInputs, StopCause};
 use zenarm_controller::sim;
@@ -776,41 +777,27 @@ async fn start_linear(
     let asked = Instant::now();
     let reply = batch_within(session, &key, &end_req, timeout).await;
     let rtt0 = asked.elapsed();
-    match reply.as_ref().map(|r| r.results.first().map(|i| &i.status)) {
-        Some(Some(IkStatusMsg::Exact)) => {}
-        Some(status) => {
-            let p = target.translation.vector * 1e3;
-            return CommandReply::err(
-                "refused",
-                format!("the target ({:.1}, {:.1}, {:.1}) mm {}", p.x, p.y, p.z, unreachable_words(status)),
-            );
-        }
-        None => return CommandReply::err("refused", format!("no kinematics node `{solver_name}` answered")),
+    let Some(reply) = reply else {
+        return CommandReply::err("refused", format!("no kinematics node `{solver_name}` answered"));
+    };
+    let reach = reply.results.first().map_or(Reach::Failed, |i| program::reach_of(&i.status, i.joints.as_deref()));
+    if !matches!(reach, Reach::Solved(_)) {
+        let p = target.translation.vector * 1e3;
+        let hint = if reach == Reach::ConfigurationChange {
+            ": a straight line cannot get there (use move_joint)"
+        } else {
+            ""
+        };
+        return CommandReply::err(
+            "refused",
+            format!("the target ({:.1}, {:.1}, {:.1}) mm {}{hint}", p.x, p.y, p.z, reach.why()),
+        );
     }
     let targets: Vec<PathPoint> = (1..=steps).map(|i| PathPoint::Pose(at(i))).collect();
     if !start_path(session, &key, shared, pipe, id, lookahead, Arc::new(targets), snap.joints, rtt0).await {
         return CommandReply::err("refused", "the control thread has stopped");
     }
     CommandReply::ok()
-}
-
-/// Why a target the kinematics node did not solve exactly cannot be moved to, in words.
-fn unreachable_words(status: Option<&IkStatusMsg>) -> String {
-    use zenarm_kinematics::ik::Rejection;
-    match status {
-        Some(IkStatusMsg::Unreachable { distance_m }) => format!("is out of reach (by {:.1} mm)", distance_m * 1e3),
-        Some(IkStatusMsg::NoAdmissible { reason: Rejection::JointLimits }) => {
-            "is reachable only beyond a joint limit".into()
-        }
-        Some(IkStatusMsg::NoAdmissible { reason: Rejection::Configuration }) => {
-            "is reachable only in another arm configuration: a straight line cannot get there (use move_joint)".into()
-        }
-        Some(IkStatusMsg::Approximate { position_error_m, .. }) => {
-            format!("has no exact IK solution (the best misses by {:.3} mm)", position_error_m * 1e3)
-        }
-        Some(other) => format!("has no IK solution ({other:?})"),
-        None => "was not answered by the kinematics node".into(),
-    }
 }
 
 /// One set-point of a path for the pipeline: a flange pose to solve, or joints as they are.

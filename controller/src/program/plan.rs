@@ -100,6 +100,19 @@ pub enum Reach {
     Failed,
 }
 
+impl Reach {
+    /// Why a pose with this outcome cannot be moved to, as the end of a sentence whose
+    /// subject is the pose ("(602.0, 0.0, 350.0) mm is out of reach (by 0.1 mm)").
+    pub fn why(&self) -> String {
+        match self {
+            Reach::OutOfReach(d) => format!("is out of reach (by {:.1} mm)", d * 1e3),
+            Reach::JointLimits => "is reachable only beyond a joint limit".into(),
+            Reach::ConfigurationChange => "is reachable only in another arm configuration".into(),
+            Reach::Failed | Reach::Solved(_) => "has no IK solution".into(),
+        }
+    }
+}
+
 /// Solves a path: each pose seeded by the previous solution, keeping the configuration.
 pub trait PathIk {
     /// Flange poses in order, the joints before the first. Errors are transport errors.
@@ -720,10 +733,8 @@ fn reach_problem(
     th: &SingularityThresholds,
 ) -> (ProblemKind, String) {
     match r {
-        Reach::OutOfReach(d) => {
-            (ProblemKind::Unreachable, format!("{} is out of reach (by {:.1} mm)", mm(at), d * 1e3))
-        }
-        Reach::JointLimits => (ProblemKind::JointLimit, format!("{} is reachable only beyond a joint limit", mm(at))),
+        Reach::OutOfReach(_) => (ProblemKind::Unreachable, format!("{} {}", mm(at), r.why())),
+        Reach::JointLimits => (ProblemKind::JointLimit, format!("{} {}", mm(at), r.why())),
         Reach::ConfigurationChange => {
             let kind = model.singularities(last, th).ok().map(|r| {
                 let m = [

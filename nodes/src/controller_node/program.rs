@@ -65,20 +65,29 @@ impl PathIk for RemoteIk {
                 return Err(format!("the kinematics node answered {} of {} poses", reply.results.len(), chunk.len()));
             }
             for item in &reply.results {
-                let r = match (&item.status, &item.joints) {
-                    (IkStatusMsg::Exact, Some(j)) if j.len() == 6 => {
-                        seed.copy_from_slice(j);
-                        Reach::Solved(seed)
-                    }
-                    (IkStatusMsg::Unreachable { distance_m }, _) => Reach::OutOfReach(*distance_m),
-                    (IkStatusMsg::NoAdmissible { reason: Rejection::JointLimits }, _) => Reach::JointLimits,
-                    (IkStatusMsg::NoAdmissible { reason: Rejection::Configuration }, _) => Reach::ConfigurationChange,
-                    _ => Reach::Failed,
-                };
+                let r = reach_of(&item.status, item.joints.as_deref());
+                if let Reach::Solved(q) = r {
+                    seed = q;
+                }
                 out.push(r);
             }
         }
         Ok(out)
+    }
+}
+
+/// What a kinematics node's answer for one pose means for a path through it.
+pub(super) fn reach_of(status: &IkStatusMsg, joints: Option<&[f64]>) -> Reach {
+    match (status, joints) {
+        (IkStatusMsg::Exact, Some(j)) if j.len() == 6 => {
+            let mut q = [0.0; 6];
+            q.copy_from_slice(j);
+            Reach::Solved(q)
+        }
+        (IkStatusMsg::Unreachable { distance_m }, _) => Reach::OutOfReach(*distance_m),
+        (IkStatusMsg::NoAdmissible { reason: Rejection::JointLimits }, _) => Reach::JointLimits,
+        (IkStatusMsg::NoAdmissible { reason: Rejection::Configuration }, _) => Reach::ConfigurationChange,
+        _ => Reach::Failed,
     }
 }
 
