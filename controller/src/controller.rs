@@ -81,6 +81,23 @@ pub struct Snapshot {
     pub stopping: Option<StopCause>,
     /// The cause that must be reset before motion resumes.
     pub latched: Option<StopCause>,
+    /// The safety inputs have not been reported within `safety_io_timeout_ms`.
+    pub io_silent: bool,
+}
+
+impl Snapshot {
+    /// The safety state in words ([`crate::safety::summary`]).
+    pub fn safety_summary(&self) -> crate::safety::SafetySummary {
+        crate::safety::summary(
+            self.group,
+            self.homed,
+            self.mode,
+            &self.inputs,
+            self.io_silent,
+            self.stopping,
+            self.latched,
+        )
+    }
 }
 
 /// The controller core for one 6-axis arm.
@@ -118,7 +135,7 @@ pub struct Controller<D: Drive> {
     now_ns: u64,
 }
 
-fn deg(v: f64) -> f64 {
+fn rad_of_deg(v: f64) -> f64 {
     v.to_radians()
 }
 
@@ -138,7 +155,7 @@ impl<D: Drive> Controller<D> {
                 message: format!("the controller drives {AXES} axes; the model has {}", model.dof()),
             });
         }
-        let margin = deg(cfg.soft_limit_margin_deg);
+        let margin = rad_of_deg(cfg.soft_limit_margin_deg);
         let mut soft_min = [0.0; AXES];
         let mut soft_max = [0.0; AXES];
         let mut vmax = [0.0; AXES];
@@ -154,8 +171,8 @@ impl<D: Drive> Controller<D> {
             }
         }
         Ok(Self {
-            amax: cfg.acceleration_deg_s2.map(deg),
-            aqs: cfg.quick_stop_deg_s2.map(deg),
+            amax: cfg.acceleration_deg_s2.map(rad_of_deg),
+            aqs: cfg.quick_stop_deg_s2.map(rad_of_deg),
             jac: Matrix6xX::zeros(AXES),
             model,
             cfg,
@@ -330,7 +347,7 @@ impl<D: Drive> Controller<D> {
     /// Targets must lie within the soft limits.
     pub fn move_joints(&mut self, target: &[f64], speed_fraction: f64, now_ns: u64) -> Result<(), CommandError> {
         let t = self.check_joints(target, true)?;
-        if !(speed_fraction > 0.0 && speed_fraction <= 1.0) {
+        if !(speed_fraction >= crate::motion::MIN_SPEED_FRACTION && speed_fraction <= 1.0) {
             return Err(CommandError::BadFraction { what: "speed fraction", value: speed_fraction });
         }
         self.check_can_move("move joints")?;
@@ -344,7 +361,11 @@ impl<D: Drive> Controller<D> {
         let cap = if self.mode == Mode::T1 { self.cfg.t1_tcp_speed_mm_s * 1e-3 * 0.96 } else { f64::INFINITY };
         let model = &self.model;
         let tcp = |q: &[f64; AXES]| model.fk_tcp(q).map(|p| p.translation.vector).unwrap_or_default();
-        self.motion = Motion::Joint(JointMove::plan_capped(self.q, t, v, self.amax, now_ns, cap, tcp));
+        let m = JointMove::plan_capped(self.q, t, v, self.amax, now_ns, cap, tcp);
+        if !(m.duration() <= crate::motion::MAX_MOTION_S) {
+            return Err(CommandError::TooLong { seconds: m.duration(), max: crate::motion::MAX_MOTION_S });
+        }
+        self.motion = Motion::Joint(m);
         self.group = GroupState::Moving;
         Ok(())
     }
@@ -563,7 +584,7 @@ impl<D: Drive> Controller<D> {
                 if self.q[i] > self.soft_max[i] + 1e-4 || self.q[i] < self.soft_min[i] - 1e-4 {
                     return Some(StopCause::SoftLimit { joint: i + 1 });
                 }
-                if (self.q_cmd[i] - self.q[i]).abs() > deg(self.cfg.following_error_deg) {
+                if (self.q_cmd[i] - self.q[i]).abs() > rad_of_deg(self.cfg.following_error_deg) {
                     return Some(StopCause::FollowingError { joint: i + 1 });
                 }
             }
@@ -821,6 +842,7 @@ impl<D: Drive> Controller<D> {
             tcp_speed_m_s: self.tcp_speed,
             stopping: self.stop.map(|s| s.cause),
             latched: self.latched,
+            io_silent: self.now_ns.saturating_sub(self.inputs_ns) > self.io_timeout_ns(),
         }
     }
 }

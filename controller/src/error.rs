@@ -45,13 +45,21 @@ pub enum CommandError {
         /// Values given.
         got: usize,
     },
-    /// A fraction or factor is outside (0, 1].
-    #[error("{what} must be in (0, 1], got {value}")]
+    /// A fraction or factor is outside [`crate::motion::MIN_SPEED_FRACTION`, 1].
+    #[error("{what} must be in [0.001, 1] (MIN_SPEED_FRACTION), got {value}")]
     BadFraction {
         /// Which argument.
         what: &'static str,
         /// The value.
         value: f64,
+    },
+    /// A motion would take longer than [`crate::motion::MAX_MOTION_S`].
+    #[error("the move would take {seconds:.0} s, longer than the limit of {max:.0} s (MAX_MOTION_S): move faster or in steps")]
+    TooLong {
+        /// Its duration (s).
+        seconds: f64,
+        /// The limit (s).
+        max: f64,
     },
     /// A stop cause is still active, so the reset cannot clear it.
     #[error("cannot reset: {0} is still active")]

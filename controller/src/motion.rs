@@ -2,6 +2,13 @@
 
 use crate::AXES;
 
+/// Longest planned motion (s): a joint move, a line, a program. Slower asks are refused,
+/// never run at another speed.
+pub const MAX_MOTION_S: f64 = 600.0;
+
+/// Smallest speed fraction of a joint move (of the joint speeds).
+pub const MIN_SPEED_FRACTION: f64 = 0.001;
+
 /// A synchronised point-to-point joint move: every joint follows the same trapezoidal
 /// profile s(t) ∈ [0, 1] scaled by its own distance, so all arrive together.
 ///
@@ -106,9 +113,10 @@ impl JointMove {
         2.0 * self.ta + self.tc
     }
 
-    /// Total duration (ns, rounded up).
+    /// When the move ends (ns, rounded up; saturating — a move of [`MAX_MOTION_S`] at most
+    /// is accepted, so it never saturates in use).
     pub fn duration_ns(&self) -> u64 {
-        (self.duration() * 1e9).ceil() as u64 + self.t0_ns
+        ((self.duration() * 1e9).ceil() as u64).saturating_add(self.t0_ns)
     }
 
     /// The target.

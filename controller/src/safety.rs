@@ -107,8 +107,40 @@ pub enum StopCause {
     LeaseExpired,
     /// A streamed Cartesian set-point has no IK solution (out of reach or past a limit).
     Unreachable,
+    /// A joint solution from the network failed the controller's check before use.
+    RejectedSolution {
+        /// Which check.
+        check: SolutionCheck,
+    },
     /// The stop command.
     UserStop,
+}
+
+/// The checks every joint solution from the network passes before the controller uses
+/// it (`docs/reliability.md`, "Verify before moving").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SolutionCheck {
+    /// FK of the solution is not the pose asked (within the solvers' tolerance).
+    Pose,
+    /// A joint is outside its range.
+    JointLimit,
+    /// A joint would move further from the previous set-point than its speed allows.
+    JointStep,
+    /// Not a solution of the robot (wrong joint count, not finite, fewer answers than asked).
+    Shape,
+}
+
+impl SolutionCheck {
+    /// The check's name (`joint-step`).
+    pub fn name(self) -> &'static str {
+        match self {
+            SolutionCheck::Pose => "pose",
+            SolutionCheck::JointLimit => "joint-limit",
+            SolutionCheck::JointStep => "joint-step",
+            SolutionCheck::Shape => "shape",
+        }
+    }
 }
 
 impl StopCause {
@@ -138,6 +170,7 @@ impl StopCause {
             | Workspace
             | LeaseExpired
             | Unreachable
+            | RejectedSolution { .. }
             | UserStop => StopCategory::Cat2,
         }
     }
@@ -167,7 +200,37 @@ impl StopCause {
             DriveFault { joint, fault } => format!("drive {joint}: {fault:?} fault"),
             LeaseExpired => "control lease expired".into(),
             Unreachable => "a streamed pose has no IK solution".into(),
+            RejectedSolution { check } => match check {
+                SolutionCheck::Pose => "a remote IK solution is not the pose asked".into(),
+                SolutionCheck::JointLimit => "a remote IK solution is past a joint limit".into(),
+                SolutionCheck::JointStep => "a remote IK solution jumps faster than the joints can move".into(),
+                SolutionCheck::Shape => "a remote IK answer is not a solution of this robot".into(),
+            },
             UserStop => "stop command".into(),
+        }
+    }
+
+    /// The cause's name as on the wire (`emergency-stop`, `soft-limit`).
+    pub fn name(&self) -> &'static str {
+        use StopCause::*;
+        match self {
+            EmergencyStop => "emergency-stop",
+            EnablingReleased => "enabling-released",
+            EnablingPanic => "enabling-panic",
+            LightCurtain => "light-curtain",
+            DoorOpen => "door-open",
+            SafetyIoSilent => "safety-io-silent",
+            SetpointWatchdog => "setpoint-watchdog",
+            IkPipelineWatchdog => "ik-pipeline-watchdog",
+            SoftLimit { .. } => "soft-limit",
+            Workspace => "workspace",
+            TcpSpeed => "tcp-speed",
+            FollowingError { .. } => "following-error",
+            DriveFault { .. } => "drive-fault",
+            LeaseExpired => "lease-expired",
+            Unreachable => "unreachable",
+            RejectedSolution { .. } => "rejected-solution",
+            UserStop => "user-stop",
         }
     }
 }
@@ -175,6 +238,98 @@ impl StopCause {
 impl std::fmt::Display for StopCause {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(&self.describe())
+    }
+}
+
+/// One input that forbids motion now: what it is, and what clears it (words for people,
+/// shown by the pendant and the command line as the controller's own).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Interlock {
+    /// What it is ("cage door open").
+    pub what: &'static str,
+    /// What clears it ("close the cage door (AUTO)").
+    pub next: &'static str,
+}
+
+/// Every input that forbids motion in `mode` now, in the order of [`input_cause`]'s checks.
+///
+/// # Example
+/// ```
+/// use zenarm_controller::safety::{interlocks, Mode, SafetyInputs};
+/// let open = SafetyInputs { door_closed: false, ..SafetyInputs::all_clear() };
+/// assert_eq!(interlocks(&open, Mode::Auto).map(|i| i.what).collect::<Vec<_>>(), ["cage door open"]);
+/// assert_eq!(interlocks(&open, Mode::T1).count(), 0); // the door guards AUTO only
+/// ```
+pub fn interlocks(i: &SafetyInputs, mode: Mode) -> impl Iterator<Item = Interlock> {
+    let all = [
+        (i.estop_pressed, "emergency stop pressed", "release the emergency stop"),
+        (i.enabling == Enabling::Panic, "enabling device squeezed (panic)", "let go of the enabling device"),
+        (mode == Mode::T1 && i.enabling == Enabling::Released, "enabling device released", "hold the enabling device (T1)"),
+        (mode == Mode::Auto && !i.door_closed, "cage door open", "close the cage door (AUTO)"),
+        (mode == Mode::Auto && !i.light_curtain_clear, "light curtain interrupted", "clear the light curtain (AUTO)"),
+    ];
+    all.into_iter().filter(|(on, _, _)| *on).map(|(_, what, next)| Interlock { what, next })
+}
+
+/// The safety state for people: a level and a sentence of what it is and what to do.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SafetySummary {
+    /// `ok` (motion allowed), `info` (nothing wrong, e.g. drives off), `stopping`,
+    /// `stopped` (a latched stop: reset needed) or `input` (an input forbids motion).
+    pub level: &'static str,
+    /// What it is and what to do, naming the pendant's buttons.
+    pub text: String,
+}
+
+/// The safety state of a snapshot in words: which cause stopped the robot, which input
+/// forbids motion, and the next step.
+///
+/// # Example
+/// ```
+/// use zenarm_controller::safety::{summary, Mode, SafetyInputs, StopCause};
+/// use zenarm_controller::group::GroupState;
+/// let pressed = SafetyInputs { estop_pressed: true, ..SafetyInputs::all_clear() };
+/// let s = summary(GroupState::ErrorStop, true, Mode::T1, &pressed, false, None, Some(StopCause::EmergencyStop));
+/// assert_eq!(s.text, "Stopped: emergency stop pressed. Release the emergency stop, then press Reset.");
+/// ```
+pub fn summary(
+    group: crate::group::GroupState,
+    homed: bool,
+    mode: Mode,
+    inputs: &SafetyInputs,
+    io_silent: bool,
+    stopping: Option<StopCause>,
+    latched: Option<StopCause>,
+) -> SafetySummary {
+    let mut blocked: Vec<Interlock> = interlocks(inputs, mode).collect();
+    if io_silent {
+        blocked.insert(0, Interlock { what: "safety inputs silent", next: "start the safety I/O (its messages stopped)" });
+    }
+    let todo = || blocked.iter().map(|b| b.next).collect::<Vec<_>>().join(" and ");
+    let s = |level, text| SafetySummary { level, text };
+    if let Some(c) = stopping {
+        return s("stopping", format!("Stopping: {c}."));
+    }
+    if let Some(c) = latched {
+        return s(
+            "stopped",
+            if blocked.is_empty() {
+                format!("Stopped: {c}. The inputs are clear: press Reset.")
+            } else {
+                let mut t = todo();
+                t[..1].make_ascii_uppercase();
+                format!("Stopped: {c}. {t}, then press Reset.")
+            },
+        );
+    }
+    if !blocked.is_empty() {
+        let what = blocked.iter().map(|b| b.what).collect::<Vec<_>>().join("; ");
+        return s("input", format!("Motion not allowed: {what}. To move: {}.", todo()));
+    }
+    match group {
+        crate::group::GroupState::Disabled => s("info", "Safe: drives off. Press Power on.".into()),
+        _ if !homed => s("info", "Safety inputs clear. Not homed: press Home.".into()),
+        _ => s("ok", "Safety inputs clear: the robot may move.".into()),
     }
 }
 

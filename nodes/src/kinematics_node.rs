@@ -9,9 +9,20 @@
 //! Several nodes with different solvers can run at once; a client asks one by name or
 //! all of them with `kin/*/ik`. A malformed request gets `reply_err` with an
 //! [`ErrorReply`] saying what was wrong; it never stops the node.
+//!
+//! **Bounded work** (`docs/reliability.md`): every request is bounded by the wire before it
+//! is solved (poses per batch, the iterative time budget ≤ 50 ms); IK runs off the zenoh
+//! event loop on at most [`workers`] threads, first come first served, with at most
+//! [`MAX_PENDING`] requests in hand (more are answered `busy` at once); a batch stops
+//! after [`MAX_BATCH_SOLVE_MS`] and answers the poses solved so far (`partial`). One
+//! client cannot hold the node: the longest a request waits is the pending ones' bounded
+//! work shared by the workers.
 
 use std::sync::Arc;
-use std::time::Instant;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+use zenarm_wire::limits::MAX_BATCH_SOLVE_MS;
 
 use zenarm_kinematics::RobotModel;
 use zenarm_kinematics::ik::{IkSolver, analytic::AnalyticSolver, iterative::IterativeSolver};
@@ -52,20 +63,36 @@ impl SolverKind {
     }
 }
 
+/// Requests in hand (solving or waiting for a worker), at most.
+pub const MAX_PENDING: usize = 64;
+
+/// Threads that solve at once: the machine's cores, 1 to 8.
+pub fn workers() -> usize {
+    std::thread::available_parallelism().map_or(2, |n| n.get()).clamp(1, 8)
+}
+
 fn json_encoding<M: Message>() -> Encoding {
     Encoding::from(encoding_of::<M>())
 }
 
 async fn reply_ok<M: Message>(q: &Query, m: &M) {
     let key = q.key_expr().clone();
-    if let Err(e) = q.reply(key, encode(m)).encoding(json_encoding::<M>()).await {
+    let b = match encode(m) {
+        Ok(b) => b,
+        Err(e) => return reply_code(q, ErrorReply::new(ErrorCode::Internal, e.to_string())).await,
+    };
+    if let Err(e) = q.reply(key, b).encoding(json_encoding::<M>()).await {
         eprintln!("kinematics node: reply failed: {e}");
     }
 }
 
 async fn reply_error(q: &Query, e: &DecodeError) {
-    let m = ErrorReply::from_decode(e);
-    if let Err(e) = q.reply_err(encode(&m)).encoding(json_encoding::<ErrorReply>()).await {
+    reply_code(q, ErrorReply::from_decode(e)).await;
+}
+
+async fn reply_code(q: &Query, m: ErrorReply) {
+    let Ok(b) = encode(&m) else { return };
+    if let Err(e) = q.reply_err(b).encoding(json_encoding::<ErrorReply>()).await {
         eprintln!("kinematics node: error reply failed: {e}");
     }
 }
@@ -109,6 +136,11 @@ pub fn handle_fk(solver: &dyn IkSolver, bytes: &[u8]) -> Result<FkReply, DecodeE
 pub fn handle_ik(solver: &dyn IkSolver, bytes: &[u8]) -> Result<IkReply, DecodeError> {
     let r: IkRequest = decode(bytes)?;
     let target = r.pose.to_pose()?;
+    if let Some(w) = &r.options.weights {
+        if w.len() != solver.model().dof() {
+            return Err(DecodeError::invalid("options.weights", format!("needs {} values, got {}", solver.model().dof(), w.len())));
+        }
+    }
     check_joints(solver.model(), &r.current, "current")?;
     let o = r.options.to_options();
     let t0 = Instant::now();
@@ -116,15 +148,15 @@ pub fn handle_ik(solver: &dyn IkSolver, bytes: &[u8]) -> Result<IkReply, DecodeE
     Ok(IkReply::from_result(&res, t0.elapsed().as_secs_f64() * 1e6))
 }
 
-/// Answers one batch request.
+/// Answers one batch request: the poses in order, until [`MAX_BATCH_SOLVE_MS`] has passed
+/// (then `partial`, with the poses solved so far — at least one).
 pub fn handle_ik_batch(solver: &dyn IkSolver, bytes: &[u8]) -> Result<IkBatchReply, DecodeError> {
+    handle_ik_batch_within(solver, bytes, Duration::from_secs_f64(MAX_BATCH_SOLVE_MS * 1e-3))
+}
+
+/// [`handle_ik_batch`] with another time limit.
+pub fn handle_ik_batch_within(solver: &dyn IkSolver, bytes: &[u8], limit: Duration) -> Result<IkBatchReply, DecodeError> {
     let r: IkBatchRequest = decode(bytes)?;
-    if r.poses.len() > MAX_BATCH {
-        return Err(DecodeError::Invalid {
-            field: "poses".into(),
-            message: format!("at most {MAX_BATCH} poses per request, got {}", r.poses.len()),
-        });
-    }
     check_joints(solver.model(), &r.seed, "seed")?;
     let targets = r
         .poses
@@ -138,7 +170,12 @@ pub fn handle_ik_batch(solver: &dyn IkSolver, bytes: &[u8]) -> Result<IkBatchRep
     let t0 = Instant::now();
     let mut seed = r.seed.clone();
     let mut results = Vec::with_capacity(targets.len());
+    let mut partial = false;
     for t in &targets {
+        if !results.is_empty() && t0.elapsed() > limit {
+            partial = true;
+            break;
+        }
         let res = solver.solve(t, &seed, &o);
         let joints = res.chosen_joints().map(<[f64]>::to_vec);
         if r.chain {
@@ -148,7 +185,50 @@ pub fn handle_ik_batch(solver: &dyn IkSolver, bytes: &[u8]) -> Result<IkBatchRep
         }
         results.push(IkBatchItem { status: IkStatusMsg::from_status(&res.status), joints });
     }
-    Ok(IkBatchReply { v: VERSION, solver: solver.name().into(), results, time_us: t0.elapsed().as_secs_f64() * 1e6 })
+    Ok(IkBatchReply {
+        v: VERSION,
+        solver: solver.name().into(),
+        results,
+        partial,
+        time_us: t0.elapsed().as_secs_f64() * 1e6,
+    })
+}
+
+/// The requests in hand and the workers: a request waits for a worker in arrival order.
+struct Work {
+    pending: AtomicUsize,
+    workers: tokio::sync::Semaphore,
+}
+
+impl Work {
+    /// Solves `f` on a worker and answers `q`, unless too many requests are in hand.
+    fn take<R: Message + Send + Sync + 'static>(
+        self: &Arc<Self>,
+        q: Query,
+        f: impl FnOnce() -> Result<R, DecodeError> + Send + 'static,
+    ) {
+        if self.pending.fetch_add(1, Ordering::AcqRel) >= MAX_PENDING {
+            self.pending.fetch_sub(1, Ordering::AcqRel);
+            tokio::spawn(async move {
+                let m = ErrorReply::new(ErrorCode::Busy, format!("the kinematics node has {MAX_PENDING} requests in hand (MAX_PENDING): ask again"));
+                reply_code(&q, m).await;
+            });
+            return;
+        }
+        let work = self.clone();
+        tokio::spawn(async move {
+            let out = match work.workers.acquire().await {
+                Ok(_permit) => tokio::task::spawn_blocking(f).await,
+                Err(_) => return,
+            };
+            match out {
+                Ok(Ok(r)) => reply_ok(&q, &r).await,
+                Ok(Err(e)) => reply_error(&q, &e).await,
+                Err(e) => reply_code(&q, ErrorReply::new(ErrorCode::Internal, format!("solver task failed: {e}"))).await,
+            }
+            work.pending.fetch_sub(1, Ordering::AcqRel);
+        });
+    }
 }
 
 /// Runs a kinematics node on `session` until `shutdown` resolves.
@@ -166,12 +246,14 @@ pub async fn run(
     let ik = session.declare_queryable(keys::kin(robot, name, KinService::Ik)).await?;
     let batch = session.declare_queryable(keys::kin(robot, name, KinService::IkBatch)).await?;
     let _token = session.liveliness().declare_token(keys::alive(robot, &format!("kin-{name}"))).await?;
+    let work = Arc::new(Work { pending: AtomicUsize::new(0), workers: tokio::sync::Semaphore::new(workers()) });
     tokio::pin!(shutdown);
     loop {
         tokio::select! {
             _ = &mut shutdown => break,
             q = fk.recv_async() => {
                 let Ok(q) = q else { break };
+                // FK is a few hundred nanoseconds: answered here.
                 match handle_fk(solver.as_ref(), &payload(&q)) {
                     Ok(r) => reply_ok(&q, &r).await,
                     Err(e) => reply_error(&q, &e).await,
@@ -179,22 +261,13 @@ pub async fn run(
             }
             q = ik.recv_async() => {
                 let Ok(q) = q else { break };
-                match handle_ik(solver.as_ref(), &payload(&q)) {
-                    Ok(r) => reply_ok(&q, &r).await,
-                    Err(e) => reply_error(&q, &e).await,
-                }
+                let (s, bytes) = (solver.clone(), payload(&q));
+                work.take(q, move || handle_ik(s.as_ref(), &bytes));
             }
             q = batch.recv_async() => {
                 let Ok(q) = q else { break };
-                // A batch may take milliseconds: solve it off the async threads.
-                let s = solver.clone();
-                let bytes = payload(&q);
-                let out = tokio::task::spawn_blocking(move || handle_ik_batch(s.as_ref(), &bytes)).await;
-                match out {
-                    Ok(Ok(r)) => reply_ok(&q, &r).await,
-                    Ok(Err(e)) => reply_error(&q, &e).await,
-                    Err(e) => reply_error(&q, &DecodeError::Invalid { field: "request".into(), message: format!("solver task failed: {e}") }).await,
-                }
+                let (s, bytes) = (solver.clone(), payload(&q));
+                work.take(q, move || handle_ik_batch(s.as_ref(), &bytes));
             }
         }
     }

@@ -7,13 +7,16 @@
 //! # Layout
 //! | module | what |
 //! |---|---|
-//! | [`net`] | zenoh configuration: peer mode, multicast scouting off, loopback by default |
-//! | [`controller_node`] | the controller node: state, commands, control lease |
-//! | [`kinematics_node`] | the kinematics node: fk, ik, ik_batch queryables and its liveliness token |
+//! | [`net`] | zenoh configuration (from the client library): peer mode, multicast scouting off, loopback by default |
+//! | [`controller_node`] | the controller node: state, commands, control lease, remote IK |
+//! | [`kinematics_node`] | the kinematics node: fk, ik, ik_batch queryables (bounded work) and its liveliness token |
+//! | [`safety_io`] | the simulated safety I/O: publishes the inputs cyclically, changed through `io/sim` |
 
 pub mod controller_node;
 pub mod kinematics_node;
-pub mod net;
+pub mod safety_io;
+
+pub use zenarm_client::net;
 
 /// Errors of the nodes.
 #[derive(Debug, thiserror::Error)]
@@ -28,6 +31,12 @@ pub enum NodeError {
     /// The robot model does not fit the solver.
     #[error("model: {0}")]
     Model(String),
+}
+
+impl From<zenarm_client::net::NetError> for NodeError {
+    fn from(e: zenarm_client::net::NetError) -> Self {
+        NodeError::Zenoh(e.0)
+    }
 }
 
 impl From<zenoh::Error> for NodeError {

@@ -4,8 +4,8 @@
 //!
 //! | module | what |
 //! |---|---|
-//! | [`netem`] | the impairment proxy (delay, jitter, loss, bandwidth, reordering, outages, flapping; TCP and UDP; seeded) |
+//! | [`netem`] | the impairment proxy (the `zenarm-netem` crate, re-exported) (delay, jitter, loss, bandwidth, reordering, outages, flapping; TCP and UDP; seeded) |
 //! | [`scenarios`] | the network scenarios of `docs/network.md`: controller ↔ kinematics node and legacy client ↔ bridge over an impaired link, with their assertions |
 
-pub mod netem;
+pub use zenarm_netem as netem;
 pub mod scenarios;

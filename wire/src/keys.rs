@@ -6,7 +6,8 @@
 //! | `zenarm/<robot>/cmd/<verb>` | queryable | commands, answered ok or a typed error |
 //! | `zenarm/<robot>/stream/joints` | publication by the control holder | joint set-points |
 //! | `zenarm/<robot>/stream/pose` | publication by the control holder | Cartesian set-points |
-//! | `zenarm/<robot>/io/safety` | publication | safety inputs (and their heartbeat) |
+//! | `zenarm/<robot>/io/safety` | publication by the safety I/O | safety inputs (and their heartbeat) |
+//! | `zenarm/<robot>/io/sim` | queryable of the simulated safety I/O | change its inputs |
 //! | `zenarm/<robot>/kin/<solver>/fk` | queryable | forward kinematics |
 //! | `zenarm/<robot>/kin/<solver>/ik` | queryable | inverse kinematics, all solutions |
 //! | `zenarm/<robot>/kin/<solver>/ik_batch` | queryable | many poses in one request |
@@ -88,6 +89,16 @@ pub fn state(robot: &str) -> String {
 /// `zenarm/<robot>/cmd/<verb>`.
 pub fn cmd(robot: &str, verb: &str) -> String {
     format!("{ROOT}/{robot}/cmd/{verb}")
+}
+
+/// `zenarm/<robot>/io/safety`: the safety inputs.
+pub fn io_safety(robot: &str) -> String {
+    format!("{ROOT}/{robot}/io/safety")
+}
+
+/// `zenarm/<robot>/io/sim`: the simulated safety I/O's inputs (a queryable).
+pub fn io_sim(robot: &str) -> String {
+    format!("{ROOT}/{robot}/io/sim")
 }
 
 /// `zenarm/<robot>/stream/joints`.

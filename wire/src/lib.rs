@@ -13,11 +13,15 @@
 //! | module | what |
 //! |---|---|
 //! | [`keys`] | key expressions under `zenarm/<robot>/…` |
-//! | [`msg`] | the messages (versioned serde structs, unknown fields rejected) |
-//! | [`codec`] | bytes ↔ messages with typed errors; the encoding each message declares |
+//! | [`msg`] | the messages, one module per service (versioned serde structs, unknown fields rejected) |
+//! | [`codec`] | bytes ↔ messages with typed errors: objects only, bounds checked, no NaN as `null` |
+//! | [`auth`] | the control lease's secret and the signature of its holder's messages |
+//! | [`limits`] | every bound on what a peer may ask, as named constants |
 
+pub mod auth;
 pub mod codec;
 pub mod keys;
+pub mod limits;
 pub mod msg;
 
-pub use codec::{DecodeError, Message};
+pub use codec::{DecodeError, EncodeError, Message};

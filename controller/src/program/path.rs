@@ -1,7 +1,7 @@
 //! Path geometry: lines, arcs and helices, circles through three points, cubic splines;
 //! each parameterised by its arc length fraction f ∈ [0, 1] (base frame, metres).
 
-use nalgebra::{DMatrix, DVector, Rotation3, Vector3};
+use nalgebra::{Rotation3, Vector3};
 
 /// The orientation between two rotations by slerp: R(f) = R₀ · exp(f · log(R₀ᵀ R₁)).
 pub fn slerp(r0: &Rotation3<f64>, r1: &Rotation3<f64>, f: f64) -> Rotation3<f64> {
@@ -131,6 +131,48 @@ pub enum End {
     Tangent(Vector3<f64>),
 }
 
+/// Solves the tridiagonal system sub[i]·x[i−1] + diag[i]·x[i] + sup[i]·x[i+1] = rhs[i]
+/// in place (the solution replaces `rhs`) in O(n), by the Thomas algorithm — Gaussian
+/// elimination without pivoting, stable for the diagonally dominant spline system
+/// (Golub & Van Loan, *Matrix Computations*, 4th ed., §4.3.6). `work` holds n values.
+/// `None` when a pivot vanishes or the result is not finite.
+///
+/// # Example
+/// ```
+/// use zenarm_controller::program::path::solve_tridiagonal;
+/// // [2 1 0; 1 2 1; 0 1 2] x = [4 8 8]  ⇒  x = [1 2 3]
+/// let mut x = vec![4.0, 8.0, 8.0];
+/// let mut w = vec![0.0; 3];
+/// solve_tridiagonal(&[0.0, 1.0, 1.0], &[2.0, 2.0, 2.0], &[1.0, 1.0, 0.0], &mut x, &mut w).unwrap();
+/// assert!((x[0] - 1.0).abs() < 1e-12 && (x[1] - 2.0).abs() < 1e-12 && (x[2] - 3.0).abs() < 1e-12);
+/// ```
+pub fn solve_tridiagonal(sub: &[f64], diag: &[f64], sup: &[f64], rhs: &mut [f64], work: &mut [f64]) -> Option<()> {
+    let n = rhs.len();
+    if n == 0 || sub.len() < n || diag.len() < n || sup.len() < n || work.len() < n {
+        return None;
+    }
+    // Forward sweep: c'ᵢ = cᵢ / (bᵢ − aᵢ c'ᵢ₋₁), d'ᵢ = (dᵢ − aᵢ d'ᵢ₋₁) / (bᵢ − aᵢ c'ᵢ₋₁).
+    let mut prev_c = 0.0;
+    let mut prev_d = 0.0;
+    for i in 0..n {
+        let pivot = diag[i] - sub[i] * prev_c;
+        if pivot.abs() < 1e-300 {
+            return None;
+        }
+        let c = sup[i] / pivot;
+        let d = (rhs[i] - sub[i] * prev_d) / pivot;
+        work[i] = c;
+        rhs[i] = d;
+        prev_c = c;
+        prev_d = d;
+    }
+    // Back substitution: xᵢ = d'ᵢ − c'ᵢ xᵢ₊₁.
+    for i in (0..n.saturating_sub(1)).rev() {
+        rhs[i] -= work[i] * rhs[i + 1];
+    }
+    rhs.iter().all(|x| x.is_finite()).then_some(())
+}
+
 /// An interpolating cubic spline S(t) through points at chord-length parameters tᵢ, with
 /// a table t ↔ arc length for sampling by distance.
 #[derive(Debug, Clone)]
@@ -170,37 +212,47 @@ impl Spline {
             t[i] = t[i - 1] + (p[i] - p[i - 1]).norm();
         }
         let h: Vec<f64> = (0..n - 1).map(|i| t[i + 1] - t[i]).collect();
-        let mut a = DMatrix::<f64>::zeros(n, n);
+        let k = n - 1;
+        // The tridiagonal matrix (the same for the three axes): sub-, main and
+        // super-diagonal; row 0 and row k are the end conditions.
+        let (mut sub, mut diag, mut sup) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        for i in 1..k {
+            sub[i] = h[i - 1];
+            diag[i] = 2.0 * (h[i - 1] + h[i]);
+            sup[i] = h[i];
+        }
+        match start {
+            End::Natural => diag[0] = 1.0,
+            End::Tangent(_) => {
+                diag[0] = 2.0 * h[0];
+                sup[0] = h[0];
+            }
+        }
+        match end {
+            End::Natural => diag[k] = 1.0,
+            End::Tangent(_) => {
+                sub[k] = h[k - 1];
+                diag[k] = 2.0 * h[k - 1];
+            }
+        }
         let mut m = vec![Vector3::zeros(); n];
+        let mut rhs = vec![0.0; n];
+        let mut work = vec![0.0; n];
         for axis in 0..3 {
-            let mut rhs = DVector::<f64>::zeros(n);
-            a.fill(0.0);
-            for i in 1..n - 1 {
-                a[(i, i - 1)] = h[i - 1];
-                a[(i, i)] = 2.0 * (h[i - 1] + h[i]);
-                a[(i, i + 1)] = h[i];
+            for i in 1..k {
                 rhs[i] = 6.0 * ((p[i + 1][axis] - p[i][axis]) / h[i] - (p[i][axis] - p[i - 1][axis]) / h[i - 1]);
             }
-            match start {
-                End::Natural => a[(0, 0)] = 1.0,
-                End::Tangent(d) => {
-                    a[(0, 0)] = 2.0 * h[0];
-                    a[(0, 1)] = h[0];
-                    rhs[0] = 6.0 * ((p[1][axis] - p[0][axis]) / h[0] - d[axis]);
-                }
-            }
-            let k = n - 1;
-            match end {
-                End::Natural => a[(k, k)] = 1.0,
-                End::Tangent(d) => {
-                    a[(k, k - 1)] = h[k - 1];
-                    a[(k, k)] = 2.0 * h[k - 1];
-                    rhs[k] = 6.0 * (d[axis] - (p[k][axis] - p[k - 1][axis]) / h[k - 1]);
-                }
-            }
-            let x = a.clone().lu().solve(&rhs)?;
+            rhs[0] = match start {
+                End::Natural => 0.0,
+                End::Tangent(d) => 6.0 * ((p[1][axis] - p[0][axis]) / h[0] - d[axis]),
+            };
+            rhs[k] = match end {
+                End::Natural => 0.0,
+                End::Tangent(d) => 6.0 * (d[axis] - (p[k][axis] - p[k - 1][axis]) / h[k - 1]),
+            };
+            solve_tridiagonal(&sub, &diag, &sup, &mut rhs, &mut work)?;
             for i in 0..n {
-                m[i][axis] = x[i];
+                m[i][axis] = rhs[i];
             }
         }
         let mut s = Self { t, p, m, table: Vec::new(), length: 0.0 };

@@ -302,12 +302,12 @@ pub struct Context<'a> {
     pub workspace_mm: Option<([f64; 3], [f64; 3])>,
 }
 
-fn deg(v: f64) -> f64 {
+fn rad_of_deg(v: f64) -> f64 {
     v.to_radians()
 }
 
 fn abc_rotation(abc: [f64; 3]) -> Rotation3<f64> {
-    euler_zyx_to_rotation(EulerZyx { alpha: deg(abc[2]), beta: deg(abc[1]), gamma: deg(abc[0]) })
+    euler_zyx_to_rotation(EulerZyx { alpha: rad_of_deg(abc[2]), beta: rad_of_deg(abc[1]), gamma: rad_of_deg(abc[0]) })
 }
 
 fn rotation_abc(r: &Rotation3<f64>) -> [f64; 3] {
@@ -396,8 +396,11 @@ pub fn plan(program: &Program, ctx: &Context, ik: &mut dyn PathIk) -> Result<Pla
     let mut notes = Vec::new();
     let mut samples: Vec<Sample> = Vec::new();
     let mut segments: Vec<SegmentInfo> = Vec::new();
-    let max_samples = (lim.max_duration_s / lim.dt) as usize;
-    for b in &program.blocks {
+    // Both budgets are checked before a segment allocates anything: a feed of 0.001 mm/min
+    // or an hour's dwell is refused by its size, not found out by running out of memory.
+    let max_samples = ((lim.max_duration_s / lim.dt).max(0.0) as usize).min(MAX_PLAN_SAMPLES);
+    let mut budget = Budget { samples_left: max_samples, path_left: MAX_PATH_SAMPLES, exceeded: false };
+    'blocks: for b in &program.blocks {
         for c in &b.commands {
             let segs = match interpret(b, c, &mut st, model, lim) {
                 Ok(s) => s,
@@ -407,23 +410,20 @@ pub fn plan(program: &Program, ctx: &Context, ik: &mut dyn PathIk) -> Result<Pla
                 }
             };
             for s in segs {
-                if samples.len() > max_samples {
-                    break;
-                }
-                let mut out =
-                    Out { samples: &mut samples, segments: &mut segments, problems: &mut problems, notes: &mut notes };
+                let mut out = Out {
+                    samples: &mut samples,
+                    segments: &mut segments,
+                    problems: &mut problems,
+                    notes: &mut notes,
+                    budget: &mut budget,
+                    max_duration_s: lim.max_duration_s.min(max_samples as f64 * lim.dt),
+                };
                 run_segment(s, &mut st, ctx, ik, &mut out);
+                if budget.exceeded {
+                    break 'blocks; // reported once, with its line: the rest is not planned
+                }
             }
         }
-    }
-    if samples.len() > max_samples {
-        let line = segments.last().map_or(1, |s| s.line);
-        problems.push(Problem {
-            line,
-            col: 1,
-            kind: ProblemKind::TooLong,
-            message: format!("the program runs longer than {:.0} s by here: split it", lim.max_duration_s),
-        });
     }
     if !problems.is_empty() {
         problems.sort_by_key(|p| (p.line, p.col));
@@ -497,7 +497,7 @@ fn interpret(b: &Block, c: &Command, st: &mut St, model: &RobotModel, lim: &Limi
             vec![]
         }
         Command::Tool { d, angles } => {
-            let r = rot_z(deg(angles[0])) * rot_y(deg(angles[1])) * rot_z(deg(angles[2]));
+            let r = rot_z(rad_of_deg(angles[0])) * rot_y(rad_of_deg(angles[1])) * rot_z(rad_of_deg(angles[2]));
             let tool = Pose::from_parts(Translation3::new(d[0] * 1e-3, d[1] * 1e-3, d[2] * 1e-3), r);
             let flange = st.tcp * st.tool.inverse();
             st.tool = tool;
@@ -531,7 +531,7 @@ fn interpret(b: &Block, c: &Command, st: &mut St, model: &RobotModel, lim: &Limi
             let mut q1 = st.q;
             for i in 0..AXES {
                 if let Some(v) = q[i] {
-                    q1[i] = if st.abs { deg(v) } else { q1[i] + deg(v) };
+                    q1[i] = if st.abs { rad_of_deg(v) } else { q1[i] + rad_of_deg(v) };
                 }
             }
             if let Some(k) = model.first_limit_violation(&q1) {
@@ -582,7 +582,7 @@ fn interpret(b: &Block, c: &Command, st: &mut St, model: &RobotModel, lim: &Limi
             let sign = if *clockwise { -1.0 } else { 1.0 };
             let (sweep, end) = match turns_deg {
                 Some(h) => {
-                    let sw = sign * deg(*h);
+                    let sw = sign * rad_of_deg(*h);
                     let mut end = e;
                     end[u] = cen[u] + r0 * (a0 + sw).cos();
                     end[v] = cen[v] + r0 * (a0 + sw).sin();
@@ -666,6 +666,17 @@ fn interpret(b: &Block, c: &Command, st: &mut St, model: &RobotModel, lim: &Limi
             let (p, r) = target(st, to);
             st.tcp = Pose::from_parts(Translation3::from(p), r);
             if let Some(s) = &mut st.spline {
+                if s.points.len() >= MAX_SPLINE_POINTS {
+                    return Err(Problem {
+                        line,
+                        col,
+                        kind: ProblemKind::TooLong,
+                        message: format!(
+                            "the spline of line {} has more than {MAX_SPLINE_POINTS} points (MAX_SPLINE_POINTS): split it",
+                            s.line
+                        ),
+                    });
+                }
                 s.points.push(p);
             }
             vec![]
@@ -711,17 +722,84 @@ fn inside(ws: &([f64; 3], [f64; 3]), p: &Vector3<f64>) -> bool {
     (0..3).all(|i| p[i] * 1e3 >= ws.0[i] - 1e-6 && p[i] * 1e3 <= ws.1[i] + 1e-6)
 }
 
+/// Most set-points of a plan, whatever the control period: with [`Limits::max_duration_s`]
+/// it bounds a plan's memory (a sample is ~140 bytes: 600 000 are ~84 MB).
+pub const MAX_PLAN_SAMPLES: usize = 600_000;
+
+/// Most geometric samples of a program's Cartesian paths (each is solved by the IK in the
+/// check): 1 000 000 bound the check's work (~2 s of closed-form IK) and memory.
+pub const MAX_PATH_SAMPLES: usize = 1_000_000;
+
+/// Most points of one spline (G801 … G802): the fit is O(n), its arc-length table 64 n.
+pub const MAX_SPLINE_POINTS: usize = 10_000;
+
+/// What a plan may still take.
+struct Budget {
+    samples_left: usize,
+    path_left: usize,
+    exceeded: bool,
+}
+
 /// Everything a segment appends to the plan.
 struct Out<'a> {
     samples: &'a mut Vec<Sample>,
     segments: &'a mut Vec<SegmentInfo>,
     problems: &'a mut Vec<Problem>,
     notes: &'a mut Vec<Problem>,
+    budget: &'a mut Budget,
+    max_duration_s: f64,
 }
 
 impl Out<'_> {
     fn problem(&mut self, line: usize, col: usize, kind: ProblemKind, message: String) {
         self.problems.push(Problem { line, col, kind, message });
+    }
+
+    /// Takes `n` set-points (of `seconds`) from the budget, or reports the program too long
+    /// at this line (once) and takes nothing.
+    fn take_samples(&mut self, n: f64, seconds: f64, line: usize, col: usize) -> bool {
+        if n.is_finite() && n >= 0.0 && n <= self.budget.samples_left as f64 {
+            self.budget.samples_left -= n as usize;
+            return true;
+        }
+        self.budget.exceeded = true;
+        self.problem(
+            line,
+            col,
+            ProblemKind::TooLong,
+            format!(
+                "this block takes {}: the program would run longer than {:.0} s by here (MAX_MOTION_S, MAX_PLAN_SAMPLES); raise the feed or split the program",
+                human_seconds(seconds),
+                self.max_duration_s,
+            ),
+        );
+        false
+    }
+
+    /// Takes `n` geometric samples from the check's budget, or reports the path too long.
+    fn take_path(&mut self, n: usize, line: usize, col: usize) -> bool {
+        if n <= self.budget.path_left {
+            self.budget.path_left -= n;
+            return true;
+        }
+        self.budget.exceeded = true;
+        self.problem(
+            line,
+            col,
+            ProblemKind::TooLong,
+            format!("the program's paths are too long to check by here (more than {MAX_PATH_SAMPLES} samples, MAX_PATH_SAMPLES): split it"),
+        );
+        false
+    }
+}
+
+fn human_seconds(s: f64) -> String {
+    if !s.is_finite() {
+        "forever".into()
+    } else if s >= 3600.0 {
+        format!("{:.1} h", s / 3600.0)
+    } else {
+        format!("{s:.1} s")
     }
 }
 
@@ -769,6 +847,9 @@ fn run_segment(s: Seg, st: &mut St, ctx: &Context, ik: &mut dyn PathIk, out: &mu
         .collect();
     match s {
         Seg::Dwell { line, seconds } => {
+            if !out.take_samples((seconds / dt).round(), seconds, line, 1) {
+                return;
+            }
             let n = (seconds / dt).round() as usize;
             let tcp = model.fk(&st.q).map(|p| (p * st.tool).translation.vector).unwrap_or_default();
             let seg = out.segments.len() as u32;
@@ -798,6 +879,9 @@ fn run_segment(s: Seg, st: &mut St, ctx: &Context, ik: &mut dyn PathIk, out: &mu
             let tcp_of = |q: &[f64; AXES]| model.fk(q).map(|p| (p * st.tool).translation.vector).unwrap_or_default();
             let v = lim.joint_speed.map(|v| v * fraction);
             let m = JointMove::plan_capped(q0, q1, v, lim.joint_accel, 0, lim.tcp_speed_cap_mm_s * 1e-3, tcp_of);
+            if !out.take_samples((m.duration() / dt).ceil().max(1.0), m.duration(), line, col) {
+                return;
+            }
             let n = (m.duration() / dt).ceil().max(1.0) as usize;
             let planned: Vec<[f64; AXES]> =
                 (1..=n).map(|k| if k == n { q1 } else { m.sample((k as f64 * dt * 1e9) as u64).0 }).collect();
@@ -836,6 +920,9 @@ fn run_segment(s: Seg, st: &mut St, ctx: &Context, ik: &mut dyn PathIk, out: &mu
             let n = ((len / 1e-3).ceil().max((theta / 1f64.to_radians()).ceil()).max(8.0) as usize
                 * seg.max(1) as usize)
                 .min(200_000);
+            if !out.take_path(n + 1, line, col) {
+                return;
+            }
             let pose_at = |f: f64| Pose::from_parts(Translation3::from(geo.at(f)), slerp(&r0, &r1, f));
             let tcps: Vec<Pose> = (0..=n).map(|k| pose_at(k as f64 / n as f64)).collect();
             let flanges: Vec<Pose> = tcps[1..].iter().map(|p| p * tool_inv).collect();
@@ -979,6 +1066,10 @@ fn run_segment(s: Seg, st: &mut St, ctx: &Context, ik: &mut dyn PathIk, out: &mu
                 t[k + 1] = t[k] + if sum > 1e-12 { 2.0 * ds / sum } else { (2.0 * ds / a_max).sqrt() };
             }
             let total = t[n];
+            if !out.take_samples((total / dt).ceil().max(1.0), total, line, col) {
+                st.q = qs[n];
+                return;
+            }
             let steps = (total / dt).ceil().max(1.0) as usize;
             let segi = out.segments.len() as u32;
             let first = out.samples.len();

@@ -69,7 +69,7 @@ pub fn by_name_as(name: &str, c: Convention) -> Option<RobotModel> {
     }
 }
 
-fn deg(d: f64) -> f64 {
+fn rad_of_deg(d: f64) -> f64 {
     d.to_radians()
 }
 
@@ -77,7 +77,7 @@ fn revolute(name: &str, min_deg: f64, max_deg: f64, speed_deg_s: f64) -> Joint {
     Joint {
         name: name.into(),
         kind: JointKind::Revolute,
-        limits: JointLimits { min: deg(min_deg), max: deg(max_deg), max_speed: deg(speed_deg_s) },
+        limits: JointLimits { min: rad_of_deg(min_deg), max: rad_of_deg(max_deg), max_speed: rad_of_deg(speed_deg_s) },
     }
 }
 

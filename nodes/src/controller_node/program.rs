@@ -3,8 +3,8 @@
 //! only when the check passes — runs it through the remote-IK pipeline; the feed hold
 //! (`cmd/pause`, `cmd/resume`, `cmd/abort`) acts on it; `program` reports its progress.
 
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use nalgebra::Vector3;
@@ -12,18 +12,18 @@ use zenarm_controller::group::GroupState;
 use zenarm_controller::program::plan::{SegmentKind, Target};
 use zenarm_controller::program::{Context, Limits, PathIk, Plan, Problem, ProblemKind, Program, Reach, plan};
 use zenarm_controller::safety::Mode;
+use zenarm_kinematics::Pose;
 use zenarm_kinematics::ik::Rejection;
-use zenarm_kinematics::{Pose, RobotModel};
-use zenarm_wire::codec::{decode, encode};
+use zenarm_wire::codec::encode;
 use zenarm_wire::keys;
 use zenarm_wire::msg::*;
 use zenoh::Session;
-use zenoh::query::Query;
 
-use super::{PathPoint, Pipe, Shared, batch_within, json, start_path};
+use super::commands::Node;
+use super::pipeline::{PathPoint, PathSource, batch_request, batch_within, start_path};
 
 /// The program being run (or the last one), for its status.
-pub(super) struct Running {
+pub(crate) struct Running {
     name: String,
     plan: Arc<Plan>,
     /// Ideal flange positions of the Cartesian samples (None for joint moves and dwells).
@@ -47,21 +47,18 @@ impl PathIk for RemoteIk {
     fn solve_path(&mut self, poses: &[Pose], seed: &[f64; 6]) -> Result<Vec<Reach>, String> {
         let mut out = Vec::with_capacity(poses.len());
         let mut seed = *seed;
-        for chunk in poses.chunks(2000) {
-            let req = IkBatchRequest {
-                v: VERSION,
-                poses: chunk.iter().map(PoseMsg::from_pose).collect(),
-                seed: seed.to_vec(),
-                chain: true,
-                options: IkOptionsMsg { keep_configuration: true, ..Default::default() },
-            };
+        let mut from = 0;
+        while from < poses.len() {
+            let chunk = &poses[from..(from + super::pipeline::MAX_BATCH).min(poses.len())];
+            let req = batch_request(chunk.iter().map(PoseMsg::from_pose).collect(), seed);
             let t = Instant::now();
             let reply = self
                 .handle
                 .block_on(batch_within(&self.session, &self.key, &req, Duration::from_secs(5)))
                 .ok_or_else(|| format!("no kinematics node answered on {}", self.key))?;
             self.last_rtt = t.elapsed();
-            if reply.results.len() != chunk.len() {
+            // A partial reply (the node's time per batch ran out) goes on from where it ended.
+            if reply.results.is_empty() || reply.results.len() > chunk.len() || (!reply.partial && reply.results.len() != chunk.len()) {
                 return Err(format!("the kinematics node answered {} of {} poses", reply.results.len(), chunk.len()));
             }
             for item in &reply.results {
@@ -71,13 +68,47 @@ impl PathIk for RemoteIk {
                 }
                 out.push(r);
             }
+            from += reply.results.len();
         }
         Ok(out)
     }
 }
 
+/// A plan as a path of the pipeline: its samples, read as they are needed.
+struct PlanPath {
+    plan: Arc<Plan>,
+    /// Where each run of poses or joints ends, in order.
+    runs: Vec<usize>,
+}
+
+impl PlanPath {
+    fn new(plan: Arc<Plan>) -> Self {
+        let is_pose = |i: usize| matches!(plan.samples[i].target, Target::Flange(_));
+        let n = plan.samples.len();
+        let runs = (1..=n).filter(|&i| i == n || is_pose(i) != is_pose(i - 1)).collect();
+        Self { plan, runs }
+    }
+}
+
+impl PathSource for PlanPath {
+    fn len(&self) -> usize {
+        self.plan.samples.len()
+    }
+    fn point(&self, i: usize) -> PathPoint {
+        match self.plan.samples.get(i).map(|s| s.target) {
+            Some(Target::Flange(f)) => PathPoint::Pose(PoseMsg::from_pose(&f)),
+            Some(Target::Joints(q)) => PathPoint::Joints(q),
+            None => PathPoint::Joints(self.plan.end_joints),
+        }
+    }
+    fn run_end(&self, i: usize) -> usize {
+        let k = self.runs.partition_point(|&e| e <= i);
+        self.runs.get(k).copied().unwrap_or(self.len())
+    }
+}
+
 /// What a kinematics node's answer for one pose means for a path through it.
-pub(super) fn reach_of(status: &IkStatusMsg, joints: Option<&[f64]>) -> Reach {
+pub(crate) fn reach_of(status: &IkStatusMsg, joints: Option<&[f64]>) -> Reach {
     match (status, joints) {
         (IkStatusMsg::Exact, Some(j)) if j.len() == 6 => {
             let mut q = [0.0; 6];
@@ -96,58 +127,28 @@ fn problem_msg(p: &Problem) -> ProblemMsg {
     ProblemMsg { line: p.line, col: p.col, kind, message: p.message.clone() }
 }
 
-pub(super) async fn reply(q: &Query, r: &ProgramReply) {
-    let _ = q.reply(q.key_expr().clone(), encode(r)).encoding(json::<ProgramReply>()).await;
-}
-
-/// Everything `cmd/program` needs from the node.
-pub(super) struct ProgramCtx {
-    pub session: Session,
-    pub robot: String,
-    pub model: RobotModel,
-    pub shared: Arc<Shared>,
-    pub solver: Arc<Mutex<String>>,
-    pub pipe: std::sync::mpsc::SyncSender<Pipe>,
-    pub lookahead: usize,
-    pub cfg: zenarm_controller::config::ControllerConfig,
-    pub running: Arc<Mutex<Option<Running>>>,
-    /// A program or line is being planned: a second one waits its turn by being refused.
-    pub planning: Arc<AtomicBool>,
-}
-
-/// `cmd/program`: answers the query itself (planning may take a while; the node's loop
-/// goes on publishing state meanwhile).
-pub(super) async fn handle(ctx: Arc<ProgramCtx>, q: Query, req: ProgramRequest, id: u64) {
-    if ctx.planning.swap(true, Ordering::AcqRel) {
-        reply(&q, &ProgramReply::err("refused", "another motion is being planned")).await;
-        return;
-    }
-    let r = check_and_start(&ctx, &req, id).await;
-    ctx.planning.store(false, Ordering::Release);
-    reply(&q, &r).await;
-}
-
-async fn check_and_start(ctx: &ProgramCtx, req: &ProgramRequest, id: u64) -> ProgramReply {
+/// Parses, plans and checks a program; unless `check_only`, starts it.
+pub(crate) async fn check_and_start(ctx: &Node, req: &ProgramRequest, id: u64) -> ProgramReply {
     let program = match Program::parse(&req.text) {
         Ok(p) => p,
         Err(e) => {
             let p = Problem { line: e.line, col: e.col, kind: ProblemKind::Syntax, message: e.message };
-            let mut r = ProgramReply::err("check-failed", format!("{}: {p}", req.name));
+            let mut r = ProgramReply::err(ReplyCode::CheckFailed, format!("{}: {p}", req.name));
             r.problems = vec![problem_msg(&p)];
             return r;
         }
     };
-    let Some((snap, _, _)) = ctx.shared.snapshot.lock().ok().and_then(|g| g.clone()) else {
-        return ProgramReply::err("refused", "the controller has not started yet");
+    let Some(snap) = ctx.shared.snapshot() else {
+        return ProgramReply::err(ReplyCode::Refused, "the controller has not started yet");
     };
     if !snap.homed {
-        return ProgramReply::err("refused", "home the robot first: a program is planned from the current joints");
+        return ProgramReply::err(ReplyCode::Refused, "home the robot first: a program is planned from the current joints");
     }
     if !req.check_only && snap.group != GroupState::Standby {
-        return ProgramReply::err("refused", format!("a program needs the robot in standby (it is {:?})", snap.group));
+        return ProgramReply::err(ReplyCode::Refused, format!("a program needs the robot in standby (it is {:?})", snap.group));
     }
     let limits = Limits::for_controller(&ctx.model, &ctx.cfg, snap.mode == Mode::T1);
-    let solver = ctx.solver.lock().map(|s| s.clone()).unwrap_or_else(|_| "analytic".into());
+    let solver = ctx.solver_name();
     let key = keys::kin(&ctx.robot, &solver, keys::KinService::IkBatch);
     let mut ik = RemoteIk {
         session: ctx.session.clone(),
@@ -164,13 +165,13 @@ async fn check_and_start(ctx: &ProgramCtx, req: &ProgramRequest, id: u64) -> Pro
     .await;
     let (result, rtt) = match planned {
         Ok(x) => x,
-        Err(e) => return ProgramReply::err("internal", format!("planning failed: {e}")),
+        Err(e) => return ProgramReply::err(ReplyCode::Internal, format!("planning failed: {e}")),
     };
     let p = match result {
         Ok(p) => p,
         Err(problems) => {
             let mut r = ProgramReply::err(
-                "check-failed",
+                ReplyCode::CheckFailed,
                 format!("{}: {} problem(s); nothing moved", req.name, problems.len()),
             );
             r.problems = problems.iter().map(problem_msg).collect();
@@ -198,19 +199,11 @@ async fn check_and_start(ctx: &ProgramCtx, req: &ProgramRequest, id: u64) -> Pro
         return r;
     }
     // The robot may have moved while we planned: the plan starts where it was.
-    let now = ctx.shared.snapshot.lock().ok().and_then(|g| g.as_ref().map(|(s, _, _)| (s.group, s.joints)));
+    let now = ctx.shared.snapshot().map(|s| (s.group, s.joints));
     match now {
         Some((GroupState::Standby, q)) if q.iter().zip(&start).all(|(a, b)| (a - b).abs() < 1e-4) => {}
-        _ => return ProgramReply::err("refused", "the robot moved while the program was being checked: run it again"),
+        _ => return ProgramReply::err(ReplyCode::Refused, "the robot moved while the program was being checked: run it again"),
     }
-    let targets: Vec<PathPoint> = p
-        .samples
-        .iter()
-        .map(|s| match s.target {
-            Target::Flange(f) => PathPoint::Pose(PoseMsg::from_pose(&f)),
-            Target::Joints(q) => PathPoint::Joints(q),
-        })
-        .collect();
     let flange = p
         .samples
         .iter()
@@ -234,8 +227,9 @@ async fn check_and_start(ctx: &ProgramCtx, req: &ProgramRequest, id: u64) -> Pro
             done: None,
         });
     }
-    if !start_path(&ctx.session, &key, &ctx.shared, &ctx.pipe, id, ctx.lookahead, Arc::new(targets), start, rtt).await {
-        return ProgramReply::err("refused", "the control thread has stopped");
+    let path: Arc<dyn PathSource> = Arc::new(PlanPath::new(plan));
+    if !start_path(ctx.producer(&key), id, path, start, rtt).await {
+        return ProgramReply::err(ReplyCode::Refused, "the control thread has stopped");
     }
     r.message = Some(format!("{}: running ({} segments, {:.1} s)", req.name, r.segments, r.duration_s));
     r.id = Some(id);
@@ -250,7 +244,7 @@ fn segment_distance(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64
 }
 
 /// The status of the running program from the controller's snapshot; `None` without one.
-pub(super) fn status(ctx: &ProgramCtx) -> Option<ProgramStatusMsg> {
+pub(crate) fn status(ctx: &Node) -> Option<ProgramStatusMsg> {
     let (snap, log, stats) = ctx.shared.snapshot.lock().ok().and_then(|g| g.clone())?;
     let mut g = ctx.running.lock().ok()?;
     let run = g.as_mut()?;
@@ -292,57 +286,54 @@ pub(super) fn status(ctx: &ProgramCtx) -> Option<ProgramStatusMsg> {
     // Strictly after: the snapshot the program started from may be that of the very cycle
     // in which the previous motion ended (its closing stop has that time).
     let cause = log.iter().find(|(t, _)| *t > started).map(|(_, c)| cause_name(c));
+    use ProgramStateMsg as P;
     let state = if !ended {
-        if stats.held && this { "paused" } else { "running" }
+        if stats.held && this { P::Paused } else { P::Running }
     } else if !resting {
-        "running" // the last stop ramp
+        P::Running // the last stop ramp
     } else if run.aborted {
-        "aborted"
+        P::Aborted
     } else if passed >= n && snap.latched.is_none() {
-        "done"
+        P::Done
     } else {
-        "stopped"
+        P::Stopped
     };
     let msg = ProgramStatusMsg {
         v: VERSION,
         id: run.id,
         name: run.name.clone(),
-        state: state.to_string(),
+        state,
         line: seg.map_or(0, |s| s.line),
         segment: if n > 0 { run.plan.samples[i].segment as usize + 1 } else { 0 },
         segments: run.plan.segments.len(),
         elapsed_s: passed as f64 * run.plan.dt,
         total_s: run.plan.duration_s(),
         max_path_dev_mm: run.max_dev_mm,
-        cause: if state == "stopped" { cause.or_else(|| snap.latched.map(|c| cause_name(&c))) } else { None },
+        cause: if state == P::Stopped { cause.or_else(|| snap.latched.map(|c| cause_name(&c))) } else { None },
     };
-    if matches!(state, "done" | "aborted" | "stopped") {
+    if matches!(state, P::Done | P::Aborted | P::Stopped) {
         run.done = Some(msg.clone());
     }
     Some(msg)
 }
 
 /// Publishes the program's status at `rate_hz` until the session closes.
-pub(super) async fn publish(ctx: Arc<ProgramCtx>, rate_hz: f64) {
+pub(crate) async fn publish(ctx: Arc<Node>, rate_hz: f64) {
     let key = keys::program(&ctx.robot);
     let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / rate_hz.clamp(1.0, 1000.0)));
     loop {
         tick.tick().await;
         if let Some(m) = status(&ctx) {
-            if ctx.session.put(&key, encode(&m)).encoding(json::<ProgramStatusMsg>()).await.is_err() {
+            let Ok(b) = encode(&m) else { continue };
+            if ctx.session.put(&key, b).encoding(zenarm_client::ask::encoding::<ProgramStatusMsg>()).await.is_err() {
                 break;
             }
         }
     }
 }
 
-/// Decodes a `cmd/program` payload.
-pub(super) fn request(bytes: &[u8]) -> Result<ProgramRequest, String> {
-    decode::<ProgramRequest>(bytes).map_err(|e| e.to_string())
-}
-
 /// An abort was accepted: the running program ends as `aborted`.
-pub(super) fn note_abort(ctx: &ProgramCtx) {
+pub(crate) fn note_abort(ctx: &Node) {
     if let Ok(mut g) = ctx.running.lock() {
         if let Some(r) = g.as_mut() {
             if r.done.is_none() {
@@ -354,8 +345,5 @@ pub(super) fn note_abort(ctx: &ProgramCtx) {
 
 /// The cause's name as in `state.latched.cause` (`emergency-stop`, `ik-pipeline-watchdog`).
 fn cause_name(c: &zenarm_controller::safety::StopCause) -> String {
-    serde_json::to_value(c)
-        .ok()
-        .and_then(|v| v.get("cause").and_then(|x| x.as_str()).map(str::to_string))
-        .unwrap_or_else(|| c.to_string())
+    c.name().to_string()
 }

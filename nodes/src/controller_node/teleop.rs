@@ -9,25 +9,26 @@
 //! for any motion. A zero twist for 300 ms, or no twist for 100 ms, ends the jog with a
 //! controlled stop (no reset needed). Publish at 20 Hz or more: a twist counts for 100 ms.
 
-use std::sync::atomic::Ordering;
-use std::sync::{Arc, Mutex, mpsc};
-use std::time::{Duration, Instant};
+use std::sync::Arc;
+use std::time::Duration;
 
 use nalgebra::{Rotation3, Translation3, Vector3};
-use tokio::sync::oneshot;
 use zenarm_controller::group::GroupState;
 use zenarm_controller::safety::Mode;
 use zenarm_kinematics::Pose;
+use zenarm_kinematics::ik::analytic::AnalyticSolver;
 use zenarm_kinematics::ik::{IkOptions, IkSolver, IkStatus};
 
-use super::{Cmd, Request, Shared};
+use super::commands::{Node, PoseIn};
+use super::control_loop::Cmd;
+use super::shared::now_ns;
 
-/// The latest twist and when it came.
+/// The latest twist and when it came (monotonic ns).
 #[derive(Debug, Clone, Copy)]
-pub(super) struct Twist {
+pub(crate) struct Twist {
     pub linear: Vector3<f64>,
     pub angular: Vector3<f64>,
-    pub at: Instant,
+    pub at_ns: u64,
 }
 
 const PERIOD: Duration = Duration::from_millis(10);
@@ -35,22 +36,22 @@ const SILENCE: Duration = Duration::from_millis(100);
 const IDLE: Duration = Duration::from_millis(300);
 
 /// The jog loop; ends when the poses' receiver is gone.
-pub(super) async fn run(
-    shared: Arc<Shared>,
-    solver: Box<dyn IkSolver>,
-    twist: Arc<Mutex<Option<Twist>>>,
-    poses: tokio::sync::mpsc::Sender<(u64, Pose)>,
-    control: mpsc::Sender<Request>,
-    t1_cap_mm_s: f64,
-) {
+pub(crate) async fn run(node: Arc<Node>) {
+    let Ok(solver) = AnalyticSolver::new(node.model.clone()) else {
+        eprintln!("controller node: no closed-form solver for the jog loop; jogging is off");
+        return;
+    };
+    let poses = node.pose_sender();
+    let t1_cap_mm_s = node.cfg.t1_tcp_speed_mm_s;
     let mut tick = tokio::time::interval(PERIOD);
-    let mut jog: Option<(Pose, Instant)> = None; // the commanded flange pose, last motion
+    let mut jog: Option<(Pose, u64)> = None; // the commanded flange pose, last motion (ns)
     let dt = PERIOD.as_secs_f64();
+    let (silence, idle) = (SILENCE.as_nanos() as u64, IDLE.as_nanos() as u64);
     loop {
         tick.tick().await;
-        let Some((snap, _, _)) = shared.snapshot.lock().ok().and_then(|g| g.clone()) else { continue };
-        let now = Instant::now();
-        let tw = twist.lock().ok().and_then(|g| *g).filter(|t| now.duration_since(t.at) < SILENCE);
+        let Some(snap) = node.shared.snapshot() else { continue };
+        let now = now_ns();
+        let tw = node.twist.lock().ok().and_then(|g| *g).filter(|t| now.saturating_sub(t.at_ns) < silence);
         let moving = tw.is_some_and(|t| t.linear.norm() > 1e-9 || t.angular.norm() > 1e-9);
         match jog {
             None => {
@@ -82,14 +83,13 @@ pub(super) async fn run(
                 pose = next;
             }
             last = now;
-        } else if now.duration_since(last) > IDLE {
-            let (rtx, _) = oneshot::channel();
-            let _ = control.send(Request { cmd: Cmd::Stop, reply: rtx });
+        } else if now.saturating_sub(last) > idle {
+            node.fire(Cmd::Stop);
             jog = None;
             continue;
         }
         jog = Some((pose, last));
-        if poses.send((shared.halts.load(Ordering::Acquire), pose)).await.is_err() {
+        if poses.send(PoseIn { halts: node.shared.halts(), at_ns: now, pose }).await.is_err() {
             break;
         }
     }

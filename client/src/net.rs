@@ -1,0 +1,92 @@
+//! zenoh configuration built by zenarm.
+//!
+//! zenoh's defaults scout by UDP multicast (224.0.0.224) and listen on every interface;
+//! every configuration built here turns multicast scouting off and listens on loopback
+//! unless the user gives other endpoints (or a configuration file of their own).
+
+use std::path::PathBuf;
+
+use zenarm_wire::limits::ZENOH_MAX_MESSAGE_BYTES;
+
+
+/// Where a node listens and what it connects to.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NetConfig {
+    /// Listen endpoints, e.g. `tcp/127.0.0.1:7447`.
+    pub listen: Vec<String>,
+    /// Endpoints to connect to.
+    pub connect: Vec<String>,
+    /// A zenoh configuration file (JSON5) used instead of the settings above.
+    pub config_file: Option<PathBuf>,
+}
+
+/// The default listen endpoint of `zenarm up` and the nodes.
+pub const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
+
+impl Default for NetConfig {
+    fn default() -> Self {
+        Self { listen: vec![DEFAULT_LISTEN.into()], connect: vec![], config_file: None }
+    }
+}
+
+impl NetConfig {
+    /// A client that only connects (listens nowhere).
+    pub fn connect_to(endpoint: impl Into<String>) -> Self {
+        Self { listen: vec![], connect: vec![endpoint.into()], config_file: None }
+    }
+
+    /// A client of `connect` (an endpoint) or of a configuration file: what `--connect`
+    /// and `--zenoh-config` give every command line client. Without either, the default
+    /// endpoint of `zenarm up`.
+    pub fn client(connect: Option<&str>, config_file: Option<&std::path::Path>) -> Self {
+        Self {
+            listen: vec![],
+            connect: vec![connect.unwrap_or(DEFAULT_LISTEN).to_string()],
+            config_file: config_file.map(std::path::Path::to_path_buf),
+        }
+    }
+
+    /// The zenoh configuration: peer mode, multicast scouting off, zenoh's defragmentation
+    /// limit at [`ZENOH_MAX_MESSAGE_BYTES`] (its default, 1 GiB, is what a peer could make
+    /// it allocate). A configuration file is taken as it is, with the same limit unless
+    /// the file sets one.
+    pub fn to_zenoh(&self) -> Result<zenoh::Config, NetError> {
+        let limit = ZENOH_MAX_MESSAGE_BYTES.to_string();
+        if let Some(p) = &self.config_file {
+            let mut c = zenoh::Config::from_file(p).map_err(|e| NetError(format!("{}: {e}", p.display())))?;
+            let text = std::fs::read_to_string(p).unwrap_or_default();
+            if !text.contains("max_message_size") {
+                c.insert_json5("transport/link/rx/max_message_size", &limit)
+                    .map_err(|e| NetError(format!("{}: {e}", p.display())))?;
+            }
+            return Ok(c);
+        }
+        let mut c = zenoh::Config::default();
+        let set = |c: &mut zenoh::Config, k: &str, v: String| c.insert_json5(k, &v).map_err(|e| NetError(format!("{k}: {e}")));
+        set(&mut c, "mode", "\"peer\"".into())?;
+        set(&mut c, "scouting/multicast/enabled", "false".into())?;
+        set(&mut c, "transport/link/rx/max_message_size", limit)?;
+        let list = |v: &[String]| serde_json::to_string(v).unwrap_or_else(|_| "[]".into());
+        set(&mut c, "listen/endpoints", list(&self.listen))?;
+        set(&mut c, "connect/endpoints", list(&self.connect))?;
+        Ok(c)
+    }
+
+    /// Opens a zenoh session with this configuration.
+    pub async fn open(&self) -> Result<zenoh::Session, NetError> {
+        let c = self.to_zenoh()?;
+        zenoh::open(c).await.map_err(|e| NetError(format!("zenoh: {e}")))
+    }
+}
+
+/// A zenoh configuration or session that could not be made.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct NetError(pub String);
+
+/// A free TCP port on 127.0.0.1 (bind to port 0, read it, release it) — for tests and
+/// for `zenarm up --listen auto`.
+pub fn free_loopback_port() -> std::io::Result<u16> {
+    let l = std::net::TcpListener::bind("127.0.0.1:0")?;
+    Ok(l.local_addr()?.port())
+}

@@ -1,0 +1,518 @@
+//! The node's side of every message: the typed verbs (decoded once by the wire), the lease,
+//! the streams, and the state publication. Commands for the core go to the control thread
+//! in the order they came; what takes longer than a cycle (planning a line or a program,
+//! waiting for the core's answer) runs in a task of its own, so the dispatcher never waits.
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, mpsc};
+use std::time::{Duration, Instant};
+
+use zenarm_controller::config::ControllerConfig;
+use zenarm_controller::group::GroupState;
+use zenarm_controller::program::Reach;
+use zenarm_controller::safety::Mode;
+use zenarm_kinematics::{Pose, RobotModel};
+use zenarm_wire::codec::{Message, decode, encode};
+use zenarm_wire::keys;
+use zenarm_wire::msg::*;
+use zenoh::Session;
+use zenoh::query::Query;
+use zenoh::sample::Sample;
+
+use super::control_loop::{Cmd, Pipe, Request};
+use super::inbox::{Arrived, Counters};
+use super::lease::{Channel, Lease, Refuse};
+use super::pipeline::{Producer, batch_request, batch_within, start_path};
+use super::shared::{Shared, now_ns};
+use super::verify::Verifier;
+use super::{SolverName, linear, program, publish, teleop};
+use crate::NodeError;
+
+/// A pose of the Cartesian stream: the halt count at its arrival, the arrival, the pose.
+pub(crate) struct PoseIn {
+    pub halts: u64,
+    pub at_ns: u64,
+    pub pose: Pose,
+}
+
+/// Poses of the Cartesian stream queued for IK, at most.
+pub const POSE_QUEUE: usize = 256;
+
+/// How long the node waits for the control thread's answer to a command.
+pub const CONTROL_ANSWER: Duration = Duration::from_secs(1);
+
+/// What [`Node::new`] is made of.
+pub(crate) struct Parts {
+    pub session: Session,
+    pub robot: String,
+    pub cfg: ControllerConfig,
+    pub shared: Arc<Shared>,
+    pub control: mpsc::Sender<Request>,
+    pub pipe: mpsc::SyncSender<Pipe>,
+    pub stream: mpsc::SyncSender<(u64, [f64; 6])>,
+    pub lookahead: usize,
+    pub counters: Arc<Counters>,
+}
+
+/// Everything the node's tasks share.
+pub(crate) struct Node {
+    pub session: Session,
+    pub robot: String,
+    pub cfg: ControllerConfig,
+    pub shared: Arc<Shared>,
+    control: Mutex<mpsc::Sender<Request>>,
+    pub pipe: mpsc::SyncSender<Pipe>,
+    stream: mpsc::SyncSender<(u64, [f64; 6])>,
+    pub lookahead: usize,
+    /// The control period (s).
+    pub dt: f64,
+    pub model: RobotModel,
+    pub verifier: Arc<Verifier>,
+    pub solver: SolverName,
+    pub lease: Mutex<Lease>,
+    /// The holder's motion (a line or a program) is being planned.
+    pub planning: AtomicBool,
+    /// Somebody's `check_only` program is being checked (without control).
+    pub checking: AtomicBool,
+    motion_id: AtomicU64,
+    pose_tx: tokio::sync::mpsc::Sender<PoseIn>,
+    pose_rx: Mutex<Option<tokio::sync::mpsc::Receiver<PoseIn>>>,
+    pub twist: Mutex<Option<teleop::Twist>>,
+    pub running: Mutex<Option<program::Running>>,
+    events_key: String,
+    counters: Arc<Counters>,
+}
+
+fn payload_of(q: &Query) -> Vec<u8> {
+    q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default()
+}
+
+fn tag_of(q: &Query) -> Option<Vec<u8>> {
+    q.attachment().map(|a| a.to_bytes().into_owned())
+}
+
+/// Answers `q` with `m` (an encoding failure is answered as an internal error).
+pub(crate) async fn reply<M: Message>(q: &Query, m: &M) {
+    let bytes = match encode(m) {
+        Ok(b) => b,
+        Err(e) => {
+            let r = CommandReply::err(ReplyCode::Internal, format!("the reply could not be encoded: {e}"));
+            match encode(&r) {
+                Ok(b) => b,
+                Err(_) => return,
+            }
+        }
+    };
+    if let Err(e) = q.reply(q.key_expr().clone(), bytes).encoding(zenarm_client::ask::encoding::<M>()).await {
+        eprintln!("controller node: reply failed: {e}");
+    }
+}
+
+fn refusal(e: &Refuse) -> CommandReply {
+    let (code, words) = e.reply();
+    CommandReply::err(code, words)
+}
+
+impl Node {
+    pub fn new(p: Parts) -> Result<Arc<Self>, NodeError> {
+        let model = zenarm_kinematics::model::presets::rx60();
+        let (pose_tx, pose_rx) = tokio::sync::mpsc::channel(POSE_QUEUE);
+        let dt = p.cfg.period_ns as f64 * 1e-9;
+        let deadline = p.shared.lease_deadline.clone();
+        Ok(Arc::new(Self {
+            events_key: keys::events(&p.robot),
+            session: p.session,
+            robot: p.robot,
+            cfg: p.cfg,
+            shared: p.shared,
+            control: Mutex::new(p.control),
+            pipe: p.pipe,
+            stream: p.stream,
+            lookahead: p.lookahead,
+            dt,
+            verifier: Arc::new(Verifier::new(model.clone())),
+            model,
+            solver: Arc::new(Mutex::new("analytic".to_string())),
+            lease: Mutex::new(Lease::new(deadline)),
+            planning: AtomicBool::new(false),
+            checking: AtomicBool::new(false),
+            motion_id: AtomicU64::new(0),
+            pose_tx,
+            pose_rx: Mutex::new(Some(pose_rx)),
+            twist: Mutex::new(None),
+            running: Mutex::new(None),
+            counters: p.counters,
+        }))
+    }
+
+    /// The Cartesian stream's queue (once).
+    pub fn take_pose_rx(&self) -> Result<tokio::sync::mpsc::Receiver<PoseIn>, NodeError> {
+        self.pose_rx.lock().ok().and_then(|mut g| g.take()).ok_or_else(|| NodeError::Zenoh("pose queue taken".into()))
+    }
+
+    /// The joint stream into the control loop (the Cartesian stream's solutions).
+    pub fn stream_sender(&self) -> &mpsc::SyncSender<(u64, [f64; 6])> {
+        &self.stream
+    }
+
+    /// A sender of poses into the Cartesian stream (the jog loop's).
+    pub fn pose_sender(&self) -> tokio::sync::mpsc::Sender<PoseIn> {
+        self.pose_tx.clone()
+    }
+
+    /// The selected solver's name.
+    pub fn solver_name(&self) -> String {
+        self.solver.lock().map(|s| s.clone()).unwrap_or_else(|_| "analytic".into())
+    }
+
+    /// The next motion id (lines and programs share the count).
+    pub fn next_motion_id(&self) -> u64 {
+        self.motion_id.fetch_add(1, Ordering::AcqRel) + 1
+    }
+
+    /// A producer for the pipeline on the selected solver's batch key.
+    pub fn producer(&self, key: &str) -> Producer {
+        Producer {
+            session: self.session.clone(),
+            key: key.to_string(),
+            shared: self.shared.clone(),
+            pipe: self.pipe.clone(),
+            verifier: self.verifier.clone(),
+            lookahead: self.lookahead,
+            dt: self.dt,
+        }
+    }
+
+    /// Sends a command to the control thread (in order); its answer arrives on the receiver.
+    pub fn send(&self, cmd: Cmd) -> tokio::sync::oneshot::Receiver<Result<(), String>> {
+        let (tx, rx) = tokio::sync::oneshot::channel();
+        if let Ok(c) = self.control.lock() {
+            let _ = c.send(Request { cmd, reply: tx });
+        }
+        rx
+    }
+
+    /// Sends a command nobody waits for.
+    pub fn fire(&self, cmd: Cmd) {
+        if let Ok(c) = self.control.lock() {
+            let _ = c.send(Request::fire(cmd));
+        }
+    }
+
+    /// Waits for the control thread's answer.
+    pub async fn answer_of(rx: tokio::sync::oneshot::Receiver<Result<(), String>>) -> Result<(), String> {
+        match tokio::time::timeout(CONTROL_ANSWER, rx).await {
+            Ok(Ok(r)) => r,
+            Ok(Err(_)) => Err("the control thread has stopped".to_string()),
+            Err(_) => Err("the control thread did not answer".to_string()),
+        }
+    }
+
+    /// Answers a command and publishes it as an event (`events`): what was asked, and the answer.
+    pub async fn answer(&self, verb: &str, q: &Query, r: &CommandReply) {
+        reply(q, r).await;
+        self.event(verb, r.ok, r.code.clone(), r.message.clone()).await;
+    }
+
+    /// Publishes an event.
+    pub async fn event(&self, verb: &str, ok: bool, code: Option<String>, message: Option<String>) {
+        let ev = EventMsg { v: VERSION, verb: verb.to_string(), ok, code, message };
+        if let Ok(b) = encode(&ev) {
+            let _ = self.session.put(&self.events_key, b).encoding(zenarm_client::ask::encoding::<EventMsg>()).await;
+        }
+    }
+
+    /// The state message now.
+    pub fn state_msg(&self) -> Option<StateMsg> {
+        let (s, stops, pipeline) = self.shared.snapshot.lock().ok()?.clone()?;
+        let holder = self.lease.lock().ok()?.holder_name(now_ns());
+        let pipeline = PipelineStats {
+            ik_rtt_us: self.shared.ik_rtt_us.load(Ordering::Relaxed),
+            rejected: self.shared.rejected.load(Ordering::Relaxed),
+            ..pipeline
+        };
+        let mut m = publish::state_msg(&s, &stops, pipeline, holder);
+        m.inbox = Some(self.counters.snapshot());
+        Some(m)
+    }
+
+    /// `cmd/lease`.
+    pub async fn lease(self: &Arc<Self>, a: Arrived<Query>) {
+        let q = a.item;
+        let key = q.key_expr().as_str().to_string();
+        let bytes = payload_of(&q);
+        let tag = tag_of(&q);
+        let r = match decode::<LeaseRequest>(&bytes) {
+            Err(e) => Err(CommandReply::of_decode(&e)),
+            Ok(r) => {
+                let signed = (key.as_str(), &bytes[..], tag.as_deref());
+                let (id, seq) = (r.lease.as_deref().unwrap_or_default(), r.seq.unwrap_or_default());
+                match self.lease.lock() {
+                    Err(_) => Err(CommandReply::err(ReplyCode::Internal, "lease lock")),
+                    Ok(mut l) => match r.action {
+                        LeaseAction::Acquire => {
+                            l.acquire(r.client.as_deref().unwrap_or_default(), r.ttl_ms, r.ticket.as_deref(), a.at_ns)
+                        }
+                        LeaseAction::Heartbeat => l.heartbeat(id, seq, r.ttl_ms, signed, a.at_ns),
+                        LeaseAction::Release => l.release(id, seq, signed, a.at_ns),
+                        LeaseAction::HandOver => l.hand_over(id, seq, signed, a.at_ns),
+                    }
+                    .map_err(|e| refusal(&e)),
+                }
+                .map(|reply| (r.action, reply))
+            }
+        };
+        match r {
+            Ok((action, m)) => {
+                reply(&q, &m).await;
+                if action != LeaseAction::Heartbeat {
+                    self.event(&format!("lease/{}", action.as_str()), true, None, Some(m.holder.clone())).await;
+                }
+            }
+            Err(e) => self.answer("lease", &q, &e).await,
+        }
+    }
+
+    /// `cmd/<verb>`.
+    pub async fn command(self: &Arc<Self>, a: Arrived<Query>) {
+        let q = a.item;
+        let key = q.key_expr().as_str().to_string();
+        let verb: String = key.rsplit('/').next().unwrap_or("").chars().take(64).collect();
+        let bytes = payload_of(&q);
+        let tag = tag_of(&q);
+        if verb == "program" {
+            return self.program(q, &key, &bytes, tag.as_deref(), a.at_ns).await;
+        }
+        let req = match CommandRequest::decode(&verb, &bytes) {
+            Ok(r) => r,
+            Err(CommandDecodeError::UnknownVerb(v)) => {
+                return self.answer(&verb, &q, &CommandReply::err(ReplyCode::UnknownVerb, format!("no command `{v}`"))).await;
+            }
+            Err(CommandDecodeError::Decode(e)) => return self.answer(&verb, &q, &CommandReply::of_decode(&e)).await,
+            Err(e) => return self.answer(&verb, &q, &CommandReply::err(ReplyCode::Malformed, e.to_string())).await,
+        };
+        // Everything but `stop` needs the holder's signed lease.
+        if req.command != Command::Stop {
+            let auth = match self.lease.lock() {
+                Ok(mut l) => l.authorize(req.lease.as_deref(), req.seq, (&key, &bytes, tag.as_deref()), a.at_ns),
+                Err(_) => Err(Refuse::NoLease),
+            };
+            if let Err(e) = auth {
+                return self.answer(&verb, &q, &refusal(&e)).await;
+            }
+        }
+        let cmd = match req.command {
+            Command::SelectSolver { solver } => {
+                let moving = self.shared.snapshot().map(|s| s.group) == Some(GroupState::Moving);
+                let r = if moving {
+                    CommandReply::err(ReplyCode::Refused, "switch solvers between motions, not during one")
+                } else {
+                    if let Ok(mut g) = self.solver.lock() {
+                        *g = solver;
+                    }
+                    CommandReply::ok()
+                };
+                return self.answer(&verb, &q, &r).await;
+            }
+            Command::MoveLinear { pose, speed_mm_s } => {
+                if self.planning.swap(true, Ordering::AcqRel) {
+                    let r = CommandReply::err(ReplyCode::Refused, "a program or a line is being planned");
+                    return self.answer(&verb, &q, &r).await;
+                }
+                let node = self.clone();
+                tokio::spawn(async move {
+                    let r = node.start_linear(pose, speed_mm_s).await;
+                    node.planning.store(false, Ordering::Release);
+                    node.answer("move_linear", &q, &r).await;
+                });
+                return;
+            }
+            Command::Power { on } => Cmd::Power(on),
+            Command::Home => Cmd::Home,
+            Command::Reset => Cmd::Reset,
+            Command::Mode { mode } => Cmd::Mode(match mode {
+                ModeMsg::T1 => Mode::T1,
+                ModeMsg::Auto => Mode::Auto,
+            }),
+            Command::MoveJoint { target, speed_fraction } => match <[f64; 6]>::try_from(target.as_slice()) {
+                Ok(t) => Cmd::MoveJoint(t, speed_fraction.unwrap_or(0.5)),
+                Err(_) => {
+                    let r = CommandReply::err(
+                        ReplyCode::InvalidValue,
+                        format!("`target` needs 6 joint values, got {}", target.len()),
+                    );
+                    return self.answer(&verb, &q, &r).await;
+                }
+            },
+            Command::Stop => Cmd::Stop,
+            Command::Pause => Cmd::Feed(0.0),
+            Command::Resume => Cmd::Feed(1.0),
+            Command::Abort => Cmd::Abort,
+            _ => {
+                let r = CommandReply::err(ReplyCode::UnknownVerb, format!("no command `{verb}`"));
+                return self.answer(&verb, &q, &r).await;
+            }
+        };
+        let abort = cmd == Cmd::Abort;
+        // Sent now, in order; answered when the control thread has taken it.
+        let rx = self.send(cmd);
+        let node = self.clone();
+        tokio::spawn(async move {
+            let r = match Node::answer_of(rx).await {
+                Ok(()) => {
+                    if abort {
+                        program::note_abort(&node);
+                    }
+                    CommandReply::ok()
+                }
+                Err(e) => CommandReply::err(ReplyCode::Refused, e),
+            };
+            node.answer(&verb, &q, &r).await;
+        });
+    }
+
+    /// `cmd/program`: a check (anyone) or a check and a run (the holder).
+    async fn program(self: &Arc<Self>, q: Query, key: &str, bytes: &[u8], tag: Option<&[u8]>, at_ns: u64) {
+        let req = match decode::<ProgramRequest>(bytes) {
+            Ok(r) => r,
+            Err(e) => {
+                let r = ProgramReply::err(ReplyCode::of(&e), e.to_string());
+                reply(&q, &r).await;
+                return self.event("program", false, r.code, r.message).await;
+            }
+        };
+        // The holder's requests (signed) plan in the motion slot; an unsigned check in a
+        // slot of its own, so that nobody's checks can keep the holder from moving.
+        let signed = req.lease.is_some();
+        if !req.check_only || signed {
+            let auth = match self.lease.lock() {
+                Ok(mut l) => l.authorize(req.lease.as_deref(), req.seq, (key, bytes, tag), at_ns),
+                Err(_) => Err(Refuse::NoLease),
+            };
+            if let Err(e) = auth {
+                let (code, words) = e.reply();
+                let r = ProgramReply::err(code, words);
+                reply(&q, &r).await;
+                return self.event("program", false, r.code, r.message).await;
+            }
+        }
+        let slot = if signed { &self.planning } else { &self.checking };
+        if slot.swap(true, Ordering::AcqRel) {
+            let r = ProgramReply::err(ReplyCode::Busy, "another program or line is being planned: ask again");
+            reply(&q, &r).await;
+            return self.event("program", false, r.code, r.message).await;
+        }
+        let id = self.next_motion_id();
+        let node = self.clone();
+        tokio::spawn(async move {
+            let r = program::check_and_start(&node, &req, id).await;
+            let slot = if signed { &node.planning } else { &node.checking };
+            slot.store(false, Ordering::Release);
+            reply(&q, &r).await;
+            node.event("program", r.ok, r.code.clone(), r.message.clone()).await;
+        });
+    }
+
+    /// Plans a straight line to `pose` at `speed_mm_s` and streams it through the selected
+    /// kinematics node (at most the look-ahead buffered). The whole line must be reachable
+    /// before anything moves: its end is asked for first.
+    async fn start_linear(&self, pose: PoseMsg, speed_mm_s: f64) -> CommandReply {
+        let target = match pose.to_pose() {
+            Ok(t) => t,
+            Err(e) => return CommandReply::of_decode(&e),
+        };
+        let Some(snap) = self.shared.snapshot() else {
+            return CommandReply::err(ReplyCode::Refused, "the controller has not started yet");
+        };
+        if let Err(r) = linear::startable(snap.homed, snap.group) {
+            return r;
+        }
+        let Ok(start) = self.model.fk(&snap.joints) else {
+            return CommandReply::err(ReplyCode::Refused, "the current joints have no forward kinematics");
+        };
+        let line = match linear::Line::plan(&start, &target, speed_mm_s, self.dt) {
+            Ok(l) => l,
+            Err(e) => return linear::line_refusal(e),
+        };
+        let solver = self.solver_name();
+        let key = keys::kin(&self.robot, &solver, keys::KinService::IkBatch);
+        let end = batch_request(vec![PoseMsg::from_pose(&line.at(line.steps))], snap.joints);
+        let producer = self.producer(&key);
+        let asked = Instant::now();
+        let reply = batch_within(&self.session, &key, &end, producer.timeout()).await;
+        let rtt0 = asked.elapsed();
+        let Some(reply) = reply else {
+            return CommandReply::err(ReplyCode::Refused, format!("no kinematics node `{solver}` answered"));
+        };
+        let reach = reply.results.first().map_or(Reach::Failed, |i| program::reach_of(&i.status, i.joints.as_deref()));
+        if !matches!(reach, Reach::Solved(_)) {
+            return linear::refusal(&target, reach);
+        }
+        let id = self.next_motion_id();
+        if !start_path(producer, id, linear::path(line), snap.joints, rtt0).await {
+            return CommandReply::err(ReplyCode::Refused, "the control thread has stopped");
+        }
+        CommandReply::ok()
+    }
+
+    fn stream_auth(&self, ch: Channel, lease: &str, seq: u64, s: &Sample, bytes: &[u8], at_ns: u64) -> bool {
+        let tag = s.attachment().map(|a| a.to_bytes().into_owned());
+        let ok = match self.lease.lock() {
+            Ok(mut l) => l.authorize_stream(ch, lease, seq, (s.key_expr().as_str(), bytes, tag.as_deref()), at_ns).is_ok(),
+            Err(_) => false,
+        };
+        if !ok {
+            self.counters.refused.fetch_add(1, Ordering::Relaxed);
+        }
+        ok
+    }
+
+    fn malformed(&self) {
+        self.counters.malformed.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// `stream/joints`: the holder's set-points, in order, of the right length.
+    pub fn joint_setpoint(&self, a: Arrived<Sample>) {
+        let s = a.item;
+        let bytes = s.payload().to_bytes();
+        let Ok(m) = decode::<JointSetpointMsg>(&bytes) else { return self.malformed() };
+        if !self.stream_auth(Channel::Joints, &m.lease, m.seq, &s, &bytes, a.at_ns) {
+            return;
+        }
+        let Ok(q) = <[f64; 6]>::try_from(m.joints.as_slice()) else { return self.malformed() };
+        if self.stream.try_send((self.shared.halts(), q)).is_err() {
+            self.counters.full.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// `stream/pose`: the holder's flange poses, to the Cartesian stream's IK.
+    pub fn pose_setpoint(&self, a: Arrived<Sample>) {
+        let s = a.item;
+        let bytes = s.payload().to_bytes();
+        let Ok(m) = decode::<PoseSetpointMsg>(&bytes) else { return self.malformed() };
+        if !self.stream_auth(Channel::Pose, &m.lease, m.seq, &s, &bytes, a.at_ns) {
+            return;
+        }
+        let Ok(pose) = m.pose.to_pose() else { return self.malformed() };
+        if self.pose_tx.try_send(PoseIn { halts: self.shared.halts(), at_ns: a.at_ns, pose }).is_err() {
+            self.counters.full.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// `teleop/twist`: the holder's twist, for the jog loop.
+    pub fn twist(&self, a: Arrived<Sample>) {
+        let s = a.item;
+        let bytes = s.payload().to_bytes();
+        let Ok(m) = decode::<TwistMsg>(&bytes) else { return self.malformed() };
+        if !self.stream_auth(Channel::Twist, &m.lease, m.seq, &s, &bytes, a.at_ns) {
+            return;
+        }
+        if let Ok(mut g) = self.twist.lock() {
+            *g = Some(teleop::Twist {
+                linear: nalgebra::Vector3::from(m.linear_m_s),
+                angular: nalgebra::Vector3::from(m.angular_rad_s),
+                at_ns: a.at_ns,
+            });
+        }
+    }
+}

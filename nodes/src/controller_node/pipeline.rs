@@ -1,0 +1,263 @@
+//! The remote-IK pipeline (the thesis's key idea): a path of flange poses (and joint runs)
+//! is solved on the selected kinematics node in chained batches *ahead* of the control loop
+//! and handed to it through a bounded buffer — the look-ahead. The loop never waits: if the
+//! node stops answering the buffer runs dry and the core's IK-pipeline watchdog makes a
+//! controlled stop on the path. Every solution is checked ([`super::verify`]) before it
+//! joins the buffer.
+
+use std::sync::atomic::Ordering;
+use std::sync::{Arc, mpsc};
+use std::time::{Duration, Instant};
+
+use zenarm_controller::safety::StopCause;
+use zenarm_kinematics::Pose;
+use zenarm_wire::codec::{decode, encode};
+use zenarm_wire::msg::*;
+use zenoh::Session;
+
+use super::control_loop::Pipe;
+use super::shared::Shared;
+use super::verify::Verifier;
+
+/// Poses per batch IK request, at least.
+pub const BATCH: usize = 50;
+
+/// Poses per batch IK request, at most (batches grow to cover two of the slowest recent
+/// round trips).
+pub const MAX_BATCH: usize = 2000;
+
+/// One set-point of a path for the pipeline: a flange pose to solve, or joints as they are.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum PathPoint {
+    /// Solved by the kinematics node (chained, keep configuration).
+    Pose(PoseMsg),
+    /// Passed through (joint moves, dwells).
+    Joints([f64; 6]),
+}
+
+/// A path, one set-point per control period, computed on demand (nothing of the size of
+/// the path is allocated for it).
+pub(crate) trait PathSource: Send + Sync {
+    /// Set-points in all.
+    fn len(&self) -> usize;
+    /// Set-point `i`.
+    fn point(&self, i: usize) -> PathPoint;
+    /// The end of the run of set-points of the same kind (poses or joints) that starts at `i`.
+    fn run_end(&self, i: usize) -> usize;
+}
+
+/// What a path's producer needs.
+pub(crate) struct Producer {
+    pub session: Session,
+    pub key: String,
+    pub shared: Arc<Shared>,
+    pub pipe: mpsc::SyncSender<Pipe>,
+    pub verifier: Arc<Verifier>,
+    /// The look-ahead, in control cycles.
+    pub lookahead: usize,
+    /// The control period (s).
+    pub dt: f64,
+}
+
+impl Producer {
+    /// How long a request may take: as long as the look-ahead covers, at least 200 ms.
+    pub fn timeout(&self) -> Duration {
+        Duration::from_secs_f64((self.lookahead as f64 * self.dt).max(0.2))
+    }
+}
+
+/// Puts one message into the look-ahead buffer: at once while it has room (a solved batch
+/// goes in as one burst, so the loop never sees a gap between its points), polling every
+/// 0.5 ms while it is full. `false` when the control thread has gone.
+pub(crate) async fn hand_over(pipe: &mpsc::SyncSender<Pipe>, mut m: Pipe) -> bool {
+    loop {
+        match pipe.try_send(m) {
+            Ok(()) => return true,
+            Err(mpsc::TrySendError::Full(back)) => {
+                m = back;
+                tokio::time::sleep(Duration::from_micros(500)).await;
+            }
+            Err(mpsc::TrySendError::Disconnected(_)) => return false,
+        }
+    }
+}
+
+/// One batch request, answered within `timeout`: the reply, or `None`.
+pub(crate) async fn batch_within(session: &Session, key: &str, req: &IkBatchRequest, timeout: Duration) -> Option<IkBatchReply> {
+    let payload = encode(req).ok()?;
+    let replies = session.get(key).payload(payload).timeout(timeout).await.ok()?;
+    let r = tokio::time::timeout(timeout, replies.recv_async()).await.ok()?.ok()?;
+    decode(&r.result().ok()?.payload().to_bytes()).ok()
+}
+
+/// A chained, keep-configuration batch request from `seed`.
+pub(crate) fn batch_request(poses: Vec<PoseMsg>, seed: [f64; 6]) -> IkBatchRequest {
+    IkBatchRequest {
+        v: VERSION,
+        poses,
+        seed: seed.to_vec(),
+        chain: true,
+        options: IkOptionsMsg { keep_configuration: true, ..Default::default() },
+    }
+}
+
+/// Starts a path in the control loop and its producer: runs of poses go to the kinematics
+/// node at `key` in chained batches, one request in flight while the previous batch is
+/// handed over; runs of joints are handed over as they are (and the first batch of the run
+/// of poses after them is asked for meanwhile, seeded by their last joints). `false` when
+/// the control thread has gone.
+pub(crate) async fn start_path(p: Producer, id: u64, targets: Arc<dyn PathSource>, seed0: [f64; 6], rtt0: Duration) -> bool {
+    if !hand_over(&p.pipe, Pipe::Start(id)).await {
+        return false;
+    }
+    tokio::spawn(produce(p, id, targets, seed0, rtt0));
+    true
+}
+
+async fn produce(p: Producer, id: u64, targets: Arc<dyn PathSource>, seed0: [f64; 6], rtt0: Duration) {
+    let len = targets.len();
+    let timeout = p.timeout();
+    let dt = p.dt;
+    let request = |from: usize, n: usize, seed: [f64; 6]| {
+        let end = (from + n).min(targets.run_end(from));
+        let poses: Vec<PoseMsg> = (from..end)
+            .filter_map(|i| match targets.point(i) {
+                PathPoint::Pose(m) => Some(m),
+                PathPoint::Joints(_) => None,
+            })
+            .collect();
+        let req = batch_request(poses, seed);
+        let (session, key) = (p.session.clone(), p.key.clone());
+        let sent = Instant::now();
+        tokio::spawn(async move { (batch_within(&session, &key, &req, timeout).await, req.poses, sent.elapsed()) })
+    };
+    let debug = std::env::var_os("ZENARM_DEBUG_PIPELINE").is_some(); // once per motion
+    // A batch covers half the look-ahead, or two of the slowest recent round trips if that
+    // is more, so that the loop does not run dry while the next one is on its way; the
+    // look-ahead is the user's statement of the link's worst round trip (docs/network.md).
+    // The slowest of the last eight round trips sizes the next batch (a jittery link's next
+    // answer may well be slower than its last).
+    let lookahead = p.lookahead;
+    let size =
+        |slowest: Duration| ((slowest.as_secs_f64() / dt * 2.0).ceil() as usize).max(lookahead / 2).clamp(BATCH, MAX_BATCH);
+    let mut rtts = [rtt0; 8];
+    let mut k = 0usize;
+    let mut last = seed0;
+    let mut inflight = None;
+    let mut from = 0usize;
+    let fail = |cause| {
+        let pipe = p.pipe.clone();
+        async move {
+            let _ = hand_over(&pipe, Pipe::Fail(id, cause)).await;
+        }
+    };
+    let ended = || p.shared.ended.load(Ordering::Relaxed) >= id;
+    while from < len {
+        if ended() {
+            return; // the motion ended (stopped): nothing more to solve for it
+        }
+        let end = targets.run_end(from);
+        if let PathPoint::Joints(_) = targets.point(from) {
+            if let (PathPoint::Joints(q), true) = (targets.point(end - 1), end < len) {
+                inflight = Some((end, request(end, size(rtt0), q)));
+            }
+            for i in from..end {
+                if let PathPoint::Joints(q) = targets.point(i) {
+                    if ended() || !hand_over(&p.pipe, Pipe::Point(id, q)).await {
+                        return;
+                    }
+                    last = q;
+                }
+            }
+            from = end;
+            continue;
+        }
+        let (at, handle) = match inflight.take() {
+            Some((at, h)) if at == from => (at, h),
+            _ => {
+                let slowest = rtts.iter().max().copied().unwrap_or(rtt0);
+                (from, request(from, size(slowest), last))
+            }
+        };
+        let Ok((Some(r), asked, rtt)) = handle.await else {
+            fail(StopCause::IkPipelineWatchdog).await;
+            return;
+        };
+        if ended() {
+            return;
+        }
+        rtts[k % rtts.len()] = rtt;
+        k += 1;
+        p.shared.ik_rtt_us.store(rtt.as_micros() as u64, Ordering::Relaxed);
+        let slowest = rtts.iter().max().copied().unwrap_or(rtt);
+        if debug {
+            eprintln!("pipeline: batch at {at}: {} poses in {:.1} ms", r.results.len(), rtt.as_secs_f64() * 1e3);
+        }
+        // A reply may be partial (the node's time per batch ran out); more answers than
+        // poses asked is not a reply to this request.
+        if r.results.is_empty() || r.results.len() > asked.len() {
+            fail(if r.results.is_empty() {
+                StopCause::IkPipelineWatchdog
+            } else {
+                StopCause::RejectedSolution { check: zenarm_controller::safety::SolutionCheck::Shape }
+            })
+            .await;
+            return;
+        }
+        let next = at + r.results.len();
+        let tail = r.results.last().and_then(|i| i.joints.as_ref()).filter(|j| j.len() == 6);
+        if next < len && matches!(targets.point(next), PathPoint::Pose(_)) {
+            let Some(j) = tail else {
+                fail(StopCause::Unreachable).await;
+                return;
+            };
+            let mut seed = [0.0; 6];
+            seed.copy_from_slice(j);
+            inflight = Some((next, request(next, size(slowest), seed)));
+        }
+        for (item, pose) in r.results.iter().zip(&asked) {
+            let (IkStatusMsg::Exact, Some(j)) = (&item.status, &item.joints) else {
+                fail(StopCause::Unreachable).await;
+                return;
+            };
+            let q = match pose.to_pose().map_err(|_| zenarm_controller::safety::SolutionCheck::Shape).and_then(|asked| p.verifier.check(&asked, j, &last, dt)) {
+                Ok(q) => q,
+                Err(check) => {
+                    p.shared.rejected.fetch_add(1, Ordering::Relaxed);
+                    eprintln!(
+                        "controller node: a solution of `{}` on {} failed the {} check: stopping on the path",
+                        r.solver,
+                        p.key,
+                        check.name()
+                    );
+                    fail(StopCause::RejectedSolution { check }).await;
+                    return;
+                }
+            };
+            if ended() || !hand_over(&p.pipe, Pipe::Point(id, q)).await {
+                return;
+            }
+            last = q;
+        }
+        from = next;
+    }
+    let _ = hand_over(&p.pipe, Pipe::End(id)).await;
+}
+
+/// A path of flange poses only, as a closure of the index.
+pub(crate) struct PosePath<F: Fn(usize) -> Pose + Send + Sync> {
+    pub len: usize,
+    pub at: F,
+}
+
+impl<F: Fn(usize) -> Pose + Send + Sync> PathSource for PosePath<F> {
+    fn len(&self) -> usize {
+        self.len
+    }
+    fn point(&self, i: usize) -> PathPoint {
+        PathPoint::Pose(PoseMsg::from_pose(&(self.at)(i)))
+    }
+    fn run_end(&self, _: usize) -> usize {
+        self.len
+    }
+}

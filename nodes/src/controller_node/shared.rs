@@ -1,0 +1,86 @@
+//! What the control thread and the node's tasks share: the published snapshot, the safety
+//! inputs with their arrival, the lease deadline, and counters. The control thread only
+//! `try_lock`s and reads atomics: it never waits on the node.
+
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+
+use zenarm_controller::controller::Snapshot;
+use zenarm_controller::safety::{SafetyInputs, StopCause};
+use zenarm_wire::msg::PipelineStats;
+
+use super::lease::Deadline;
+
+/// The last snapshot, the stop log and the pipeline counters, as the control thread hands
+/// them out.
+pub(crate) type Published = Option<(Snapshot, Vec<(u64, StopCause)>, PipelineStats)>;
+
+/// The safety inputs as last received, when (monotonic ns) and how many messages so far.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Inputs {
+    pub inputs: SafetyInputs,
+    pub arrival_ns: u64,
+    pub count: u64,
+}
+
+/// What the control thread shares.
+pub(crate) struct Shared {
+    pub snapshot: Mutex<Published>,
+    pub inputs: Mutex<Inputs>,
+    pub stop: AtomicBool,
+    /// The id of the last Cartesian motion the control loop ended (completed or stopped):
+    /// its producer and any older one stop solving and handing over.
+    pub ended: AtomicU64,
+    /// How many times the group has halted (a stop began, or power went off). Client
+    /// set-points carry the count at their arrival; the control loop drops those that
+    /// arrived before the latest halt, so a stop is never followed by motion from
+    /// set-points that were already on their way (or queued for IK) when it began.
+    pub halts: AtomicU64,
+    /// The round trip of the remote IK's latest batch (µs).
+    pub ik_rtt_us: AtomicU64,
+    /// Remote solutions refused by the check before use.
+    pub rejected: AtomicU64,
+    /// The control lease's deadline, checked by the control thread every cycle.
+    pub lease_deadline: Deadline,
+}
+
+impl Shared {
+    pub fn new() -> Self {
+        Self {
+            snapshot: Mutex::new(None),
+            // No message yet: unsafe inputs, "received" never (the controller counts them
+            // silent from its start).
+            inputs: Mutex::new(Inputs { inputs: SafetyInputs::default(), arrival_ns: 0, count: 0 }),
+            stop: AtomicBool::new(false),
+            ended: AtomicU64::new(0),
+            halts: AtomicU64::new(0),
+            ik_rtt_us: AtomicU64::new(0),
+            rejected: AtomicU64::new(0),
+            lease_deadline: Deadline::default(),
+        }
+    }
+
+    /// The newest snapshot, if the control thread has published one.
+    pub fn snapshot(&self) -> Option<Snapshot> {
+        self.snapshot.lock().ok().and_then(|g| g.as_ref().map(|(s, _, _)| s.clone()))
+    }
+
+    /// The current halt count.
+    pub fn halts(&self) -> u64 {
+        self.halts.load(Ordering::Acquire)
+    }
+
+    /// Records safety inputs that arrived at `arrival_ns`.
+    pub fn set_inputs(&self, inputs: SafetyInputs, arrival_ns: u64) {
+        if let Ok(mut g) = self.inputs.lock() {
+            g.inputs = inputs;
+            g.arrival_ns = arrival_ns;
+            g.count += 1;
+        }
+    }
+}
+
+/// Monotonic time (ns), the clock of the control loop's deadlines.
+pub(crate) fn now_ns() -> u64 {
+    zenarm_controller::rt::monotonic_ns()
+}

@@ -1,0 +1,108 @@
+//! The simulated safety I/O: a publisher of its own, as a real safety I/O node would be.
+//! It publishes the inputs on `io/safety` every [`PERIOD`] — the controller's heartbeat of
+//! them, timed from arrival: when this node dies the robot stops (`safety-io-silent`,
+//! within `safety_io_timeout_ms`) and cannot be reset until the inputs are heard again.
+//! Its inputs change through the queryable `io/sim` ([`SimIoRequest`] → the new
+//! [`SafetyIoMsg`]), which the pendant's and the command line's simulated buttons use; a
+//! real safety I/O has switches instead, and no such key.
+
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use zenarm_client::ask::encoding;
+use zenarm_wire::codec::{decode, encode};
+use zenarm_wire::keys;
+use zenarm_wire::msg::*;
+use zenoh::Session;
+
+use crate::NodeError;
+
+/// How often the inputs are published: five messages within the controller's default
+/// timeout of 100 ms.
+pub const PERIOD: Duration = Duration::from_millis(20);
+
+/// The inputs the simulated safety I/O starts with: all clear, the enabling device held.
+pub fn all_clear() -> SafetyIoMsg {
+    SafetyIoMsg {
+        v: VERSION,
+        estop_pressed: false,
+        enabling: EnablingMsg::Enabled,
+        light_curtain_clear: true,
+        door_closed: true,
+    }
+}
+
+fn apply(m: &mut SafetyIoMsg, r: &SimIoRequest) {
+    if let Some(x) = r.estop_pressed {
+        m.estop_pressed = x;
+    }
+    if let Some(x) = r.enabling {
+        m.enabling = x;
+    }
+    if let Some(x) = r.light_curtain_clear {
+        m.light_curtain_clear = x;
+    }
+    if let Some(x) = r.door_closed {
+        m.door_closed = x;
+    }
+}
+
+/// Runs the simulated safety I/O of `robot` on `session` until `shutdown` resolves.
+pub async fn run(
+    session: Session,
+    robot: &str,
+    initial: SafetyIoMsg,
+    shutdown: impl std::future::Future<Output = ()>,
+) -> Result<(), NodeError> {
+    if !keys::valid_name(robot) {
+        return Err(NodeError::Name(robot.into()));
+    }
+    let state = Arc::new(Mutex::new(initial));
+    let key = keys::io_safety(robot);
+    let sim = session.declare_queryable(keys::io_sim(robot)).await?;
+    let _token = session.liveliness().declare_token(keys::alive(robot, "safety-io")).await?;
+    let mut tick = tokio::time::interval(PERIOD);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let publish = |m: &SafetyIoMsg| {
+        let (session, key) = (session.clone(), key.clone());
+        let bytes = encode(m);
+        async move {
+            if let Ok(b) = bytes {
+                let _ = session.put(&key, b).encoding(encoding::<SafetyIoMsg>()).await;
+            }
+        }
+    };
+    tokio::pin!(shutdown);
+    loop {
+        tokio::select! {
+            _ = &mut shutdown => break,
+            _ = tick.tick() => {
+                let m = state.lock().map(|g| g.clone()).unwrap_or_else(|_| SafetyIoMsg { estop_pressed: true, ..all_clear() });
+                publish(&m).await;
+            }
+            q = sim.recv_async() => {
+                let Ok(q) = q else { break };
+                let bytes = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+                let answer = match decode::<SimIoRequest>(&bytes) {
+                    Ok(r) => {
+                        let m = match state.lock() {
+                            Ok(mut g) => {
+                                apply(&mut g, &r);
+                                g.clone()
+                            }
+                            Err(_) => continue,
+                        };
+                        // Published at once: a pressed e-stop does not wait for the next tick.
+                        publish(&m).await;
+                        encode(&m).map(|b| (b, encoding::<SafetyIoMsg>()))
+                    }
+                    Err(e) => encode(&CommandReply::of_decode(&e)).map(|b| (b, encoding::<CommandReply>())),
+                };
+                if let Ok((b, enc)) = answer {
+                    let _ = q.reply(q.key_expr().clone(), b).encoding(enc).await;
+                }
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,276 @@
+//! `state`: what the controller publishes at its state rate — typed, so every reader (the
+//! pendant, the recorder, the demos, the bridge) reads fields, not string keys.
+
+use serde::{Deserialize, Serialize};
+
+use super::{ModeMsg, message, v_default};
+use crate::codec::DecodeError;
+use crate::limits::MAX_NAME_BYTES;
+
+/// Axes of the arms the controller drives.
+pub const AXES: usize = 6;
+
+/// The group's state (PLCopen motion group, thesis 7.2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GroupStateMsg {
+    /// Drives off.
+    Disabled,
+    /// Powered, at rest.
+    Standby,
+    /// Homing.
+    Homing,
+    /// Moving.
+    Moving,
+    /// A stop ramp is running.
+    Stopping,
+    /// A category 0/1 stop ended with the drives off; reset needed.
+    ErrorStop,
+}
+
+/// An axis's state (PLCopen single axis).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AxisStateMsg {
+    /// Power stage off.
+    Disabled,
+    /// Powered, at rest.
+    Standstill,
+    /// Homing.
+    Homing,
+    /// A point-to-point move.
+    DiscreteMotion,
+    /// A set-point stream.
+    ContinuousMotion,
+    /// Stopping.
+    Stopping,
+    /// Faulted.
+    ErrorStop,
+}
+
+/// A holding brake.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BrakeMsg {
+    /// Holding.
+    Engaged,
+    /// Opening.
+    Releasing,
+    /// Open.
+    Released,
+    /// Closing.
+    Engaging,
+}
+
+/// The enabling device (three-position switch).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EnablingMsg {
+    /// Not pressed.
+    Released,
+    /// Middle position.
+    Enabled,
+    /// Squeezed through.
+    Panic,
+}
+
+/// The safety inputs as the controller last saw them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SafetyInputsMsg {
+    /// An emergency stop is pressed.
+    pub estop_pressed: bool,
+    /// The enabling device.
+    pub enabling: EnablingMsg,
+    /// Light curtain clear.
+    pub light_curtain_clear: bool,
+    /// Cage door closed.
+    pub door_closed: bool,
+}
+
+/// A stop cause: its name, the joint or drive it concerns, its category and its words.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StopMsg {
+    /// The cause's name: `emergency-stop`, `enabling-released`, `enabling-panic`,
+    /// `light-curtain`, `door-open`, `safety-io-silent`, `setpoint-watchdog`,
+    /// `ik-pipeline-watchdog`, `soft-limit`, `workspace`, `tcp-speed`, `following-error`,
+    /// `drive-fault`, `lease-expired`, `unreachable`, `rejected-solution`, `user-stop`.
+    pub cause: String,
+    /// The joint (from 1) of `soft-limit`, `following-error`, `drive-fault`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub joint: Option<usize>,
+    /// The fault of `drive-fault` (`drive`, `encoder`, `brake`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fault: Option<String>,
+    /// The failed check of `rejected-solution` (`pose`, `joint-limit`, `joint-step`, `shape`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub check: Option<String>,
+    /// Stop category of IEC 60204-1: 0, 1 or 2.
+    pub category: u8,
+    /// The cause in plain words.
+    pub words: String,
+}
+
+/// One stop of the controller's log.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StopEntry {
+    /// When it began (controller time, ns).
+    pub time_ns: u64,
+    /// Why.
+    pub cause: StopMsg,
+}
+
+/// An input that forbids motion now, and what clears it.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InterlockMsg {
+    /// What it is ("cage door open").
+    pub what: String,
+    /// What clears it ("close the cage door (AUTO)").
+    pub next: String,
+}
+
+/// The safety state for people, in the controller's own words.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SafetyMsg {
+    /// `ok` (motion allowed), `info` (nothing wrong, e.g. drives off), `stopping`,
+    /// `stopped` (a latched stop: reset needed) or `input` (an input forbids motion).
+    pub level: String,
+    /// What it is and what to do (the pendant's words of the command line's names).
+    pub text: String,
+    /// Each input that forbids motion now.
+    pub interlocks: Vec<InterlockMsg>,
+    /// The safety inputs have not been heard from within their timeout.
+    pub io_silent: bool,
+}
+
+/// The controller's snapshot of one cycle.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerStateMsg {
+    /// Time of the cycle (ns since the controller started).
+    pub time_ns: u64,
+    /// Group state.
+    pub group: GroupStateMsg,
+    /// Axis states.
+    pub axes: [AxisStateMsg; AXES],
+    /// Operating mode.
+    pub mode: ModeMsg,
+    /// The safety inputs as last reported.
+    pub inputs: SafetyInputsMsg,
+    /// All axes homed (positions known).
+    pub homed: bool,
+    /// Actual joint angles (rad; the homing reference until homed).
+    pub joints: [f64; AXES],
+    /// Commanded joint velocities (rad/s).
+    pub velocities: [f64; AXES],
+    /// The reference θ_ref (rad).
+    pub reference: [f64; AXES],
+    /// Following errors, commanded − actual (rad).
+    pub following_error: [f64; AXES],
+    /// Power stages on.
+    pub powered: [bool; AXES],
+    /// Holding brakes.
+    pub brakes: [BrakeMsg; AXES],
+    /// TCP position (m, base frame; with no tool the flange; zeros until homed).
+    pub tcp_m: [f64; 3],
+    /// TCP speed (m/s).
+    pub tcp_speed_m_s: f64,
+    /// The stop in progress.
+    pub stopping: Option<StopMsg>,
+    /// The cause that must be reset before motion resumes.
+    pub latched: Option<StopMsg>,
+}
+
+/// `state` publication: the controller's snapshot, who holds control, its stops.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StateMsg {
+    /// Version.
+    #[serde(default = "v_default")]
+    pub v: u32,
+    /// The control holder's name, if any (a name for people; never an identity).
+    pub holder: Option<String>,
+    /// The controller's snapshot.
+    pub state: ControllerStateMsg,
+    /// The safety state in words.
+    pub safety: SafetyMsg,
+    /// The stop causes so far, oldest first (at most 64).
+    pub stops: Vec<StopEntry>,
+    /// Counters of the remote-IK pipeline.
+    #[serde(default)]
+    pub pipeline: Option<PipelineStats>,
+    /// What the controller node dropped or refused of what it was sent.
+    #[serde(default)]
+    pub inbox: Option<InboxStats>,
+}
+
+/// What the controller node dropped or refused since start: publications are never
+/// answered, so their refusals are counted here.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InboxStats {
+    /// Messages that did not decode (any key).
+    pub malformed: u64,
+    /// Stream messages not of the holder, unsigned, or out of order.
+    pub refused: u64,
+    /// Messages dropped because their queue was full (a flood).
+    pub full: u64,
+    /// Queries answered `busy` because their queue was full.
+    pub busy: u64,
+    /// Safety-I/O messages that did not decode (each counted as unsafe inputs).
+    pub safety_malformed: u64,
+}
+
+fn check_state(m: &StateMsg) -> Result<(), DecodeError> {
+    if let Some(h) = &m.holder {
+        if h.len() > MAX_NAME_BYTES {
+            return Err(DecodeError::too_large("holder", h.len(), MAX_NAME_BYTES, "MAX_NAME_BYTES"));
+        }
+    }
+    Ok(())
+}
+
+impl StateMsg {
+    /// Powered, homed, no stop latched, at rest or moving: the robot takes motion.
+    pub fn ready(&self) -> bool {
+        let s = &self.state;
+        s.powered.iter().all(|p| *p)
+            && s.homed
+            && s.latched.is_none()
+            && matches!(s.group, GroupStateMsg::Standby | GroupStateMsg::Moving)
+    }
+}
+
+/// Counters of the controller's remote-IK pipeline since start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PipelineStats {
+    /// Cartesian motions started.
+    pub motions: u64,
+    /// Joint set-points consumed by the control loop.
+    pub points: u64,
+    /// Cycles of an active motion without a set-point (the look-ahead ran dry).
+    pub starved_cycles: u64,
+    /// The id of the current (or last) Cartesian motion.
+    #[serde(default)]
+    pub motion_id: u64,
+    /// Set-points of that motion passed so far (its progress).
+    #[serde(default)]
+    pub motion_points: u64,
+    /// That motion is held by a feed hold (`pause`), at rest on its path.
+    #[serde(default)]
+    pub held: bool,
+    /// Round trip of the latest batch of remote IK (µs): the IK timing in recordings.
+    #[serde(default)]
+    pub ik_rtt_us: u64,
+    /// Remote solutions refused by the controller's check (FK against the pose asked,
+    /// joint limits, joint-speed step) since start.
+    #[serde(default)]
+    pub rejected: u64,
+}
+
+message!(StateMsg, crate::limits::MAX_REQUEST_BYTES, check_state);

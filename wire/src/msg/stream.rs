@@ -1,0 +1,91 @@
+//! `stream/joints`, `stream/pose`, `teleop/twist`: what the control holder streams. Each
+//! message is signed ([`crate::auth`]) and carries a `seq` that increases per stream.
+
+use serde::{Deserialize, Serialize};
+
+use super::{PoseMsg, message, v_default};
+use crate::auth::valid_lease_id;
+use crate::codec::{DecodeError, check_joints};
+use crate::limits::{MAX_TWIST_M_S, MAX_TWIST_RAD_S};
+
+fn check_lease(l: &str) -> Result<(), DecodeError> {
+    if valid_lease_id(l) { Ok(()) } else { Err(DecodeError::invalid("lease", "must be 16 lowercase hex digits")) }
+}
+
+/// `stream/joints` publication: one joint set-point from the client holding control.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointSetpointMsg {
+    /// Version.
+    #[serde(default = "v_default")]
+    pub v: u32,
+    /// The holder's lease id (others' set-points are dropped).
+    pub lease: String,
+    /// Sequence number (increasing).
+    pub seq: u64,
+    /// Joint set-point (rad).
+    pub joints: Vec<f64>,
+}
+
+fn check_joint_sp(m: &JointSetpointMsg) -> Result<(), DecodeError> {
+    check_lease(&m.lease)?;
+    check_joints("joints", &m.joints)
+}
+
+/// `stream/pose` publication: one Cartesian (flange) set-point from the client holding
+/// control; the controller solves it on the selected kinematics node.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseSetpointMsg {
+    /// Version.
+    #[serde(default = "v_default")]
+    pub v: u32,
+    /// The holder's lease id.
+    pub lease: String,
+    /// Sequence number (increasing).
+    pub seq: u64,
+    /// Flange pose in the base frame.
+    pub pose: PoseMsg,
+}
+
+fn check_pose_sp(m: &PoseSetpointMsg) -> Result<(), DecodeError> {
+    check_lease(&m.lease)?;
+    m.pose.check("pose")
+}
+
+/// `teleop/twist`: a Cartesian velocity of the flange (base frame) from the control
+/// holder, for jogging and teleoperation (keyboard, 3-D mouse, gamepad, vision).
+/// Publish at 20 Hz or more while moving (a twist counts for 100 ms); a zero twist for
+/// 300 ms, or silence, ends the jog with a controlled stop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TwistMsg {
+    /// Version.
+    #[serde(default = "v_default")]
+    pub v: u32,
+    /// The holder's lease id.
+    pub lease: String,
+    /// Increasing per sender.
+    pub seq: u64,
+    /// Linear velocity (m/s), base frame (at most [`MAX_TWIST_M_S`] per component).
+    pub linear_m_s: [f64; 3],
+    /// Angular velocity (rad/s), base frame, about the flange (at most [`MAX_TWIST_RAD_S`]).
+    pub angular_rad_s: [f64; 3],
+}
+
+fn check_twist(m: &TwistMsg) -> Result<(), DecodeError> {
+    check_lease(&m.lease)?;
+    for (f, v, max, bound) in [
+        ("linear_m_s", m.linear_m_s, MAX_TWIST_M_S, "MAX_TWIST_M_S"),
+        ("angular_rad_s", m.angular_rad_s, MAX_TWIST_RAD_S, "MAX_TWIST_RAD_S"),
+    ] {
+        if let Some(i) = v.iter().position(|x| !(x.is_finite() && x.abs() <= max)) {
+            return Err(DecodeError::invalid(format!("{f}[{i}]"), format!("must be finite and within ±{max} ({bound})")));
+        }
+    }
+    Ok(())
+}
+
+message!(JointSetpointMsg, crate::limits::MAX_REQUEST_BYTES, check_joint_sp);
+message!(PoseSetpointMsg, crate::limits::MAX_REQUEST_BYTES, check_pose_sp);
+message!(TwistMsg, crate::limits::MAX_REQUEST_BYTES, check_twist);
