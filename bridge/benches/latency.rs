@@ -20,7 +20,6 @@ use zenarm_bridge::session::SessionConfig;
 use zenarm_kinematics::model::presets;
 use zenarm_nodes::net::{NetConfig, free_loopback_port};
 use zenarm_wire::keys;
-use zenarm_wire::msg::*;
 
 const N: usize = 2000;
 
@@ -68,16 +67,9 @@ async fn main() {
     let remote = zenoh::open(NetConfig::connect_to(ep).to_zenoh().unwrap()).await.unwrap();
     let (st, _) = watch_state(&remote).await;
     wait(&st, 5.0, |_| true).await;
-    let lease = acquire(&remote, "prep").await.unwrap().lease;
-    let q0 = power_and_home(&remote, &st, lease).await;
-    let rel = LeaseRequest {
-        v: VERSION,
-        action: LeaseAction::Release,
-        client: "prep".into(),
-        lease: Some(lease),
-        ttl_ms: None,
-    };
-    cmd(&remote, "lease", &rel).await;
+    let ctl = acquire(&remote, "prep").await.unwrap();
+    let q0 = power_and_home(&ctl, &st).await;
+    ctl.release().await.unwrap();
     let q0: [f64; 6] = std::array::from_fn(|k| joints(&q0)[k]);
     let key = keys::stream_joints("rx60");
     let mut rows: Vec<(&str, Vec<f64>)> = Vec::new();

@@ -7,13 +7,14 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use tokio::net::UdpSocket;
-use zenarm_wire::codec::{decode, encode, encoding_of};
+use zenarm_client::Control;
+use zenarm_client::ask::encoding;
+use zenarm_wire::codec::{decode, encode};
 use zenarm_wire::keys;
 use zenarm_wire::msg::*;
 use zenoh::Session as Zenoh;
-use zenoh::bytes::Encoding;
 
-use crate::session::{Action, Actions, Phase, RobotView, Session, SessionConfig};
+use crate::session::{Action, Actions, Phase, RobotView, Session, SessionConfig, TICK};
 
 /// How the bridge runs.
 #[derive(Debug, Clone)]
@@ -73,85 +74,47 @@ pub async fn bind(cfg: BridgeConfig) -> Result<Bound, BridgeError> {
     Ok(Bound { socket, cfg })
 }
 
-fn view(m: &StateMsg) -> Option<RobotView> {
-    let s = &m.state;
-    let j: Vec<f64> = s.get("joints")?.as_array()?.iter().filter_map(|v| v.as_f64()).collect();
-    if j.len() != 6 {
-        return None;
-    }
-    let mut joints = [0.0; 6];
-    joints.copy_from_slice(&j);
-    let powered = s.get("powered")?.as_array()?.iter().all(|v| v.as_bool() == Some(true));
-    let homed = s.get("homed")?.as_bool() == Some(true);
-    let latched = s.get("latched").is_some_and(|l| !l.is_null());
-    let group = s.get("group")?.as_str()?;
-    let ready = powered && homed && !latched && matches!(group, "standby" | "moving");
-    Some(RobotView { joints, ready })
+fn view(m: &StateMsg) -> RobotView {
+    RobotView { joints: m.state.joints, ready: m.ready() }
 }
 
-/// The lease heartbeat's task, stopped when this is dropped (session over, lease given back).
-struct Heartbeat(tokio::task::JoinHandle<()>);
-
-impl Drop for Heartbeat {
-    fn drop(&mut self) {
-        self.0.abort();
-    }
-}
-
-#[derive(Clone)]
+/// The bridge's hold on the controller: the lease (kept by the client library's heartbeat).
 struct Link {
     z: Zenoh,
     robot: String,
-    client_name: String,
-    lease: Option<u64>,
-    seq: u64,
+    control: Option<Control>,
 }
 
 impl Link {
-    async fn lease(&self, action: LeaseAction, lease: Option<u64>) -> Option<Result<LeaseReply, CommandReply>> {
-        let req = LeaseRequest { v: VERSION, action, client: self.client_name.clone(), lease, ttl_ms: Some(500.0) };
-        let replies = self
-            .z
-            .get(keys::cmd(&self.robot, "lease"))
-            .payload(encode(&req))
-            .timeout(Duration::from_secs(1))
-            .await
-            .ok()?;
-        let r = replies.recv_async().await.ok()?;
-        let bytes = r.result().ok()?.payload().to_bytes().into_owned();
-        Some(decode::<LeaseReply>(&bytes).map_err(|_| {
-            decode::<CommandReply>(&bytes).unwrap_or_else(|e| CommandReply::err("malformed", e.to_string()))
-        }))
+    async fn acquire(&mut self, client: SocketAddr) -> Result<(), String> {
+        let name = format!("legacy-udp {client}");
+        let c = Control::acquire(&self.z, &self.robot, &name, LEASE_TTL_MS).await.map_err(|e| e.to_string())?;
+        self.control = Some(c);
+        Ok(())
     }
 
-    async fn stop(&self) {
-        let req = CommandRequest { lease: self.lease, ..Default::default() };
-        if let Ok(replies) =
-            self.z.get(keys::cmd(&self.robot, "stop")).payload(encode(&req)).timeout(Duration::from_secs(1)).await
-        {
-            let _ = replies.recv_async().await;
+    /// Gives control back; `stop` asks for a controlled stop first (the session was streaming).
+    async fn release(&mut self, stop: bool) {
+        if let Some(c) = self.control.take() {
+            if stop {
+                let _ = c.command(Command::Stop).await;
+            }
+            let _ = c.release().await;
         }
     }
 
-    /// Heartbeats lease `id` at 4× its rate in a task of its own, so that a slow answer of
-    /// the controller never holds up the datagrams (the session's watchdog is 80 ms); a
-    /// withdrawn lease is reported on `lost`.
-    fn heartbeat(&self, id: u64, lost: tokio::sync::mpsc::UnboundedSender<u64>) -> Heartbeat {
-        let link = self.clone();
-        Heartbeat(tokio::spawn(async move {
-            let mut t = tokio::time::interval(Duration::from_millis(125));
-            t.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-            t.tick().await;
-            loop {
-                t.tick().await;
-                if let Some(Err(_)) = link.lease(LeaseAction::Heartbeat, Some(id)).await {
-                    let _ = lost.send(id);
-                    return;
-                }
-            }
-        }))
+    /// Resolves when the controller has taken the lease back (never without one).
+    async fn lost(&self) {
+        match &self.control {
+            Some(c) => c.lost().await,
+            None => std::future::pending().await,
+        }
     }
 }
+
+/// The bridge's lease time to live (ms): its heartbeat runs at four times this rate in a
+/// task of its own, so a slow answer of the controller never holds up a datagram.
+pub const LEASE_TTL_MS: f64 = 500.0;
 
 impl Bound {
     /// The address the socket is bound to.
@@ -170,110 +133,70 @@ impl Bound {
             while let Ok(s) = sub.recv_async().await {
                 if let Ok(m) = decode::<StateMsg>(&s.payload().to_bytes()) {
                     if let Ok(mut g) = rv.lock() {
-                        *g = view(&m);
+                        *g = Some(view(&m));
                     }
                 }
             }
         });
         let _token = z.liveliness().declare_token(keys::alive(&cfg.robot, "bridge-udp")).await?;
         let mut session = Session::new(cfg.session.clone());
-        let mut link = Link { z: z.clone(), robot: cfg.robot.clone(), client_name: String::new(), lease: None, seq: 0 };
-        let joints_key = keys::stream_joints(&cfg.robot);
+        let mut link = Link { z: z.clone(), robot: cfg.robot.clone(), control: None };
         let status_key = keys::bridge_status(&cfg.robot);
         let mut buf = [0u8; 2048];
-        let mut tick = tokio::time::interval(Duration::from_millis(5));
+        let mut tick = tokio::time::interval(TICK);
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-        let (lost_tx, mut lost_rx) = tokio::sync::mpsc::unbounded_channel::<u64>();
-        let mut heartbeat: Option<Heartbeat> = None;
         let mut last_status = Instant::now() - Duration::from_secs(10);
         let mut last_phase = session.phase().name();
+        let reply_to = |to: SocketAddr| match cfg.reply_port {
+            Some(p) => SocketAddr::new(to.ip(), p),
+            None => to,
+        };
         tokio::pin!(shutdown);
         loop {
+            let robot = robot_view.lock().ok().and_then(|g| *g);
             // Datagrams first: after a stall of this task, those that arrived meanwhile are
             // taken before the watchdog looks at the clock.
-            let actions = tokio::select! {
+            let mut actions = tokio::select! {
                 biased;
                 _ = &mut shutdown => break,
                 r = socket.recv_from(&mut buf) => {
                     let Ok((n, src)) = r else { continue };
-                    let robot = robot_view.lock().ok().and_then(|g| *g);
                     session.on_datagram(src, &buf[..n], robot, Instant::now())
                 }
-                Some(id) = lost_rx.recv() => {
-                    if link.lease == Some(id) {
-                        eprintln!("bridge: the controller withdrew the lease; session ended");
-                        link.lease = None;
-                        heartbeat = None;
-                        session.on_lease_lost();
-                    }
+                _ = link.lost() => {
+                    eprintln!("bridge: the controller withdrew the lease; session ended");
+                    link.control = None;
+                    session.on_lease_lost();
                     Actions::new()
                 }
-                _ = tick.tick() => session.on_tick(Instant::now()),
+                _ = tick.tick() => {
+                    let mut a = session.on_robot(robot);
+                    a.extend(session.on_tick(Instant::now()));
+                    a
+                }
             };
-            for a in actions {
+            while let Some(a) = (!actions.is_empty()).then(|| actions.remove(0)) {
                 match a {
                     Action::Send(to, bytes) => {
-                        let to = match cfg.reply_port {
-                            Some(p) => SocketAddr::new(to.ip(), p),
-                            None => to,
-                        };
-                        let _ = socket.send_to(&bytes, to).await;
+                        let _ = socket.send_to(&bytes, reply_to(to)).await;
                     }
                     Action::Acquire(client) => {
-                        link.client_name = format!("legacy-udp {client}");
-                        let granted = match link.lease(LeaseAction::Acquire, None).await {
-                            Some(Ok(l)) => {
-                                link.lease = Some(l.lease);
-                                heartbeat = Some(link.heartbeat(l.lease, lost_tx.clone()));
-                                true
-                            }
-                            Some(Err(e)) => {
-                                eprintln!("bridge: {client} refused: {}", e.message.unwrap_or_default());
-                                false
-                            }
-                            None => {
-                                eprintln!("bridge: {client} refused: no controller answered");
+                        let granted = match link.acquire(client).await {
+                            Ok(()) => true,
+                            Err(e) => {
+                                eprintln!("bridge: {client} refused: {e}");
                                 false
                             }
                         };
                         let robot = robot_view.lock().ok().and_then(|g| *g);
-                        for b in session.on_lease(granted, robot, Instant::now()) {
-                            match b {
-                                Action::Send(to, bytes) => {
-                                    let to = match cfg.reply_port {
-                                        Some(p) => SocketAddr::new(to.ip(), p),
-                                        None => to,
-                                    };
-                                    let _ = socket.send_to(&bytes, to).await;
-                                }
-                                Action::Release { .. } => {
-                                    heartbeat = None;
-                                    let _ = link.lease(LeaseAction::Release, link.lease).await;
-                                    link.lease = None;
-                                }
-                                _ => {}
-                            }
-                        }
+                        actions.extend(session.on_lease(granted, robot, Instant::now()));
                     }
                     Action::Setpoint(q) => {
-                        let Some(lease) = link.lease else { continue };
-                        link.seq += 1;
-                        let m = JointSetpointMsg { v: VERSION, lease, seq: link.seq, joints: q.to_vec() };
-                        let _ = z
-                            .put(&joints_key, encode(&m))
-                            .encoding(Encoding::from(encoding_of::<JointSetpointMsg>()))
-                            .await;
-                    }
-                    Action::Release { stop } => {
-                        heartbeat = None;
-                        if stop {
-                            link.stop().await;
-                        }
-                        if link.lease.is_some() {
-                            let _ = link.lease(LeaseAction::Release, link.lease).await;
-                            link.lease = None;
+                        if let Some(c) = &link.control {
+                            let _ = c.put_joints(&q).await;
                         }
                     }
+                    Action::Release { stop } => link.release(stop).await,
                 }
             }
             let phase = session.phase().name();
@@ -290,16 +213,12 @@ impl Bound {
                     client: session.phase().client().map(|c| c.to_string()),
                     counters: session.counters().to_map(),
                 };
-                let _ = z.put(&status_key, encode(&m)).encoding(Encoding::from(encoding_of::<BridgeStatusMsg>())).await;
+                if let Ok(b) = encode(&m) {
+                    let _ = z.put(&status_key, b).encoding(encoding::<BridgeStatusMsg>()).await;
+                }
             }
         }
-        drop(heartbeat);
-        if matches!(session.phase(), Phase::Streaming { .. }) {
-            link.stop().await;
-        }
-        if link.lease.is_some() {
-            let _ = link.lease(LeaseAction::Release, link.lease).await;
-        }
+        link.release(matches!(session.phase(), Phase::Streaming { .. })).await;
         watcher.abort();
         Ok(())
     }

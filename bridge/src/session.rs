@@ -2,27 +2,47 @@
 //! lease answers and ticks go in, [`Action`]s come out. The glue (`node.rs`) performs them.
 //!
 //! ```text
-//!   Idle ──11──► Acquiring ──lease granted──► AwaitEcho ──echo = actual──► Armed ──set-point──► Streaming
-//!    ▲              │ refused                   │ mismatch / timeout          │ timeout             │ silent > watchdog
-//!    └──────────────┴───────────────────────────┴─────────────────────────────┴─────────────────────┘ (release; stop if streaming)
+//!   Idle ──11──► AwaitEcho ──echo = actual──► Acquiring ──lease granted──► Armed ──set-point──► Streaming
+//!    ▲              │ mismatch / timeout        │ refused                   │ 1 s, no set-point   │ silent > watchdog,
+//!    │              │                           │                           │                     │ or the robot stopped
+//!    └──────────────┴───────────────────────────┴───────────────────────────┴─────────────────────┘ (release; stop if streaming)
 //! ```
 //! Safety rules (thesis 5.3, 8.1.5; `reference/legacy-udp-protocol.md`), each tested in
 //! `tests/session.rs`:
 //! 1. the session starts only after the client echoes the actual position (within
 //!    [`SessionConfig::echo_tolerance_mdeg`]);
 //! 2. one client at a time — datagrams of others are refused and counted;
-//! 3. a set-point stream that falls silent for [`SessionConfig::watchdog`] ends the session
-//!    with a controlled stop; a handshake left half-way times out;
-//! 4. malformed datagrams and set-points outside the soft limits are rejected and counted,
+//! 3. control is held only for a stream: the lease is taken when the echo is confirmed and
+//!    given back if no set-point follows within [`SessionConfig::armed_timeout`] (1 s) —
+//!    a handshake alone never keeps others from control;
+//! 4. a set-point stream that falls silent for [`SessionConfig::watchdog`] ends the session
+//!    with a controlled stop, before the controller's own watchdog would latch; a handshake
+//!    left half-way times out;
+//! 5. when the controller stops the robot (any stop, or the lease lost), the session ends
+//!    and the bridge stops answering: the lock-step client's read times out — the legacy
+//!    protocol has no other word for it — and a new `11` starts over once the robot is reset;
+//! 6. malformed datagrams and set-points outside the soft limits are rejected and counted,
 //!    never executed (and not answered);
-//! 5. a client that sends `11` again restarts its own session (an aborted script rerun);
-//! 6. only allowed source addresses are heard (loopback always; others from an allowlist).
+//! 7. a client that sends `11` again restarts its own session (an aborted script rerun);
+//! 8. only allowed source addresses are heard (loopback always; others from an allowlist).
 
 use std::collections::BTreeMap;
 use std::net::{IpAddr, SocketAddr};
 use std::time::{Duration, Instant};
 
 use crate::frame::{FrameError, Inbound, encode_actual, joints_to_plc, plc_to_joints};
+
+/// The bridge's set-point watchdog: 60 ms, so that with its 2 ms tick ([`TICK`]) and the
+/// stop's way to the controller (~1 ms on loopback) the bridge stops the robot at most
+/// ~63 ms after the last set-point — 37 ms before the controller's own 100 ms set-point
+/// watchdog would latch a stop. Three missed set-points of a 50 Hz client.
+pub const WATCHDOG: Duration = Duration::from_millis(60);
+
+/// How often the node checks the watchdog and the timeouts.
+pub const TICK: Duration = Duration::from_millis(2);
+
+/// How long control is held after the echo without a set-point.
+pub const ARMED_TIMEOUT: Duration = Duration::from_secs(1);
 
 /// Settings of the session logic.
 #[derive(Debug, Clone)]
@@ -43,16 +63,16 @@ pub struct SessionConfig {
 
 impl SessionConfig {
     /// Defaults for a model's joint limits narrowed by `margin_deg` (the controller's soft
-    /// limit margin): echo within 100 mdeg, watchdog 80 ms (below the controller's 100 ms
-    /// set-point watchdog, so the bridge stops first and cleanly), handshake 60 s, armed 120 s.
+    /// limit margin): echo within 100 mdeg, watchdog [`WATCHDOG`], handshake 60 s (an
+    /// operator confirms the start position), armed [`ARMED_TIMEOUT`].
     pub fn for_limits(limits: [(f64, f64); 6], margin_deg: f64) -> Self {
         let m = margin_deg.to_radians();
         Self {
             limits: limits.map(|(lo, hi)| (lo + m, hi - m)),
             echo_tolerance_mdeg: 100.0,
-            watchdog: Duration::from_millis(80),
+            watchdog: WATCHDOG,
             handshake_timeout: Duration::from_secs(60),
-            armed_timeout: Duration::from_secs(120),
+            armed_timeout: ARMED_TIMEOUT,
             allow: Vec::new(),
         }
     }
@@ -167,8 +187,10 @@ pub struct Counters {
     pub echo_mismatch: u64,
     /// Sessions ended by the set-point watchdog.
     pub watchdog_stops: u64,
-    /// Handshakes abandoned half-way.
+    /// Handshakes abandoned half-way (no echo, or no set-point within 1 s of it).
     pub handshake_timeouts: u64,
+    /// Sessions ended because the controller stopped the robot or took control back.
+    pub controller_stops: u64,
 }
 
 impl Counters {
@@ -187,6 +209,7 @@ impl Counters {
             ("echo_mismatch", self.echo_mismatch),
             ("watchdog_stops", self.watchdog_stops),
             ("handshake_timeouts", self.handshake_timeouts),
+            ("controller_stops", self.controller_stops),
         ]
         .into_iter()
         .map(|(k, v)| (k.to_string(), v))
@@ -264,32 +287,38 @@ impl Session {
                 // A (re)start by this client: end what it had, then begin anew.
                 if phase != Phase::Idle {
                     let streaming = matches!(phase, Phase::Streaming { .. });
-                    out.push(self.end(streaming));
+                    let held = matches!(phase, Phase::Acquiring { .. } | Phase::Armed { .. } | Phase::Streaming { .. });
+                    let a = self.end(streaming);
+                    if held {
+                        out.push(a);
+                    }
                 }
                 match robot {
                     Some(r) if r.ready => {
-                        self.phase = Phase::Acquiring { client: src, since: now };
-                        out.push(Action::Acquire(src));
+                        // No control is taken yet: only the echo of this position will ask for it.
+                        self.phase = Phase::AwaitEcho { client: src, since: now };
+                        out.push(Action::Send(src, encode_actual(&r.joints)));
                     }
                     _ => self.counters.refused_starts += 1,
                 }
             }
-            (Inbound::Setpoint(_), Phase::Idle | Phase::Acquiring { .. }) => self.counters.no_session += 1,
+            (Inbound::Setpoint(_), Phase::Idle) => self.counters.no_session += 1,
+            // The echo's answer comes with the lease; more set-points meanwhile are early.
+            (Inbound::Setpoint(_), Phase::Acquiring { .. }) => self.counters.no_session += 1,
             (Inbound::Setpoint(v), Phase::AwaitEcho { client, .. }) => {
                 let Some(r) = robot else {
                     self.counters.echo_mismatch += 1;
-                    out.push(self.end(false));
+                    self.phase = Phase::Idle;
                     return out;
                 };
                 let actual = joints_to_plc(&r.joints);
                 let matches = v.iter().zip(&actual).all(|(e, a)| (*e as f64 - a).abs() <= self.cfg.echo_tolerance_mdeg);
-                if matches {
-                    self.phase = Phase::Armed { client, since: now };
-                    self.counters.sessions += 1;
-                    out.push(Action::Send(client, encode_actual(&r.joints)));
+                if matches && r.ready {
+                    self.phase = Phase::Acquiring { client, since: now };
+                    out.push(Action::Acquire(client));
                 } else {
                     self.counters.echo_mismatch += 1;
-                    out.push(self.end(false));
+                    self.phase = Phase::Idle;
                 }
             }
             (Inbound::Setpoint(v), Phase::Armed { client, .. } | Phase::Streaming { client, .. }) => {
@@ -298,6 +327,14 @@ impl Session {
                 if !inside {
                     self.counters.out_of_range += 1;
                     return out;
+                }
+                if let Some(r) = robot {
+                    if !r.ready {
+                        // The controller stopped the robot: the session is over, unanswered.
+                        self.counters.controller_stops += 1;
+                        out.push(self.end(false));
+                        return out;
+                    }
                 }
                 self.phase = Phase::Streaming { client, last: now };
                 self.counters.setpoints += 1;
@@ -310,7 +347,8 @@ impl Session {
         out
     }
 
-    /// The lease answer for an [`Action::Acquire`]: granted or not, and the robot now.
+    /// The lease answer for an [`Action::Acquire`]: granted or not, and the robot now. The
+    /// echo is answered once control is held.
     pub fn on_lease(&mut self, granted: bool, robot: Option<RobotView>, now: Instant) -> Actions {
         let mut out = Actions::new();
         let Phase::Acquiring { client, .. } = self.phase else {
@@ -322,7 +360,8 @@ impl Session {
         };
         match robot {
             Some(r) if granted && r.ready => {
-                self.phase = Phase::AwaitEcho { client, since: now };
+                self.phase = Phase::Armed { client, since: now };
+                self.counters.sessions += 1;
                 out.push(Action::Send(client, encode_actual(&r.joints)));
             }
             _ => {
@@ -336,6 +375,19 @@ impl Session {
         out
     }
 
+    /// A new state of the robot: a session that holds control ends when the controller has
+    /// stopped the robot (a stop ramp, a latched stop, power off).
+    pub fn on_robot(&mut self, robot: Option<RobotView>) -> Actions {
+        let mut out = Actions::new();
+        if let (Phase::Armed { .. } | Phase::Streaming { .. }, Some(r)) = (self.phase, robot) {
+            if !r.ready {
+                self.counters.controller_stops += 1;
+                out.push(self.end(false));
+            }
+        }
+        out
+    }
+
     /// Time passes: the watchdog and the handshake timeouts.
     pub fn on_tick(&mut self, now: Instant) -> Actions {
         let mut out = Actions::new();
@@ -344,9 +396,12 @@ impl Session {
                 self.counters.watchdog_stops += 1;
                 out.push(self.end(true));
             }
-            Phase::Acquiring { since, .. } | Phase::AwaitEcho { since, .. }
-                if now.duration_since(since) > self.cfg.handshake_timeout =>
-            {
+            Phase::AwaitEcho { since, .. } if now.duration_since(since) > self.cfg.handshake_timeout => {
+                // Nothing is held while the operator confirms: no action but forgetting it.
+                self.counters.handshake_timeouts += 1;
+                self.phase = Phase::Idle;
+            }
+            Phase::Acquiring { since, .. } if now.duration_since(since) > self.cfg.handshake_timeout => {
                 self.counters.handshake_timeouts += 1;
                 out.push(self.end(false));
             }
@@ -359,9 +414,12 @@ impl Session {
         out
     }
 
-    /// The controller took the lease away (expired, or the robot stopped and the lease was
-    /// lost): the session ends without further action.
+    /// The controller took the lease away (expired, or handed over): the session ends
+    /// without further action.
     pub fn on_lease_lost(&mut self) {
+        if self.phase != Phase::Idle {
+            self.counters.controller_stops += 1;
+        }
         self.phase = Phase::Idle;
     }
 }

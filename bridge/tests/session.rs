@@ -29,15 +29,17 @@ fn echo_of(q: &[f64; 6]) -> [u8; 24] {
     encode_setpoint(&round_to_wire(&joints_to_plc(q)).unwrap())
 }
 
-/// A session brought to `Armed`.
+/// A session brought to `Armed`: 11 is answered at once (no control taken), the echo asks
+/// for the lease, and the lease's grant answers the echo.
 fn armed(t0: Instant) -> Session {
     let mut s = Session::new(cfg());
-    assert_eq!(s.on_datagram(client(), &encode_start(), ready(), t0).as_slice(), [Action::Acquire(client())]);
-    assert_eq!(s.on_lease(true, ready(), t0).as_slice(), [Action::Send(client(), encode_actual(&Q))]);
     assert_eq!(
-        s.on_datagram(client(), &echo_of(&Q), ready(), t0).as_slice(),
+        s.on_datagram(client(), &encode_start(), ready(), t0).as_slice(),
         [Action::Send(client(), encode_actual(&Q))]
     );
+    assert!(matches!(s.phase(), Phase::AwaitEcho { .. }));
+    assert_eq!(s.on_datagram(client(), &echo_of(&Q), ready(), t0).as_slice(), [Action::Acquire(client())]);
+    assert_eq!(s.on_lease(true, ready(), t0).as_slice(), [Action::Send(client(), encode_actual(&Q))]);
     assert!(matches!(s.phase(), Phase::Armed { .. }));
     s
 }
@@ -79,12 +81,11 @@ fn the_session_starts_only_after_a_matching_echo() {
     let t0 = Instant::now();
     let mut s = Session::new(cfg());
     s.on_datagram(client(), &encode_start(), ready(), t0);
-    s.on_lease(true, ready(), t0);
-    // An echo 0.5° off on axis 2: refused, lease given back, nothing executed.
+    // An echo 0.5° off on axis 2: refused before any control is taken, nothing executed.
     let mut off = Q;
     off[1] += 0.5f64.to_radians();
     let a = s.on_datagram(client(), &echo_of(&off), ready(), t0);
-    assert_eq!(a.as_slice(), [Action::Release { stop: false }]);
+    assert!(a.is_empty(), "{a:?}");
     assert_eq!(s.phase(), Phase::Idle);
     assert_eq!(s.counters().echo_mismatch, 1);
     // Set-points now belong to no session.
@@ -102,6 +103,7 @@ fn a_robot_not_ready_or_a_refused_lease_refuses_the_start() {
     assert!(s.on_datagram(client(), &encode_start(), None, t0).is_empty());
     assert_eq!(s.counters().refused_starts, 2);
     s.on_datagram(client(), &encode_start(), ready(), t0);
+    s.on_datagram(client(), &echo_of(&Q), ready(), t0);
     assert!(s.on_lease(false, ready(), t0).is_empty());
     assert_eq!(s.phase(), Phase::Idle);
     assert_eq!(s.counters().refused_starts, 3);
@@ -127,8 +129,10 @@ fn silent_setpoints_end_the_session_with_a_controlled_stop() {
     let t0 = Instant::now();
     let mut s = armed(t0);
     s.on_datagram(client(), &echo_of(&Q), ready(), t0);
-    assert!(s.on_tick(t0 + Duration::from_millis(79)).is_empty());
-    assert_eq!(s.on_tick(t0 + Duration::from_millis(81)).as_slice(), [Action::Release { stop: true }]);
+    // 60 ms: well before the controller's own 100 ms set-point watchdog would latch a stop.
+    assert_eq!(WATCHDOG, Duration::from_millis(60));
+    assert!(s.on_tick(t0 + Duration::from_millis(59)).is_empty());
+    assert_eq!(s.on_tick(t0 + Duration::from_millis(61)).as_slice(), [Action::Release { stop: true }]);
     assert_eq!(s.phase(), Phase::Idle);
     assert_eq!(s.counters().watchdog_stops, 1);
 }
@@ -138,12 +142,14 @@ fn half_open_handshakes_time_out() {
     let t0 = Instant::now();
     let mut s = Session::new(cfg());
     s.on_datagram(client(), &encode_start(), ready(), t0);
-    s.on_lease(true, ready(), t0);
+    // Waiting for the operator's echo holds nothing: the timeout just forgets the client.
     assert!(s.on_tick(t0 + Duration::from_secs(59)).is_empty());
-    assert_eq!(s.on_tick(t0 + Duration::from_secs(61)).as_slice(), [Action::Release { stop: false }]);
+    assert!(s.on_tick(t0 + Duration::from_secs(61)).is_empty());
+    assert_eq!(s.phase(), Phase::Idle);
+    assert_eq!(s.counters().handshake_timeouts, 1);
     let mut s = armed(t0);
-    assert!(s.on_tick(t0 + Duration::from_secs(119)).is_empty());
-    assert_eq!(s.on_tick(t0 + Duration::from_secs(121)).as_slice(), [Action::Release { stop: false }]);
+    assert!(s.on_tick(t0 + Duration::from_millis(990)).is_empty());
+    assert_eq!(s.on_tick(t0 + Duration::from_millis(1010)).as_slice(), [Action::Release { stop: false }]);
     assert_eq!(s.counters().handshake_timeouts, 1);
 }
 
@@ -153,7 +159,42 @@ fn a_restart_by_the_same_client_ends_its_old_session_first() {
     let mut s = armed(t0);
     s.on_datagram(client(), &echo_of(&Q), ready(), t0);
     let a = s.on_datagram(client(), &encode_start(), ready(), t0);
-    assert_eq!(a.as_slice(), [Action::Release { stop: true }, Action::Acquire(client())]);
+    assert_eq!(a.as_slice(), [Action::Release { stop: true }, Action::Send(client(), encode_actual(&Q))]);
+}
+
+#[test]
+fn control_is_held_only_for_a_stream() {
+    // A handshake alone never takes control (issue: `11` and the echo from any loopback
+    // port held control for up to two minutes): the lease is asked for at the echo and
+    // given back if no set-point follows within a second.
+    let t0 = Instant::now();
+    let mut s = Session::new(cfg());
+    let a = s.on_datagram(client(), &encode_start(), ready(), t0);
+    assert!(a.iter().all(|a| !matches!(a, Action::Acquire(_))), "{a:?}");
+    let mut s = armed(t0);
+    assert_eq!(ARMED_TIMEOUT, Duration::from_secs(1));
+    assert_eq!(s.on_tick(t0 + Duration::from_millis(1001)).as_slice(), [Action::Release { stop: false }]);
+    assert_eq!(s.phase(), Phase::Idle);
+}
+
+#[test]
+fn a_stop_of_the_controller_ends_the_session_and_it_is_no_longer_answered() {
+    let t0 = Instant::now();
+    let mut s = armed(t0);
+    s.on_datagram(client(), &echo_of(&Q), ready(), t0);
+    assert!(matches!(s.phase(), Phase::Streaming { .. }));
+    // The controller latched a stop (its state is no longer ready): the session ends,
+    // giving back control; the next set-point gets no answer and is not forwarded.
+    let stopped = Some(RobotView { joints: Q, ready: false });
+    assert_eq!(s.on_robot(stopped).as_slice(), [Action::Release { stop: false }]);
+    assert_eq!(s.phase(), Phase::Idle);
+    assert!(s.on_datagram(client(), &echo_of(&Q), stopped, t0).is_empty());
+    assert_eq!(s.counters().controller_stops, 1);
+    // The same when a set-point arrives before the state tick saw it.
+    let mut s = armed(t0);
+    s.on_datagram(client(), &echo_of(&Q), ready(), t0);
+    assert_eq!(s.on_datagram(client(), &echo_of(&Q), stopped, t0).as_slice(), [Action::Release { stop: false }]);
+    assert_eq!(s.counters().setpoints, 1);
 }
 
 #[test]
@@ -193,7 +234,7 @@ fn only_loopback_and_allowed_addresses_are_heard() {
     let mut c = cfg();
     c.allow.push(lan.ip());
     let mut s = Session::new(c);
-    assert_eq!(s.on_datagram(lan, &encode_start(), ready(), t0).as_slice(), [Action::Acquire(lan)]);
+    assert_eq!(s.on_datagram(lan, &encode_start(), ready(), t0).as_slice(), [Action::Send(lan, encode_actual(&Q))]);
 }
 
 proptest! {

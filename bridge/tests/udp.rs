@@ -56,17 +56,10 @@ async fn rig() -> Rig {
         }
     });
     wait(&st, 5.0, |_| true).await;
-    let lease = acquire(&client, "prep").await.unwrap().lease;
-    power_and_home(&client, &st, lease).await;
-    assert!(command(&client, "mode", lease, CommandRequest { mode: Some("t1".into()), ..Default::default() }).await.ok);
-    let rel = LeaseRequest {
-        v: VERSION,
-        action: LeaseAction::Release,
-        client: "prep".into(),
-        lease: Some(lease),
-        ttl_ms: None,
-    };
-    cmd(&client, "lease", &rel).await;
+    let ctl = acquire(&client, "prep").await.unwrap();
+    power_and_home(&ctl, &st).await;
+    assert!(command(&ctl, Command::Mode { mode: ModeMsg::T1 }).await.ok);
+    ctl.release().await.unwrap();
     Rig { client, st, history, bridge, status, _stops: vec![cstop, bstop] }
 }
 
@@ -301,19 +294,11 @@ async fn a_far_setpoint_is_approached_within_the_limits_and_a_vanished_client_st
 /// (a loaded or distant controller); the state says "ready at `q`". Returns the number of
 /// joint set-points it received.
 async fn slow_controller(s: &zenoh::Session, q: [f64; 6], heartbeat_delay: Duration) -> Arc<AtomicUsize> {
-    let state = StateMsg {
-        v: VERSION,
-        holder: None,
-        state: serde_json::json!({
-            "joints": q, "powered": [true, true, true, true, true, true], "homed": true, "latched": null, "group": "standby"
-        }),
-        stops: vec![],
-        pipeline: None,
-    };
+    let state = ready_state(q);
     let pub_s = s.clone();
     tokio::spawn(async move {
         for _ in 0..2000 {
-            let _ = pub_s.put(keys::state("rx60"), encode(&state)).await;
+            let _ = pub_s.put(keys::state("rx60"), encode(&state).unwrap()).await;
             tokio::time::sleep(Duration::from_millis(10)).await;
         }
     });
@@ -325,15 +310,22 @@ async fn slow_controller(s: &zenoh::Session, q: [f64; 6], heartbeat_delay: Durat
                 if req.action == LeaseAction::Heartbeat {
                     tokio::time::sleep(heartbeat_delay).await;
                 }
-                let reply = LeaseReply { v: VERSION, lease: 7, holder: req.client, ttl_ms: 500.0 };
-                let _ = q.reply(q.key_expr().clone(), encode(&reply)).await;
+                let reply = LeaseReply {
+                    v: VERSION,
+                    lease: "0123456789abcdef".into(),
+                    holder: req.client.unwrap_or_default(),
+                    ttl_ms: 500.0,
+                    secret: Some("00112233445566778899aabbccddeeff".into()),
+                    ticket: None,
+                };
+                let _ = q.reply(q.key_expr().clone(), encode(&reply).unwrap()).await;
             });
         }
     });
     let stops = s.declare_queryable(keys::cmd("rx60", "stop")).await.unwrap();
     tokio::spawn(async move {
         while let Ok(q) = stops.recv_async().await {
-            let _ = q.reply(q.key_expr().clone(), encode(&CommandReply::ok())).await;
+            let _ = q.reply(q.key_expr().clone(), encode(&CommandReply::ok()).unwrap()).await;
         }
     });
     let received = Arc::new(AtomicUsize::new(0));
@@ -350,7 +342,7 @@ async fn slow_controller(s: &zenoh::Session, q: [f64; 6], heartbeat_delay: Durat
 #[tokio::test(flavor = "multi_thread")]
 async fn a_slow_answer_of_the_controller_never_holds_up_the_legacy_stream() {
     // Heartbeats answered after 300 ms, every 125 ms: were they awaited in the datagram loop,
-    // the lock-step client would wait longer than the bridge's 80 ms watchdog and its
+    // the lock-step client would wait longer than the bridge's 60 ms watchdog and its
     // session would end mid-stream.
     let ep = format!("tcp/127.0.0.1:{}", free_loopback_port().unwrap());
     let z = zenoh::open(NetConfig { listen: vec![ep], connect: vec![], config_file: None }.to_zenoh().unwrap())
@@ -376,7 +368,7 @@ async fn a_slow_answer_of_the_controller_never_holds_up_the_legacy_stream() {
         tokio::time::sleep(Duration::from_millis(10)).await;
     }
     assert_eq!(answered, 150, "every set-point answered (worst answer {worst:?})");
-    assert!(worst < Duration::from_millis(80), "an answer took {worst:?}, longer than the bridge's watchdog");
+    assert!(worst < zenarm_bridge::session::WATCHDOG, "an answer took {worst:?}, longer than the bridge's watchdog");
     let end = Instant::now() + Duration::from_secs(2);
     while received.load(Ordering::Relaxed) < 150 {
         assert!(Instant::now() < end, "{} of 150 set-points reached the controller", received.load(Ordering::Relaxed));

@@ -92,7 +92,12 @@ pub async fn query<T: Message>(
 }
 
 /// Asks `key` with the message `m`.
-pub async fn ask<Q: Message, T: Message>(s: &zenoh::Session, key: &str, m: &Q, timeout: Duration) -> Result<T, Refusal> {
+pub async fn ask<Q: Message, T: Message>(
+    s: &zenoh::Session,
+    key: &str,
+    m: &Q,
+    timeout: Duration,
+) -> Result<T, Refusal> {
     let payload = zenarm_wire::codec::encode(m).map_err(|e| Refusal::Silent(format!("{key}: {e}")))?;
     query(s, key, payload, None, timeout).await
 }

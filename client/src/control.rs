@@ -55,7 +55,13 @@ impl Control {
     }
 
     /// Takes control with a hand-over ticket of the holder ([`Control::hand_over`]).
-    pub async fn redeem(s: &zenoh::Session, robot: &str, client: &str, ticket: &str, ttl_ms: f64) -> Result<Self, Refusal> {
+    pub async fn redeem(
+        s: &zenoh::Session,
+        robot: &str,
+        client: &str,
+        ticket: &str,
+        ttl_ms: f64,
+    ) -> Result<Self, Refusal> {
         let mut r = LeaseRequest::acquire(client, ttl_ms);
         r.ticket = Some(ticket.into());
         Self::take(s, robot, r).await
@@ -144,7 +150,13 @@ impl Control {
     }
 
     /// `cmd/program`, signed: check a program, or check and run it.
-    pub async fn program(&self, name: &str, text: &str, check_only: bool, timeout: Duration) -> Result<ProgramReply, Refusal> {
+    pub async fn program(
+        &self,
+        name: &str,
+        text: &str,
+        check_only: bool,
+        timeout: Duration,
+    ) -> Result<ProgramReply, Refusal> {
         let key = keys::cmd(&self.inner.robot, "program");
         let req = ProgramRequest {
             v: VERSION,
@@ -173,7 +185,8 @@ impl Control {
 
     /// One joint set-point of the stream (`stream/joints`).
     pub async fn put_joints(&self, q: &[f64]) -> Result<(), Refusal> {
-        let m = JointSetpointMsg { v: VERSION, lease: self.inner.lease.clone(), seq: self.next_seq(), joints: q.to_vec() };
+        let m =
+            JointSetpointMsg { v: VERSION, lease: self.inner.lease.clone(), seq: self.next_seq(), joints: q.to_vec() };
         self.publish(keys::stream_joints(&self.inner.robot), &m).await
     }
 
@@ -185,7 +198,8 @@ impl Control {
 
     /// One twist (`teleop/twist`).
     pub async fn put_twist(&self, linear_m_s: [f64; 3], angular_rad_s: [f64; 3]) -> Result<(), Refusal> {
-        let m = TwistMsg { v: VERSION, lease: self.inner.lease.clone(), seq: self.next_seq(), linear_m_s, angular_rad_s };
+        let m =
+            TwistMsg { v: VERSION, lease: self.inner.lease.clone(), seq: self.next_seq(), linear_m_s, angular_rad_s };
         self.publish(keys::teleop_twist(&self.inner.robot), &m).await
     }
 

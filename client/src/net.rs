@@ -8,7 +8,6 @@ use std::path::PathBuf;
 
 use zenarm_wire::limits::ZENOH_MAX_MESSAGE_BYTES;
 
-
 /// Where a node listens and what it connects to.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct NetConfig {
@@ -62,7 +61,9 @@ impl NetConfig {
             return Ok(c);
         }
         let mut c = zenoh::Config::default();
-        let set = |c: &mut zenoh::Config, k: &str, v: String| c.insert_json5(k, &v).map_err(|e| NetError(format!("{k}: {e}")));
+        let set = |c: &mut zenoh::Config, k: &str, v: String| {
+            c.insert_json5(k, &v).map_err(|e| NetError(format!("{k}: {e}")))
+        };
         set(&mut c, "mode", "\"peer\"".into())?;
         set(&mut c, "scouting/multicast/enabled", "false".into())?;
         set(&mut c, "transport/link/rx/max_message_size", limit)?;

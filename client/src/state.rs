@@ -57,6 +57,40 @@ impl StateWatch {
         }
     }
 
+    /// The first state within `timeout`, or why there is none, in words.
+    pub async fn first(&self, timeout: Duration) -> Result<StateMsg, String> {
+        self.wait_for(timeout, |_| true).await.ok_or_else(|| {
+            format!(
+                "no controller state within {:.0} s: is `zenarm up` running (or --connect pointing at it)?",
+                timeout.as_secs_f64()
+            )
+        })
+    }
+
+    /// Waits until `pred` holds (for `what`); a latched stop on the way is an error naming
+    /// its cause, and so is the end of `timeout`.
+    pub async fn until(
+        &self,
+        what: &str,
+        timeout: Duration,
+        pred: impl Fn(&StateMsg) -> bool,
+    ) -> Result<StateMsg, String> {
+        let found = self.wait_for(timeout, |m| m.state.latched.is_some() || pred(m)).await;
+        match found {
+            Some(m) if pred(&m) => Ok(m),
+            Some(m) => Err(format!(
+                "the robot stopped while waiting for {what}: {}",
+                m.state.latched.map(|l| l.words).unwrap_or_default()
+            )),
+            None => Err(format!("timed out waiting for {what}")),
+        }
+    }
+
+    /// A receiver of the newest state (with its arrival).
+    pub fn receiver(&self) -> tokio::sync::watch::Receiver<Option<(StateMsg, Instant)>> {
+        self.rx.clone()
+    }
+
     /// Waits for the next state message newer than now.
     pub async fn next(&self, timeout: Duration) -> Option<StateMsg> {
         let mut rx = self.rx.clone();

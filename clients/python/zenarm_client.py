@@ -2,7 +2,9 @@
 
 Everything here is the wire of docs/protocol.md, spoken with eclipse-zenoh and the
 standard library: read the state, take control (a lease kept by a heartbeat thread),
-command the robot, ask the kinematics node, and stream set-points.
+command the robot, ask the kinematics node, and stream set-points. Every message sent
+under the lease is signed with its secret (HMAC-SHA256 of the key, a zero byte and the
+payload, in the zenoh attachment) and carries a fresh `seq`.
 
     from zenarm_client import Client
     with Client("tcp/127.0.0.1:7447") as c:
@@ -15,13 +17,15 @@ The session never scouts by multicast and listens nowhere: it connects to the en
 it is given (loopback by default).
 """
 
+import hashlib
+import hmac
 import json
 import threading
 import time
 
 import zenoh
 
-VERSION = 1
+VERSION = 2
 
 
 class ZenarmError(Exception):
@@ -52,10 +56,12 @@ class Client:
         self._cond = threading.Condition()
         self._state = None
         self._lease = None
+        self._secret = None
         self._client = None
         self._beat = None
         self._stop_beat = threading.Event()
         self._seq = 0
+        self._seq_lock = threading.Lock()
         self._sub = self.session.declare_subscriber(f"zenarm/{robot}/state", self._on_state)
 
     # ---- plumbing ----------------------------------------------------------------------
@@ -72,8 +78,25 @@ class Client:
                 self._state = msg
                 self._cond.notify_all()
 
-    def _ask(self, key, message, name, timeout=3.0):
-        replies = self.session.get(key, payload=json.dumps(message).encode(), encoding=_encoding(name), timeout=timeout)
+    def _next_seq(self):
+        with self._seq_lock:
+            self._seq += 1
+            return self._seq
+
+    def _sign(self, key, payload):
+        """The attachment of a message of the lease: HMAC-SHA256(secret, key ‖ 0 ‖ payload)."""
+        return hmac.new(self._secret, key.encode() + b"\0" + payload, hashlib.sha256).hexdigest().encode()
+
+    def _signed(self, message):
+        """`message` with the lease id and a fresh `seq` (to be sent signed)."""
+        m = {"v": VERSION, "lease": self._lease, "seq": self._next_seq()}
+        m.update(message)
+        return m
+
+    def _ask(self, key, message, name, timeout=3.0, signed=False):
+        payload = json.dumps(message).encode()
+        extra = {"attachment": self._sign(key, payload)} if signed else {}
+        replies = self.session.get(key, payload=payload, encoding=_encoding(name), timeout=timeout, **extra)
         for reply in replies:
             sample = reply.ok
             if sample is None:
@@ -136,15 +159,14 @@ class Client:
                       {"v": VERSION, "action": "acquire", "client": client, "ttl_ms": ttl_ms}, "LeaseRequest")
         if "lease" not in r:
             raise ZenarmError(r.get("code"), r.get("message"))
-        self._lease, self._client = r["lease"], client
+        self._lease, self._secret, self._client = r["lease"], bytes.fromhex(r["secret"]), client
         self._stop_beat.clear()
 
         def beat():
             while not self._stop_beat.wait(ttl_ms / 4000.0):
                 try:
                     self._ask(f"zenarm/{self.robot}/cmd/lease",
-                              {"v": VERSION, "action": "heartbeat", "client": client, "lease": self._lease,
-                               "ttl_ms": ttl_ms}, "LeaseRequest")
+                              self._signed({"action": "heartbeat", "ttl_ms": ttl_ms}), "LeaseRequest", signed=True)
                 except ZenarmError:
                     pass
 
@@ -157,15 +179,18 @@ class Client:
         self._stop_beat.set()
         if self._beat is not None:
             self._beat.join()
-        lease, self._lease = self._lease, None
-        self._ask(f"zenarm/{self.robot}/cmd/lease",
-                  {"v": VERSION, "action": "release", "client": self._client, "lease": lease}, "LeaseRequest")
+        msg = self._signed({"action": "release"})
+        self._ask(f"zenarm/{self.robot}/cmd/lease", msg, "LeaseRequest", signed=True)
+        self._lease = None
 
     def command(self, verb, **fields):
-        """`cmd/<verb>` with the lease; returns the reply, raises ZenarmError on a refusal."""
-        msg = {"v": VERSION, "lease": self._lease}
-        msg.update(fields)
-        r = self._ask(f"zenarm/{self.robot}/cmd/{verb}", msg, "CommandRequest")
+        """`cmd/<verb>` under the lease, signed; returns the reply, raises ZenarmError on a
+        refusal. `stop` needs no lease: without one it goes unsigned."""
+        if self._lease is None:
+            # Without control only `stop` is accepted; the others are refused (`no-lease`).
+            r = self._ask(f"zenarm/{self.robot}/cmd/{verb}", dict(fields, v=VERSION), "CommandRequest")
+        else:
+            r = self._ask(f"zenarm/{self.robot}/cmd/{verb}", self._signed(fields), "CommandRequest", signed=True)
         if not r.get("ok"):
             raise ZenarmError(r.get("code"), r.get("message"))
         return r
@@ -194,9 +219,12 @@ class Client:
 
     def run_program(self, text, name="program", check_only=False):
         """`cmd/program`: returns the ProgramReply; raises ZenarmError with its problems."""
-        r = self._ask(f"zenarm/{self.robot}/cmd/program",
-                      {"v": VERSION, "lease": self._lease, "name": name, "text": text, "check_only": check_only},
-                      "ProgramRequest", timeout=60.0)
+        fields = {"name": name, "text": text, "check_only": check_only}
+        if self._lease is None:
+            r = self._ask(f"zenarm/{self.robot}/cmd/program", dict(fields, v=VERSION), "ProgramRequest", timeout=60.0)
+        else:
+            r = self._ask(f"zenarm/{self.robot}/cmd/program", self._signed(fields), "ProgramRequest", timeout=60.0,
+                          signed=True)
         if not r.get("ok"):
             problems = "; ".join(f"line {p['line']}: {p['message']}" for p in r.get("problems", []))
             raise ZenarmError(r.get("code"), f"{r.get('message')} {problems}".strip())
@@ -218,17 +246,23 @@ class Client:
 
     # ---- streams -----------------------------------------------------------------------
 
+    def _publish(self, stream, message, name):
+        key = f"zenarm/{self.robot}/{stream}"
+        payload = json.dumps(self._signed(message)).encode()
+        self.session.put(key, payload, encoding=_encoding(name), attachment=self._sign(key, payload))
+
     def stream_pose(self, position_m, quaternion_wxyz):
         """One flange pose of a Cartesian stream (solved by the controller's kinematics node)."""
-        self._seq += 1
-        msg = {"v": VERSION, "lease": self._lease, "seq": self._seq,
-               "pose": {"position_m": list(position_m), "quaternion_wxyz": list(quaternion_wxyz)}}
-        self.session.put(f"zenarm/{self.robot}/stream/pose", json.dumps(msg).encode(),
-                         encoding=_encoding("PoseSetpointMsg"))
+        pose = {"position_m": list(position_m), "quaternion_wxyz": list(quaternion_wxyz)}
+        self._publish("stream/pose", {"pose": pose}, "PoseSetpointMsg")
 
     def stream_joints(self, joints_rad):
         """One set-point of a joint stream."""
-        self._seq += 1
-        msg = {"v": VERSION, "lease": self._lease, "seq": self._seq, "joints": list(joints_rad)}
-        self.session.put(f"zenarm/{self.robot}/stream/joints", json.dumps(msg).encode(),
-                         encoding=_encoding("JointSetpointMsg"))
+        self._publish("stream/joints", {"joints": list(joints_rad)}, "JointSetpointMsg")
+
+    # ---- the simulated safety I/O ---------------------------------------------------------
+
+    def sim_io(self, **inputs):
+        """Changes the simulated safety I/O (`io/sim`: estop_pressed, enabling,
+        light_curtain_clear, door_closed); returns the inputs it now publishes."""
+        return self._ask(f"zenarm/{self.robot}/io/sim", dict(inputs, v=VERSION), "SimIoRequest")

@@ -9,75 +9,12 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow, bail};
 use nalgebra::Translation3;
+use zenarm_client::{Control, StateWatch};
 use zenarm_controller::sim;
 use zenarm_kinematics::Pose;
-use zenarm_wire::codec::{decode, encode};
+use zenarm_wire::codec::decode;
 use zenarm_wire::keys;
 use zenarm_wire::msg::*;
-
-/// What the circle achieved.
-#[derive(Debug, Clone, serde::Serialize)]
-pub struct CircleResult {
-    /// TCP samples measured on the circle.
-    pub samples: usize,
-    /// Largest |r − 50 mm| (mm).
-    pub radius_error_max_mm: f64,
-    /// Mean |r − 50 mm| (mm).
-    pub radius_error_mean_mm: f64,
-    /// Largest height error (mm).
-    pub height_error_max_mm: f64,
-    /// Duration of the circle (s).
-    pub duration_s: f64,
-}
-
-const CENTRE: [f64; 3] = [0.374, 0.049, 0.320];
-const RADIUS: f64 = 0.050;
-const POINTS: usize = 600;
-const CLIENT: &str = "zenarm-demo";
-
-/// A lease holder's commands.
-pub(crate) struct Client<'a> {
-    pub(crate) s: &'a zenoh::Session,
-    pub(crate) robot: &'a str,
-    pub(crate) lease: u64,
-}
-
-impl Client<'_> {
-    /// One command; a refusal is an error with the controller's words.
-    pub(crate) async fn cmd(&self, verb: &str, req: CommandRequest) -> Result<()> {
-        let req = CommandRequest { lease: Some(self.lease), ..req };
-        let reply = crate::ask::command(self.s, self.robot, verb, &req).await.map_err(|e| anyhow!("`{verb}`: {e}"))?;
-        if reply.ok {
-            return Ok(());
-        }
-        bail!(
-            "`{verb}` refused: {} ({})",
-            reply.message.unwrap_or_default(),
-            reply.code.unwrap_or_else(|| "error".into())
-        )
-    }
-}
-
-async fn lease(s: &zenoh::Session, robot: &str, action: LeaseAction, lease: Option<u64>) -> Result<LeaseReply> {
-    lease_as(s, robot, CLIENT, action, lease).await
-}
-
-/// A lease request as `client`.
-pub(crate) async fn lease_as(
-    s: &zenoh::Session,
-    robot: &str,
-    client: &str,
-    action: LeaseAction,
-    lease: Option<u64>,
-) -> Result<LeaseReply> {
-    let req = LeaseRequest { v: VERSION, action, client: client.into(), lease, ttl_ms: Some(1000.0) };
-    crate::ask::query::<LeaseReply>(s, keys::cmd(robot, "lease"), encode(&req), Duration::from_secs(3)).await.map_err(
-        |e| match e {
-            crate::ask::Refusal::Refused(m) => anyhow!("cannot take control: {m}"),
-            silent => anyhow!(silent),
-        },
-    )
-}
 
 /// The newest message of type `T` on a key, as it arrives.
 pub(crate) struct Latest<T> {
@@ -106,110 +43,88 @@ impl<T: zenarm_wire::Message + Send + Sync + 'static> Latest<T> {
     }
 }
 
-/// The controller's state, as it arrives.
-pub(crate) type Watch = Latest<StateMsg>;
-
-impl Watch {
-    pub(crate) async fn new(s: &zenoh::Session, robot: &str) -> Result<Self> {
-        Self::on(s, keys::state(robot)).await
-    }
-
-    pub(crate) async fn first(&self) -> Result<StateMsg> {
-        let end = Instant::now() + Duration::from_secs(5);
-        loop {
-            if let Some(m) = self.rx.borrow().clone() {
-                return Ok(m);
-            }
-            if Instant::now() > end {
-                bail!("no controller state within 5 s: is `zenarm up` running (or --connect pointing at it)?");
-            }
-            tokio::time::sleep(Duration::from_millis(20)).await;
-        }
-    }
-
-    /// Waits until `pred` holds; a latched stop on the way is an error.
-    pub(crate) async fn wait(
-        &self,
-        what: &str,
-        secs: f64,
-        pred: impl Fn(&serde_json::Value) -> bool,
-    ) -> Result<serde_json::Value> {
-        let end = Instant::now() + Duration::from_secs_f64(secs);
-        loop {
-            if let Some(m) = self.rx.borrow().as_ref() {
-                if let Some(l) = m.state.get("latched").filter(|l| !l.is_null()) {
-                    bail!("the robot stopped while waiting for {what}: {l}");
-                }
-                if pred(&m.state) {
-                    return Ok(m.state.clone());
-                }
-            }
-            if Instant::now() > end {
-                bail!("timed out waiting for {what}");
-            }
-            tokio::time::sleep(Duration::from_millis(5)).await;
-        }
-    }
+/// What the circle achieved.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct CircleResult {
+    /// TCP samples measured on the circle.
+    pub samples: usize,
+    /// Largest |r − 50 mm| (mm).
+    pub radius_error_max_mm: f64,
+    /// Mean |r − 50 mm| (mm).
+    pub radius_error_mean_mm: f64,
+    /// Largest height error (mm).
+    pub height_error_max_mm: f64,
+    /// Duration of the circle (s).
+    pub duration_s: f64,
 }
 
-pub(crate) type Heartbeat = (LeaseReply, tokio::sync::watch::Sender<bool>, tokio::task::JoinHandle<()>);
+const CENTRE: [f64; 3] = [0.374, 0.049, 0.320];
+const RADIUS: f64 = 0.050;
+const POINTS: usize = 600;
+const CLIENT: &str = "zenarm-demo";
 
-/// Acquires control and keeps it with a heartbeat at 4× the lease's rate.
-async fn take_control(s: &zenoh::Session, robot: &str) -> Result<Heartbeat> {
-    take_control_as(s, robot, CLIENT).await
+/// The lease time to live of the demos and the command line (ms).
+pub(crate) const TTL_MS: f64 = 1000.0;
+
+/// Takes control of `robot` as `client`; a refusal says who holds it.
+pub(crate) async fn take_control_as(s: &zenoh::Session, robot: &str, client: &str) -> Result<Control> {
+    Control::acquire(s, robot, client, TTL_MS).await.map_err(|e| match e {
+        zenarm_client::Refusal::Refused { message, .. } => anyhow!("cannot take control: {message}"),
+        silent => anyhow!(silent),
+    })
 }
 
-/// Acquires control as `client` and keeps it with a heartbeat.
-pub(crate) async fn take_control_as(s: &zenoh::Session, robot: &str, client: &str) -> Result<Heartbeat> {
-    let l = lease_as(s, robot, client, LeaseAction::Acquire, None).await?;
-    let (hb_stop, mut hb_rx) = tokio::sync::watch::channel(false);
-    let (hs, hr, hl, hc) = (s.clone(), robot.to_string(), l.lease, client.to_string());
-    let heartbeat = tokio::spawn(async move {
-        loop {
-            tokio::select! {
-                _ = hb_rx.changed() => break,
-                _ = tokio::time::sleep(Duration::from_millis(250)) => {
-                    let _ = lease_as(&hs, &hr, &hc, LeaseAction::Heartbeat, Some(hl)).await;
-                }
-            }
-        }
-    });
-    Ok((l, hb_stop, heartbeat))
+/// One command that must be accepted; a refusal is an error with the controller's words.
+pub(crate) async fn must(c: &Control, command: Command) -> Result<()> {
+    let verb = command.verb();
+    let reply = c.command(command).await.map_err(|e| anyhow!("`{verb}`: {e}"))?;
+    if reply.ok {
+        return Ok(());
+    }
+    bail!("`{verb}` refused: {} ({})", reply.message.unwrap_or_default(), reply.code.unwrap_or_else(|| "error".into()))
+}
+
+/// Waits for `what`; a latched stop or the timeout is an error.
+pub(crate) async fn until(w: &StateWatch, what: &str, secs: f64, pred: impl Fn(&StateMsg) -> bool) -> Result<StateMsg> {
+    w.until(what, crate::bounded_secs(secs), pred).await.map_err(|e| anyhow!(e))
+}
+
+/// The first state message (5 s at most).
+pub(crate) async fn first(w: &StateWatch) -> Result<StateMsg> {
+    w.first(Duration::from_secs(5)).await.map_err(|e| anyhow!(e))
 }
 
 /// Power on and home if needed, then T1.
-async fn prepare(c: &Client<'_>, w: &Watch, first: &StateMsg, say: &impl Fn(&str)) -> Result<()> {
-    if first.state.get("latched").is_some_and(|l| !l.is_null()) {
-        bail!("the robot has a latched stop ({}): reset it first", first.state["latched"]);
+async fn prepare(c: &Control, w: &StateWatch, first: &StateMsg, say: &impl Fn(&str)) -> Result<()> {
+    if let Some(l) = &first.state.latched {
+        bail!("the robot has a latched stop ({}): reset it first", l.words);
     }
-    if first.state["group"] == "disabled" {
+    if first.state.group == GroupStateMsg::Disabled {
+        // Power on needs the safety inputs (heard within their timeout).
+        until(w, "the safety inputs (is the safety I/O running?)", 5.0, |m| !m.safety.io_silent).await?;
         say("power on");
-        c.cmd("power", CommandRequest { on: Some(true), ..Default::default() }).await?;
-        w.wait("standby after power-on", 5.0, |s| s["group"] == "standby").await?;
+        must(c, Command::Power { on: true }).await?;
+        until(w, "standby after power-on", 5.0, |m| m.state.group == GroupStateMsg::Standby).await?;
     }
-    if first.state["homed"] != true {
+    if !first.state.homed {
         say("home");
-        c.cmd("home", CommandRequest::default()).await?;
-        w.wait("homing", 10.0, |s| s["homed"] == true && s["group"] == "standby").await?;
+        must(c, Command::Home).await?;
+        until(w, "homing", 10.0, |m| m.state.homed && m.state.group == GroupStateMsg::Standby).await?;
     }
-    c.cmd("mode", CommandRequest { mode: Some("t1".into()), ..Default::default() }).await?;
+    must(c, Command::Mode { mode: ModeMsg::T1 }).await?;
     Ok(())
 }
 
 /// The state's TCP is within `tol` (m) of `goal`.
-fn tcp_within(s: &serde_json::Value, goal: &nalgebra::Vector3<f64>, tol: f64) -> bool {
-    let p: Vec<f64> = s["tcp_m"].as_array().map(|a| a.iter().filter_map(|v| v.as_f64()).collect()).unwrap_or_default();
-    p.len() == 3 && (nalgebra::Vector3::new(p[0], p[1], p[2]) - goal).norm() < tol
+fn tcp_within(m: &StateMsg, goal: &nalgebra::Vector3<f64>, tol: f64) -> bool {
+    (nalgebra::Vector3::from(m.state.tcp_m) - goal).norm() < tol
 }
 
 /// Runs the circle test against the controller of `robot` reachable from `s`.
 pub async fn circle(s: &zenoh::Session, robot: &str, progress: bool) -> Result<CircleResult> {
-    let w = Watch::new(s, robot).await?;
-    let st = w.rx.clone();
-    let wait = |what: &'static str, secs: f64, pred: fn(&serde_json::Value) -> bool| w.wait(what, secs, pred);
-    let first = w.first().await?;
-    let (l, hb_stop, heartbeat) = take_control(s, robot).await?;
-    let c = Client { s, robot, lease: l.lease };
+    let w = StateWatch::new(s, robot).await?;
+    let first = first(&w).await?;
+    let c = take_control_as(s, robot, CLIENT).await?;
     let result = async {
         let say = |m: &str| {
             if progress {
@@ -228,69 +143,50 @@ pub async fn circle(s: &zenoh::Session, robot: &str, progress: bool) -> Result<C
             )
         };
         say("approach the circle (move_linear through the remote IK pipeline)");
-        c.cmd(
-            "move_linear",
-            CommandRequest { pose: Some(PoseMsg::from_pose(&at(0))), speed_mm_s: Some(100.0), ..Default::default() },
-        )
-        .await?;
+        must(&c, Command::MoveLinear { pose: PoseMsg::from_pose(&at(0)), speed_mm_s: 100.0 }).await?;
         // Until the flange is there at rest (the approach may be a few micrometres long,
         // ended before a state shows it moving: a second run starts where the first ended).
         let goal = at(0).translation.vector;
-        w.wait("the approach", 30.0, |s| s["group"] == "standby" && tcp_within(s, &goal, 0.5e-3)).await?;
+        until(&w, "the approach", 30.0, |m| m.state.group == GroupStateMsg::Standby && tcp_within(m, &goal, 0.5e-3))
+            .await?;
         tokio::time::sleep(Duration::from_millis(300)).await;
         say("600 Cartesian set-points every 20 ms on stream/pose (IK on the kinematics node)");
         let mut tcp = Vec::with_capacity(2000);
         let t0 = Instant::now();
-        let mut last_time = 0.0;
+        let mut last_time = 0;
         let mut tick = tokio::time::interval(Duration::from_millis(20));
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
-        let key = format!("{}/{robot}/stream/pose", keys::ROOT);
         for i in 0..=POINTS {
             tick.tick().await;
-            let m = PoseSetpointMsg {
-                v: VERSION,
-                lease: l.lease,
-                seq: i as u64 + 1,
-                pose: PoseMsg::from_pose(&at(i % POINTS)),
-            };
-            s.put(&key, encode(&m)).await.map_err(|e| anyhow!("zenoh: {e}"))?;
+            c.put_pose(PoseMsg::from_pose(&at(i % POINTS))).await.map_err(|e| anyhow!("{e}"))?;
             // Measure from 1 s in (the first set-point reached) on, once per state message.
-            if let Some(p) = sample_tcp(&st, &mut last_time, i)? {
+            if let Some(p) = sample_tcp(&w, &mut last_time, i)? {
                 if t0.elapsed() > Duration::from_secs(1) {
                     tcp.push(p);
                 }
             }
         }
         let duration_s = t0.elapsed().as_secs_f64();
-        c.cmd("stop", CommandRequest::default()).await?;
-        wait("the stop", 3.0, |s| s["group"] == "standby").await?;
+        must(&c, Command::Stop).await?;
+        until(&w, "the stop", 3.0, |m| m.state.group == GroupStateMsg::Standby).await?;
         stats(&tcp, duration_s)
     }
     .await;
-    let _ = hb_stop.send(true);
-    let _ = heartbeat.await;
-    let _ = lease(s, robot, LeaseAction::Release, Some(l.lease)).await;
+    let _ = c.release().await;
     result
 }
 
 /// The TCP of a state message not seen before; a latched stop is an error (at point `i`).
-fn sample_tcp(
-    st: &tokio::sync::watch::Receiver<Option<StateMsg>>,
-    last_time: &mut f64,
-    i: usize,
-) -> Result<Option<[f64; 3]>> {
-    let Some(m) = st.borrow().clone() else { return Ok(None) };
-    if let Some(l) = m.state.get("latched").filter(|l| !l.is_null()) {
-        bail!("the robot stopped on the circle at point {i}: {l}");
+fn sample_tcp(w: &StateWatch, last_time: &mut u64, i: usize) -> Result<Option<[f64; 3]>> {
+    let Some(m) = w.latest() else { return Ok(None) };
+    if let Some(l) = &m.state.latched {
+        bail!("the robot stopped on the circle at point {i}: {}", l.words);
     }
-    let t = m.state["time_ns"].as_f64().unwrap_or(0.0);
-    if t == *last_time {
+    if m.state.time_ns == *last_time {
         return Ok(None);
     }
-    *last_time = t;
-    let p: Vec<f64> =
-        m.state["tcp_m"].as_array().map(|a| a.iter().filter_map(|v| v.as_f64()).collect()).unwrap_or_default();
-    Ok((p.len() == 3).then(|| [p[0], p[1], p[2]]))
+    *last_time = m.state.time_ns;
+    Ok(Some(m.state.tcp_m))
 }
 
 /// Radius and height errors of TCP samples against the thesis's circle.
@@ -337,49 +233,38 @@ pub async fn legacy_circle(
         }
     };
     let solver = AnalyticSolver::new(zenarm_kinematics::model::presets::rx60())?;
-    let w = Watch::new(s, robot).await?;
+    let w = StateWatch::new(s, robot).await?;
     let bridge = Latest::<BridgeStatusMsg>::on(s, keys::bridge_status(robot)).await?;
-    let first = w.first().await?;
+    let first = first(&w).await?;
     // The listing's path: linspace(0, 2π, 600) about (374, 49, 320) mm, r = 50 mm.
     let point = |i: usize| {
         let a = i as f64 / (POINTS - 1) as f64 * std::f64::consts::TAU;
         Translation3::new(CENTRE[0] + RADIUS * a.cos(), CENTRE[1] + RADIUS * a.sin(), CENTRE[2])
     };
     {
-        let (l, hb_stop, heartbeat) = take_control(s, robot).await?;
-        let c = Client { s, robot, lease: l.lease };
+        let c = take_control_as(s, robot, CLIENT).await?;
         let prep = async {
             prepare(&c, &w, &first, &say).await?;
-            let now = w.wait("the state", 1.0, |_| true).await?;
-            let q: Vec<f64> =
-                now["joints"].as_array().map(|a| a.iter().filter_map(|v| v.as_f64()).collect()).unwrap_or_default();
+            let now = until(&w, "the state", 1.0, |_| true).await?;
+            let q = now.state.joints;
             let hold = solver.model().fk(&sim::START_JOINTS)?.rotation;
             let start = Pose::from_parts(point(0), hold);
             let r = solver.solve(&start, &q, &IkOptions { keep_configuration: true, ..Default::default() });
             let Some(target) = r.chosen_joints() else { bail!("the circle's start is not reachable: {:?}", r.status) };
             say("move to the circle's start (move_joint, as the operator would)");
-            c.cmd(
-                "move_joint",
-                CommandRequest { target: Some(target.to_vec()), speed_fraction: Some(0.3), ..Default::default() },
-            )
-            .await?;
+            must(&c, Command::MoveJoint { target: target.to_vec(), speed_fraction: Some(0.3) }).await?;
             // Until the joints are there at rest (after the zenoh circle the arm is already
             // at this start: the move is then too short for a state to show it moving).
-            w.wait("the move to the circle's start", 30.0, |s| {
-                s["group"] == "standby"
-                    && s["joints"].as_array().is_some_and(|a| {
-                        a.len() == 6
-                            && a.iter().zip(target).all(|(v, t)| v.as_f64().is_some_and(|v| (v - t).abs() < 1e-3))
-                    })
+            until(&w, "the move to the circle's start", 30.0, |m| {
+                m.state.group == GroupStateMsg::Standby
+                    && m.state.joints.iter().zip(target).all(|(v, t)| (v - t).abs() < 1e-3)
             })
             .await?;
             tokio::time::sleep(Duration::from_millis(300)).await;
             Ok(())
         }
         .await;
-        let _ = hb_stop.send(true);
-        let _ = heartbeat.await;
-        let _ = lease(s, robot, LeaseAction::Release, Some(l.lease)).await;
+        let _ = c.release().await;
         prep?;
     }
     // From here on, only what a legacy client does.
@@ -398,11 +283,11 @@ pub async fn legacy_circle(
         Err(e) => {
             // The protocol has no refusal: say what the controller showed (the bridge answers
             // only a ready robot whose control it could take).
-            let seen = w.rx.borrow().as_ref().map(|m| {
+            let seen = w.latest().map(|m| {
                 format!(
-                    "group {}, latched {}, holder {}",
-                    m.state["group"],
-                    m.state["latched"],
+                    "group {:?}, latched {}, holder {}",
+                    m.state.group,
+                    m.state.latched.map_or("none".into(), |l| l.words),
                     m.holder.as_deref().unwrap_or("nobody")
                 )
             });
@@ -415,7 +300,7 @@ pub async fn legacy_circle(
     say("600 set-points every 20 ms, IK on the client from the actual angles");
     let o = IkOptions { keep_configuration: true, ..Default::default() };
     let mut tcp = Vec::with_capacity(2000);
-    let mut last_time = 0.0;
+    let mut last_time = 0;
     let t0 = Instant::now();
     let mut tick = tokio::time::interval(Duration::from_millis(20));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
@@ -443,7 +328,7 @@ pub async fn legacy_circle(
         q6.copy_from_slice(q);
         let wire = round_to_wire(&joints_to_plc(&q6)).ok_or_else(|| anyhow!("set-point out of int32 range"))?;
         sock.send_to(&encode_setpoint(&wire), udp).await?;
-        if let Some(p) = sample_tcp(&w.rx, &mut last_time, i)? {
+        if let Some(p) = sample_tcp(&w, &mut last_time, i)? {
             if t0.elapsed() > Duration::from_millis(200) {
                 tcp.push(p);
             }
@@ -452,9 +337,9 @@ pub async fn legacy_circle(
     }
     let duration_s = t0.elapsed().as_secs_f64();
     say("the client ends (as the listing: fclose); the bridge's watchdog stops the robot");
-    let end = w.wait("the stop after the client ended", 3.0, |s| s["group"] == "standby").await?;
-    if !end["latched"].is_null() {
-        bail!("the robot did not stop cleanly: {}", end["latched"]);
+    let end = until(&w, "the stop after the client ended", 3.0, |m| m.state.group == GroupStateMsg::Standby).await?;
+    if let Some(l) = end.state.latched {
+        bail!("the robot did not stop cleanly: {}", l.words);
     }
     stats(&tcp, duration_s)
 }

@@ -9,11 +9,10 @@ use std::io::{IsTerminal, Read};
 use std::time::Duration;
 
 use anyhow::{Result, anyhow, bail};
-use zenarm_wire::codec::encode;
-use zenarm_wire::keys;
 use zenarm_wire::msg::*;
 
-use crate::demo::{Watch, lease_as, take_control_as};
+use crate::demo::{first, take_control_as, until};
+use zenarm_client::StateWatch;
 
 /// A twist: linear (m/s) and angular (rad/s) velocity.
 type Twist = ([f64; 3], [f64; 3]);
@@ -76,26 +75,19 @@ pub async fn run(
         bail!("--seconds must be in (0, 600]");
     }
     let fixed = axis.map(|a| axis_twist(a, mm_s, deg_s)).transpose()?;
-    let w = Watch::new(s, robot).await?;
-    let first = w.first().await?;
-    if first.state["homed"] != true {
+    let w = StateWatch::new(s, robot).await?;
+    let first = first(&w).await?;
+    if !first.state.homed {
         bail!("the robot is not homed: run `zenarm power on` and `zenarm home` first");
     }
-    if first.state.get("latched").is_some_and(|l| !l.is_null()) {
-        bail!(
-            "the robot has a latched stop ({}): run `zenarm reset` once it is clear",
-            first.state["latched"]["cause"]
-        );
+    if let Some(l) = &first.state.latched {
+        bail!("the robot has a latched stop ({}): run `zenarm reset` once it is clear", l.cause);
     }
     let client = format!("zenarm-cli {}", std::process::id());
-    let (l, hb_stop, heartbeat) = take_control_as(s, robot, &client).await?;
-    let key = keys::teleop_twist(robot);
-    let mut seq = 0u64;
-    let mut publish = |lin: [f64; 3], ang: [f64; 3]| {
-        seq += 1;
-        let m = TwistMsg { v: VERSION, lease: l.lease, seq, linear_m_s: lin, angular_rad_s: ang };
-        let (s, key) = (s.clone(), key.clone());
-        async move { s.put(key, encode(&m)).await.map_err(|e| anyhow!("zenoh: {e}")) }
+    let c = take_control_as(s, robot, &client).await?;
+    let publish = |lin: [f64; 3], ang: [f64; 3]| {
+        let c = &c;
+        async move { c.put_twist(lin, ang).await.map_err(|e| anyhow!("{e}")) }
     };
     let result: Result<()> = async {
         match fixed {
@@ -109,24 +101,16 @@ pub async fn run(
                     }
                 }
             }
-            None => keyboard(&mut publish, mm_s, deg_s).await?,
+            None => keyboard(&publish, mm_s, deg_s).await?,
         }
         publish([0.0; 3], [0.0; 3]).await?;
-        let s = w.wait("the jog to end", 3.0, |s| s["group"] != "moving").await?;
-        if let Some(c) = s.get("latched").filter(|l| !l.is_null()) {
-            bail!("the jog stopped: {} — once it is clear, `zenarm reset`", c["cause"].as_str().unwrap_or("?"));
-        }
-        let t: Vec<f64> =
-            s["tcp_m"].as_array().map(|a| a.iter().filter_map(|v| v.as_f64()).collect()).unwrap_or_default();
-        if t.len() == 3 {
-            println!("jogged; flange at ({:.1}, {:.1}, {:.1}) mm", t[0] * 1e3, t[1] * 1e3, t[2] * 1e3);
-        }
+        let m = until(&w, "the jog to end", 3.0, |m| m.state.group != GroupStateMsg::Moving).await?;
+        let t = m.state.tcp_m;
+        println!("jogged; flange at ({:.1}, {:.1}, {:.1}) mm", t[0] * 1e3, t[1] * 1e3, t[2] * 1e3);
         Ok(())
     }
     .await;
-    let _ = hb_stop.send(true);
-    let _ = heartbeat.await;
-    let _ = lease_as(s, robot, &client, LeaseAction::Release, Some(l.lease)).await;
+    let _ = c.release().await;
     result
 }
 
@@ -153,9 +137,9 @@ impl Drop for Raw {
     }
 }
 
-async fn keyboard<F, Fut>(publish: &mut F, mm_s: f64, deg_s: f64) -> Result<()>
+async fn keyboard<F, Fut>(publish: &F, mm_s: f64, deg_s: f64) -> Result<()>
 where
-    F: FnMut([f64; 3], [f64; 3]) -> Fut,
+    F: Fn([f64; 3], [f64; 3]) -> Fut,
     Fut: std::future::Future<Output = Result<()>>,
 {
     if !std::io::stdin().is_terminal() {

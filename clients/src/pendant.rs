@@ -16,9 +16,11 @@
 //! [`IDLE_RELEASE`] without a pendant action while the robot is at rest, so the command line
 //! and other clients are refused only while someone is using the pendant.
 //!
-//! HTTP API (JSON bodies; every `POST` must be `application/json` and, when the browser
-//! sends an `Origin`, come from the pendant's own origin — a page elsewhere cannot drive
-//! the robot):
+//! HTTP API (JSON bodies; every request must name an allowed host — the bound address,
+//! `localhost`, `127.0.0.1` or `[::1]` on the pendant's port, or a name given with
+//! `--pendant-host` — so that a DNS-rebinding page that points its own name at 127.0.0.1
+//! is refused; every `POST` must be `application/json` and, when the browser sends an
+//! `Origin`, come from an allowed origin — a page elsewhere cannot drive the robot):
 //! - `GET /` the page, `GET /pendant.js`, `GET /pendant.css`;
 //! - `GET /api/robots` the robots whose state has been seen;
 //! - `GET /api/view?robot=R` one [`View`], `GET /api/stream?robot=R` views as events;
@@ -47,10 +49,10 @@ use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use serde::{Deserialize, Serialize};
-use zenarm_controller::safety::StopCause;
+use zenarm_client::{Control, Refusal};
 use zenarm_kinematics::model::RobotModel;
 use zenarm_kinematics::rotation::rotation_to_rpy;
-use zenarm_wire::codec::{decode, encode};
+use zenarm_wire::codec::decode;
 use zenarm_wire::keys;
 use zenarm_wire::msg::*;
 
@@ -112,12 +114,12 @@ pub struct View {
     /// The safety state in plain words.
     pub safety: Safety,
     /// The safety inputs as the controller last saw them.
-    pub inputs: serde_json::Value,
+    pub inputs: Option<SafetyInputsMsg>,
     /// The latest batch of remote IK took this long (µs), when known.
     pub ik_rtt_us: Option<u64>,
 }
 
-/// The safety state for people.
+/// The safety state for people, in the controller's own words (`StateMsg.safety`).
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Safety {
     /// `ok` (motion allowed), `info` (nothing wrong, e.g. drives off), `stopping`,
@@ -127,74 +129,11 @@ pub struct Safety {
     pub text: String,
 }
 
-/// The safety state of a controller snapshot in plain words: which input stopped the robot
-/// and what to do next.
-pub fn safety_words(state: &serde_json::Value) -> Safety {
-    let cause = |v: &serde_json::Value| -> Option<String> {
-        if v.is_null() {
-            return None;
-        }
-        Some(match serde_json::from_value::<StopCause>(v.clone()) {
-            Ok(c) => c.describe(),
-            Err(_) => v["cause"].as_str().unwrap_or("unknown cause").to_string(),
-        })
-    };
-    // Each input that forbids motion now: what it is, and what clears it.
-    let inputs = &state["inputs"];
-    let mode = state["mode"].as_str().unwrap_or("");
-    let mut blocked: Vec<(&str, &str)> = Vec::new();
-    if inputs["estop_pressed"] == true {
-        blocked.push(("emergency stop pressed", "release the emergency stop"));
-    }
-    if inputs["enabling"] == "panic" {
-        blocked.push(("enabling device squeezed (panic)", "let go of the enabling device"));
-    }
-    if mode == "t1" && inputs["enabling"] == "released" {
-        blocked.push(("enabling device released", "hold the enabling device (T1)"));
-    }
-    if mode == "auto" && inputs["door_closed"] == false {
-        blocked.push(("cage door open", "close the cage door (AUTO)"));
-    }
-    if mode == "auto" && inputs["light_curtain_clear"] == false {
-        blocked.push(("light curtain interrupted", "clear the light curtain (AUTO)"));
-    }
-    let todo = || blocked.iter().map(|b| b.1).collect::<Vec<_>>().join(" and ");
-    let s = |level: &str, text: String| Safety { level: level.into(), text };
-    if let Some(c) = cause(&state["stopping"]) {
-        return s("stopping", format!("Stopping: {c}."));
-    }
-    if let Some(c) = cause(&state["latched"]) {
-        return s(
-            "stopped",
-            if blocked.is_empty() {
-                format!("Stopped: {c}. The inputs are clear: press Reset.")
-            } else {
-                let mut t = todo();
-                t[..1].make_ascii_uppercase();
-                format!("Stopped: {c}. {t}, then press Reset.")
-            },
-        );
-    }
-    if !blocked.is_empty() {
-        let what = blocked.iter().map(|b| b.0).collect::<Vec<_>>().join("; ");
-        return s("input", format!("Motion not allowed: {what}. To move: {}.", todo()));
-    }
-    match state["group"].as_str().unwrap_or("") {
-        "disabled" => s("info", "Safe: drives off. Press Power on.".into()),
-        _ if state["homed"] != true => s("info", "Safety inputs clear. Not homed: press Home.".into()),
-        _ => s("ok", "Safety inputs clear: the robot may move.".into()),
-    }
-}
-
-fn numbers(v: &serde_json::Value) -> Vec<f64> {
-    v.as_array().map(|a| a.iter().map(|x| x.as_f64().unwrap_or(f64::NAN)).collect()).unwrap_or_default()
-}
-
 /// The view of a state message, with the link frames from `model`.
 pub fn view_of(model: &RobotModel, robot: &str, msg: &StateMsg, age: Duration) -> View {
     let st = &msg.state;
-    let q = numbers(&st["joints"]);
-    let deg = |v: Vec<f64>| v.into_iter().map(f64::to_degrees).collect::<Vec<_>>();
+    let q = st.joints;
+    let deg = |v: &[f64]| v.iter().map(|x| x.to_degrees()).collect::<Vec<_>>();
     let mut links_mm = Vec::new();
     let mut tcp_mm = [f64::NAN; 3];
     let mut tcp_rpy_deg = [f64::NAN; 3];
@@ -212,36 +151,34 @@ pub fn view_of(model: &RobotModel, robot: &str, msg: &StateMsg, age: Duration) -
             *axis = [m[(0, i)], m[(1, i)], m[(2, i)]];
         }
     }
-    let powered = st["powered"].as_array().is_some_and(|a| !a.is_empty() && a.iter().all(|p| p == true));
     View {
         robot: robot.to_string(),
         live: age < STALE,
         age_ms: age.as_millis().min(u128::from(u64::MAX)) as u64,
-        time_ns: st["time_ns"].as_u64().unwrap_or(0),
+        time_ns: st.time_ns,
         holder: msg.holder.clone(),
-        group: st["group"].as_str().unwrap_or("?").to_string(),
-        mode: st["mode"].as_str().unwrap_or("?").to_string(),
-        homed: st["homed"] == true,
-        powered,
-        joints_deg: deg(q),
-        velocities_deg_s: deg(numbers(&st["velocities"])),
-        following_error_deg: deg(numbers(&st["following_error"])),
+        group: crate::robot::group_name(st.group).to_string(),
+        mode: crate::robot::mode_name(st.mode).to_string(),
+        homed: st.homed,
+        powered: st.powered.iter().all(|p| *p),
+        joints_deg: deg(&q),
+        velocities_deg_s: deg(&st.velocities),
+        following_error_deg: deg(&st.following_error),
         tcp_mm,
         tcp_rpy_deg,
-        tcp_speed_mm_s: st["tcp_speed_m_s"].as_f64().unwrap_or(0.0) * 1e3,
+        tcp_speed_mm_s: st.tcp_speed_m_s * 1e3,
         links_mm,
         tcp_axes,
-        safety: safety_words(st),
-        inputs: st["inputs"].clone(),
+        safety: Safety { level: msg.safety.level.clone(), text: in_buttons(&msg.safety.text) },
+        inputs: Some(st.inputs),
         ik_rtt_us: msg.pipeline.map(|p| p.ik_rtt_us),
     }
 }
 
-/// The pendant's lease on one robot.
+/// The pendant's control of one robot.
 struct Held {
-    lease: u64,
+    control: Arc<Control>,
     last_use: Instant,
-    seq: u64,
 }
 
 struct Inner {
@@ -250,6 +187,8 @@ struct Inner {
     robot: String,
     latest: Mutex<HashMap<String, (Instant, StateMsg)>>,
     held: Mutex<HashMap<String, Held>>,
+    /// The hosts (`name:port`) requests may name.
+    hosts: Vec<String>,
     /// One lease acquisition at a time per pendant.
     acquiring: tokio::sync::Mutex<()>,
 }
@@ -260,6 +199,7 @@ struct App(Arc<Inner>);
 /// A bound pendant, ready to serve.
 pub struct Pendant {
     listener: tokio::net::TcpListener,
+    names: Vec<String>,
 }
 
 /// Binds the pendant's address; a clear error when it is taken.
@@ -267,13 +207,42 @@ pub async fn bind(addr: SocketAddr) -> Result<Pendant> {
     let listener = tokio::net::TcpListener::bind(addr).await.map_err(|e| {
         anyhow!("pendant: cannot listen on {addr}: {e} (choose another with --pendant-addr, e.g. 127.0.0.1:0, or --no-pendant)")
     })?;
-    Ok(Pendant { listener })
+    Ok(Pendant { listener, names: Vec::new() })
+}
+
+/// The hosts a request to a pendant bound at `addr` may name: the address itself, and
+/// `localhost`, `127.0.0.1` and `[::1]` on its port, plus `names` (with that port, unless a
+/// name gives its own).
+pub fn allowed_hosts(addr: SocketAddr, names: &[String]) -> Vec<String> {
+    let port = addr.port();
+    let mut h =
+        vec![addr.to_string(), format!("localhost:{port}"), format!("127.0.0.1:{port}"), format!("[::1]:{port}")];
+    for n in names {
+        let n = n.trim().to_ascii_lowercase();
+        if n.is_empty() {
+            continue;
+        }
+        // `name:port` (or `[v6]:port`) as given; a bare name takes the pendant's port.
+        let has_port = match n.rsplit_once(':') {
+            Some((host, p)) => p.parse::<u16>().is_ok() && (!host.contains(':') || host.ends_with(']')),
+            None => false,
+        };
+        h.push(if has_port { n } else { format!("{n}:{port}") });
+    }
+    h
 }
 
 impl Pendant {
     /// The address it listens on.
     pub fn local_addr(&self) -> Result<SocketAddr> {
         Ok(self.listener.local_addr()?)
+    }
+
+    /// Host names requests may also name (a name the pendant is reached by, e.g. a
+    /// machine's name on a LAN), besides its address and the loopback names.
+    pub fn allow_hosts(mut self, names: Vec<String>) -> Self {
+        self.names = names;
+        self
     }
 
     /// Serves the pendant of `robot` (model `model`) on `session` until `shutdown`.
@@ -284,12 +253,14 @@ impl Pendant {
         model: RobotModel,
         shutdown: impl std::future::Future<Output = ()> + Send + 'static,
     ) -> Result<()> {
+        let hosts = allowed_hosts(self.listener.local_addr()?, &self.names);
         let app = App(Arc::new(Inner {
             session: session.clone(),
             model,
             robot: robot.to_string(),
             latest: Mutex::new(HashMap::new()),
             held: Mutex::new(HashMap::new()),
+            hosts,
             acquiring: tokio::sync::Mutex::new(()),
         }));
         let sub =
@@ -323,17 +294,20 @@ impl Pendant {
             .route("/api/estop", post(estop))
             .route("/api/io", post(io))
             .route("/api/release", post(release))
+            .layer(axum::middleware::from_fn_with_state(app.clone(), host_check))
             .with_state(app.clone());
         let served = axum::serve(self.listener, router).with_graceful_shutdown(shutdown).await;
         states.abort();
         keeper.abort();
         // Give control back on the way out.
-        let held: Vec<(String, u64)> = match app.0.held.lock() {
-            Ok(mut h) => h.drain().map(|(r, h)| (r, h.lease)).collect(),
+        let held: Vec<Arc<Control>> = match app.0.held.lock() {
+            Ok(mut h) => h.drain().map(|(_, h)| h.control).collect(),
             Err(_) => Vec::new(),
         };
-        for (r, lease) in held {
-            let _ = lease_request(&app.0.session, &r, LeaseAction::Release, Some(lease)).await;
+        for c in held {
+            if let Ok(c) = Arc::try_unwrap(c) {
+                let _ = c.release().await;
+            }
         }
         served.map_err(|e| anyhow!("pendant: {e}"))
     }
@@ -361,53 +335,60 @@ impl App {
         Some(view_of(&self.0.model, robot, m, at.elapsed()))
     }
 
-    fn state(&self, robot: &str) -> Option<serde_json::Value> {
+    fn state(&self, robot: &str) -> Option<StateMsg> {
         let l = self.0.latest.lock().ok()?;
-        l.get(robot).filter(|(at, _)| at.elapsed() < STALE).map(|(_, m)| m.state.clone())
+        l.get(robot).filter(|(at, _)| at.elapsed() < STALE).map(|(_, m)| m.clone())
     }
 
-    /// The pendant's lease on `robot`: the one it holds, or a new one.
-    async fn lease(&self, robot: &str) -> Result<u64, Reply> {
+    /// The pendant's control of `robot`: the one it holds, or a new one.
+    async fn control(&self, robot: &str) -> Result<Arc<Control>, Reply> {
         let _one = self.0.acquiring.lock().await;
-        if let Some(l) = self.touch(robot) {
-            return Ok(l);
+        if let Some(c) = self.touch(robot) {
+            return Ok(c);
         }
-        let l = lease_request(&self.0.session, robot, LeaseAction::Acquire, None).await?;
+        let c = Arc::new(Control::acquire(&self.0.session, robot, HOLDER, 1000.0).await?);
         if let Ok(mut h) = self.0.held.lock() {
-            h.insert(robot.to_string(), Held { lease: l, last_use: Instant::now(), seq: 0 });
+            h.insert(robot.to_string(), Held { control: c.clone(), last_use: Instant::now() });
         }
-        Ok(l)
+        Ok(c)
     }
 
-    /// The lease held on `robot`, marked as just used.
-    fn touch(&self, robot: &str) -> Option<u64> {
+    /// The control held on `robot` (if it is still live), marked as just used.
+    fn touch(&self, robot: &str) -> Option<Arc<Control>> {
         let mut h = self.0.held.lock().ok()?;
+        if h.get(robot).is_some_and(|held| held.control.is_lost()) {
+            h.remove(robot);
+        }
         let held = h.get_mut(robot)?;
         held.last_use = Instant::now();
-        Some(held.lease)
+        Some(held.control.clone())
     }
 }
 
-/// Keeps the pendant's leases alive while they are in use, and gives each back once the
-/// pendant has been idle for [`IDLE_RELEASE`] with the robot at rest.
+/// Gives each lease back once the pendant has been idle for [`IDLE_RELEASE`] with the
+/// robot at rest, and forgets those the controller took back (the client library keeps the
+/// others alive with its heartbeat).
 async fn keep_leases(app: App) {
     let mut tick = tokio::time::interval(Duration::from_millis(250));
     loop {
         tick.tick().await;
-        let held: Vec<(String, u64, Duration)> = match app.0.held.lock() {
-            Ok(h) => h.iter().map(|(r, h)| (r.clone(), h.lease, h.last_use.elapsed())).collect(),
+        let idle: Vec<String> = match app.0.held.lock() {
+            Ok(h) => h
+                .iter()
+                .filter(|(r, h)| {
+                    let at_rest = app
+                        .state(r)
+                        .is_none_or(|m| !matches!(m.state.group, GroupStateMsg::Moving | GroupStateMsg::Stopping));
+                    h.control.is_lost() || (h.last_use.elapsed() > IDLE_RELEASE && at_rest)
+                })
+                .map(|(r, _)| r.clone())
+                .collect(),
             Err(_) => return,
         };
-        for (robot, lease, idle) in held {
-            let at_rest = app.state(&robot).is_none_or(|s| s["group"] != "moving" && s["group"] != "stopping");
-            let action = if idle > IDLE_RELEASE && at_rest { LeaseAction::Release } else { LeaseAction::Heartbeat };
-            let ok = lease_request(&app.0.session, &robot, action, Some(lease)).await.is_ok();
-            if action == LeaseAction::Release || !ok {
-                if let Ok(mut h) = app.0.held.lock() {
-                    if h.get(&robot).is_some_and(|h| h.lease == lease) {
-                        h.remove(&robot);
-                    }
-                }
+        for robot in idle {
+            let c = app.0.held.lock().ok().and_then(|mut h| h.remove(&robot));
+            if let Some(c) = c.and_then(|h| Arc::try_unwrap(h.control).ok()) {
+                let _ = c.release().await;
             }
         }
     }
@@ -441,24 +422,32 @@ impl IntoResponse for Reply {
     }
 }
 
-impl From<crate::ask::Refusal> for Reply {
-    fn from(r: crate::ask::Refusal) -> Self {
+impl From<Refusal> for Reply {
+    fn from(r: Refusal) -> Self {
         match r {
-            crate::ask::Refusal::Refused(m) => Reply::refused(m),
-            crate::ask::Refusal::Silent(m) => Reply::silent(m),
+            Refusal::Refused { message, .. } => Reply::refused(message),
+            Refusal::Silent(m) => Reply::silent(m),
         }
     }
 }
 
-async fn lease_request(s: &zenoh::Session, robot: &str, action: LeaseAction, lease: Option<u64>) -> Result<u64, Reply> {
-    let req = LeaseRequest { v: VERSION, action, client: HOLDER.into(), lease, ttl_ms: Some(1000.0) };
-    let r: LeaseReply = crate::ask::query(s, keys::cmd(robot, "lease"), encode(&req), Duration::from_secs(3)).await?;
-    Ok(r.lease)
+/// Every request must name an allowed host ([`allowed_hosts`]): a page of another name —
+/// even one whose name a DNS server points at 127.0.0.1 (DNS rebinding) — reaches nothing.
+async fn host_check(State(app): State<App>, req: Request, next: axum::middleware::Next) -> Response {
+    let host = req.headers().get(header::HOST).and_then(|v| v.to_str().ok()).unwrap_or("").to_ascii_lowercase();
+    if !app.0.hosts.iter().any(|h| *h == host) {
+        return Reply {
+            status: StatusCode::FORBIDDEN,
+            message: format!("requests for host `{host}` are refused (allowed: {})", app.0.hosts.join(", ")),
+        }
+        .into_response();
+    }
+    next.run(req).await
 }
 
 /// A `POST` must be JSON (a cross-site form cannot send that without the browser asking
-/// first) and, when the browser names its origin, come from the pendant's own.
-fn same_origin(h: &HeaderMap) -> Result<(), Reply> {
+/// first) and, when the browser names its origin, come from an allowed host's page.
+fn same_origin(h: &HeaderMap, hosts: &[String]) -> Result<(), Reply> {
     let json = h
         .get(header::CONTENT_TYPE)
         .and_then(|v| v.to_str().ok())
@@ -466,11 +455,17 @@ fn same_origin(h: &HeaderMap) -> Result<(), Reply> {
     if !json {
         return Err(Reply::bad("the request body must be JSON (Content-Type: application/json)"));
     }
+    let host = h.get(header::HOST).and_then(|v| v.to_str().ok()).unwrap_or("").to_ascii_lowercase();
+    if !hosts.iter().any(|a| *a == host) {
+        return Err(Reply {
+            status: StatusCode::FORBIDDEN,
+            message: format!("requests for host `{host}` are refused"),
+        });
+    }
     if let Some(origin) = h.get(header::ORIGIN) {
-        let origin = origin.to_str().unwrap_or("");
-        let host = h.get(header::HOST).and_then(|v| v.to_str().ok()).unwrap_or("");
-        let from = origin.split_once("://").map(|(_, rest)| rest).unwrap_or(origin);
-        if host.is_empty() || from != host {
+        let origin = origin.to_str().unwrap_or("").to_ascii_lowercase();
+        let from = origin.strip_prefix("http://").unwrap_or("");
+        if !hosts.iter().any(|a| a == from) {
             return Err(Reply {
                 status: StatusCode::FORBIDDEN,
                 message: format!("requests from {origin} are refused"),
@@ -502,7 +497,7 @@ impl<T: serde::de::DeserializeOwned> FromRequest<App> for Post<T> {
 
     async fn from_request(req: Request, app: &App) -> Result<Self, Reply> {
         let (parts, b) = req.into_parts();
-        same_origin(&parts.headers)?;
+        same_origin(&parts.headers, &app.0.hosts)?;
         let Query(w) = Query::<Which>::try_from_uri(&parts.uri).map_err(|e| Reply::bad(format!("query: {e}")))?;
         let robot = app.robot(&w)?;
         let bytes = axum::body::to_bytes(b, BODY_LIMIT)
@@ -568,16 +563,16 @@ async fn command(
     Post { robot, body: c }: Post<CmdBody>,
 ) -> Result<Reply, Reply> {
     let verb = verb.as_str();
-    let req = match verb {
-        "power" => CommandRequest {
-            on: Some(c.on.ok_or_else(|| Reply::bad("power needs {\"on\": true|false}"))?),
-            ..Default::default()
-        },
+    let cmd = match verb {
+        "power" => Command::Power { on: c.on.ok_or_else(|| Reply::bad("power needs {\"on\": true|false}"))? },
         "mode" => match c.mode.as_deref() {
-            Some(m @ ("t1" | "auto")) => CommandRequest { mode: Some(m.into()), ..Default::default() },
+            Some("t1") => Command::Mode { mode: ModeMsg::T1 },
+            Some("auto") => Command::Mode { mode: ModeMsg::Auto },
             _ => return Err(Reply::bad("mode needs {\"mode\": \"t1\"|\"auto\"}")),
         },
-        "home" | "reset" | "stop" => CommandRequest::default(),
+        "home" => Command::Home,
+        "reset" => Command::Reset,
+        "stop" => Command::Stop,
         other => {
             return Err(Reply {
                 status: StatusCode::NOT_FOUND,
@@ -589,9 +584,24 @@ async fn command(
         return Err(Reply::bad(format!("`{verb}` takes no such field")));
     }
     // Anyone may stop the robot; the rest needs control.
-    let lease = if verb == "stop" { app.touch(&robot) } else { Some(app.lease(&robot).await?) };
-    let req = CommandRequest { lease, ..req };
-    let reply = crate::ask::command(&app.0.session, &robot, verb, &req).await?;
+    let reply = if verb == "stop" {
+        match app.touch(&robot) {
+            Some(c) => c.command(cmd).await?,
+            None => {
+                let payload = CommandRequest::new(None, None, cmd).encode().map_err(|e| Reply::bad(e.to_string()))?;
+                zenarm_client::ask::query(
+                    &app.0.session,
+                    &keys::cmd(&robot, "stop"),
+                    payload,
+                    None,
+                    zenarm_client::ask::COMMAND_TIMEOUT,
+                )
+                .await?
+            }
+        }
+    } else {
+        app.control(&robot).await?.command(cmd).await?
+    };
     if reply.ok {
         Ok(Reply::ok(format!("{verb}: done")))
     } else {
@@ -629,34 +639,15 @@ async fn jog(State(app): State<App>, Post { robot, body: j }: Post<JogBody>) -> 
     }
     let still = j.linear_mm_s.iter().chain(&j.angular_deg_s).all(|x| *x == 0.0);
     // A zero twist ends a jog: no lease is taken for it.
-    let lease = if still {
+    let c = if still {
         match app.touch(&robot) {
-            Some(l) => l,
+            Some(c) => c,
             None => return Ok(Reply::ok("not jogging")),
         }
     } else {
-        app.lease(&robot).await?
+        app.control(&robot).await?
     };
-    let seq = match app.0.held.lock() {
-        Ok(mut hm) => hm.get_mut(&robot).map(|h| {
-            h.seq += 1;
-            h.seq
-        }),
-        Err(_) => None,
-    }
-    .unwrap_or(1);
-    let m = TwistMsg {
-        v: VERSION,
-        lease,
-        seq,
-        linear_m_s: j.linear_mm_s.map(|x| x * 1e-3),
-        angular_rad_s: j.angular_deg_s.map(f64::to_radians),
-    };
-    app.0
-        .session
-        .put(keys::teleop_twist(&robot), encode(&m))
-        .await
-        .map_err(|e| Reply::silent(format!("zenoh: {e}")))?;
+    c.put_twist(j.linear_mm_s.map(|x| x * 1e-3), j.angular_deg_s.map(f64::to_radians)).await?;
     Ok(Reply::ok("jog"))
 }
 
@@ -666,11 +657,13 @@ struct Empty {}
 
 async fn release(State(app): State<App>, Post { robot, body: Empty {} }: Post<Empty>) -> Result<Reply, Reply> {
     let held = app.0.held.lock().ok().and_then(|mut h| h.remove(&robot));
-    match held {
-        Some(h) => {
-            lease_request(&app.0.session, &robot, LeaseAction::Release, Some(h.lease)).await?;
+    match held.map(|h| Arc::try_unwrap(h.control)) {
+        Some(Ok(c)) => {
+            c.release().await?;
             Ok(Reply::ok("control released"))
         }
+        // In use by a request right now: it lapses when that one is done with it.
+        Some(Err(_)) => Ok(Reply::ok("control released")),
         None => Ok(Reply::ok("the pendant does not hold control")),
     }
 }
@@ -689,23 +682,12 @@ struct IoBody {
     door_closed: Option<bool>,
 }
 
-/// The safety inputs as the controller last reported them (all clear, enabling held, when
-/// none is known).
-fn inputs_now(app: &App, robot: &str) -> SafetyIoMsg {
-    crate::robot::safety_io_of(&app.state(robot).unwrap_or(serde_json::Value::Null))
-}
-
-async fn put_io(app: &App, robot: &str, io: &SafetyIoMsg) -> Result<(), Reply> {
-    app.0
-        .session
-        .put(format!("{}/{robot}/io/safety", keys::ROOT), encode(io))
-        .await
-        .map_err(|e| Reply::silent(format!("zenoh: {e}")))
+async fn sim_io(app: &App, robot: &str, r: &SimIoRequest) -> Result<(), Reply> {
+    crate::robot::sim_io(&app.0.session, robot, r).await.map(|_| ()).map_err(|e| Reply::silent(format!("{e:#}")))
 }
 
 async fn estop(State(app): State<App>, Post { robot, body: e }: Post<EstopBody>) -> Result<Reply, Reply> {
-    let io = SafetyIoMsg { estop_pressed: e.pressed, ..inputs_now(&app, &robot) };
-    put_io(&app, &robot, &io).await?;
+    sim_io(&app, &robot, &SimIoRequest { estop_pressed: Some(e.pressed), ..Default::default() }).await?;
     Ok(Reply::ok(if e.pressed {
         "emergency stop pressed"
     } else {
@@ -714,20 +696,21 @@ async fn estop(State(app): State<App>, Post { robot, body: e }: Post<EstopBody>)
 }
 
 async fn io(State(app): State<App>, Post { robot, body: i }: Post<IoBody>) -> Result<Reply, Reply> {
-    let mut io = inputs_now(&app, &robot);
-    if let Some(e) = i.enabling {
-        if !matches!(e.as_str(), "released" | "enabled" | "panic") {
-            return Err(Reply::bad("enabling is \"released\", \"enabled\" or \"panic\""));
-        }
-        io.enabling = e;
-    }
-    if let Some(c) = i.light_curtain_clear {
-        io.light_curtain_clear = c;
-    }
-    if let Some(d) = i.door_closed {
-        io.door_closed = d;
-    }
-    put_io(&app, &robot, &io).await?;
+    let enabling = match i.enabling.as_deref() {
+        None => None,
+        Some("released") => Some(EnablingMsg::Released),
+        Some("enabled") => Some(EnablingMsg::Enabled),
+        Some("panic") => Some(EnablingMsg::Panic),
+        Some(_) => return Err(Reply::bad("enabling is \"released\", \"enabled\" or \"panic\"")),
+    };
+    let r = SimIoRequest {
+        v: VERSION,
+        estop_pressed: None,
+        enabling,
+        light_curtain_clear: i.light_curtain_clear,
+        door_closed: i.door_closed,
+    };
+    sim_io(&app, &robot, &r).await?;
     Ok(Reply::ok("inputs set"))
 }
 
@@ -759,40 +742,24 @@ mod tests {
     }
 
     #[test]
-    fn the_safety_words_name_the_input_and_the_next_step() {
-        let st = serde_json::json!({
-            "group": "error-stop", "mode": "t1", "homed": true,
-            "inputs": { "estop_pressed": true, "enabling": "enabled", "light_curtain_clear": true, "door_closed": true },
-            "stopping": null, "latched": { "cause": "emergency-stop" },
-        });
-        let s = safety_words(&st);
-        assert_eq!(s.level, "stopped");
-        assert_eq!(s.text, "Stopped: emergency stop pressed. Release the emergency stop, then press Reset.");
-        let mut clear = st.clone();
-        clear["inputs"]["estop_pressed"] = false.into();
-        assert!(safety_words(&clear).text.contains("inputs are clear: press Reset"));
-        clear["latched"] = serde_json::Value::Null;
-        assert_eq!(safety_words(&clear).level, "ok");
-        clear["mode"] = "auto".into();
-        clear["inputs"]["door_closed"] = false.into();
-        let s = safety_words(&clear);
-        assert_eq!(s.level, "input");
-        assert_eq!(s.text, "Motion not allowed: cage door open. To move: close the cage door (AUTO).");
-        clear["latched"] = serde_json::json!({ "cause": "soft-limit", "joint": 3 });
-        assert!(safety_words(&clear).text.contains("joint 3 at its soft limit"));
-    }
-
-    #[test]
     fn the_view_draws_the_arm_from_forward_kinematics() {
         let model = zenarm_kinematics::model::presets::rx60();
         let q = [0.1, -0.4, 1.9, 0.2, 0.5, -0.3];
-        let msg = StateMsg {
-            v: VERSION,
-            holder: None,
-            state: serde_json::json!({ "joints": q, "group": "standby", "mode": "t1", "homed": true, "inputs": {} }),
-            stops: vec![],
-            pipeline: None,
-        };
+        let (axes, brakes) = (vec!["standstill"; 6], vec!["released"; 6]);
+        let mut msg: StateMsg = serde_json::from_value(serde_json::json!({
+            "v": VERSION, "holder": null,
+            "state": {
+                "time_ns": 1, "group": "standby", "axes": axes, "mode": "t1",
+                "inputs": { "estop_pressed": false, "enabling": "enabled", "light_curtain_clear": true, "door_closed": true },
+                "homed": true, "joints": q, "velocities": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], "reference": q, "following_error": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                "powered": [true, true, true, true, true, true], "brakes": brakes, "tcp_m": [0.0, 0.0, 0.0], "tcp_speed_m_s": 0.0,
+                "stopping": null, "latched": null
+            },
+            "safety": { "level": "ok", "text": "Not homed: run `zenarm home`", "interlocks": [], "io_silent": false },
+            "stops": []
+        }))
+        .unwrap();
+        msg.state.homed = true;
         let v = view_of(&model, "rx60", &msg, Duration::ZERO);
         assert_eq!(v.links_mm.len(), 6 + 2);
         let tcp = model.fk_tcp(&q).unwrap().translation.vector * 1e3;
@@ -801,20 +768,33 @@ mod tests {
         let a = v.tcp_axes.map(nalgebra::Vector3::from);
         assert!((a[0].cross(&a[1]) - a[2]).norm() < 1e-12);
         assert!((v.joints_deg[2] - 1.9f64.to_degrees()).abs() < 1e-12);
+        // The controller's words, its command line named as the page's buttons.
+        assert_eq!(v.safety.text, "Not homed: press Home");
     }
 
     #[test]
-    fn only_json_from_the_pendant_s_own_origin_is_accepted() {
+    fn only_json_from_an_allowed_origin_and_host_is_accepted() {
+        let hosts = allowed_hosts("127.0.0.1:8080".parse().unwrap(), &["cell-pc".to_string()]);
         let mut h = HeaderMap::new();
-        assert_eq!(same_origin(&h).err().unwrap().status, StatusCode::BAD_REQUEST);
+        assert_eq!(same_origin(&h, &hosts).err().unwrap().status, StatusCode::BAD_REQUEST);
         h.insert(header::CONTENT_TYPE, "application/json".parse().unwrap());
         h.insert(header::HOST, "127.0.0.1:8080".parse().unwrap());
-        assert!(same_origin(&h).is_ok());
+        assert!(same_origin(&h, &hosts).is_ok());
         h.insert(header::ORIGIN, "http://127.0.0.1:8080".parse().unwrap());
-        assert!(same_origin(&h).is_ok());
+        assert!(same_origin(&h, &hosts).is_ok());
+        h.insert(header::ORIGIN, "http://localhost:8080".parse().unwrap());
+        assert!(same_origin(&h, &hosts).is_ok(), "the page loaded as localhost");
         h.insert(header::ORIGIN, "http://evil.example".parse().unwrap());
-        assert_eq!(same_origin(&h).err().unwrap().status, StatusCode::FORBIDDEN);
+        assert_eq!(same_origin(&h, &hosts).err().unwrap().status, StatusCode::FORBIDDEN);
+        // DNS rebinding: the evil name points at 127.0.0.1, so Host and Origin agree.
+        h.insert(header::HOST, "evil.example:8080".parse().unwrap());
+        h.insert(header::ORIGIN, "http://evil.example:8080".parse().unwrap());
+        assert_eq!(same_origin(&h, &hosts).err().unwrap().status, StatusCode::FORBIDDEN);
+        // A configured name.
+        h.insert(header::HOST, "cell-pc:8080".parse().unwrap());
+        h.insert(header::ORIGIN, "http://cell-pc:8080".parse().unwrap());
+        assert!(same_origin(&h, &hosts).is_ok());
         h.insert(header::CONTENT_TYPE, "text/plain".parse().unwrap());
-        assert_eq!(same_origin(&h).err().unwrap().status, StatusCode::BAD_REQUEST);
+        assert_eq!(same_origin(&h, &hosts).err().unwrap().status, StatusCode::BAD_REQUEST);
     }
 }

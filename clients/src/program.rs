@@ -15,11 +15,12 @@ use zenarm_controller::config::ControllerConfig;
 use zenarm_controller::program::{Context, Limits, LocalIk, Problem, ProblemKind, Program, plan};
 use zenarm_kinematics::ik::IkSolver;
 use zenarm_kinematics::model::presets;
-use zenarm_wire::codec::{decode, encode};
+use zenarm_wire::codec::decode;
 use zenarm_wire::keys;
 use zenarm_wire::msg::*;
 
-use crate::demo::{Client, lease_as, take_control_as};
+use crate::demo::{must, take_control_as};
+use zenarm_client::Control;
 
 /// Prints one problem like a compiler: `file:line:col: kind: message`, the line, a caret.
 fn show(file: &str, text: &str, line: usize, col: usize, kind: &str, message: &str) {
@@ -33,7 +34,11 @@ fn show(file: &str, text: &str, line: usize, col: usize, kind: &str, message: &s
 
 fn read(path: &Path) -> Result<(String, String)> {
     let text = std::fs::read_to_string(path).map_err(|e| anyhow!("cannot read {}: {e}", path.display()))?;
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "program".into());
+    let mut name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "program".into());
+    // A name on the wire is at most MAX_NAME_BYTES: a longer file name is cut at a character.
+    while name.len() > zenarm_wire::limits::MAX_NAME_BYTES {
+        name.pop();
+    }
     Ok((name, text))
 }
 
@@ -103,8 +108,15 @@ pub fn check_offline(path: &Path, joints_deg: &[f64], t1: bool, solver: &str, js
     }
 }
 
+/// How long a program's check may take to be answered.
+const CHECK_TIMEOUT: Duration = Duration::from_secs(60);
+
 async fn ask(s: &zenoh::Session, robot: &str, req: &ProgramRequest) -> Result<ProgramReply> {
-    Ok(crate::ask::query(s, keys::cmd(robot, "program"), encode(req), Duration::from_secs(60)).await?)
+    match zenarm_client::ask::ask(s, &keys::cmd(robot, "program"), req, CHECK_TIMEOUT).await {
+        Ok(r) => Ok(r),
+        Err(zenarm_client::Refusal::Refused { code, message }) => Ok(ProgramReply::err_code(&code, message)),
+        Err(e) => Err(e.into()),
+    }
 }
 
 fn refused(name: &str, text: &str, r: &ProgramReply, json: bool) -> anyhow::Error {
@@ -125,6 +137,17 @@ fn refused(name: &str, text: &str, r: &ProgramReply, json: bool) -> anyhow::Erro
     }
 }
 
+/// The run's state as on the wire.
+fn state_name(s: ProgramStateMsg) -> &'static str {
+    match s {
+        ProgramStateMsg::Running => "running",
+        ProgramStateMsg::Paused => "paused",
+        ProgramStateMsg::Done => "done",
+        ProgramStateMsg::Aborted => "aborted",
+        ProgramStateMsg::Stopped => "stopped",
+    }
+}
+
 fn bar(p: &ProgramStatusMsg) -> String {
     let f = if p.total_s > 0.0 { (p.elapsed_s / p.total_s).clamp(0.0, 1.0) } else { 1.0 };
     let n = (f * 30.0).round() as usize;
@@ -140,7 +163,7 @@ fn bar(p: &ProgramStatusMsg) -> String {
         p.total_s,
         (p.total_s - p.elapsed_s).max(0.0),
         p.max_path_dev_mm,
-        p.state
+        state_name(p.state)
     )
 }
 
@@ -151,7 +174,14 @@ pub async fn run(s: &zenoh::Session, robot: &str, path: &Path, check_only: bool,
         let r = ask(
             s,
             robot,
-            &ProgramRequest { v: VERSION, lease: None, name: name.clone(), text: text.clone(), check_only: true },
+            &ProgramRequest {
+                v: VERSION,
+                lease: None,
+                seq: None,
+                name: name.clone(),
+                text: text.clone(),
+                check_only: true,
+            },
         )
         .await?;
         if !r.ok {
@@ -171,23 +201,19 @@ pub async fn run(s: &zenoh::Session, robot: &str, path: &Path, check_only: bool,
         return Ok(());
     }
     let client = format!("zenarm-cli {}", std::process::id());
-    let (l, hb_stop, heartbeat) = take_control_as(s, robot, &client).await?;
-    let c = Client { s, robot, lease: l.lease };
+    let c = take_control_as(s, robot, &client).await?;
     let result = execute(s, &c, robot, &name, &text, json).await;
-    let _ = hb_stop.send(true);
-    let _ = heartbeat.await;
-    let _ = lease_as(s, robot, &client, LeaseAction::Release, Some(l.lease)).await;
+    let _ = c.release().await;
     result
 }
 
-async fn execute(s: &zenoh::Session, c: &Client<'_>, robot: &str, name: &str, text: &str, json: bool) -> Result<()> {
+async fn execute(s: &zenoh::Session, c: &Control, robot: &str, name: &str, text: &str, json: bool) -> Result<()> {
     let sub = s.declare_subscriber(keys::program(robot)).await.map_err(|e| anyhow!("zenoh: {e}"))?;
-    let r = ask(
-        s,
-        robot,
-        &ProgramRequest { v: VERSION, lease: Some(c.lease), name: name.into(), text: text.into(), check_only: false },
-    )
-    .await?;
+    let r = match c.program(name, text, false, CHECK_TIMEOUT).await {
+        Ok(r) => r,
+        Err(zenarm_client::Refusal::Refused { code, message }) => ProgramReply::err_code(&code, message),
+        Err(e) => return Err(e.into()),
+    };
     if !r.ok {
         return Err(refused(name, text, &r, json));
     }
@@ -226,13 +252,13 @@ async fn execute(s: &zenoh::Session, c: &Client<'_>, robot: &str, name: &str, te
             _ = tokio::signal::ctrl_c(), if !aborting => {
                 aborting = true;
                 eprintln!("\nCtrl-C: aborting (a controlled stop on the path)");
-                if let Err(e) = c.cmd("abort", CommandRequest::default()).await {
+                if let Err(e) = must(c, Command::Abort).await {
                     eprintln!("{e:#}");
                 }
             }
             k = krx.recv() => {
-                let verb = match k { Some('p') => "pause", Some('r') => "resume", Some('a') => "abort", _ => continue };
-                if let Err(e) = c.cmd(verb, CommandRequest::default()).await {
+                let cmd = match k { Some('p') => Command::Pause, Some('r') => Command::Resume, Some('a') => Command::Abort, _ => continue };
+                if let Err(e) = must(c, cmd).await {
                     eprintln!("{e:#}");
                 }
             }
@@ -251,7 +277,7 @@ async fn execute(s: &zenoh::Session, c: &Client<'_>, robot: &str, name: &str, te
                         last_line = p.line;
                     }
                 }
-                if matches!(p.state.as_str(), "done" | "aborted" | "stopped") {
+                if matches!(p.state, ProgramStateMsg::Done | ProgramStateMsg::Aborted | ProgramStateMsg::Stopped) {
                     break p;
                 }
             }
@@ -263,19 +289,19 @@ async fn execute(s: &zenoh::Session, c: &Client<'_>, robot: &str, name: &str, te
         if tty {
             println!();
         }
-        match end.state.as_str() {
-            "done" => println!(
+        match end.state {
+            ProgramStateMsg::Done => println!(
                 "{name}: done in {:.2} s, {} segments, max path deviation {:.3} mm",
                 end.elapsed_s, end.segments, end.max_path_dev_mm
             ),
-            "aborted" => println!(
+            ProgramStateMsg::Aborted => println!(
                 "{name}: aborted at line {} (segment {}/{}) after {:.2} s; stopped on the path, max path deviation {:.3} mm",
                 end.line, end.segment, end.segments, end.elapsed_s, end.max_path_dev_mm
             ),
             _ => {}
         }
     }
-    if end.state == "stopped" {
+    if end.state == ProgramStateMsg::Stopped {
         bail!(
             "{name}: stopped at line {} (segment {}/{}) after {:.2} s: {} — once it is clear, `zenarm reset`",
             end.line,

@@ -134,10 +134,8 @@ impl Writer {
     /// A state message: itself, the link frames of its joints, and new stop events.
     fn state(&mut self, t: u64, data: &[u8]) -> Result<()> {
         self.put("state", t, data)?;
-        let Ok(m) = serde_json::from_slice::<serde_json::Value>(data) else { return Ok(()) };
-        let q: Vec<f64> =
-            m["state"]["joints"].as_array().map(|a| a.iter().filter_map(|v| v.as_f64()).collect()).unwrap_or_default();
-        if let Ok(frames) = self.model.link_frames(&q) {
+        let Ok(m) = zenarm_wire::codec::decode::<zenarm_wire::msg::StateMsg>(data) else { return Ok(()) };
+        if let Ok(frames) = self.model.link_frames(&m.state.joints) {
             let (sec, nsec) = (t / 1_000_000_000, t % 1_000_000_000);
             let mut prev = zenarm_kinematics::Pose::identity();
             let mut parent = "base".to_string();
@@ -158,21 +156,18 @@ impl Writer {
             let tf = serde_json::json!({ "transforms": transforms });
             self.put("tf", t, tf.to_string().as_bytes())?;
         }
-        // Stop events: the state's stop log, each entry once.
-        if let Some(stops) = m["stops"].as_array() {
-            for s in stops {
-                let ts = s[0].as_u64().unwrap_or(0);
-                if self.stops_seen.is_none_or(|seen| ts > seen) {
-                    let cause = s[1]["cause"].as_str().unwrap_or("?").to_string();
-                    let ev = serde_json::json!({ "time_ns": ts, "cause": cause, "detail": s[1] });
-                    self.put("stops", t, ev.to_string().as_bytes())?;
-                    self.stops_seen = Some(ts);
-                }
-            }
-            if self.stops_seen.is_none() {
-                self.stops_seen = Some(0);
-            }
+        // Stop events: each stop of the state's log once — those that happen while the
+        // recording runs (the history before its first state is not this recording's).
+        let newest = m.stops.iter().map(|e| e.time_ns).max().unwrap_or(0);
+        let Some(seen) = self.stops_seen else {
+            self.stops_seen = Some(newest);
+            return Ok(());
+        };
+        for e in m.stops.iter().filter(|e| e.time_ns > seen) {
+            let ev = serde_json::json!({ "time_ns": e.time_ns, "cause": e.cause.cause, "detail": e.cause });
+            self.put("stops", t, ev.to_string().as_bytes())?;
         }
+        self.stops_seen = Some(seen.max(newest));
         Ok(())
     }
 
@@ -297,7 +292,7 @@ pub async fn replay(s: &zenoh::Session, path: &Path, robot: &str, speed: f64) ->
     let stream = mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())
         .map_err(|e| anyhow!("{}: not an MCAP file ({e})", path.display()))?;
     let key = format!("zenarm/{robot}/state");
-    let encoding = zenoh::bytes::Encoding::from("application/json;zenarm.StateMsg.v1");
+    let encoding = zenarm_client::ask::encoding::<zenarm_wire::msg::StateMsg>();
     let (mut t0, start) = (None, tokio::time::Instant::now());
     let mut n = 0u64;
     for m in stream {

@@ -6,12 +6,12 @@
 use std::time::Duration;
 
 use anyhow::{Result, anyhow, bail};
+use zenarm_client::{Control, StateWatch};
 use zenarm_kinematics::rotation::{RollPitchYaw, rpy_to_rotation};
-use zenarm_wire::codec::encode;
 use zenarm_wire::keys;
 use zenarm_wire::msg::*;
 
-use crate::demo::{Client, Watch, lease_as, take_control_as};
+use crate::demo::{first, must, take_control_as, until};
 
 /// This invocation's name as a control holder: `zenarm-cli <pid>` (two terminals are two
 /// clients — the second is refused while the first holds control).
@@ -32,8 +32,8 @@ pub enum Robot {
     Power(bool),
     /// Home.
     Home,
-    /// Operating mode `t1` or `auto`.
-    Mode(String),
+    /// Operating mode.
+    Mode(ModeMsg),
     /// Reset a latched stop.
     Reset,
     /// Press (or release) the simulated emergency stop.
@@ -59,53 +59,67 @@ pub enum Robot {
     Stop,
 }
 
-fn describe(s: &serde_json::Value) -> String {
-    let q: Vec<String> = s["joints"]
-        .as_array()
-        .map(|a| a.iter().filter_map(|v| v.as_f64()).map(|v| format!("{:7.2}", v.to_degrees())).collect())
-        .unwrap_or_default();
-    let tcp: Vec<f64> =
-        s["tcp_m"].as_array().map(|a| a.iter().filter_map(|v| v.as_f64()).collect()).unwrap_or_default();
-    let latched = match s.get("latched").filter(|l| !l.is_null()) {
-        Some(l) => format!("  STOPPED: {} (run `zenarm reset` once it is clear)", l["cause"].as_str().unwrap_or("?")),
+fn describe(m: &StateMsg) -> String {
+    let s = &m.state;
+    let q: Vec<String> = s.joints.iter().map(|v| format!("{:7.2}", v.to_degrees())).collect();
+    let latched = match &s.latched {
+        Some(l) => format!("  STOPPED: {} (run `zenarm reset` once it is clear)", l.cause),
         None => String::new(),
     };
-    let homed = s["homed"].as_bool().unwrap_or(false);
     // Before homing the encoders are not referenced: the joints are the homing reference
     // the drives assume, and the controller computes no TCP.
-    let speed_mm_s = s["tcp_speed_m_s"].as_f64().unwrap_or(0.0) * 1e3;
-    let tcp = match tcp.as_slice() {
-        [x, y, z] if homed => {
-            format!("TCP ({:6.1} {:6.1} {:6.1}) mm  {speed_mm_s:5.1} mm/s", x * 1e3, y * 1e3, z * 1e3)
-        }
-        _ => "TCP unknown until homed".to_string(),
+    let speed_mm_s = s.tcp_speed_m_s * 1e3;
+    let tcp = if s.homed {
+        let [x, y, z] = s.tcp_m;
+        format!("TCP ({:6.1} {:6.1} {:6.1}) mm  {speed_mm_s:5.1} mm/s", x * 1e3, y * 1e3, z * 1e3)
+    } else {
+        "TCP unknown until homed".to_string()
     };
     format!(
         "{:<10} {:<5} homed {:<5} joints° [{}]  {tcp}{latched}",
-        s["group"].as_str().unwrap_or("?"),
-        s["mode"].as_str().unwrap_or("?"),
-        homed,
-        q.join(" "),
+        group_name(s.group),
+        mode_name(s.mode),
+        s.homed,
+        q.join(" ")
     )
 }
 
-/// The safety inputs of a controller state as an `io/safety` message, to change one of
-/// them and publish (all clear with the enabling device held where the state says nothing).
-pub(crate) fn safety_io_of(state: &serde_json::Value) -> SafetyIoMsg {
-    let i = &state["inputs"];
-    SafetyIoMsg {
-        v: VERSION,
-        estop_pressed: i["estop_pressed"] == true,
-        enabling: i["enabling"].as_str().unwrap_or("enabled").to_string(),
-        light_curtain_clear: i["light_curtain_clear"].as_bool().unwrap_or(true),
-        door_closed: i["door_closed"].as_bool().unwrap_or(true),
+/// The group state's name, as on the wire.
+pub(crate) fn group_name(g: GroupStateMsg) -> &'static str {
+    match g {
+        GroupStateMsg::Disabled => "disabled",
+        GroupStateMsg::Standby => "standby",
+        GroupStateMsg::Homing => "homing",
+        GroupStateMsg::Moving => "moving",
+        GroupStateMsg::Stopping => "stopping",
+        GroupStateMsg::ErrorStop => "error-stop",
     }
+}
+
+/// The mode's name, as on the wire.
+pub(crate) fn mode_name(m: ModeMsg) -> &'static str {
+    match m {
+        ModeMsg::T1 => "t1",
+        ModeMsg::Auto => "auto",
+    }
+}
+
+/// Changes the simulated safety I/O's inputs (`io/sim`); its answer is the new inputs. A
+/// real safety I/O has no such key: its inputs are switches.
+pub(crate) async fn sim_io(s: &zenoh::Session, robot: &str, r: &SimIoRequest) -> Result<SafetyIoMsg> {
+    zenarm_client::ask::ask(s, &keys::io_sim(robot), r, Duration::from_secs(2)).await.map_err(|e| match e {
+        zenarm_client::Refusal::Silent(_) => anyhow!(
+            "no simulated safety I/O answered on {} (`zenarm up` runs one): with a real safety I/O, use its switches",
+            keys::io_sim(robot)
+        ),
+        refused => anyhow!(refused),
+    })
 }
 
 /// Runs `cmd` against the controller of `robot` reachable from `s`.
 pub async fn run(s: &zenoh::Session, robot: &str, cmd: Robot) -> Result<()> {
-    let w = Watch::new(s, robot).await?;
-    let first = w.first().await?;
+    let w = StateWatch::new(s, robot).await?;
+    let first = first(&w).await?;
     match cmd {
         Robot::Status { once, json } => {
             if json {
@@ -115,7 +129,7 @@ pub async fn run(s: &zenoh::Session, robot: &str, cmd: Robot) -> Result<()> {
             let holder = first.holder.clone().unwrap_or_else(|| "nobody".into());
             println!("zenarm/{robot}: controlled by {holder}");
             if once {
-                println!("{}", describe(&first.state));
+                println!("{}", describe(&first));
                 return Ok(());
             }
             // Live, updating in place, until Ctrl-C.
@@ -124,9 +138,9 @@ pub async fn run(s: &zenoh::Session, robot: &str, cmd: Robot) -> Result<()> {
                 tokio::select! {
                     _ = tokio::signal::ctrl_c() => break,
                     _ = tick.tick() => {
-                        if let Some(m) = w.rx.borrow().as_ref() {
+                        if let Some(m) = w.latest() {
                             use std::io::Write;
-                            print!("\r{}   ", describe(&m.state));
+                            print!("\r{}   ", describe(&m));
                             let _ = std::io::stdout().flush();
                         }
                     }
@@ -136,84 +150,91 @@ pub async fn run(s: &zenoh::Session, robot: &str, cmd: Robot) -> Result<()> {
             Ok(())
         }
         Robot::Stop => {
-            let reply = crate::ask::command(s, robot, "stop", &CommandRequest::default())
-                .await
-                .map_err(|e| anyhow!("`stop`: {e}"))?;
+            let req = CommandRequest::new(None, None, Command::Stop);
+            let payload = req.encode()?;
+            let reply: CommandReply = zenarm_client::ask::query(
+                s,
+                &keys::cmd(robot, "stop"),
+                payload,
+                None,
+                zenarm_client::ask::COMMAND_TIMEOUT,
+            )
+            .await
+            .or_else(|e| match e {
+                zenarm_client::Refusal::Refused { code, message } => {
+                    Ok(CommandReply { v: VERSION, ok: false, code: Some(code), message: Some(message) })
+                }
+                silent => Err(anyhow!("`stop`: {silent}")),
+            })?;
             if !reply.ok {
                 // Nothing moving is not an error for the person who wanted it still.
-                let group = w.rx.borrow().as_ref().map(|m| m.state["group"].clone());
-                if matches!(group.as_ref().and_then(|g| g.as_str()), Some("disabled" | "standby" | "error-stop")) {
-                    println!(
-                        "nothing is moving ({})",
-                        group.and_then(|g| g.as_str().map(str::to_string)).unwrap_or_default()
-                    );
+                let group = w.latest().map(|m| m.state.group);
+                if let Some(g @ (GroupStateMsg::Disabled | GroupStateMsg::Standby | GroupStateMsg::ErrorStop)) = group {
+                    println!("nothing is moving ({})", group_name(g));
                     return Ok(());
                 }
                 bail!("`stop` refused: {}", reply.message.unwrap_or_default());
             }
-            w.wait("the stop", 5.0, |s| s["group"] != "moving" && s["group"] != "stopping").await.ok();
+            until(&w, "the stop", 5.0, |m| !matches!(m.state.group, GroupStateMsg::Moving | GroupStateMsg::Stopping))
+                .await
+                .ok();
             println!("stopped");
             Ok(())
         }
         Robot::Estop { release } => {
-            let io = SafetyIoMsg { estop_pressed: !release, ..safety_io_of(&first.state) };
-            s.put(format!("{}/{robot}/io/safety", keys::ROOT), encode(&io)).await.map_err(|e| anyhow!("zenoh: {e}"))?;
+            sim_io(s, robot, &SimIoRequest { estop_pressed: Some(!release), ..Default::default() }).await?;
             if release {
-                w.wait("the emergency stop to be released", 3.0, |s| s["inputs"]["estop_pressed"] == false).await.ok();
+                until(&w, "the emergency stop to be released", 3.0, |m| !m.state.inputs.estop_pressed).await.ok();
                 println!("emergency stop released; run `zenarm reset` to clear the stop");
             } else {
-                let end = std::time::Instant::now() + Duration::from_secs(3);
-                loop {
-                    if w.rx.borrow().as_ref().is_some_and(|m| m.state["inputs"]["estop_pressed"] == true) {
-                        break;
-                    }
-                    if std::time::Instant::now() > end {
-                        bail!("the controller did not report the emergency stop within 3 s");
-                    }
-                    tokio::time::sleep(Duration::from_millis(10)).await;
-                }
+                w.wait_for(Duration::from_secs(3), |m| m.state.inputs.estop_pressed)
+                    .await
+                    .ok_or_else(|| anyhow!("the controller did not report the emergency stop within 3 s"))?;
                 println!("emergency stop pressed; release it with `zenarm estop --release`, then `zenarm reset`");
             }
             Ok(())
         }
         other => {
             let name = client_name();
-            let (l, hb_stop, heartbeat) = take_control_as(s, robot, &name)
+            let c = take_control_as(s, robot, &name)
                 .await
                 .map_err(|e| anyhow!("{e} (`zenarm status` shows who; `zenarm stop` works for anyone)"))?;
-            let c = Client { s, robot, lease: l.lease };
             let result = command(&c, &w, other).await;
-            let _ = hb_stop.send(true);
-            let _ = heartbeat.await;
-            let _ = lease_as(s, robot, &name, LeaseAction::Release, Some(l.lease)).await;
+            let _ = c.release().await;
             result
         }
     }
 }
 
-async fn command(c: &Client<'_>, w: &Watch, cmd: Robot) -> Result<()> {
+async fn command(c: &Control, w: &StateWatch, cmd: Robot) -> Result<()> {
+    use GroupStateMsg as G;
     match cmd {
         Robot::Power(on) => {
-            c.cmd("power", CommandRequest { on: Some(on), ..Default::default() }).await?;
             if on {
-                w.wait("power-on", 5.0, |s| s["group"] == "standby").await?;
+                // Power on needs the safety inputs heard (a controller just started may not
+                // have had their first message yet).
+                let _ = w.wait_for(Duration::from_secs(2), |m| !m.safety.io_silent).await;
+            }
+            must(c, Command::Power { on }).await?;
+            if on {
+                until(w, "power-on", 5.0, |m| m.state.group == G::Standby).await?;
                 println!("powered on; next: `zenarm home`");
             } else {
-                w.wait("power-off", 5.0, |s| s["group"] == "disabled").await?;
+                until(w, "power-off", 5.0, |m| m.state.group == G::Disabled).await?;
                 println!("powered off");
             }
         }
         Robot::Home => {
-            c.cmd("home", CommandRequest::default()).await?;
-            w.wait("homing", 30.0, |s| s["homed"] == true && s["group"] == "standby").await?;
+            must(c, Command::Home).await?;
+            until(w, "homing", 30.0, |m| m.state.homed && m.state.group == G::Standby).await?;
             println!("homed");
         }
         Robot::Mode(m) => {
-            c.cmd("mode", CommandRequest { mode: Some(m.clone()), ..Default::default() }).await?;
-            println!("mode {m}");
+            must(c, Command::Mode { mode: m }).await?;
+            println!("mode {}", mode_name(m));
         }
         Robot::Reset => {
-            c.cmd("reset", CommandRequest::default()).await?;
+            must(c, Command::Reset).await?;
             println!("reset");
         }
         Robot::MoveJ { joints, speed } => {
@@ -221,11 +242,7 @@ async fn command(c: &Client<'_>, w: &Watch, cmd: Robot) -> Result<()> {
                 bail!("move-j needs 6 joint angles (degrees), got {}", joints.len());
             }
             let target: Vec<f64> = joints.iter().map(|d| d.to_radians()).collect();
-            c.cmd(
-                "move_joint",
-                CommandRequest { target: Some(target), speed_fraction: Some(speed), ..Default::default() },
-            )
-            .await?;
+            must(c, Command::MoveJoint { target, speed_fraction: Some(speed) }).await?;
             follow(c, w).await?;
         }
         Robot::MoveL { pose, speed_mm_s } => {
@@ -241,15 +258,7 @@ async fn command(c: &Client<'_>, w: &Watch, cmd: Robot) -> Result<()> {
                 nalgebra::Translation3::new(pose[0] * 1e-3, pose[1] * 1e-3, pose[2] * 1e-3),
                 r,
             );
-            c.cmd(
-                "move_linear",
-                CommandRequest {
-                    pose: Some(PoseMsg::from_pose(&p)),
-                    speed_mm_s: Some(speed_mm_s),
-                    ..Default::default()
-                },
-            )
-            .await?;
+            must(c, Command::MoveLinear { pose: PoseMsg::from_pose(&p), speed_mm_s }).await?;
             follow(c, w).await?;
         }
         _ => {}
@@ -258,29 +267,27 @@ async fn command(c: &Client<'_>, w: &Watch, cmd: Robot) -> Result<()> {
 }
 
 /// Waits for a motion to end, printing progress; Ctrl-C stops the robot.
-async fn follow(c: &Client<'_>, w: &Watch) -> Result<()> {
-    let _ = w.wait("the motion to start", 2.0, |s| s["group"] == "moving").await;
+async fn follow(c: &Control, w: &StateWatch) -> Result<()> {
+    let _ = w.wait_for(Duration::from_secs(2), |m| m.state.group == GroupStateMsg::Moving).await;
     let end = std::time::Instant::now() + Duration::from_secs(600);
     let mut tick = tokio::time::interval(Duration::from_millis(100));
     loop {
         tokio::select! {
             _ = tokio::signal::ctrl_c() => {
-                c.cmd("stop", CommandRequest::default()).await?;
+                must(c, Command::Stop).await?;
                 bail!("interrupted: the robot was stopped");
             }
             _ = tick.tick() => {
-                let Some(m) = w.rx.borrow().clone() else { continue };
-                if let Some(l) = m.state.get("latched").filter(|l| !l.is_null()) {
-                    bail!("the robot stopped: {} (run `zenarm reset` once it is clear)", l["cause"].as_str().unwrap_or("?"));
+                let Some(m) = w.latest() else { continue };
+                if let Some(l) = &m.state.latched {
+                    bail!("the robot stopped: {} (run `zenarm reset` once it is clear)", l.cause);
                 }
-                if m.state["group"] == "standby" {
+                if m.state.group == GroupStateMsg::Standby {
                     // The reference has arrived; let the axes settle onto it (bounded).
                     let settled = w
-                        .wait("the axes to settle", 2.0, |s| {
-                            s["velocities"].as_array().is_some_and(|v| v.iter().all(|x| x.as_f64().is_some_and(|x| x.abs() < 1e-3)))
-                        })
+                        .wait_for(Duration::from_secs(2), |m| m.state.velocities.iter().all(|x| x.abs() < 1e-3))
                         .await
-                        .unwrap_or(m.state);
+                        .unwrap_or(m);
                     println!("done: {}", describe(&settled));
                     return Ok(());
                 }

@@ -214,7 +214,7 @@ fn kinematics_node_process_answers_over_zenoh() {
     use zenarm_wire::msg::*;
     let port = zenarm_nodes::net::free_loopback_port().expect("port");
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_zenarm"))
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_zenarm"))
         .args(["kinematics", "--solver", "jacobian", "--listen", &endpoint])
         .stdout(std::process::Stdio::null())
         .spawn()
@@ -243,7 +243,7 @@ fn kinematics_node_process_answers_over_zenoh() {
         for _ in 0..100 {
             let replies = s
                 .get(kin("rx60", "jacobian", KinService::Ik))
-                .payload(encode(&req))
+                .payload(encode(&req).expect("encode"))
                 .timeout(std::time::Duration::from_secs(2))
                 .await
                 .expect("get");
@@ -270,7 +270,7 @@ fn up_serves_state_and_kinematics() {
     use zenarm_wire::msg::*;
     let port = zenarm_nodes::net::free_loopback_port().expect("port");
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_zenarm"))
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_zenarm"))
         .args(["up", "--no-realtime", "--no-pendant", "--listen", &endpoint, "--udp-listen", "127.0.0.1:0"])
         .stdout(std::process::Stdio::null())
         .spawn()
@@ -295,7 +295,7 @@ fn up_serves_state_and_kinematics() {
         let mut names = Vec::new();
         let replies = s
             .get(kin("rx60", "*", KinService::Fk))
-            .payload(encode(&req))
+            .payload(encode(&req).expect("encode"))
             .target(zenoh::query::QueryTarget::All)
             .consolidation(zenoh::query::ConsolidationMode::None)
             .timeout(std::time::Duration::from_secs(3))
@@ -311,7 +311,7 @@ fn up_serves_state_and_kinematics() {
     });
     let _ = child.kill();
     let _ = child.wait();
-    assert_eq!(st.state["group"], "disabled");
+    assert_eq!(st.state.group, GroupStateMsg::Disabled);
     assert_eq!(solvers, ["analytic", "jacobian"]);
 }
 
@@ -328,7 +328,7 @@ impl Up {
         let ep = format!("tcp/127.0.0.1:{port}");
         let mut args = vec!["up", "--no-realtime", "--no-pendant", "--listen", &ep];
         args.extend(extra);
-        let child = Command::new(env!("CARGO_BIN_EXE_zenarm"))
+        let child = std::process::Command::new(env!("CARGO_BIN_EXE_zenarm"))
             .args(&args)
             .stdout(std::process::Stdio::null())
             .spawn()
@@ -374,7 +374,7 @@ fn up_demo_draws_the_circle_through_remote_ik() {
     let port = zenarm_nodes::net::free_loopback_port().expect("port");
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let mut child = Killed(
-        Command::new(env!("CARGO_BIN_EXE_zenarm"))
+        std::process::Command::new(env!("CARGO_BIN_EXE_zenarm"))
             .args([
                 "up",
                 "--demo",
@@ -446,7 +446,7 @@ fn secure_deployment_runs_as_separate_processes() {
     let (ctl, kin, op) = (write("controller.json5"), write("kinematics.json5"), write("operator.json5"));
     let spawn = |args: &[&str]| {
         Killed(
-            Command::new(env!("CARGO_BIN_EXE_zenarm"))
+            std::process::Command::new(env!("CARGO_BIN_EXE_zenarm"))
                 .args(args)
                 .stdout(std::process::Stdio::null())
                 .spawn()
@@ -484,7 +484,7 @@ fn legacy_circle_demo_runs_against_up() {
     let port = zenarm_nodes::net::free_loopback_port().expect("port");
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let mut child = Killed(
-        Command::new(env!("CARGO_BIN_EXE_zenarm"))
+        std::process::Command::new(env!("CARGO_BIN_EXE_zenarm"))
             .args(["up", "--no-realtime", "--no-pendant", "--listen", &endpoint, "--udp-listen", "127.0.0.1:0"])
             .stdout(std::process::Stdio::piped())
             .spawn()
@@ -529,7 +529,7 @@ fn netem_delays_traffic_and_refuses_other_addresses() {
     let port = zenarm_nodes::net::free_loopback_port().expect("port");
     let listen = format!("127.0.0.1:{port}");
     let _proxy = Killed(
-        Command::new(env!("CARGO_BIN_EXE_zenarm"))
+        std::process::Command::new(env!("CARGO_BIN_EXE_zenarm"))
             .args(["netem", "tcp", "--listen", &listen, "--upstream", &upstream.to_string(), "--delay-ms", "20"])
             .stdout(std::process::Stdio::null())
             .spawn()
@@ -631,7 +631,7 @@ fn robot_commands_drive_the_robot_and_say_what_to_do_next() {
     // Single point of control: while one invocation moves the robot, another is refused
     // (and told who holds it); `stop` works for anyone.
     let mut mover = Killed(
-        Command::new(env!("CARGO_BIN_EXE_zenarm"))
+        std::process::Command::new(env!("CARGO_BIN_EXE_zenarm"))
             .args(["move-j", "-60", "30", "90", "0", "45", "0", "--speed", "0.05", "--connect", &ep])
             .stdout(std::process::Stdio::null())
             .stderr(std::process::Stdio::null())
@@ -756,7 +756,7 @@ fn recordings_are_read_by_an_independent_reader_survive_sigkill_and_replay() {
         let mut a = vec!["record", file.to_str().expect("path"), "--connect", ep];
         a.extend(extra);
         Killed(
-            Command::new(env!("CARGO_BIN_EXE_zenarm"))
+            std::process::Command::new(env!("CARGO_BIN_EXE_zenarm"))
                 .args(&a)
                 .stdout(std::process::Stdio::null())
                 .stderr(std::process::Stdio::null())

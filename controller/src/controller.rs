@@ -270,7 +270,7 @@ impl<D: Drive> Controller<D> {
             }
             self.check_no_stop("power on")?;
             if let Some(c) = self.input_cause(now_ns) {
-                return Err(CommandError::CauseActive(c));
+                return Err(CommandError::InputActive { command: "power on", cause: c });
             }
             self.power_cmd = true;
         } else {

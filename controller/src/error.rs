@@ -54,7 +54,9 @@ pub enum CommandError {
         value: f64,
     },
     /// A motion would take longer than [`crate::motion::MAX_MOTION_S`].
-    #[error("the move would take {seconds:.0} s, longer than the limit of {max:.0} s (MAX_MOTION_S): move faster or in steps")]
+    #[error(
+        "the move would take {seconds:.0} s, longer than the limit of {max:.0} s (MAX_MOTION_S): move faster or in steps"
+    )]
     TooLong {
         /// Its duration (s).
         seconds: f64,
@@ -64,6 +66,15 @@ pub enum CommandError {
     /// A stop cause is still active, so the reset cannot clear it.
     #[error("cannot reset: {0} is still active")]
     CauseActive(StopCause),
+    /// A safety input forbids the command now (power on with the e-stop pressed, or with
+    /// the safety inputs silent).
+    #[error("`{command}` is refused: {cause}; clear it first")]
+    InputActive {
+        /// The command.
+        command: &'static str,
+        /// What forbids it.
+        cause: StopCause,
+    },
     /// The mode's conditions are not met (e.g. AUTO with the door open).
     #[error("cannot switch to {mode}: {reason}")]
     ModeRefused {

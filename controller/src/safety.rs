@@ -264,7 +264,11 @@ pub fn interlocks(i: &SafetyInputs, mode: Mode) -> impl Iterator<Item = Interloc
     let all = [
         (i.estop_pressed, "emergency stop pressed", "release the emergency stop"),
         (i.enabling == Enabling::Panic, "enabling device squeezed (panic)", "let go of the enabling device"),
-        (mode == Mode::T1 && i.enabling == Enabling::Released, "enabling device released", "hold the enabling device (T1)"),
+        (
+            mode == Mode::T1 && i.enabling == Enabling::Released,
+            "enabling device released",
+            "hold the enabling device (T1)",
+        ),
         (mode == Mode::Auto && !i.door_closed, "cage door open", "close the cage door (AUTO)"),
         (mode == Mode::Auto && !i.light_curtain_clear, "light curtain interrupted", "clear the light curtain (AUTO)"),
     ];
@@ -303,7 +307,8 @@ pub fn summary(
 ) -> SafetySummary {
     let mut blocked: Vec<Interlock> = interlocks(inputs, mode).collect();
     if io_silent {
-        blocked.insert(0, Interlock { what: "safety inputs silent", next: "start the safety I/O (its messages stopped)" });
+        blocked
+            .insert(0, Interlock { what: "safety inputs silent", next: "start the safety I/O (its messages stopped)" });
     }
     let todo = || blocked.iter().map(|b| b.next).collect::<Vec<_>>().join(" and ");
     let s = |level, text| SafetySummary { level, text };

@@ -58,7 +58,8 @@ async fn main() {
         pose: PoseMsg::from_pose(&m.fk(&q).unwrap()),
         current: q.to_vec(),
         options: IkOptionsMsg::default(),
-    });
+    })
+    .unwrap();
     let ik_key = kin("rx60", "analytic", KinService::Ik);
     let (mut a, mut b) = (Vec::with_capacity(N), Vec::with_capacity(N));
     for _ in 0..200 {
@@ -95,7 +96,8 @@ async fn main() {
         seed: vec![0.0, 0.5, 1.5, 0.0, 0.8, 0.0],
         chain: true,
         options: IkOptionsMsg::default(),
-    });
+    })
+    .unwrap();
     let key = kin("rx60", "analytic", KinService::IkBatch);
     let mut rates = Vec::new();
     for _ in 0..7 {

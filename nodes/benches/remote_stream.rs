@@ -11,14 +11,9 @@ use zenarm_kinematics::model::presets;
 use zenarm_nodes::controller_node;
 use zenarm_nodes::kinematics_node::{self, SolverKind};
 use zenarm_nodes::net::{NetConfig, free_loopback_port};
-use zenarm_wire::codec::{decode, encode};
+use zenarm_wire::codec::decode;
 use zenarm_wire::keys;
 use zenarm_wire::msg::*;
-
-async fn cmd(c: &zenoh::Session, verb: &str, req: &impl zenarm_wire::Message) -> Vec<u8> {
-    let replies = c.get(keys::cmd("rx60", verb)).payload(encode(req)).timeout(Duration::from_secs(3)).await.unwrap();
-    replies.recv_async().await.unwrap().result().unwrap().payload().to_bytes().into_owned()
-}
 
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
 async fn main() {
@@ -33,6 +28,7 @@ async fn main() {
     tokio::spawn(async move {
         controller_node::run(n2, "rx60", ControllerConfig::default(), 20.0, true, std::future::pending()).await.unwrap()
     });
+    let _io = zenarm_nodes::safety_io::spawn(&node, "rx60");
     let n3 = node.clone();
     let solver = SolverKind::Analytic.build(presets::rx60()).unwrap();
     tokio::spawn(async move { kinematics_node::run(n3, "rx60", solver, std::future::pending()).await.unwrap() });
@@ -46,7 +42,7 @@ async fn main() {
             }
         }
     });
-    let wait = |pred: &dyn Fn(&serde_json::Value) -> bool, secs: f64| {
+    let wait = |pred: &dyn Fn(&ControllerStateMsg) -> bool, secs: f64| {
         let st = st.clone();
         let end = Instant::now() + Duration::from_secs_f64(secs);
         let mut last = None;
@@ -62,27 +58,12 @@ async fn main() {
         panic!("condition not reached: {:?}", last.map(|m| m.state));
     };
     tokio::time::sleep(Duration::from_millis(500)).await;
-    let l: LeaseReply = decode(
-        &cmd(
-            &client,
-            "lease",
-            &LeaseRequest {
-                v: VERSION,
-                action: LeaseAction::Acquire,
-                client: "bench".into(),
-                lease: None,
-                ttl_ms: Some(5000.0),
-            },
-        )
-        .await,
-    )
-    .unwrap();
-    let with = |r: CommandRequest| CommandRequest { lease: Some(l.lease), ..r };
-    cmd(&client, "power", &with(CommandRequest { on: Some(true), ..Default::default() })).await;
-    tokio::task::block_in_place(|| wait(&|s| s["group"] == "standby", 3.0));
-    cmd(&client, "home", &with(CommandRequest::default())).await;
-    let s0 = tokio::task::block_in_place(|| wait(&|s| s["homed"] == true && s["group"] == "standby", 5.0)).unwrap();
-    let q0: Vec<f64> = s0.state["joints"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    let ctl = zenarm_client::Control::acquire(&client, "rx60", "bench", 5000.0).await.unwrap();
+    assert!(ctl.command(Command::Power { on: true }).await.unwrap().ok);
+    tokio::task::block_in_place(|| wait(&|s| s.group == GroupStateMsg::Standby, 3.0));
+    assert!(ctl.command(Command::Home).await.unwrap().ok);
+    let s0 = tokio::task::block_in_place(|| wait(&|s| s.homed && s.group == GroupStateMsg::Standby, 5.0)).unwrap();
+    let q0 = s0.state.joints;
     let m = presets::rx60();
     let a = m.fk(&q0).unwrap();
     let b = zenarm_kinematics::Pose::from_parts(
@@ -93,51 +74,16 @@ async fn main() {
     let t0 = Instant::now();
     for i in 0..6 {
         let target = if i % 2 == 0 { b } else { a };
-        let r: CommandReply = decode(
-            &cmd(
-                &client,
-                "move_linear",
-                &with(CommandRequest {
-                    pose: Some(PoseMsg::from_pose(&target)),
-                    speed_mm_s: Some(speed),
-                    ..Default::default()
-                }),
-            )
-            .await,
-        )
-        .unwrap();
+        let r =
+            ctl.command(Command::MoveLinear { pose: PoseMsg::from_pose(&target), speed_mm_s: speed }).await.unwrap();
         assert!(r.ok, "{r:?}");
-        let _ = cmd(
-            &client,
-            "lease",
-            &LeaseRequest {
-                v: VERSION,
-                action: LeaseAction::Heartbeat,
-                client: "bench".into(),
-                lease: Some(l.lease),
-                ttl_ms: Some(5000.0),
-            },
-        )
-        .await;
-        tokio::task::block_in_place(|| wait(&|s| s["group"] == "moving", 2.0));
-        // Keep the lease alive while the line runs.
+        tokio::task::block_in_place(|| wait(&|s| s.group == GroupStateMsg::Moving, 2.0));
+        // The library's heartbeat keeps the lease while the line runs.
         loop {
             tokio::time::sleep(Duration::from_millis(500)).await;
-            let _ = cmd(
-                &client,
-                "lease",
-                &LeaseRequest {
-                    v: VERSION,
-                    action: LeaseAction::Heartbeat,
-                    client: "bench".into(),
-                    lease: Some(l.lease),
-                    ttl_ms: Some(5000.0),
-                },
-            )
-            .await;
             let s = st.borrow().clone().unwrap();
-            assert!(s.state["latched"].is_null(), "stopped: {}", s.state["latched"]);
-            if s.state["group"] == "standby" {
+            assert!(s.state.latched.is_none(), "stopped: {:?}", s.state.latched);
+            if s.state.group == GroupStateMsg::Standby {
                 break;
             }
         }
@@ -147,7 +93,7 @@ async fn main() {
     let s = st.borrow().clone().unwrap();
     let p = s.pipeline.unwrap();
     println!("\nCartesian set-points through remote IK (kinematics node on loopback zenoh), 1 kHz control loop");
-    let safety_stops = s.stops.iter().filter(|(_, c)| c["cause"] != "user-stop").count();
+    let safety_stops = s.stops.iter().filter(|e| e.cause.cause != "user-stop").count();
     println!("| motions | wall time s | set-points consumed | starved cycles | stops other than the end of a path |");
     println!("|---:|---:|---:|---:|---:|");
     println!("| {} | {elapsed:.1} | {} | {} | {safety_stops} |", p.motions, p.points, p.starved_cycles);

@@ -138,7 +138,10 @@ pub fn handle_ik(solver: &dyn IkSolver, bytes: &[u8]) -> Result<IkReply, DecodeE
     let target = r.pose.to_pose()?;
     if let Some(w) = &r.options.weights {
         if w.len() != solver.model().dof() {
-            return Err(DecodeError::invalid("options.weights", format!("needs {} values, got {}", solver.model().dof(), w.len())));
+            return Err(DecodeError::invalid(
+                "options.weights",
+                format!("needs {} values, got {}", solver.model().dof(), w.len()),
+            ));
         }
     }
     check_joints(solver.model(), &r.current, "current")?;
@@ -155,7 +158,11 @@ pub fn handle_ik_batch(solver: &dyn IkSolver, bytes: &[u8]) -> Result<IkBatchRep
 }
 
 /// [`handle_ik_batch`] with another time limit.
-pub fn handle_ik_batch_within(solver: &dyn IkSolver, bytes: &[u8], limit: Duration) -> Result<IkBatchReply, DecodeError> {
+pub fn handle_ik_batch_within(
+    solver: &dyn IkSolver,
+    bytes: &[u8],
+    limit: Duration,
+) -> Result<IkBatchReply, DecodeError> {
     let r: IkBatchRequest = decode(bytes)?;
     check_joints(solver.model(), &r.seed, "seed")?;
     let targets = r
@@ -210,7 +217,10 @@ impl Work {
         if self.pending.fetch_add(1, Ordering::AcqRel) >= MAX_PENDING {
             self.pending.fetch_sub(1, Ordering::AcqRel);
             tokio::spawn(async move {
-                let m = ErrorReply::new(ErrorCode::Busy, format!("the kinematics node has {MAX_PENDING} requests in hand (MAX_PENDING): ask again"));
+                let m = ErrorReply::new(
+                    ErrorCode::Busy,
+                    format!("the kinematics node has {MAX_PENDING} requests in hand (MAX_PENDING): ask again"),
+                );
                 reply_code(&q, m).await;
             });
             return;
@@ -224,7 +234,9 @@ impl Work {
             match out {
                 Ok(Ok(r)) => reply_ok(&q, &r).await,
                 Ok(Err(e)) => reply_error(&q, &e).await,
-                Err(e) => reply_code(&q, ErrorReply::new(ErrorCode::Internal, format!("solver task failed: {e}"))).await,
+                Err(e) => {
+                    reply_code(&q, ErrorReply::new(ErrorCode::Internal, format!("solver task failed: {e}"))).await
+                }
             }
             work.pending.fetch_sub(1, Ordering::AcqRel);
         });

@@ -61,8 +61,31 @@ pub async fn run(
     let key = keys::io_safety(robot);
     let sim = session.declare_queryable(keys::io_sim(robot)).await?;
     let _token = session.liveliness().declare_token(keys::alive(robot, "safety-io")).await?;
-    let mut tick = tokio::time::interval(PERIOD);
-    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    // The cyclic publication runs on a thread of its own, as a safety I/O's cycle would:
+    // the async tasks of a loaded process may stall, its heartbeat must not.
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let (st, sk, ss, stp) = (state.clone(), key.clone(), session.clone(), stop.clone());
+    let cycle = std::thread::Builder::new()
+        .name("zenarm-safety-io".into())
+        .spawn(move || {
+            use zenoh::Wait;
+            let mut next = std::time::Instant::now();
+            while !stp.load(std::sync::atomic::Ordering::Relaxed) {
+                let m =
+                    st.lock().map(|g| g.clone()).unwrap_or_else(|_| SafetyIoMsg { estop_pressed: true, ..all_clear() });
+                if let Ok(b) = encode(&m) {
+                    let _ = ss.put(&sk, b).encoding(encoding::<SafetyIoMsg>()).wait();
+                }
+                next += PERIOD;
+                let now = std::time::Instant::now();
+                if next > now {
+                    std::thread::sleep(next - now);
+                } else {
+                    next = now; // late: no burst of catch-up messages
+                }
+            }
+        })
+        .map_err(|e| NodeError::Zenoh(format!("safety I/O thread: {e}")))?;
     let publish = |m: &SafetyIoMsg| {
         let (session, key) = (session.clone(), key.clone());
         let bytes = encode(m);
@@ -76,10 +99,6 @@ pub async fn run(
     loop {
         tokio::select! {
             _ = &mut shutdown => break,
-            _ = tick.tick() => {
-                let m = state.lock().map(|g| g.clone()).unwrap_or_else(|_| SafetyIoMsg { estop_pressed: true, ..all_clear() });
-                publish(&m).await;
-            }
             q = sim.recv_async() => {
                 let Ok(q) = q else { break };
                 let bytes = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
@@ -92,7 +111,7 @@ pub async fn run(
                             }
                             Err(_) => continue,
                         };
-                        // Published at once: a pressed e-stop does not wait for the next tick.
+                        // Published at once: a pressed e-stop does not wait for the next cycle.
                         publish(&m).await;
                         encode(&m).map(|b| (b, encoding::<SafetyIoMsg>()))
                     }
@@ -104,5 +123,21 @@ pub async fn run(
             }
         }
     }
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let _ = tokio::task::spawn_blocking(move || cycle.join()).await;
     Ok(())
+}
+
+/// Starts the simulated safety I/O of `robot` (all clear) in a task; it ends when the
+/// returned sender is dropped or sent `true` (tests and `zenarm up`'s helpers).
+pub fn spawn(session: &Session, robot: &str) -> tokio::sync::watch::Sender<bool> {
+    let (stop, mut rx) = tokio::sync::watch::channel(false);
+    let (s, r) = (session.clone(), robot.to_string());
+    tokio::spawn(async move {
+        let _ = run(s, &r, all_clear(), async move {
+            let _ = rx.changed().await;
+        })
+        .await;
+    });
+    stop
 }

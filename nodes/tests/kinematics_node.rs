@@ -83,7 +83,7 @@ async fn remote_fk_and_ik_answer_like_the_library() {
     let out = ask(
         &net.client,
         &keys::kin("rx60", "analytic", KinService::Fk),
-        encode(&FkRequest { v: VERSION, joints: q.clone() }),
+        encode(&FkRequest { v: VERSION, joints: q.clone() }).unwrap(),
     )
     .await;
     assert_eq!(out.len(), 1);
@@ -94,7 +94,7 @@ async fn remote_fk_and_ik_answer_like_the_library() {
     }
     // IK of that pose, from the closed-form node by name.
     let req = IkRequest { v: VERSION, pose: fk.flange, current: q.clone(), options: IkOptionsMsg::default() };
-    let out = ask(&net.client, &keys::kin("rx60", "analytic", KinService::Ik), encode(&req)).await;
+    let out = ask(&net.client, &keys::kin("rx60", "analytic", KinService::Ik), encode(&req).unwrap()).await;
     let r: IkReply = decode(out[0].as_ref().unwrap()).unwrap();
     assert_eq!((r.solver.as_str(), &r.status, r.solutions.len()), ("analytic", &IkStatusMsg::Exact, 8));
     for (a, b) in r.chosen_joints().unwrap().iter().zip(&q) {
@@ -102,7 +102,7 @@ async fn remote_fk_and_ik_answer_like_the_library() {
     }
     assert!(r.time_us > 0.0);
     // All solvers at once, side by side.
-    let out = ask(&net.client, &keys::kin("rx60", "*", KinService::Ik), encode(&req)).await;
+    let out = ask(&net.client, &keys::kin("rx60", "*", KinService::Ik), encode(&req).unwrap()).await;
     let mut names: Vec<String> = out.iter().map(|o| decode::<IkReply>(o.as_ref().unwrap()).unwrap().solver).collect();
     names.sort();
     assert_eq!(names, ["analytic", "jacobian"]);
@@ -128,7 +128,7 @@ async fn batch_ik_solves_a_path() {
         options: IkOptionsMsg::default(),
     };
     for solver in ["analytic", "jacobian"] {
-        let out = ask(&net.client, &keys::kin("rx60", solver, KinService::IkBatch), encode(&req)).await;
+        let out = ask(&net.client, &keys::kin("rx60", solver, KinService::IkBatch), encode(&req).unwrap()).await;
         let r: IkBatchReply = decode(out[0].as_ref().unwrap()).unwrap();
         assert_eq!(r.results.len(), 500);
         assert!(r.results.iter().all(|i| i.status == IkStatusMsg::Exact && i.joints.is_some()), "{solver}");
@@ -148,15 +148,24 @@ async fn malformed_requests_get_typed_error_replies_and_the_node_keeps_serving()
     let cases: Vec<(Vec<u8>, ErrorCode)> = vec![
         (b"".to_vec(), ErrorCode::Malformed),
         (b"\xff\xfe".to_vec(), ErrorCode::Malformed),
-        (b"{\"v\":1,\"pose\":".to_vec(), ErrorCode::Malformed),
-        (format!(r#"{{"v":2,"pose":{pose},"current":[0,0,0,0,0,0]}}"#).into_bytes(), ErrorCode::WrongVersion),
-        (format!(r#"{{"v":1,"pose":{pose},"current":[0,0,0]}}"#).into_bytes(), ErrorCode::InvalidValue),
-        (format!(r#"{{"v":1,"pose":{pose},"current":[0,0,0,0,0,null]}}"#).into_bytes(), ErrorCode::Malformed),
+        (b"{\"v\":2,\"pose\":".to_vec(), ErrorCode::Malformed),
+        (format!(r#"{{"v":9,"pose":{pose},"current":[0,0,0,0,0,0]}}"#).into_bytes(), ErrorCode::WrongVersion),
+        (format!(r#"{{"v":2,"pose":{pose},"current":[0,0,0]}}"#).into_bytes(), ErrorCode::InvalidValue),
+        (format!(r#"{{"v":2,"pose":{pose},"current":[0,0,0,0,0,null]}}"#).into_bytes(), ErrorCode::Malformed),
         (
-            br#"{"v":1,"pose":{"position_m":[0,0,0],"quaternion_wxyz":[0.5,0,0,0]},"current":[0,0,0,0,0,0]}"#.to_vec(),
+            br#"{"v":2,"pose":{"position_m":[0,0,0],"quaternion_wxyz":[0.5,0,0,0]},"current":[0,0,0,0,0,0]}"#.to_vec(),
             ErrorCode::InvalidValue,
         ),
-        (format!(r#"{{"v":1,"pose":{pose},"current":[0,0,0,0,0,0],"turbo":true}}"#).into_bytes(), ErrorCode::Malformed),
+        (format!(r#"{{"v":2,"pose":{pose},"current":[0,0,0,0,0,0],"turbo":true}}"#).into_bytes(), ErrorCode::Malformed),
+        // Positional: a message read as an array is refused, at the top and inside.
+        (format!(r#"[2, {pose}, [0,0,0,0,0,0]]"#).into_bytes(), ErrorCode::Malformed),
+        (br#"{"v":2,"pose":[[0.3,0,0.5],[1,0,0,0]],"current":[0,0,0,0,0,0]}"#.to_vec(), ErrorCode::Malformed),
+        // A budget that would hold the node: refused by its size.
+        (
+            format!(r#"{{"v":2,"pose":{pose},"current":[0,0,0,0,0,0],"options":{{"time_budget_ms":15000}}}}"#)
+                .into_bytes(),
+            ErrorCode::TooLarge,
+        ),
     ];
     for (payload, code) in cases {
         let out = ask(&net.client, &key, payload.clone()).await;
@@ -164,17 +173,18 @@ async fn malformed_requests_get_typed_error_replies_and_the_node_keeps_serving()
         let e: ErrorReply = decode(out[0].as_ref().expect_err("an error reply")).unwrap();
         assert_eq!(e.code, code, "{}: {}", String::from_utf8_lossy(&payload), e.message);
     }
-    // A pose 1 km away is a valid request with an `unreachable` answer.
+    // A pose 50 m away is a valid request with an `unreachable` answer (beyond 100 m a
+    // coordinate is out of the wire's range).
     let far = IkRequest {
         v: VERSION,
-        pose: PoseMsg { position_m: [1000.0, 0.0, 0.0], quaternion_wxyz: [1.0, 0.0, 0.0, 0.0] },
+        pose: PoseMsg { position_m: [50.0, 0.0, 0.0], quaternion_wxyz: [1.0, 0.0, 0.0, 0.0] },
         current: vec![0.0; 6],
         options: IkOptionsMsg::default(),
     };
-    let out = ask(&net.client, &key, encode(&far)).await;
+    let out = ask(&net.client, &key, encode(&far).unwrap()).await;
     let r: IkReply = decode(out[0].as_ref().unwrap()).unwrap();
-    assert!(matches!(r.status, IkStatusMsg::Unreachable { distance_m } if distance_m > 999.0));
-    // An oversized batch is refused, not queued.
+    assert!(matches!(r.status, IkStatusMsg::Unreachable { distance_m } if distance_m > 49.0));
+    // An oversized batch is refused by its size, not queued.
     let big = IkBatchRequest {
         v: VERSION,
         poses: vec![PoseMsg { position_m: [0.3, 0.0, 0.5], quaternion_wxyz: [1.0, 0.0, 0.0, 0.0] }; MAX_BATCH + 1],
@@ -182,8 +192,9 @@ async fn malformed_requests_get_typed_error_replies_and_the_node_keeps_serving()
         chain: true,
         options: IkOptionsMsg::default(),
     };
-    let out = ask(&net.client, &keys::kin("rx60", "analytic", KinService::IkBatch), encode(&big)).await;
+    let out = ask(&net.client, &keys::kin("rx60", "analytic", KinService::IkBatch), encode(&big).unwrap()).await;
     let e: ErrorReply = decode(out[0].as_ref().expect_err("refused")).unwrap();
-    assert_eq!(e.code, ErrorCode::InvalidValue);
+    assert_eq!(e.code, ErrorCode::TooLarge);
+    assert!(e.message.contains("MAX_BATCH"), "{}", e.message);
     let _ = net.stop.send(true);
 }

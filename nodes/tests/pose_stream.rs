@@ -15,9 +15,16 @@ use zenarm_kinematics::model::presets;
 use zenarm_wire::codec::encode;
 use zenarm_wire::msg::*;
 
-async fn send_pose(c: &zenoh::Session, lease: u64, seq: u64, p: &Pose) {
-    let m = PoseSetpointMsg { v: VERSION, lease, seq, pose: PoseMsg::from_pose(p) };
-    c.put("zenarm/rx60/stream/pose", encode(&m)).await.unwrap();
+/// A stranger's pose: a lease id of its own (or the holder's), signed with a secret of its own.
+async fn send_forged(c: &zenoh::Session, lease: &str, seq: u64, p: &Pose) {
+    let m = PoseSetpointMsg { v: VERSION, lease: lease.into(), seq, pose: PoseMsg::from_pose(p) };
+    let b = encode(&m).unwrap();
+    let tag = zenarm_wire::auth::Secret::from_bytes([3; 16]).sign("zenarm/rx60/stream/pose", &b);
+    c.put("zenarm/rx60/stream/pose", b).attachment(tag.into_bytes()).await.unwrap();
+}
+
+async fn send_pose(ctl: &zenarm_client::Control, p: &Pose) {
+    ctl.put_pose(PoseMsg::from_pose(p)).await.unwrap();
 }
 
 #[tokio::test(flavor = "multi_thread")]
@@ -29,9 +36,8 @@ async fn a_streamed_circle_is_followed_and_bad_streams_stop_in_a_controlled_way(
     let other = client_of(&ep).await;
     let (st, history) = watch_state(&client).await;
     wait(&st, 5.0, |_| true).await;
-    let lease = acquire(&client, "streamer").await.unwrap().lease;
-    let _alive = keep_alive(&client, "streamer", lease);
-    let s0 = power_and_home(&client, &st, lease).await;
+    let ctl = acquire(&client, "streamer").await.unwrap();
+    let s0 = power_and_home(&ctl, &st).await;
     let m = presets::rx60();
     let start = m.fk(&joints(&s0)).unwrap();
 
@@ -39,7 +45,7 @@ async fn a_streamed_circle_is_followed_and_bad_streams_stop_in_a_controlled_way(
     let far =
         Pose::from_parts(Translation3::from(start.translation.vector + Vector3::new(0.0, 0.05, 0.0)), start.rotation);
     for seq in 1..=20 {
-        send_pose(&other, lease + 1, seq, &far).await;
+        send_forged(&other, if seq % 2 == 0 { ctl.lease() } else { "0123456789abcdef" }, 1 << 40 | seq, &far).await;
         tokio::time::sleep(Duration::from_millis(10)).await;
     }
     let s = wait(&st, 1.0, |_| true).await;
@@ -50,18 +56,16 @@ async fn a_streamed_circle_is_followed_and_bad_streams_stop_in_a_controlled_way(
     let (r, n) = (0.03, 300);
     let centre = start.translation.vector - Vector3::new(r, 0.0, 0.0);
     history.lock().unwrap().clear();
-    let mut seq = 0;
     for i in 0..=n {
         let a = std::f64::consts::TAU * i as f64 / n as f64;
         let p =
             Pose::from_parts(Translation3::from(centre + Vector3::new(r * a.cos(), r * a.sin(), 0.0)), start.rotation);
-        seq += 1;
-        send_pose(&client, lease, seq, &p).await;
+        send_pose(&ctl, &p).await;
         tokio::time::sleep(Duration::from_millis(10)).await;
     }
     let moving = wait(&st, 1.0, |_| true).await;
     assert_eq!(moving["group"], "moving", "{moving}");
-    assert!(command(&client, "stop", lease, CommandRequest::default()).await.ok);
+    assert!(command(&ctl, Command::Stop).await.ok);
     let done = wait(&st, 3.0, |s| s["group"] == "standby").await;
     assert!(done["latched"].is_null(), "{done}");
     let h = history.lock().unwrap().clone();
@@ -85,8 +89,7 @@ async fn a_streamed_circle_is_followed_and_bad_streams_stop_in_a_controlled_way(
     let before_state = wait(&st, 1.0, |_| true).await;
     let before = reference(&before_state);
     let out = Pose::from_parts(Translation3::new(2.0, 0.0, 0.5), start.rotation);
-    seq += 1;
-    send_pose(&client, lease, seq, &out).await;
+    send_pose(&ctl, &out).await;
     let s = wait(&st, 2.0, |s| s["latched"]["cause"] == "unreachable").await;
     assert!(
         reference(&s).iter().zip(&before).all(|(a, b)| (a - b).abs() < 1e-9),
@@ -95,7 +98,7 @@ async fn a_streamed_circle_is_followed_and_bad_streams_stop_in_a_controlled_way(
     assert!(joints(&s).iter().zip(&before).all(|(a, b)| (a - b).abs() < 1e-3), "{s}");
 
     // 3. The kinematics node goes away during a stream: cause `ik-pipeline-watchdog`.
-    assert!(command(&client, "reset", lease, CommandRequest::default()).await.ok);
+    assert!(command(&ctl, Command::Reset).await.ok);
     wait(&st, 2.0, |s| s["group"] == "standby" && s["latched"].is_null()).await;
     let here = m.fk(&before).unwrap();
     for i in 0..400 {
@@ -103,13 +106,12 @@ async fn a_streamed_circle_is_followed_and_bad_streams_stop_in_a_controlled_way(
             Translation3::from(here.translation.vector + Vector3::new(0.0, 0.0, -0.0002 * i as f64)),
             here.rotation,
         );
-        seq += 1;
-        send_pose(&client, lease, seq, &p).await;
+        send_pose(&ctl, &p).await;
         if i == 100 {
             let _ = kin.send(true);
         }
         tokio::time::sleep(Duration::from_millis(10)).await;
-        if st.borrow().as_ref().is_some_and(|m| m.state["group"] == "error-stop") {
+        if st.borrow().as_ref().is_some_and(|m| m.state.group == GroupStateMsg::ErrorStop) {
             break;
         }
     }
@@ -147,12 +149,9 @@ async fn a_stop_is_not_followed_by_motion_from_poses_solved_after_it() {
     let client = client_of(&ep).await;
     let (st, history) = watch_state(&client).await;
     wait(&st, 5.0, |_| true).await;
-    let lease = acquire(&client, "streamer").await.unwrap().lease;
-    let _alive = keep_alive(&client, "streamer", lease);
-    let s0 = power_and_home(&client, &st, lease).await;
-    let r =
-        command(&client, "select_solver", lease, CommandRequest { solver: Some("slow".into()), ..Default::default() })
-            .await;
+    let ctl = acquire(&client, "streamer").await.unwrap();
+    let s0 = power_and_home(&ctl, &st).await;
+    let r = command(&ctl, Command::SelectSolver { solver: "slow".into() }).await;
     assert!(r.ok, "{r:?}");
     let m = presets::rx60();
     let start = m.fk(&joints(&s0)).unwrap();
@@ -161,11 +160,11 @@ async fn a_stop_is_not_followed_by_motion_from_poses_solved_after_it() {
             Translation3::from(start.translation.vector + Vector3::new(0.0, 0.0, -0.0002 * seq as f64)),
             start.rotation,
         );
-        send_pose(&client, lease, seq, &p).await;
+        send_pose(&ctl, &p).await;
         tokio::time::sleep(Duration::from_millis(10)).await;
     }
     // Stop at once: the last batches are still being solved.
-    assert!(command(&client, "stop", lease, CommandRequest::default()).await.ok);
+    assert!(command(&ctl, Command::Stop).await.ok);
     let stopped = wait(&st, 2.0, |s| s["group"] == "standby").await;
     let t_stop = stopped["time_ns"].as_f64().unwrap();
     let n0 = history.lock().unwrap().len();

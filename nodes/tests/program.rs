@@ -15,7 +15,7 @@ use common::*;
 use nalgebra::Vector3;
 use zenarm_controller::program::path::{End, Spline};
 use zenarm_kinematics::model::presets;
-use zenarm_wire::codec::{decode, encode};
+use zenarm_wire::codec::decode;
 use zenarm_wire::msg::*;
 
 struct Rig {
@@ -26,8 +26,7 @@ struct Rig {
     prog: Arc<Mutex<Option<ProgramStatusMsg>>>,
     /// The run id of the last program started (statuses of others are ignored).
     id: Arc<Mutex<u64>>,
-    lease: u64,
-    _alive: tokio::sync::watch::Sender<bool>,
+    control: zenarm_client::Control,
     _ctl: tokio::sync::watch::Sender<bool>,
     kin: Option<tokio::sync::watch::Sender<bool>>,
     /// Last, so that it is given back after the nodes.
@@ -52,10 +51,9 @@ async fn rig() -> Rig {
         }
     });
     wait(&st, 5.0, |_| true).await;
-    let lease = acquire(&client, "programmer").await.unwrap().lease;
-    let alive = keep_alive(&client, "programmer", lease);
-    power_and_home(&client, &st, lease).await;
-    let r = command(&client, "mode", lease, CommandRequest { mode: Some("auto".into()), ..Default::default() }).await;
+    let control = acquire(&client, "programmer").await.unwrap();
+    power_and_home(&control, &st).await;
+    let r = command(&control, Command::Mode { mode: ModeMsg::Auto }).await;
     assert!(r.ok, "{r:?}");
     Rig {
         client,
@@ -64,8 +62,7 @@ async fn rig() -> Rig {
         history,
         prog,
         id: Arc::new(Mutex::new(0)),
-        lease,
-        _alive: alive,
+        control,
         _ctl: ctl,
         kin: Some(kin),
         _turn: turn,
@@ -75,14 +72,11 @@ async fn rig() -> Rig {
 impl Rig {
     async fn send(&self, text: &str, check_only: bool) -> ProgramReply {
         *self.prog.lock().unwrap() = None; // only the status of this program counts from now
-        let req = ProgramRequest {
-            v: VERSION,
-            lease: Some(self.lease),
-            name: "test.ngc".into(),
-            text: text.into(),
-            check_only,
+        let r = match self.control.program("test.ngc", text, check_only, Duration::from_secs(20)).await {
+            Ok(r) => r,
+            Err(zenarm_client::Refusal::Refused { code, message }) => ProgramReply::err_code(&code, message),
+            Err(e) => panic!("no answer: {e}"),
         };
-        let r: ProgramReply = decode(&try_cmd(&self.client, "program", &req, 20.0).await.expect("no answer")).unwrap();
         if let Some(id) = r.id {
             *self.id.lock().unwrap() = id;
         }
@@ -121,7 +115,15 @@ impl Rig {
     }
 
     async fn cmd(&self, verb: &str) -> CommandReply {
-        command(&self.client, verb, self.lease, CommandRequest::default()).await
+        let c = match verb {
+            "pause" => Command::Pause,
+            "resume" => Command::Resume,
+            "abort" => Command::Abort,
+            "reset" => Command::Reset,
+            "stop" => Command::Stop,
+            other => panic!("no verb {other} in these tests"),
+        };
+        command(&self.control, c).await
     }
 }
 
@@ -304,22 +306,16 @@ async fn an_emergency_stop_and_a_lost_kinematics_node_stop_the_program_with_the_
     r.fresh();
     assert!(r.send(&format!("{FRAME}G01 X0 Y0 F6000\nG01 X0 Y100\n"), false).await.ok);
     r.until(5.0, |p| p.state == "running" && p.line == 3).await;
-    let io = |estop: bool| SafetyIoMsg {
-        v: VERSION,
-        estop_pressed: estop,
-        enabling: "released".into(),
-        light_curtain_clear: true,
-        door_closed: true,
-    };
-    r.client.put("zenarm/rx60/io/safety", encode(&io(true))).await.unwrap();
+    let io = |estop: bool| SimIoRequest { estop_pressed: Some(estop), ..Default::default() };
+    sim_io(&r.client, io(true)).await;
     let end = r.until(3.0, |p| p.state != "running").await;
     assert_eq!(end.state, "stopped");
     assert_eq!(end.cause.as_deref(), Some("emergency-stop"), "{end:?}");
     assert_eq!(end.line, 3);
-    r.client.put("zenarm/rx60/io/safety", encode(&io(false))).await.unwrap();
+    sim_io(&r.client, io(false)).await;
     tokio::time::sleep(Duration::from_millis(100)).await;
     assert!(r.cmd("reset").await.ok);
-    let r2 = command(&r.client, "power", r.lease, CommandRequest { on: Some(true), ..Default::default() }).await;
+    let r2 = command(&r.control, Command::Power { on: true }).await;
     assert!(r2.ok, "{r2:?}");
     wait(&r.st, 5.0, |s| s["group"] == "standby").await;
 

@@ -9,62 +9,22 @@ mod common;
 
 use std::time::Duration;
 
-use common::{cmd, joints, listening_session, spawn_kin, wait};
-use zenarm_controller::config::ControllerConfig;
+use common::{acquire, client_of, command, joints, listening_session, spawn_controller, spawn_kin, wait, watch_state};
 use zenarm_kinematics::model::presets;
-use zenarm_nodes::controller_node;
-use zenarm_nodes::net::NetConfig;
-use zenarm_wire::codec::decode;
-use zenarm_wire::keys;
 use zenarm_wire::msg::*;
 
 #[tokio::test(flavor = "multi_thread")]
 async fn linear_moves_through_the_remote_node_and_a_lost_node_stops_the_robot() {
     let (node, ep) = listening_session().await;
-    let (cstop, mut crx) = tokio::sync::watch::channel(false);
-    let n2 = node.clone();
-    tokio::spawn(async move {
-        controller_node::run(n2, "rx60", ControllerConfig::default(), 100.0, false, async move {
-            let _ = crx.changed().await;
-        })
-        .await
-        .unwrap();
-    });
+    let cstop = spawn_controller(&node, None);
     let kin = spawn_kin(&node);
-    let client = zenoh::open(NetConfig::connect_to(ep).to_zenoh().unwrap()).await.unwrap();
-    let sub = client.declare_subscriber(keys::state("rx60")).await.unwrap();
-    let (tx, st) = tokio::sync::watch::channel(None);
-    let history = std::sync::Arc::new(std::sync::Mutex::new(Vec::<Vec<f64>>::new()));
-    let h2 = history.clone();
-    tokio::spawn(async move {
-        while let Ok(s) = sub.recv_async().await {
-            if let Ok(m) = decode::<StateMsg>(&s.payload().to_bytes()) {
-                h2.lock().unwrap().push(joints(&m.state));
-                let _ = tx.send(Some(m));
-            }
-        }
-    });
+    let client = client_of(&ep).await;
+    let (st, history) = watch_state(&client).await;
     wait(&st, 5.0, |_| true).await;
-    let l: LeaseReply = decode(
-        &cmd(
-            &client,
-            "lease",
-            &LeaseRequest {
-                v: VERSION,
-                action: LeaseAction::Acquire,
-                client: "t".into(),
-                lease: None,
-                ttl_ms: Some(5000.0),
-            },
-        )
-        .await,
-    )
-    .unwrap();
-    let with = |r: CommandRequest| CommandRequest { lease: Some(l.lease), ..r };
-    let ok = |b: Vec<u8>| decode::<CommandReply>(&b).unwrap();
-    assert!(ok(cmd(&client, "power", &with(CommandRequest { on: Some(true), ..Default::default() })).await).ok);
+    let ctl = acquire(&client, "t").await.unwrap();
+    assert!(command(&ctl, Command::Power { on: true }).await.ok);
     wait(&st, 3.0, |s| s["group"] == "standby").await;
-    assert!(ok(cmd(&client, "home", &with(CommandRequest::default())).await).ok);
+    assert!(command(&ctl, Command::Home).await.ok);
     let s0 = wait(&st, 5.0, |s| s["homed"] == true && s["group"] == "standby").await;
 
     // 1. A 100 mm line at 100 mm/s, tool orientation held.
@@ -74,16 +34,7 @@ async fn linear_moves_through_the_remote_node_and_a_lost_node_stops_the_robot() 
         nalgebra::Translation3::from(start.translation.vector + nalgebra::Vector3::new(0.0, 0.1, 0.0)),
         start.rotation,
     );
-    let r = ok(cmd(
-        &client,
-        "move_linear",
-        &with(CommandRequest {
-            pose: Some(PoseMsg::from_pose(&target)),
-            speed_mm_s: Some(100.0),
-            ..Default::default()
-        }),
-    )
-    .await);
+    let r = command(&ctl, Command::MoveLinear { pose: PoseMsg::from_pose(&target), speed_mm_s: 100.0 }).await;
     assert!(r.ok, "{r:?}");
     wait(&st, 2.0, |s| s["group"] == "moving").await;
     let s1 = wait(&st, 10.0, |s| s["group"] == "standby").await;
@@ -103,12 +54,7 @@ async fn linear_moves_through_the_remote_node_and_a_lost_node_stops_the_robot() 
         target.rotation,
     );
     history.lock().unwrap().clear();
-    let r = ok(cmd(
-        &client,
-        "move_linear",
-        &with(CommandRequest { pose: Some(PoseMsg::from_pose(&back)), speed_mm_s: Some(100.0), ..Default::default() }),
-    )
-    .await);
+    let r = command(&ctl, Command::MoveLinear { pose: PoseMsg::from_pose(&back), speed_mm_s: 100.0 }).await;
     assert!(r.ok, "{r:?}");
     wait(&st, 2.0, |s| s["group"] == "moving").await;
     tokio::time::sleep(Duration::from_millis(500)).await;
@@ -130,14 +76,9 @@ async fn linear_moves_through_the_remote_node_and_a_lost_node_stops_the_robot() 
     // 3. A new node appears; after a reset the user re-issues the move and it completes.
     let _kin2 = spawn_kin(&node);
     tokio::time::sleep(Duration::from_millis(300)).await;
-    assert!(ok(cmd(&client, "reset", &with(CommandRequest::default())).await).ok);
+    assert!(command(&ctl, Command::Reset).await.ok);
     wait(&st, 2.0, |s| s["group"] == "standby").await;
-    let r = ok(cmd(
-        &client,
-        "move_linear",
-        &with(CommandRequest { pose: Some(PoseMsg::from_pose(&back)), speed_mm_s: Some(150.0), ..Default::default() }),
-    )
-    .await);
+    let r = command(&ctl, Command::MoveLinear { pose: PoseMsg::from_pose(&back), speed_mm_s: 150.0 }).await;
     assert!(r.ok, "{r:?}");
     wait(&st, 2.0, |s| s["group"] == "moving").await;
     wait(&st, 10.0, |s| s["group"] == "standby").await;

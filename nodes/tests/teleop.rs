@@ -13,15 +13,28 @@ use zenarm_kinematics::model::presets;
 use zenarm_wire::codec::encode;
 use zenarm_wire::msg::*;
 
-async fn twists(c: &zenoh::Session, lease: u64, seq0: u64, lin: [f64; 3], ms: u64) -> u64 {
-    let mut seq = seq0;
+async fn twists(c: &zenarm_client::Control, lin: [f64; 3], ms: u64) {
     for _ in 0..ms / 20 {
-        seq += 1;
-        let m = TwistMsg { v: VERSION, lease, seq, linear_m_s: lin, angular_rad_s: [0.0; 3] };
-        c.put("zenarm/rx60/teleop/twist", encode(&m)).await.unwrap();
+        c.put_twist(lin, [0.0; 3]).await.unwrap();
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
-    seq
+}
+
+/// A stranger's twists: the holder's lease id, a secret of its own.
+async fn forged_twists(c: &zenoh::Session, lease: &str, lin: [f64; 3], ms: u64) {
+    for seq in 0..ms / 20 {
+        let m = TwistMsg {
+            v: VERSION,
+            lease: lease.into(),
+            seq: (1 << 50) + seq,
+            linear_m_s: lin,
+            angular_rad_s: [0.0; 3],
+        };
+        let b = encode(&m).unwrap();
+        let tag = zenarm_wire::auth::Secret::from_bytes([5; 16]).sign("zenarm/rx60/teleop/twist", &b);
+        c.put("zenarm/rx60/teleop/twist", b).attachment(tag.into_bytes()).await.unwrap();
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
 }
 
 fn tcp(s: &serde_json::Value) -> nalgebra::Vector3<f64> {
@@ -37,37 +50,29 @@ async fn twists_jog_the_arm_and_silence_or_the_enabling_device_stop_it() {
     let other = client_of(&ep).await;
     let (st, _) = watch_state(&client).await;
     wait(&st, 5.0, |_| true).await;
-    let lease = acquire(&client, "jogger").await.unwrap().lease;
-    let _alive = keep_alive(&client, "jogger", lease);
-    let s0 = power_and_home(&client, &st, lease).await;
+    let ctl = std::sync::Arc::new(acquire(&client, "jogger").await.unwrap());
+    let s0 = power_and_home(&ctl, &st).await;
     let p0 = tcp(&s0);
-    // A stranger's twists (wrong lease) move nothing.
-    twists(&other, lease + 1, 0, [0.05, 0.0, 0.0], 500).await;
+    // A stranger's twists (the holder's lease id, a forged signature) move nothing.
+    forged_twists(&other, ctl.lease(), [0.05, 0.0, 0.0], 500).await;
     let s = wait(&st, 1.0, |_| true).await;
     assert_eq!(s["group"], "standby");
     assert!((tcp(&s) - p0).norm() < 1e-6);
     // 50 mm/s along +y for about 1 s, then a zero twist: v × the time it was published,
     // then a controlled stop, no latch.
     let t = std::time::Instant::now();
-    let seq = twists(&client, lease, 0, [0.0, 0.05, 0.0], 1000).await;
+    twists(&ctl, [0.0, 0.05, 0.0], 1000).await;
     let secs = t.elapsed().as_secs_f64();
-    let seq = twists(&client, lease, seq, [0.0; 3], 100).await;
+    twists(&ctl, [0.0; 3], 100).await;
     let s = wait(&st, 2.0, |s| s["group"] == "standby").await;
     assert!(s["latched"].is_null(), "{s}");
     let d = tcp(&s) - p0;
     assert!((d.y - 0.05 * secs).abs() < 0.004 && d.x.abs() < 1e-4 && d.z.abs() < 1e-4, "{d} in {secs} s");
     // Enabling device released mid-jog (T1): the arm stops, the cause says why.
-    let io = |enabling: &str| SafetyIoMsg {
-        v: VERSION,
-        estop_pressed: false,
-        enabling: enabling.into(),
-        light_curtain_clear: true,
-        door_closed: true,
-    };
-    let c2 = client.clone();
-    let jog = tokio::spawn(async move { twists(&c2, lease, seq, [0.0, -0.05, 0.0], 1500).await });
+    let c2 = ctl.clone();
+    let jog = tokio::spawn(async move { twists(&c2, [0.0, -0.05, 0.0], 1500).await });
     wait(&st, 2.0, |s| s["group"] == "moving").await;
-    client.put("zenarm/rx60/io/safety", encode(&io("released"))).await.unwrap();
+    sim_io(&client, SimIoRequest { enabling: Some(EnablingMsg::Released), ..Default::default() }).await;
     let s = wait(&st, 2.0, |s| s["latched"]["cause"] == "enabling-released").await;
     let _ = jog.await;
     let q1 = joints(&s);

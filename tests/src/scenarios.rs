@@ -18,6 +18,7 @@ use std::time::{Duration, Instant};
 
 use nalgebra::Vector3;
 use zenarm_bridge::frame::*;
+use zenarm_client::Control;
 use zenarm_kinematics::RobotModel;
 use zenarm_kinematics::model::presets;
 use zenarm_nodes::controller_node;
@@ -342,21 +343,21 @@ struct Sample {
     homed: bool,
     starved: u64,
     points: u64,
+    io_silent: bool,
 }
 
 fn sample(m: &StateMsg) -> Option<Sample> {
     let s = &m.state;
-    let j: Vec<f64> = s.get("joints")?.as_array()?.iter().filter_map(|v| v.as_f64()).collect();
-    let mut q = [0.0; 6];
-    q.copy_from_slice(j.get(..6)?);
+    let group = serde_json::to_value(s.group).ok()?.as_str()?.to_string();
     Some(Sample {
-        t_ns: s.get("time_ns")?.as_f64()?,
-        q,
-        latched: s.get("latched").and_then(|l| l.get("cause")).and_then(|c| c.as_str()).map(str::to_string),
-        group: s.get("group")?.as_str()?.to_string(),
-        homed: s.get("homed")?.as_bool()?,
+        t_ns: s.time_ns as f64,
+        q: s.joints,
+        latched: s.latched.as_ref().map(|l| l.cause.clone()),
+        group,
+        homed: s.homed,
         starved: m.pipeline.map(|p| p.starved_cycles).unwrap_or(0),
         points: m.pipeline.map(|p| p.points).unwrap_or(0),
+        io_silent: m.safety.io_silent,
     })
 }
 
@@ -365,10 +366,10 @@ struct Rig {
     node: zenoh::Session,
     client: zenoh::Session,
     history: Arc<Mutex<Vec<Sample>>>,
-    lease: u64,
+    control: Option<Control>,
     model: RobotModel,
     _stop: tokio::sync::watch::Sender<bool>,
-    _heartbeat: tokio::task::JoinHandle<()>,
+    _io: tokio::sync::watch::Sender<bool>,
     endpoint: String,
     udp_endpoint: String,
 }
@@ -423,57 +424,30 @@ impl Rig {
             }
             tokio::time::sleep(Duration::from_millis(10)).await;
         }
-        let l: LeaseReply = decode(
-            &query(
-                &client,
-                "lease",
-                &LeaseRequest {
-                    v: VERSION,
-                    action: LeaseAction::Acquire,
-                    client: "scenario".into(),
-                    lease: None,
-                    ttl_ms: Some(2000.0),
-                },
-            )
-            .await?,
-        )
-        .map_err(|e| e.to_string())?;
-        let (c2, lease) = (client.clone(), l.lease);
-        let heartbeat = tokio::spawn(async move {
-            for _ in 0..2000 {
-                tokio::time::sleep(Duration::from_millis(200)).await;
-                let req = LeaseRequest {
-                    v: VERSION,
-                    action: LeaseAction::Heartbeat,
-                    client: "scenario".into(),
-                    lease: Some(lease),
-                    ttl_ms: Some(2000.0),
-                };
-                let _ = query(&c2, "lease", &req).await;
-            }
-        });
+        let control = Control::acquire(&client, "rx60", "scenario", 2000.0).await.map_err(|e| e.to_string())?;
         let rig = Rig {
+            _io: zenarm_nodes::safety_io::spawn(&node, "rx60"),
             node,
             client,
             history,
-            lease,
+            control: Some(control),
             model: presets::rx60(),
             _stop: stop,
-            _heartbeat: heartbeat,
             endpoint,
             udp_endpoint,
         };
-        rig.command("power", CommandRequest { on: Some(true), ..Default::default() }).await?;
+        rig.wait(5.0, |s| !s.io_silent).await?;
+        rig.command(Command::Power { on: true }).await?;
         rig.wait(5.0, |s| s.group == "standby").await?;
-        rig.command("home", CommandRequest::default()).await?;
+        rig.command(Command::Home).await?;
         rig.wait(10.0, |s| s.homed && s.group == "standby").await?;
         Ok(rig)
     }
 
-    async fn command(&self, verb: &str, req: CommandRequest) -> Result<(), String> {
-        let r: CommandReply =
-            decode(&query(&self.client, verb, &CommandRequest { lease: Some(self.lease), ..req }).await?)
-                .map_err(|e| e.to_string())?;
+    async fn command(&self, c: Command) -> Result<(), String> {
+        let verb = c.verb();
+        let control = self.control.as_ref().ok_or("control was given away")?;
+        let r = control.command(c).await.map_err(|e| format!("`{verb}`: {e}"))?;
         if r.ok { Ok(()) } else { Err(format!("{verb}: {:?} {:?}", r.code, r.message)) }
     }
 
@@ -521,17 +495,6 @@ impl Rig {
     }
 }
 
-async fn query(c: &zenoh::Session, verb: &str, req: &impl zenarm_wire::Message) -> Result<Vec<u8>, String> {
-    let replies = c
-        .get(keys::cmd("rx60", verb))
-        .payload(encode(req))
-        .timeout(Duration::from_secs(3))
-        .await
-        .map_err(|e| e.to_string())?;
-    let r = replies.recv_async().await.map_err(|_| format!("`{verb}`: no answer"))?;
-    Ok(r.result().map_err(|_| format!("`{verb}`: error reply"))?.payload().to_bytes().into_owned())
-}
-
 fn segment_distance(p: Vector3<f64>, a: Vector3<f64>, b: Vector3<f64>) -> f64 {
     let d = b - a;
     let s = if d.norm_squared() > 0.0 { ((p - a).dot(&d) / d.norm_squared()).clamp(0.0, 1.0) } else { 0.0 };
@@ -577,7 +540,7 @@ async fn run_kinematics(s: &Scenario) -> Result<Outcome, String> {
         let t0 = Instant::now();
         let replies = session
             .get(keys::kin("rx60", "analytic", keys::KinService::Fk))
-            .payload(encode(&req))
+            .payload(encode(&req).ok()?)
             .timeout(Duration::from_secs(2))
             .await
             .ok()?;
@@ -597,13 +560,13 @@ async fn run_kinematics(s: &Scenario) -> Result<Outcome, String> {
     let a = start.translation.vector;
     let b = a + Vector3::new(0.0, 0.2, 0.0);
     let target = zenarm_kinematics::Pose::from_parts(nalgebra::Translation3::from(b), start.rotation);
-    let mv = CommandRequest { pose: Some(PoseMsg::from_pose(&target)), speed_mm_s: Some(100.0), ..Default::default() };
+    let mv = Command::MoveLinear { pose: PoseMsg::from_pose(&target), speed_mm_s: 100.0 };
     // The link degrades now (or `impair_after` into the motion); the motion starts on it.
     if s.impair_after.is_zero() {
         proxy.impair(s.link.clone())?;
     }
     let from = rig.len();
-    if let Err(e) = rig.command("move_linear", mv.clone()).await {
+    if let Err(e) = rig.command(mv.clone()).await {
         // Over a lossy best-effort link the end-of-path check itself may go unanswered: the
         // controller refuses the move before anything moves — a stop with its reason.
         if !e.contains("no kinematics node") {
@@ -677,9 +640,9 @@ async fn run_kinematics(s: &Scenario) -> Result<Outcome, String> {
         let still = rig.since(before);
         let moved = still.windows(2).any(|w| (0..6).any(|k| (w[1].q[k] - w[0].q[k]).abs() > 1e-6));
         resumed_only_on_command = Some(!moved && still.iter().all(|x| x.group == "error-stop"));
-        rig.command("reset", CommandRequest::default()).await?;
+        rig.command(Command::Reset).await?;
         rig.wait(3.0, |x| x.group == "standby" && x.latched.is_none()).await?;
-        rig.command("move_linear", mv).await?;
+        rig.command(mv).await?;
         let r = rig.wait(20.0, |x| x.latched.is_some() || x.group == "standby" && x.points > done.points).await;
         let off_mm = rig.last().and_then(|x| rig.model.fk(&x.q).ok()).map(|p| (p.translation.vector - b).norm() * 1e3);
         let ended_at_target = off_mm.is_some_and(|d| d < 1.0);
@@ -728,7 +691,7 @@ const LEGACY_POINTS: usize = 150;
 
 async fn run_legacy(s: &Scenario) -> Result<Outcome, String> {
     use zenarm_kinematics::ik::{IkOptions, IkSolver, IkStatus, analytic::AnalyticSolver};
-    let rig = Rig::new(s.lookahead_ms).await?;
+    let mut rig = Rig::new(s.lookahead_ms).await?;
     let solver = AnalyticSolver::new(presets::rx60()).map_err(|e| e.to_string())?;
     // Move to the circle's start, as the operator would, then hand control to the bridge.
     let hold = rig.model.fk(&zenarm_controller::sim::START_JOINTS).map_err(|e| e.to_string())?.rotation;
@@ -740,19 +703,12 @@ async fn run_legacy(s: &Scenario) -> Result<Outcome, String> {
     let o = IkOptions { keep_configuration: true, ..Default::default() };
     let r = solver.solve(&zenarm_kinematics::Pose::from_parts(point(0), hold), &q, &o);
     let start = r.chosen_joints().ok_or("circle start unreachable")?.to_vec();
-    rig.command("move_joint", CommandRequest { target: Some(start), speed_fraction: Some(0.5), ..Default::default() })
-        .await?;
+    rig.command(Command::MoveJoint { target: start, speed_fraction: Some(0.5) }).await?;
     rig.wait(2.0, |x| x.group == "moving").await?;
     rig.wait(20.0, |x| x.group == "standby").await?;
-    let rel = LeaseRequest {
-        v: VERSION,
-        action: LeaseAction::Release,
-        client: "scenario".into(),
-        lease: Some(rig.lease),
-        ttl_ms: None,
-    };
-    rig._heartbeat.abort();
-    query(&rig.client, "lease", &rel).await?;
+    if let Some(c) = rig.control.take() {
+        c.release().await.map_err(|e| e.to_string())?;
+    }
     // The bridge on the controller's session, behind a UDP proxy.
     let limits: [(f64, f64); 6] =
         std::array::from_fn(|k| (rig.model.joints()[k].limits.min, rig.model.joints()[k].limits.max));

@@ -23,13 +23,17 @@ def expect_error(code, f, *args, **kw):
 def main(ep):
     with Client(ep) as a, Client(ep) as b:
         s = a.state()
-        assert s["v"] == 1 and "group" in s["state"], s
+        assert s["v"] == 2 and "group" in s["state"], s
         # Commands need control; the refusal says so.
         expect_error("no-lease", a.home)
         a.acquire("python-a")
         e = expect_error("not-holder", b.acquire, "python-b")
         assert "controlled by python-a" in e.message, e.message
         expect_error("not-holder", b.power, True)
+        # A stranger who copies the holder's lease id still cannot sign for it.
+        b._lease, b._secret = a._lease, b"\x00" * 16
+        expect_error("bad-signature", b.power, True)
+        b._lease = None
         # The kinematics node: FK of the thesis's zero pose, IK back to the same joints.
         fk = a.fk([0.0] * 6)
         p = fk["flange"]["position_m"]

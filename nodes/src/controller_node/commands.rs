@@ -286,7 +286,9 @@ impl Node {
         let req = match CommandRequest::decode(&verb, &bytes) {
             Ok(r) => r,
             Err(CommandDecodeError::UnknownVerb(v)) => {
-                return self.answer(&verb, &q, &CommandReply::err(ReplyCode::UnknownVerb, format!("no command `{v}`"))).await;
+                return self
+                    .answer(&verb, &q, &CommandReply::err(ReplyCode::UnknownVerb, format!("no command `{v}`")))
+                    .await;
             }
             Err(CommandDecodeError::Decode(e)) => return self.answer(&verb, &q, &CommandReply::of_decode(&e)).await,
             Err(e) => return self.answer(&verb, &q, &CommandReply::err(ReplyCode::Malformed, e.to_string())).await,
@@ -458,7 +460,9 @@ impl Node {
     fn stream_auth(&self, ch: Channel, lease: &str, seq: u64, s: &Sample, bytes: &[u8], at_ns: u64) -> bool {
         let tag = s.attachment().map(|a| a.to_bytes().into_owned());
         let ok = match self.lease.lock() {
-            Ok(mut l) => l.authorize_stream(ch, lease, seq, (s.key_expr().as_str(), bytes, tag.as_deref()), at_ns).is_ok(),
+            Ok(mut l) => {
+                l.authorize_stream(ch, lease, seq, (s.key_expr().as_str(), bytes, tag.as_deref()), at_ns).is_ok()
+            }
             Err(_) => false,
         };
         if !ok {

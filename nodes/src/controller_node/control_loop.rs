@@ -4,9 +4,9 @@
 //! commands, the client's joint stream, the remote-IK pipeline through the feed hold, the
 //! core's step, and the snapshot for the node.
 
+use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::sync::mpsc;
-use std::sync::Arc;
 
 use tokio::sync::oneshot;
 use zenarm_controller::controller::{Controller, STOP_LOG_LEN};
@@ -239,16 +239,18 @@ impl<D: Drive> ControlLoop<D> {
         let mut fail = None;
         let before = self.feed.passed();
         let pipe = &self.pipe;
-        let step = self.feed.step(|| loop {
-            match pipe.try_recv() {
-                Ok(Pipe::Point(p, q)) if p == id => return Ok(q),
-                Ok(Pipe::End(p)) if p == id => return Err(true),
-                Ok(Pipe::Fail(p, cause)) if p == id => {
-                    fail = Some(cause);
-                    return Err(false);
+        let step = self.feed.step(|| {
+            loop {
+                match pipe.try_recv() {
+                    Ok(Pipe::Point(p, q)) if p == id => return Ok(q),
+                    Ok(Pipe::End(p)) if p == id => return Err(true),
+                    Ok(Pipe::Fail(p, cause)) if p == id => {
+                        fail = Some(cause);
+                        return Err(false);
+                    }
+                    Ok(_) => continue, // a stale message of an ended motion
+                    Err(_) => return Err(false),
                 }
-                Ok(_) => continue, // a stale message of an ended motion
-                Err(_) => return Err(false),
             }
         });
         self.stats.points += self.feed.passed() - before;

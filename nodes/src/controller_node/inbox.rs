@@ -112,7 +112,9 @@ impl Inbox {
                     "lease" => &lease_tx,
                     _ => &cmd_tx,
                 };
-                if let Err(mpsc::error::TrySendError::Full(Arrived { item, .. })) = tx.try_send(Arrived { at_ns, item: q }) {
+                if let Err(mpsc::error::TrySendError::Full(Arrived { item, .. })) =
+                    tx.try_send(Arrived { at_ns, item: q })
+                {
                     busy(&item, &c);
                 }
             })

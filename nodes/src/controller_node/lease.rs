@@ -87,9 +87,13 @@ impl Refuse {
                 ReplyCode::BadSignature,
                 "the message is not signed with the lease's secret (attachment: HMAC-SHA256 of key, 0, payload)".into(),
             ),
-            Refuse::Replayed => (ReplyCode::Replayed, "this seq was used before: each signed message takes a new one".into()),
+            Refuse::Replayed => {
+                (ReplyCode::Replayed, "this seq was used before: each signed message takes a new one".into())
+            }
             Refuse::Ending => (ReplyCode::Busy, "the previous lease is ending: ask again in a moment".into()),
-            Refuse::BadTicket => (ReplyCode::NotHolder, "the hand-over ticket is not valid (wrong, used or expired)".into()),
+            Refuse::BadTicket => {
+                (ReplyCode::NotHolder, "the hand-over ticket is not valid (wrong, used or expired)".into())
+            }
         }
     }
 }
@@ -334,7 +338,13 @@ impl Lease {
     }
 
     /// `release`: control given back.
-    pub fn release(&mut self, id: &str, seq: u64, signed: (&str, &[u8], Option<&[u8]>), now_ns: u64) -> Result<LeaseReply, Refuse> {
+    pub fn release(
+        &mut self,
+        id: &str,
+        seq: u64,
+        signed: (&str, &[u8], Option<&[u8]>),
+        now_ns: u64,
+    ) -> Result<LeaseReply, Refuse> {
         let deadline = self.deadline.clone();
         let h = self.signed(Some(id), signed.0, signed.1, signed.2, now_ns)?;
         if !h.commands.accept(seq) {
@@ -350,7 +360,13 @@ impl Lease {
 
     /// `hand-over`: a one-time ticket for another client's `acquire`, valid
     /// [`HAND_OVER_TICKET_MS`]; control stays with the holder until it is redeemed.
-    pub fn hand_over(&mut self, id: &str, seq: u64, signed: (&str, &[u8], Option<&[u8]>), now_ns: u64) -> Result<LeaseReply, Refuse> {
+    pub fn hand_over(
+        &mut self,
+        id: &str,
+        seq: u64,
+        signed: (&str, &[u8], Option<&[u8]>),
+        now_ns: u64,
+    ) -> Result<LeaseReply, Refuse> {
         let h = self.signed(Some(id), signed.0, signed.1, signed.2, now_ns)?;
         if !h.commands.accept(seq) {
             return Err(Refuse::Replayed);
@@ -472,13 +488,19 @@ mod tests {
         assert_eq!(l.authorize(Some(&a.lease), Some(4), ok, MS), Err(Refuse::Replayed), "below the window");
         // No tag, a tag of other bytes, of another key, or of another secret.
         assert_eq!(l.authorize(Some(&a.lease), Some(301), (key, p, None), MS), Err(Refuse::BadSignature));
-        assert_eq!(l.authorize(Some(&a.lease), Some(301), (key, b"{}", Some(tag.as_bytes())), MS), Err(Refuse::BadSignature));
+        assert_eq!(
+            l.authorize(Some(&a.lease), Some(301), (key, b"{}", Some(tag.as_bytes())), MS),
+            Err(Refuse::BadSignature)
+        );
         assert_eq!(
             l.authorize(Some(&a.lease), Some(301), ("zenarm/rx60/cmd/power", p, Some(tag.as_bytes())), MS),
             Err(Refuse::BadSignature)
         );
         let other = Secret::from_bytes([9; 16]).sign(key, p);
-        assert_eq!(l.authorize(Some(&a.lease), Some(301), (key, p, Some(other.as_bytes())), MS), Err(Refuse::BadSignature));
+        assert_eq!(
+            l.authorize(Some(&a.lease), Some(301), (key, p, Some(other.as_bytes())), MS),
+            Err(Refuse::BadSignature)
+        );
         // Another lease id.
         assert_eq!(l.authorize(Some("0000000000000000"), Some(302), ok, MS), Err(Refuse::NotHolder("a".into())));
     }
@@ -548,7 +570,10 @@ mod tests {
         assert_eq!(b.holder, "cli");
         assert_eq!(l.acquire("other", None, Some(&t), 3 * MS), Err(Refuse::BadTicket), "used");
         // The old lease's messages are refused.
-        assert_eq!(l.authorize(Some(&a.lease), Some(9), (k, p, Some(tag.as_bytes())), 3 * MS), Err(Refuse::NotHolder("cli".into())));
+        assert_eq!(
+            l.authorize(Some(&a.lease), Some(9), (k, p, Some(tag.as_bytes())), 3 * MS),
+            Err(Refuse::NotHolder("cli".into()))
+        );
         // A ticket past its time (the lease itself kept alive meanwhile).
         let (tag, k, p) = sign(&b, "zenarm/rx60/cmd/lease", b"ho");
         let t = l.hand_over(&b.lease, 1, (k, p, Some(tag.as_bytes())), 4 * MS).unwrap().ticket.unwrap();

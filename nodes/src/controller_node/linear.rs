@@ -118,8 +118,12 @@ impl Line {
 /// Why the target cannot be reached, in words ("the target (…) mm is out of reach …").
 pub(crate) fn refusal(target: &Pose, reach: Reach) -> CommandReply {
     let p = target.translation.vector * 1e3;
-    let hint = if reach == Reach::ConfigurationChange { ": a straight line cannot get there (use move_joint)" } else { "" };
-    CommandReply::err(ReplyCode::Refused, format!("the target ({:.1}, {:.1}, {:.1}) mm {}{hint}", p.x, p.y, p.z, reach.why()))
+    let hint =
+        if reach == Reach::ConfigurationChange { ": a straight line cannot get there (use move_joint)" } else { "" };
+    CommandReply::err(
+        ReplyCode::Refused,
+        format!("the target ({:.1}, {:.1}, {:.1}) mm {}{hint}", p.x, p.y, p.z, reach.why()),
+    )
 }
 
 /// The refusal of a line that is not planned.

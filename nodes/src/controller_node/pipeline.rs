@@ -83,7 +83,12 @@ pub(crate) async fn hand_over(pipe: &mpsc::SyncSender<Pipe>, mut m: Pipe) -> boo
 }
 
 /// One batch request, answered within `timeout`: the reply, or `None`.
-pub(crate) async fn batch_within(session: &Session, key: &str, req: &IkBatchRequest, timeout: Duration) -> Option<IkBatchReply> {
+pub(crate) async fn batch_within(
+    session: &Session,
+    key: &str,
+    req: &IkBatchRequest,
+    timeout: Duration,
+) -> Option<IkBatchReply> {
     let payload = encode(req).ok()?;
     let replies = session.get(key).payload(payload).timeout(timeout).await.ok()?;
     let r = tokio::time::timeout(timeout, replies.recv_async()).await.ok()?.ok()?;
@@ -106,7 +111,13 @@ pub(crate) fn batch_request(poses: Vec<PoseMsg>, seed: [f64; 6]) -> IkBatchReque
 /// handed over; runs of joints are handed over as they are (and the first batch of the run
 /// of poses after them is asked for meanwhile, seeded by their last joints). `false` when
 /// the control thread has gone.
-pub(crate) async fn start_path(p: Producer, id: u64, targets: Arc<dyn PathSource>, seed0: [f64; 6], rtt0: Duration) -> bool {
+pub(crate) async fn start_path(
+    p: Producer,
+    id: u64,
+    targets: Arc<dyn PathSource>,
+    seed0: [f64; 6],
+    rtt0: Duration,
+) -> bool {
     if !hand_over(&p.pipe, Pipe::Start(id)).await {
         return false;
     }
@@ -138,8 +149,9 @@ async fn produce(p: Producer, id: u64, targets: Arc<dyn PathSource>, seed0: [f64
     // The slowest of the last eight round trips sizes the next batch (a jittery link's next
     // answer may well be slower than its last).
     let lookahead = p.lookahead;
-    let size =
-        |slowest: Duration| ((slowest.as_secs_f64() / dt * 2.0).ceil() as usize).max(lookahead / 2).clamp(BATCH, MAX_BATCH);
+    let size = |slowest: Duration| {
+        ((slowest.as_secs_f64() / dt * 2.0).ceil() as usize).max(lookahead / 2).clamp(BATCH, MAX_BATCH)
+    };
     let mut rtts = [rtt0; 8];
     let mut k = 0usize;
     let mut last = seed0;
@@ -220,7 +232,11 @@ async fn produce(p: Producer, id: u64, targets: Arc<dyn PathSource>, seed0: [f64
                 fail(StopCause::Unreachable).await;
                 return;
             };
-            let q = match pose.to_pose().map_err(|_| zenarm_controller::safety::SolutionCheck::Shape).and_then(|asked| p.verifier.check(&asked, j, &last, dt)) {
+            let q = match pose
+                .to_pose()
+                .map_err(|_| zenarm_controller::safety::SolutionCheck::Shape)
+                .and_then(|asked| p.verifier.check(&asked, j, &last, dt))
+            {
                 Ok(q) => q,
                 Err(check) => {
                     p.shared.rejected.fetch_add(1, Ordering::Relaxed);

@@ -60,7 +60,9 @@ pub(crate) async fn run(node: Arc<Node>, mut rx: tokio::sync::mpsc::Receiver<Pos
         let key = keys::kin(&node.robot, &node.solver_name(), keys::KinService::IkBatch);
         let req = batch_request(poses, seed);
         let wait = match (snap.group, delivered) {
-            (GroupState::Moving, Some(t)) => (t + timeout).saturating_duration_since(Instant::now()).max(timeout * 3 / 8),
+            (GroupState::Moving, Some(t)) => {
+                (t + timeout).saturating_duration_since(Instant::now()).max(timeout * 3 / 8)
+            }
             _ => timeout,
         };
         let Some(reply) = batch_within(&node.session, &key, &req, wait).await else {

@@ -58,7 +58,10 @@ impl PathIk for RemoteIk {
                 .ok_or_else(|| format!("no kinematics node answered on {}", self.key))?;
             self.last_rtt = t.elapsed();
             // A partial reply (the node's time per batch ran out) goes on from where it ended.
-            if reply.results.is_empty() || reply.results.len() > chunk.len() || (!reply.partial && reply.results.len() != chunk.len()) {
+            if reply.results.is_empty()
+                || reply.results.len() > chunk.len()
+                || (!reply.partial && reply.results.len() != chunk.len())
+            {
                 return Err(format!("the kinematics node answered {} of {} poses", reply.results.len(), chunk.len()));
             }
             for item in &reply.results {
@@ -142,10 +145,16 @@ pub(crate) async fn check_and_start(ctx: &Node, req: &ProgramRequest, id: u64) -
         return ProgramReply::err(ReplyCode::Refused, "the controller has not started yet");
     };
     if !snap.homed {
-        return ProgramReply::err(ReplyCode::Refused, "home the robot first: a program is planned from the current joints");
+        return ProgramReply::err(
+            ReplyCode::Refused,
+            "home the robot first: a program is planned from the current joints",
+        );
     }
     if !req.check_only && snap.group != GroupState::Standby {
-        return ProgramReply::err(ReplyCode::Refused, format!("a program needs the robot in standby (it is {:?})", snap.group));
+        return ProgramReply::err(
+            ReplyCode::Refused,
+            format!("a program needs the robot in standby (it is {:?})", snap.group),
+        );
     }
     let limits = Limits::for_controller(&ctx.model, &ctx.cfg, snap.mode == Mode::T1);
     let solver = ctx.solver_name();
@@ -202,7 +211,12 @@ pub(crate) async fn check_and_start(ctx: &Node, req: &ProgramRequest, id: u64) -
     let now = ctx.shared.snapshot().map(|s| (s.group, s.joints));
     match now {
         Some((GroupState::Standby, q)) if q.iter().zip(&start).all(|(a, b)| (a - b).abs() < 1e-4) => {}
-        _ => return ProgramReply::err(ReplyCode::Refused, "the robot moved while the program was being checked: run it again"),
+        _ => {
+            return ProgramReply::err(
+                ReplyCode::Refused,
+                "the robot moved while the program was being checked: run it again",
+            );
+        }
     }
     let flange = p
         .samples

@@ -124,7 +124,10 @@ pub(crate) fn state_msg(
     if s.io_silent {
         interlocks.insert(
             0,
-            InterlockMsg { what: "safety inputs silent".into(), next: "start the safety I/O (its messages stopped)".into() },
+            InterlockMsg {
+                what: "safety inputs silent".into(),
+                next: "start the safety I/O (its messages stopped)".into(),
+            },
         );
     }
     // The TCP is known once the encoders are referenced (the snapshot's zeros before).
@@ -174,7 +177,8 @@ mod tests {
         c.set_safety_inputs(pressed, 0);
         c.step(1_000_000);
         let s = c.snapshot();
-        let log = [(5, StopCause::SoftLimit { joint: 3 }), (9, StopCause::RejectedSolution { check: SolutionCheck::Pose })];
+        let log =
+            [(5, StopCause::SoftLimit { joint: 3 }), (9, StopCause::RejectedSolution { check: SolutionCheck::Pose })];
         let m = state_msg(&s, &log, PipelineStats::default(), Some("alice".into()));
         let back: StateMsg = decode(&encode(&m).unwrap()).unwrap();
         assert_eq!(back, m);

@@ -53,9 +53,16 @@ impl Verifier {
     /// `prev` (none: the first of a path, from the arm's joints).
     ///
     /// # Math
-    /// ‖p(FK(q)) − p*‖ ≤ ε_p, ∠(R(FK(q))ᵀR*) ≤ ε_R, qᵢ ∈ [qᵢ,min − δ, qᵢ,max + δ] and
+    /// ‖p(FK(q)) − p*‖ ≤ ε_p, ∠(R(FK(q))ᵀR*) ≤ ε_R (the angle by `transform::pose_distance`),
+    /// qᵢ ∈ [qᵢ,min − δ, qᵢ,max + δ] and
     /// |qᵢ − qᵢ,prev| ≤ k·q̇ᵢ,max·Δt + δ for every joint i.
-    pub fn check(&self, asked: &Pose, joints: &[f64], prev: &[f64; AXES], dt_s: f64) -> Result<[f64; AXES], SolutionCheck> {
+    pub fn check(
+        &self,
+        asked: &Pose,
+        joints: &[f64],
+        prev: &[f64; AXES],
+        dt_s: f64,
+    ) -> Result<[f64; AXES], SolutionCheck> {
         if joints.len() != AXES || !joints.iter().all(|v| v.is_finite()) {
             return Err(SolutionCheck::Shape);
         }
@@ -67,8 +74,9 @@ impl Verifier {
             }
         }
         let Ok(f) = self.model.fk(&q) else { return Err(SolutionCheck::Shape) };
-        let dp = (f.translation.vector - asked.translation.vector).norm();
-        let dr = (f.rotation.transpose() * asked.rotation).angle();
+        // The residual as the solvers measure it (atan2 of the skew part and the trace:
+        // accurate near 0, where the arccos of the trace loses half the digits).
+        let (dp, dr) = zenarm_kinematics::transform::pose_distance(&f, asked);
         if !(dp <= self.position_tolerance && dr <= self.orientation_tolerance) {
             return Err(SolutionCheck::Pose);
         }
@@ -109,11 +117,10 @@ mod tests {
         assert_eq!(v.check(&asked, &off, &q0, 1e-3), Err(SolutionCheck::Pose));
         // Another configuration: FK is right, the step is not.
         let flip = r.solutions.iter().find(|x| (x.joints[0] - q[0]).abs() > 1.0).unwrap();
-        assert_eq!(v.check(&asked, &flip.joints, &q0, 1e-3).err().unwrap(), if flip.within_limits {
-            SolutionCheck::JointStep
-        } else {
-            SolutionCheck::JointLimit
-        });
+        assert_eq!(
+            v.check(&asked, &flip.joints, &q0, 1e-3).err().unwrap(),
+            if flip.within_limits { SolutionCheck::JointStep } else { SolutionCheck::JointLimit }
+        );
         // Shape and range.
         assert_eq!(v.check(&asked, &q[..5], &q0, 1e-3), Err(SolutionCheck::Shape));
         assert_eq!(v.check(&asked, &[f64::NAN; 6], &q0, 1e-3), Err(SolutionCheck::Shape));

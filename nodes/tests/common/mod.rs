@@ -1,10 +1,12 @@
-//! Helpers of the node tests: nodes on real zenoh sessions, a state watcher, commands.
+//! Helpers of the node tests: nodes on real zenoh sessions, a state watcher, commands under
+//! a control lease (the client library's `Control`: signed, with its heartbeat).
 
 #![allow(dead_code)] // each test file uses its own subset
 
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use zenarm_client::Control;
 use zenarm_controller::config::ControllerConfig;
 use zenarm_kinematics::model::presets;
 use zenarm_nodes::controller_node;
@@ -28,17 +30,29 @@ pub async fn client_of(ep: &str) -> zenoh::Session {
     zenoh::open(zenarm_nodes::net::NetConfig::connect_to(ep.to_string()).to_zenoh().unwrap()).await.unwrap()
 }
 
-/// Starts a controller node (optionally with a read-only mirror session); send `true` to stop it.
+/// Starts a controller node (optionally with a read-only mirror session) and the simulated
+/// safety I/O beside it; send `true` to stop both.
 pub fn spawn_controller(session: &zenoh::Session, mirror: Option<zenoh::Session>) -> tokio::sync::watch::Sender<bool> {
+    spawn_controller_with(session, mirror, ControllerConfig::default(), controller_node::LOOKAHEAD)
+}
+
+/// [`spawn_controller`] with a configuration and a look-ahead.
+pub fn spawn_controller_with(
+    session: &zenoh::Session,
+    mirror: Option<zenoh::Session>,
+    cfg: ControllerConfig,
+    lookahead: usize,
+) -> tokio::sync::watch::Sender<bool> {
     let (stop, mut rx) = tokio::sync::watch::channel(false);
     let s = session.clone();
+    let io = zenarm_nodes::safety_io::spawn(session, "rx60");
     tokio::spawn(async move {
         let opts = controller_node::Options {
             robot: "rx60".into(),
-            cfg: ControllerConfig::default(),
+            cfg,
             state_rate_hz: 100.0,
             realtime: false,
-            lookahead: controller_node::LOOKAHEAD,
+            lookahead,
             mirror,
         };
         controller_node::run_with(s, opts, async move {
@@ -46,6 +60,7 @@ pub fn spawn_controller(session: &zenoh::Session, mirror: Option<zenoh::Session>
         })
         .await
         .unwrap();
+        drop(io);
     });
     stop
 }
@@ -74,7 +89,7 @@ pub async fn watch_state(client: &zenoh::Session) -> (StateRx, Arc<Mutex<Vec<Vec
     tokio::spawn(async move {
         while let Ok(s) = sub.recv_async().await {
             if let Ok(m) = decode::<StateMsg>(&s.payload().to_bytes()) {
-                h2.lock().unwrap().push(joints(&m.state));
+                h2.lock().unwrap().push(m.state.joints.to_vec());
                 let _ = tx.send(Some(m));
             }
         }
@@ -82,35 +97,75 @@ pub async fn watch_state(client: &zenoh::Session) -> (StateRx, Arc<Mutex<Vec<Vec
     (st, history)
 }
 
-/// One command; `None` when nobody answered within `secs`.
-pub async fn try_cmd(c: &zenoh::Session, verb: &str, req: &impl zenarm_wire::Message, secs: f64) -> Option<Vec<u8>> {
-    let replies =
-        c.get(keys::cmd("rx60", verb)).payload(encode(req)).timeout(Duration::from_secs_f64(secs)).await.ok()?;
+/// One query on `cmd/<verb>` with raw bytes and an optional attachment; `None` when nobody
+/// answered within `secs`.
+pub async fn try_raw(
+    c: &zenoh::Session,
+    verb: &str,
+    bytes: Vec<u8>,
+    tag: Option<String>,
+    secs: f64,
+) -> Option<Vec<u8>> {
+    let mut g = c.get(keys::cmd("rx60", verb)).payload(bytes).timeout(Duration::from_secs_f64(secs));
+    if let Some(t) = tag {
+        g = g.attachment(t.into_bytes());
+    }
+    let replies = g.await.ok()?;
     let r = replies.recv_async().await.ok()?;
     Some(r.result().ok()?.payload().to_bytes().into_owned())
 }
 
-/// One command that must be answered.
+/// One message on `cmd/<verb>`, unsigned; `None` when nobody answered within `secs`.
+pub async fn try_cmd(c: &zenoh::Session, verb: &str, req: &impl zenarm_wire::Message, secs: f64) -> Option<Vec<u8>> {
+    try_raw(c, verb, encode(req).unwrap(), None, secs).await
+}
+
+/// One unsigned message that must be answered.
 pub async fn cmd(c: &zenoh::Session, verb: &str, req: &impl zenarm_wire::Message) -> Vec<u8> {
     try_cmd(c, verb, req, 3.0).await.expect("no answer")
 }
 
-/// A command answered with a [`CommandReply`].
-pub async fn command(c: &zenoh::Session, verb: &str, lease: u64, req: CommandRequest) -> CommandReply {
-    decode(&cmd(c, verb, &CommandRequest { lease: Some(lease), ..req }).await).unwrap()
+/// Raw bytes on `cmd/<verb>`, signed with `ctl`'s secret, answered as a [`CommandReply`].
+pub async fn signed_raw(c: &zenoh::Session, ctl: &Control, verb: &str, bytes: Vec<u8>) -> CommandReply {
+    let tag = ctl.sign(&keys::cmd("rx60", verb), &bytes);
+    decode(&try_raw(c, verb, bytes, Some(tag), 3.0).await.expect("no answer")).unwrap()
 }
 
-/// Acquires control as `client`.
-pub async fn acquire(c: &zenoh::Session, client: &str) -> Result<LeaseReply, CommandReply> {
-    let req = LeaseRequest {
-        v: VERSION,
-        action: LeaseAction::Acquire,
-        client: client.into(),
-        lease: None,
-        ttl_ms: Some(5000.0),
-    };
-    let b = cmd(c, "lease", &req).await;
-    decode::<LeaseReply>(&b).map_err(|_| decode::<CommandReply>(&b).unwrap())
+/// A command under `ctl`, answered with a [`CommandReply`] (ok or a refusal).
+pub async fn command(ctl: &Control, c: Command) -> CommandReply {
+    match ctl.command(c).await {
+        Ok(r) => r,
+        Err(zenarm_client::Refusal::Refused { code, message }) => {
+            CommandReply { v: VERSION, ok: false, code: Some(code), message: Some(message) }
+        }
+        Err(e) => panic!("no answer: {e}"),
+    }
+}
+
+/// An unsigned `stop` (anyone may stop the robot).
+pub async fn stop(c: &zenoh::Session) -> CommandReply {
+    let b = CommandRequest::new(None, None, Command::Stop).encode().unwrap();
+    decode(&try_raw(c, "stop", b, None, 3.0).await.expect("no answer")).unwrap()
+}
+
+/// Acquires control as `client` (lease time to live 5 s, renewed by the library).
+pub async fn acquire(c: &zenoh::Session, client: &str) -> Result<Control, CommandReply> {
+    acquire_ttl(c, client, 5000.0).await
+}
+
+/// Acquires control as `client` with time to live `ttl_ms`.
+pub async fn acquire_ttl(c: &zenoh::Session, client: &str, ttl_ms: f64) -> Result<Control, CommandReply> {
+    Control::acquire(c, "rx60", client, ttl_ms).await.map_err(|e| match e {
+        zenarm_client::Refusal::Refused { code, message } => {
+            CommandReply { v: VERSION, ok: false, code: Some(code), message: Some(message) }
+        }
+        e => panic!("no answer to the lease request: {e}"),
+    })
+}
+
+/// The state as JSON (the tests' predicates read it by field name, as a Python client would).
+pub fn json(m: &StateMsg) -> serde_json::Value {
+    serde_json::to_value(&m.state).unwrap()
 }
 
 /// Waits until the state satisfies `pred`.
@@ -118,11 +173,12 @@ pub async fn wait(st: &StateRx, secs: f64, mut pred: impl FnMut(&serde_json::Val
     let end = Instant::now() + Duration::from_secs_f64(secs);
     loop {
         if let Some(m) = st.borrow().clone() {
-            if pred(&m.state) {
-                return m.state;
+            let s = json(&m);
+            if pred(&s) {
+                return s;
             }
         }
-        assert!(Instant::now() < end, "not reached: {:?}", st.borrow().as_ref().map(|m| &m.state));
+        assert!(Instant::now() < end, "not reached: {:?}", st.borrow().as_ref().map(json));
         tokio::time::sleep(Duration::from_millis(5)).await;
     }
 }
@@ -132,32 +188,19 @@ pub fn joints(s: &serde_json::Value) -> Vec<f64> {
     s["joints"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect()
 }
 
-/// Power on and home, as the lease holder.
-pub async fn power_and_home(c: &zenoh::Session, st: &StateRx, lease: u64) -> serde_json::Value {
-    let r = command(c, "power", lease, CommandRequest { on: Some(true), ..Default::default() }).await;
+/// Power on and home, as the lease holder (once the safety inputs are heard).
+pub async fn power_and_home(ctl: &Control, st: &StateRx) -> serde_json::Value {
+    let end = Instant::now() + Duration::from_secs(5);
+    while st.borrow().as_ref().is_none_or(|m| m.safety.io_silent) {
+        assert!(Instant::now() < end, "the safety inputs are silent");
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    let r = command(ctl, Command::Power { on: true }).await;
     assert!(r.ok, "{r:?}");
     wait(st, 3.0, |s| s["group"] == "standby").await;
-    let r = command(c, "home", lease, CommandRequest::default()).await;
+    let r = command(ctl, Command::Home).await;
     assert!(r.ok, "{r:?}");
     wait(st, 5.0, |s| s["homed"] == true && s["group"] == "standby").await
-}
-
-/// Renews the lease every 200 ms until the returned sender is dropped or sent `true`.
-pub fn keep_alive(c: &zenoh::Session, client: &str, lease: u64) -> tokio::sync::watch::Sender<bool> {
-    let (stop, mut rx) = tokio::sync::watch::channel(false);
-    let (c, client) = (c.clone(), client.to_string());
-    tokio::spawn(async move {
-        loop {
-            tokio::select! {
-                _ = rx.changed() => break,
-                _ = tokio::time::sleep(Duration::from_millis(200)) => {
-                    let req = LeaseRequest { v: VERSION, action: LeaseAction::Heartbeat, client: client.clone(), lease: Some(lease), ttl_ms: Some(5000.0) };
-                    let _ = try_cmd(&c, "lease", &req, 1.0).await;
-                }
-            }
-        }
-    });
-    stop
 }
 
 /// Held by a test whose measurements assume its control loop gets its cycles (path
@@ -166,4 +209,47 @@ pub fn keep_alive(c: &zenoh::Session, client: &str, lease: u64) -> tokio::sync::
 pub async fn one_rig_at_a_time() -> tokio::sync::MutexGuard<'static, ()> {
     static TURN: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
     TURN.lock().await
+}
+
+/// Changes the simulated safety I/O's inputs (`io/sim`).
+pub async fn sim_io(c: &zenoh::Session, r: SimIoRequest) -> SafetyIoMsg {
+    let replies =
+        c.get(keys::io_sim("rx60")).payload(encode(&r).unwrap()).timeout(Duration::from_secs(3)).await.unwrap();
+    let reply = replies.recv_async().await.expect("the simulated safety I/O answers");
+    decode(&reply.result().expect("ok").payload().to_bytes()).unwrap()
+}
+
+/// A state message of a powered, homed robot at rest at `q` (for stand-in controllers).
+pub fn ready_state(q: [f64; 6]) -> StateMsg {
+    StateMsg {
+        v: VERSION,
+        holder: None,
+        state: ControllerStateMsg {
+            time_ns: 1,
+            group: GroupStateMsg::Standby,
+            axes: [AxisStateMsg::Standstill; 6],
+            mode: ModeMsg::T1,
+            inputs: SafetyInputsMsg {
+                estop_pressed: false,
+                enabling: EnablingMsg::Enabled,
+                light_curtain_clear: true,
+                door_closed: true,
+            },
+            homed: true,
+            joints: q,
+            velocities: [0.0; 6],
+            reference: q,
+            following_error: [0.0; 6],
+            powered: [true; 6],
+            brakes: [BrakeMsg::Released; 6],
+            tcp_m: [0.0; 3],
+            tcp_speed_m_s: 0.0,
+            stopping: None,
+            latched: None,
+        },
+        safety: SafetyMsg { level: "ok".into(), text: String::new(), interlocks: vec![], io_silent: false },
+        stops: vec![],
+        pipeline: None,
+        inbox: None,
+    }
 }

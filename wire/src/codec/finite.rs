@@ -133,7 +133,13 @@ impl<'a> ser::Serializer for &'a mut Check {
     fn serialize_tuple_struct(self, _: &'static str, _: usize) -> Result<Compound<'a>, Found> {
         Ok(Compound { c: self, i: 0 })
     }
-    fn serialize_tuple_variant(self, _: &'static str, _: u32, _: &'static str, _: usize) -> Result<Compound<'a>, Found> {
+    fn serialize_tuple_variant(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+        _: usize,
+    ) -> Result<Compound<'a>, Found> {
         Ok(Compound { c: self, i: 0 })
     }
     fn serialize_map(self, _: Option<usize>) -> Result<Compound<'a>, Found> {
@@ -262,7 +268,8 @@ mod tests {
     fn finds_the_path_of_the_first_non_finite_number() {
         let good = Outer { ok: 1.0, items: vec![Inner { distance_m: 2.0 }], opt: None };
         assert_eq!(first_non_finite(&good), None);
-        let bad = Outer { ok: 1.0, items: vec![Inner { distance_m: 2.0 }, Inner { distance_m: f64::INFINITY }], opt: None };
+        let bad =
+            Outer { ok: 1.0, items: vec![Inner { distance_m: 2.0 }, Inner { distance_m: f64::INFINITY }], opt: None };
         assert_eq!(first_non_finite(&bad).as_deref(), Some("items[1].distance_m"));
         let nan = Outer { ok: 1.0, items: vec![], opt: Some(f64::NAN) };
         assert_eq!(first_non_finite(&nan).as_deref(), Some("opt"));

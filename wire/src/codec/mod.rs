@@ -169,11 +169,8 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, DecodeError> {
         let bound = if max == MAX_MESSAGE_BYTES { "MAX_MESSAGE_BYTES" } else { "the message's MAX_BYTES" };
         return Err(DecodeError::too_large(format!("a {} payload (bytes)", M::NAME), bytes.len(), max, bound));
     }
-    let malformed = |e: serde_json::Error| DecodeError::Malformed {
-        message: e.to_string(),
-        line: e.line(),
-        column: e.column(),
-    };
+    let malformed =
+        |e: serde_json::Error| DecodeError::Malformed { message: e.to_string(), line: e.line(), column: e.column() };
     let m: M = serde_json::from_slice(bytes).map_err(malformed)?;
     // The shape: every place the message has an object, the payload must have one too.
     let input: serde_json::Value = serde_json::from_slice(bytes).map_err(malformed)?;

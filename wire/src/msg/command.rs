@@ -71,8 +71,19 @@ pub enum Command {
 }
 
 /// The verbs of `cmd/<verb>` (besides `lease` and `program`).
-pub const VERBS: [&str; 11] =
-    ["power", "home", "reset", "mode", "move_joint", "move_linear", "select_solver", "stop", "pause", "resume", "abort"];
+pub const VERBS: [&str; 11] = [
+    "power",
+    "home",
+    "reset",
+    "mode",
+    "move_joint",
+    "move_linear",
+    "select_solver",
+    "stop",
+    "pause",
+    "resume",
+    "abort",
+];
 
 impl Command {
     /// The verb, as in the key `cmd/<verb>`.
@@ -262,7 +273,14 @@ impl CommandRequest {
             "move_linear" => {
                 let r: MoveLinearRequest = env(bytes)?;
                 r.pose.check("pose")?;
-                check_range("speed_mm_s", r.speed_mm_s, MIN_SPEED_MM_S, MAX_SPEED_MM_S, false, "MIN_SPEED_MM_S..MAX_SPEED_MM_S")?;
+                check_range(
+                    "speed_mm_s",
+                    r.speed_mm_s,
+                    MIN_SPEED_MM_S,
+                    MAX_SPEED_MM_S,
+                    false,
+                    "MIN_SPEED_MM_S..MAX_SPEED_MM_S",
+                )?;
                 (r.lease, r.seq, Command::MoveLinear { pose: r.pose, speed_mm_s: r.speed_mm_s })
             }
             "select_solver" => {

@@ -55,7 +55,15 @@ impl LeaseRequest {
 
     /// A signed action (`heartbeat`, `release`, `hand-over`) of lease `lease`.
     pub fn signed(action: LeaseAction, lease: &str, seq: u64, ttl_ms: Option<f64>) -> Self {
-        Self { v: super::VERSION, action, client: None, lease: Some(lease.into()), seq: Some(seq), ttl_ms, ticket: None }
+        Self {
+            v: super::VERSION,
+            action,
+            client: None,
+            lease: Some(lease.into()),
+            seq: Some(seq),
+            ttl_ms,
+            ticket: None,
+        }
     }
 }
 

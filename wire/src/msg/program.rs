@@ -72,6 +72,13 @@ pub struct ProgramReply {
 }
 
 impl ProgramReply {
+    /// Refused with a code given as its string (a refusal relayed by a client).
+    pub fn err_code(code: &str, message: impl Into<String>) -> Self {
+        let mut r = Self::err(ReplyCode::Refused, message);
+        r.code = Some(code.to_string());
+        r
+    }
+
     /// Refused before any check.
     pub fn err(code: ReplyCode, message: impl Into<String>) -> Self {
         Self {
@@ -132,6 +139,25 @@ pub enum ProgramStateMsg {
     Aborted,
     /// Ended by a stop (`cause`).
     Stopped,
+}
+
+impl ProgramStateMsg {
+    /// The state's name as on the wire (`running`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ProgramStateMsg::Running => "running",
+            ProgramStateMsg::Paused => "paused",
+            ProgramStateMsg::Done => "done",
+            ProgramStateMsg::Aborted => "aborted",
+            ProgramStateMsg::Stopped => "stopped",
+        }
+    }
+}
+
+impl PartialEq<&str> for ProgramStateMsg {
+    fn eq(&self, other: &&str) -> bool {
+        self.as_str() == *other
+    }
 }
 
 fn check_program(r: &ProgramRequest) -> Result<(), DecodeError> {

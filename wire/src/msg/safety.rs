@@ -28,7 +28,7 @@ pub struct SafetyIoMsg {
 /// `io/sim` query to the simulated safety I/O (`zenarm up`, `zenarm safety-io`): change
 /// some of its inputs (fields not given keep their value). A real safety I/O has no
 /// such key: its inputs are switches.
-#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SimIoRequest {
     /// Version.
@@ -46,6 +46,13 @@ pub struct SimIoRequest {
     /// The cage door.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub door_closed: Option<bool>,
+}
+
+impl Default for SimIoRequest {
+    /// Changes nothing (the current version).
+    fn default() -> Self {
+        Self { v: super::VERSION, estop_pressed: None, enabling: None, light_curtain_clear: None, door_closed: None }
+    }
 }
 
 message!(SafetyIoMsg, 1024);

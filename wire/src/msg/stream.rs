@@ -80,7 +80,10 @@ fn check_twist(m: &TwistMsg) -> Result<(), DecodeError> {
         ("angular_rad_s", m.angular_rad_s, MAX_TWIST_RAD_S, "MAX_TWIST_RAD_S"),
     ] {
         if let Some(i) = v.iter().position(|x| !(x.is_finite() && x.abs() <= max)) {
-            return Err(DecodeError::invalid(format!("{f}[{i}]"), format!("must be finite and within ±{max} ({bound})")));
+            return Err(DecodeError::invalid(
+                format!("{f}[{i}]"),
+                format!("must be finite and within ±{max} ({bound})"),
+            ));
         }
     }
     Ok(())

@@ -1,0 +1,305 @@
+//! The nodes from the command line: `up` (everything in one process), `controller`,
+//! `kinematics`, `safety-io`, `bridge udp`, `pendant`, and the demos against them.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use zenarm_kinematics::model::presets;
+
+use crate::cli::{ConnectArgs, ControllerArgs, RobotArgs, SolverArg, UdpArgs};
+use crate::{demo, pendant, record};
+
+/// `zenarm up` (controller, both kinematics nodes and the simulated safety I/O in one
+/// process) and `zenarm controller`.
+pub(crate) fn serve(
+    args: ControllerArgs,
+    with_kinematics: bool,
+    run_demo: bool,
+    bridge: Option<UdpArgs>,
+    pendant_at: Option<(std::net::SocketAddr, Vec<String>)>,
+) -> Result<()> {
+    use zenarm_nodes::kinematics_node::{self, SolverKind};
+    use zenarm_nodes::net::{DEFAULT_LISTEN, NetConfig};
+    let ControllerArgs {
+        name: robot,
+        no_sim_safety_io,
+        listen,
+        connect,
+        zenoh_config,
+        public_listen,
+        state_rate_hz,
+        lookahead_ms,
+        no_realtime,
+        record: record_to,
+    } = args;
+    if !(lookahead_ms.is_finite() && (1.0..=60_000.0).contains(&lookahead_ms)) {
+        bail!("--lookahead-ms must be in [1, 60000], got {lookahead_ms}");
+    }
+    if !(state_rate_hz.is_finite() && state_rate_hz > 0.0 && state_rate_hz <= 1000.0) {
+        bail!("--state-rate-hz must be in (0, 1000], got {state_rate_hz}");
+    }
+    if zenoh_config.is_some() && !(listen.is_empty() && connect.is_empty()) {
+        bail!("give either --zenoh-config or --listen/--connect, not both");
+    }
+    let listen = if listen.is_empty() && zenoh_config.is_none() { vec![DEFAULT_LISTEN.to_string()] } else { listen };
+    let net = NetConfig { listen: listen.clone(), connect: connect.clone(), config_file: zenoh_config.clone() };
+    let public = public_listen.map(|ep| NetConfig { listen: vec![ep], connect: vec![], config_file: None });
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    rt.block_on(async move {
+        let session = zenoh::open(net.to_zenoh()?).await.map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+        let mirror = match &public {
+            Some(p) => Some(zenoh::open(p.to_zenoh()?).await.map_err(|e| anyhow::anyhow!("zenoh (public): {e}"))?),
+            None => None,
+        };
+        let (stop, rx) = tokio::sync::watch::channel(false);
+        let mut tasks = Vec::new();
+        if with_kinematics {
+            for kind in [SolverKind::Analytic, SolverKind::Jacobian] {
+                let solver = kind.build(presets::rx60())?;
+                let (s, mut rx, r) = (session.clone(), rx.clone(), robot.clone());
+                tasks.push(tokio::spawn(async move {
+                    kinematics_node::run(s, &r, solver, async move {
+                        let _ = rx.changed().await;
+                    })
+                    .await
+                }));
+            }
+        }
+        if !no_sim_safety_io {
+            let (s, mut srx, r) = (session.clone(), rx.clone(), robot.clone());
+            tasks.push(tokio::spawn(async move {
+                zenarm_nodes::safety_io::run(s, &r, zenarm_nodes::safety_io::all_clear(), async move {
+                    let _ = srx.changed().await;
+                })
+                .await
+            }));
+        }
+        let mut bridge_addr = None;
+        if let Some(b) = &bridge {
+            let bound = zenarm_bridge::node::bind(b.config(&robot)?).await.map_err(|e| {
+                anyhow::anyhow!(
+                    "legacy UDP bridge: {e} (choose another with --udp-listen, e.g. 127.0.0.1:0, or --no-bridge)"
+                )
+            })?;
+            bridge_addr = Some(bound.local_addr()?);
+            let (s, mut brx) = (session.clone(), rx.clone());
+            tasks.push(tokio::spawn(async move {
+                bound
+                    .run(s, async move {
+                        let _ = brx.changed().await;
+                    })
+                    .await
+                    .map_err(|e| zenarm_nodes::NodeError::Zenoh(e.to_string()))
+            }));
+        }
+        let mut pendant_url = None;
+        if let Some((addr, hosts)) = pendant_at {
+            let bound = pendant::bind(addr).await?.allow_hosts(hosts);
+            let at = bound.local_addr()?;
+            pendant_url = Some(format!("http://{at}/"));
+            if !at.ip().is_loopback() {
+                println!("  warning: the pendant has no authentication: anyone who reaches {at} can move the robot");
+            }
+            let (s, mut prx, r) = (session.clone(), rx.clone(), robot.clone());
+            tasks.push(tokio::spawn(async move {
+                bound
+                    .run(s, &r, presets::rx60(), async move {
+                        let _ = prx.changed().await;
+                    })
+                    .await
+                    .map_err(|e| zenarm_nodes::NodeError::Zenoh(format!("{e:#}")))
+            }));
+        }
+        let (s, mut crx) = (session.clone(), rx.clone());
+        let opts = zenarm_nodes::controller_node::Options {
+            robot: robot.clone(),
+            cfg: zenarm_controller::config::ControllerConfig::default(),
+            state_rate_hz,
+            realtime: !no_realtime,
+            lookahead: (lookahead_ms.round() as usize).max(1),
+            mirror,
+        };
+        tasks.push(tokio::spawn(async move {
+            zenarm_nodes::controller_node::run_with(s, opts, async move {
+                let _ = crx.changed().await;
+            })
+            .await
+        }));
+        let recorder = record_to.map(|path| {
+            let (s, mut rrx, r) = (session.clone(), rx.clone(), robot.clone());
+            tokio::spawn(async move {
+                record::record(&s, &r, &path, None, async move {
+                    let _ = rrx.changed().await;
+                })
+                .await
+            })
+        });
+        if with_kinematics {
+            println!("zenarm up: simulated Stäubli RX60 — controller node and kinematics nodes (analytic, jacobian)");
+        } else {
+            println!("zenarm controller: simulated Stäubli RX60 — start kinematics nodes with `zenarm kinematics`");
+        }
+        match &zenoh_config {
+            Some(p) => println!("  zenoh configuration {}", p.display()),
+            None => {
+                println!("  zenoh listening on {listen:?}, connecting to {connect:?} (multicast scouting off)");
+                if let Some(ep) = listen.first() {
+                    println!("  connect with endpoint {ep}");
+                }
+            }
+        }
+        if let Some(p) = &public {
+            println!("  read-only state, no credentials needed, on {:?}", p.listen);
+        }
+        if let Some(a) = bridge_addr {
+            println!("  legacy UDP bridge on {a} (the thesis's protocol; docs/bridge.md)");
+        }
+        if let Some(u) = &pendant_url {
+            println!("  pendant: {u} (open it in a browser; docs/pendant.md)");
+        }
+        if !no_sim_safety_io {
+            println!("  simulated safety I/O on zenarm/{robot}/io/safety (change it through io/sim: `zenarm estop`, the pendant)");
+        }
+        println!("  state: zenarm/{robot}/state, commands: zenarm/{robot}/cmd/<verb>, control: zenarm/{robot}/cmd/lease,");
+        println!("  kinematics: zenarm/{robot}/kin/<solver>/{{fk,ik,ik_batch}} (docs/protocol.md); Ctrl-C stops");
+        if run_demo {
+            // A client session of its own, as any user's, connected over loopback.
+            let client = match listen.first() {
+                Some(ep) => NetConfig::connect_to(ep.clone()),
+                None => bail!("--demo needs a --listen endpoint to connect to"),
+            };
+            let c = zenoh::open(client.to_zenoh()?).await.map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+            println!("demo: the thesis's circle test over zenoh (IK on the kinematics node)");
+            match demo::circle(&c, &robot, true).await {
+                Ok(r) => demo::print(&r, false),
+                Err(e) => eprintln!("demo failed: {e:#}"),
+            }
+            if let Some(a) = bridge_addr {
+                println!("demo: the same circle as the thesis's legacy UDP client (Appendix A.1) through the bridge");
+                match demo::legacy_circle(&c, &robot, a, true).await {
+                    Ok(r) => demo::print(&r, false),
+                    Err(e) => eprintln!("legacy demo failed: {e:#}"),
+                }
+            }
+            let _ = c.close().await;
+            println!("still serving; Ctrl-C stops");
+        }
+        let _ = tokio::signal::ctrl_c().await;
+        let _ = stop.send(true);
+        if let Some(r) = recorder {
+            if let Ok(Err(e)) = r.await {
+                eprintln!("recording failed: {e:#}");
+            }
+        }
+        for t in tasks {
+            if let Ok(Err(e)) = t.await {
+                eprintln!("node ended with: {e}");
+            }
+        }
+        Ok(())
+    })
+}
+
+/// `zenarm demo circle`.
+pub(crate) fn demo_circle(at: ConnectArgs, json: bool) -> Result<()> {
+    let robot = at.robot.clone();
+    crate::with_session(at, move |s| async move {
+        let r = demo::circle(&s, &robot, !json).await?;
+        demo::print(&r, json);
+        Ok(())
+    })
+}
+
+/// `zenarm demo legacy-circle`.
+pub(crate) fn legacy_circle(udp: std::net::SocketAddr, at: ConnectArgs, json: bool) -> Result<()> {
+    let robot = at.robot.clone();
+    crate::with_session(at, move |s| async move {
+        let r = demo::legacy_circle(&s, &robot, udp, !json).await?;
+        demo::print(&r, json);
+        Ok(())
+    })
+}
+
+/// `zenarm bridge udp`.
+pub(crate) fn bridge_udp(udp: &UdpArgs, at: ConnectArgs) -> Result<()> {
+    let cfg = udp.config(&at.robot)?;
+    crate::with_session(at, move |s| async move {
+        let robot = cfg.robot.clone();
+        let bound = zenarm_bridge::node::bind(cfg).await?;
+        println!("legacy UDP bridge on {} → zenarm/{robot} (docs/bridge.md); Ctrl-C stops", bound.local_addr()?);
+        bound
+            .run(s, async {
+                let _ = tokio::signal::ctrl_c().await;
+            })
+            .await?;
+        Ok(())
+    })
+}
+
+/// `zenarm safety-io`: the simulated safety I/O alone.
+pub(crate) fn safety_io(at: ConnectArgs) -> Result<()> {
+    let robot = at.robot.clone();
+    crate::with_session(at, move |s| async move {
+        println!(
+            "simulated safety I/O: zenarm/{robot}/io/safety every 20 ms, all clear; change it through zenarm/{robot}/io/sim (Ctrl-C stops)"
+        );
+        zenarm_nodes::safety_io::run(s, &robot, zenarm_nodes::safety_io::all_clear(), async {
+            let _ = tokio::signal::ctrl_c().await;
+        })
+        .await?;
+        Ok(())
+    })
+}
+
+/// `zenarm pendant` for a controller elsewhere.
+pub(crate) fn pendant(addr: std::net::SocketAddr, hosts: Vec<String>, at: ConnectArgs) -> Result<()> {
+    let robot = at.robot.clone();
+    crate::with_session(at, move |s| async move {
+        let bound = pendant::bind(addr).await?.allow_hosts(hosts);
+        println!("pendant: http://{}/ (Ctrl-C stops)", bound.local_addr()?);
+        bound
+            .run(s, &robot, presets::rx60(), async {
+                let _ = tokio::signal::ctrl_c().await;
+            })
+            .await
+    })
+}
+
+/// `zenarm kinematics`: a kinematics node.
+pub(crate) fn kinematics_node(
+    robot: &RobotArgs,
+    solver: SolverArg,
+    name: Option<String>,
+    listen: Vec<String>,
+    connect: Vec<String>,
+    zenoh_config: Option<PathBuf>,
+) -> Result<()> {
+    use zenarm_nodes::kinematics_node::{self, SolverKind};
+    use zenarm_nodes::net::{DEFAULT_LISTEN, NetConfig};
+    let model = robot.load()?;
+    let key_name = name.unwrap_or_else(|| robot.robot.to_ascii_lowercase());
+    if !zenarm_wire::keys::valid_name(&key_name) {
+        bail!("robot name `{key_name}` is not a key-expression chunk: use letters, digits, - and _ (set --name)");
+    }
+    let kind = SolverKind::parse(solver.name()).context("unknown solver")?;
+    let solver = kind.build(model)?;
+    let listen = if listen.is_empty() && zenoh_config.is_none() { vec![DEFAULT_LISTEN.to_string()] } else { listen };
+    let net = NetConfig { listen: listen.clone(), connect: connect.clone(), config_file: zenoh_config.clone() };
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    rt.block_on(async move {
+        let session = zenoh::open(net.to_zenoh()?).await.map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+        let name = solver.name();
+        match &zenoh_config {
+            Some(p) => println!("kinematics node `{name}` for {key_name}, zenoh config {}", p.display()),
+            None => {
+                println!("kinematics node `{name}` for {key_name}: listening on {listen:?}, connecting to {connect:?}")
+            }
+        }
+        println!("  ask zenarm/{key_name}/kin/{name}/ik (or kin/*/ik for every solver); Ctrl-C stops");
+        kinematics_node::run(session, &key_name, solver, async {
+            let _ = tokio::signal::ctrl_c().await;
+        })
+        .await?;
+        Ok(())
+    })
+}
