@@ -4,6 +4,10 @@
 //! a second session over loopback TCP (a controller in another process). Beside it, the
 //! peers the bridge is built from: a raw UDP datagram one way, and a raw zenoh put to a
 //! subscriber of the same two kinds. 2 000 set-points at 2 ms per row (bounded: 20 s).
+//!
+//! Not criterion: the samples are paced at the legacy client's own rhythm (lock-step, 2 ms
+//! apart) and the result is the latency's distribution (p50, p90, p99); criterion's
+//! back-to-back iterations would measure a flood the protocol never sees.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // bench code
 

@@ -55,7 +55,7 @@ async fn rig() -> Rig {
             }
         }
     });
-    wait(&st, 5.0, |_| true).await;
+    wait_msg(&st, 5.0, |m| !m.safety.io_silent).await;
     let ctl = acquire(&client, "prep").await.unwrap();
     power_and_home(&ctl, &st).await;
     assert!(command(&ctl, Command::Mode { mode: ModeMsg::T1 }).await.ok);

@@ -70,7 +70,7 @@ pub async fn query<T: Message>(
         .await
         .ok()
         .and_then(Result::ok)
-        .ok_or_else(|| Refusal::Silent(format!("nobody answered on {key}: is the node running?")))?;
+        .ok_or_else(|| Refusal::Silent(silence(key)))?;
     let sample = match r.result() {
         Ok(s) => s,
         Err(e) => {
@@ -89,6 +89,20 @@ pub async fn query<T: Message>(
             _ => Err(Refusal::Silent(format!("{key}: an unreadable reply ({e})"))),
         },
     }
+}
+
+/// What the silence of `key` means, in words.
+fn silence(key: &str) -> String {
+    let who = if key.contains("/cmd/") {
+        "no controller"
+    } else if key.contains("/kin/") {
+        "no kinematics node"
+    } else if key.ends_with("/io/sim") {
+        "no simulated safety I/O"
+    } else {
+        "nobody"
+    };
+    format!("{who} answered on {key}: is it running?")
 }
 
 /// Asks `key` with the message `m`.

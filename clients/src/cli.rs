@@ -1,4 +1,7 @@
 //! The command line's arguments: every command, its flags and their enumerations.
+//!
+//! Over 500 lines: every command's arguments in one place, each a few lines of clap
+//! attributes with its help text.
 
 use std::path::PathBuf;
 

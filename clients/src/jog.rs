@@ -6,6 +6,7 @@
 //! controlled stop when the twists stop.
 
 use std::io::{IsTerminal, Read};
+
 use std::time::Duration;
 
 use anyhow::{Result, anyhow, bail};
@@ -119,21 +120,14 @@ struct Raw;
 
 impl Raw {
     fn new() -> Result<Self> {
-        let ok = std::process::Command::new("stty")
-            .args(["raw", "-echo"])
-            .stdin(std::process::Stdio::inherit())
-            .status()
-            .is_ok_and(|s| s.success());
-        if !ok {
-            bail!("cannot put the terminal into raw mode (stty)");
-        }
+        crossterm::terminal::enable_raw_mode().map_err(|e| anyhow!("cannot put the terminal into raw mode: {e}"))?;
         Ok(Raw)
     }
 }
 
 impl Drop for Raw {
     fn drop(&mut self) {
-        let _ = std::process::Command::new("stty").arg("sane").stdin(std::process::Stdio::inherit()).status();
+        let _ = crossterm::terminal::disable_raw_mode();
     }
 }
 

@@ -9,7 +9,7 @@
 //! computes the link frames of each state with the robot model (forward kinematics, thesis
 //! eq. 3.1) and streams a view to the page as server-sent events; the buttons are `POST`s
 //! that it turns into `cmd/<verb>` queries under a control lease held as `pendant`, into
-//! twists on `teleop/twist` (jogging), and into `io/safety` messages (the emergency stop
+//! twists on `teleop/twist` (jogging), and into queries of the simulated safety I/O on `io/sim` (the emergency stop
 //! and the simulated safety inputs — an emergency stop needs no lease).
 //!
 //! The lease is taken when a button that needs it is pressed and given back after
@@ -35,6 +35,9 @@
 //! Every reply to a `POST` is `{"ok": bool, "message": "…"}`: 200 when done, 400 for a
 //! malformed request (nothing is sent to the robot), 409 when the controller refuses (its
 //! words), 504 when no controller answers.
+//!
+//! Over 500 lines: the HTTP server, its guards (host, origin, size) and the API handlers
+//! belong together; the page and its script are in `clients/src/pendant/`.
 
 use std::collections::HashMap;
 use std::net::SocketAddr;
@@ -435,7 +438,7 @@ impl From<Refusal> for Reply {
 /// even one whose name a DNS server points at 127.0.0.1 (DNS rebinding) — reaches nothing.
 async fn host_check(State(app): State<App>, req: Request, next: axum::middleware::Next) -> Response {
     let host = req.headers().get(header::HOST).and_then(|v| v.to_str().ok()).unwrap_or("").to_ascii_lowercase();
-    if !app.0.hosts.iter().any(|h| *h == host) {
+    if !app.0.hosts.contains(&host) {
         return Reply {
             status: StatusCode::FORBIDDEN,
             message: format!("requests for host `{host}` are refused (allowed: {})", app.0.hosts.join(", ")),
@@ -456,7 +459,7 @@ fn same_origin(h: &HeaderMap, hosts: &[String]) -> Result<(), Reply> {
         return Err(Reply::bad("the request body must be JSON (Content-Type: application/json)"));
     }
     let host = h.get(header::HOST).and_then(|v| v.to_str().ok()).unwrap_or("").to_ascii_lowercase();
-    if !hosts.iter().any(|a| *a == host) {
+    if !hosts.contains(&host) {
         return Err(Reply {
             status: StatusCode::FORBIDDEN,
             message: format!("requests for host `{host}` are refused"),
@@ -584,29 +587,30 @@ async fn command(
         return Err(Reply::bad(format!("`{verb}` takes no such field")));
     }
     // Anyone may stop the robot; the rest needs control.
-    let reply = if verb == "stop" {
-        match app.touch(&robot) {
-            Some(c) => c.command(cmd).await?,
-            None => {
-                let payload = CommandRequest::new(None, None, cmd).encode().map_err(|e| Reply::bad(e.to_string()))?;
-                zenarm_client::ask::query(
-                    &app.0.session,
-                    &keys::cmd(&robot, "stop"),
-                    payload,
-                    None,
-                    zenarm_client::ask::COMMAND_TIMEOUT,
-                )
-                .await?
-            }
-        }
-    } else {
-        app.control(&robot).await?.command(cmd).await?
-    };
+    let reply =
+        if verb == "stop" { stop(&app, &robot).await? } else { app.control(&robot).await?.command(cmd).await? };
     if reply.ok {
         Ok(Reply::ok(format!("{verb}: done")))
     } else {
         Err(Reply::refused(format!("{verb}: {}", in_buttons(&reply.message.unwrap_or_else(|| "refused".into())))))
     }
+}
+
+/// A controlled stop, which anyone may command: under the pendant's lease if it holds one,
+/// else unsigned.
+async fn stop(app: &App, robot: &str) -> Result<CommandReply, Reply> {
+    if let Some(c) = app.touch(robot) {
+        return Ok(c.command(Command::Stop).await?);
+    }
+    let payload = CommandRequest::new(None, None, Command::Stop).encode().map_err(|e| Reply::bad(e.to_string()))?;
+    Ok(zenarm_client::ask::query(
+        &app.0.session,
+        &keys::cmd(robot, "stop"),
+        payload,
+        None,
+        zenarm_client::ask::COMMAND_TIMEOUT,
+    )
+    .await?)
 }
 
 /// The controller's refusals name the command line's commands for the next step; on the
@@ -687,7 +691,21 @@ async fn sim_io(app: &App, robot: &str, r: &SimIoRequest) -> Result<(), Reply> {
 }
 
 async fn estop(State(app): State<App>, Post { robot, body: e }: Post<EstopBody>) -> Result<Reply, Reply> {
-    sim_io(&app, &robot, &SimIoRequest { estop_pressed: Some(e.pressed), ..Default::default() }).await?;
+    if let Err(silent) =
+        sim_io(&app, &robot, &SimIoRequest { estop_pressed: Some(e.pressed), ..Default::default() }).await
+    {
+        if !e.pressed {
+            return Err(silent);
+        }
+        // No simulated safety I/O (a real one owns `io/safety`): the page's button cannot
+        // press the cell's e-stop, but it must still stop the robot.
+        let r = stop(&app, &robot).await?;
+        return Err(Reply::refused(format!(
+            "no simulated safety I/O answered ({}): a controlled stop was commanded instead{}; the cell's emergency stop is its hardware button",
+            silent.message,
+            if r.ok { "" } else { " and refused" },
+        )));
+    }
     Ok(Reply::ok(if e.pressed {
         "emergency stop pressed"
     } else {

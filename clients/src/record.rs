@@ -22,23 +22,13 @@ use zenarm_kinematics::transform::to_isometry;
 struct Chan {
     topic: String,
     schema: &'static str,
-    json_schema: &'static str,
+    json_schema: String,
 }
 
-const ANY_OBJECT: &str = r#"{"type": "object"}"#;
-
-const STATE_SCHEMA: &str = r#"{"type": "object", "title": "zenarm.StateMsg", "properties": {
- "v": {"type": "integer"}, "holder": {"type": ["string", "null"]},
- "state": {"type": "object", "properties": {
-   "group": {"type": "string"}, "mode": {"type": "string"}, "homed": {"type": "boolean"},
-   "time_ns": {"type": "integer"},
-   "joints": {"type": "array", "items": {"type": "number"}},
-   "velocities": {"type": "array", "items": {"type": "number"}},
-   "reference": {"type": "array", "items": {"type": "number"}},
-   "following_error": {"type": "array", "items": {"type": "number"}},
-   "tcp_m": {"type": "array", "items": {"type": "number"}},
-   "tcp_speed_m_s": {"type": "number"}}},
- "pipeline": {"type": ["object", "null"]}}}"#;
+/// The JSON schema of a message type, generated from its definition (the wire's types).
+fn schema_of<T: schemars::JsonSchema>() -> String {
+    serde_json::to_string(&schemars::schema_for!(T)).unwrap_or_else(|_| r#"{"type": "object"}"#.into())
+}
 
 /// foxglove.FrameTransforms, as Foxglove's JSON schema describes it.
 const FRAME_TRANSFORMS_SCHEMA: &str = r#"{"type": "object", "title": "foxglove.FrameTransforms", "properties": {
@@ -49,27 +39,33 @@ const FRAME_TRANSFORMS_SCHEMA: &str = r#"{"type": "object", "title": "foxglove.F
    "translation": {"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}},
    "rotation": {"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}, "w": {"type": "number"}}}}}}}}"#;
 
-const STOP_SCHEMA: &str = r#"{"type": "object", "title": "zenarm.StopEvent", "properties": {
- "time_ns": {"type": "integer"}, "cause": {"type": "string"}, "detail": {"type": "object"}}}"#;
+/// A stop of the controller, once, as the recording's `stops` channel carries it.
+#[derive(serde::Serialize, schemars::JsonSchema)]
+#[schemars(title = "zenarm.StopEvent")]
+struct StopEvent {
+    /// When it began (controller time, ns).
+    time_ns: u64,
+    /// The cause's name (`emergency-stop`).
+    cause: String,
+    /// The cause with its joint, category and words.
+    detail: zenarm_wire::msg::StopMsg,
+}
 
 fn channels(robot: &str) -> Vec<(&'static str, Chan)> {
+    use zenarm_wire::msg::*;
     let t = |s: &str| format!("/zenarm/{robot}/{s}");
+    let c = |topic: String, schema: &'static str, json_schema: String| Chan { topic, schema, json_schema };
     vec![
-        ("state", Chan { topic: t("state"), schema: "zenarm.StateMsg", json_schema: STATE_SCHEMA }),
-        ("tf", Chan { topic: "/tf".into(), schema: "foxglove.FrameTransforms", json_schema: FRAME_TRANSFORMS_SCHEMA }),
-        ("stops", Chan { topic: t("stops"), schema: "zenarm.StopEvent", json_schema: STOP_SCHEMA }),
-        ("events", Chan { topic: t("events"), schema: "zenarm.EventMsg", json_schema: ANY_OBJECT }),
-        (
-            "stream/joints",
-            Chan { topic: t("stream/joints"), schema: "zenarm.JointSetpointMsg", json_schema: ANY_OBJECT },
-        ),
-        ("stream/pose", Chan { topic: t("stream/pose"), schema: "zenarm.PoseSetpointMsg", json_schema: ANY_OBJECT }),
-        ("io/safety", Chan { topic: t("io/safety"), schema: "zenarm.SafetyIoMsg", json_schema: ANY_OBJECT }),
-        ("program", Chan { topic: t("program"), schema: "zenarm.ProgramStatusMsg", json_schema: ANY_OBJECT }),
-        (
-            "bridge/udp/status",
-            Chan { topic: t("bridge/udp/status"), schema: "zenarm.BridgeStatusMsg", json_schema: ANY_OBJECT },
-        ),
+        ("state", c(t("state"), "zenarm.StateMsg", schema_of::<StateMsg>())),
+        ("tf", c("/tf".into(), "foxglove.FrameTransforms", FRAME_TRANSFORMS_SCHEMA.into())),
+        ("stops", c(t("stops"), "zenarm.StopEvent", schema_of::<StopEvent>())),
+        ("events", c(t("events"), "zenarm.EventMsg", schema_of::<EventMsg>())),
+        ("stream/joints", c(t("stream/joints"), "zenarm.JointSetpointMsg", schema_of::<JointSetpointMsg>())),
+        ("stream/pose", c(t("stream/pose"), "zenarm.PoseSetpointMsg", schema_of::<PoseSetpointMsg>())),
+        ("teleop/twist", c(t("teleop/twist"), "zenarm.TwistMsg", schema_of::<TwistMsg>())),
+        ("io/safety", c(t("io/safety"), "zenarm.SafetyIoMsg", schema_of::<SafetyIoMsg>())),
+        ("program", c(t("program"), "zenarm.ProgramStatusMsg", schema_of::<ProgramStatusMsg>())),
+        ("bridge/udp/status", c(t("bridge/udp/status"), "zenarm.BridgeStatusMsg", schema_of::<BridgeStatusMsg>())),
     ]
 }
 
@@ -164,8 +160,8 @@ impl Writer {
             return Ok(());
         };
         for e in m.stops.iter().filter(|e| e.time_ns > seen) {
-            let ev = serde_json::json!({ "time_ns": e.time_ns, "cause": e.cause.cause, "detail": e.cause });
-            self.put("stops", t, ev.to_string().as_bytes())?;
+            let ev = StopEvent { time_ns: e.time_ns, cause: e.cause.cause.clone(), detail: e.cause.clone() };
+            self.put("stops", t, &serde_json::to_vec(&ev)?)?;
         }
         self.stops_seen = Some(seen.max(newest));
         Ok(())
@@ -214,6 +210,7 @@ pub async fn record(
                     "events" => w.put("events", t, &bytes)?,
                     "stream/joints" => w.put("stream/joints", t, &bytes)?,
                     "stream/pose" => w.put("stream/pose", t, &bytes)?,
+                    "teleop/twist" => w.put("teleop/twist", t, &bytes)?,
                     "io/safety" => w.put("io/safety", t, &bytes)?,
                     "program" => w.put("program", t, &bytes)?,
                     "bridge/udp/status" => w.put("bridge/udp/status", t, &bytes)?,

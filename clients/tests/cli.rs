@@ -1,5 +1,8 @@
 //! The `zenarm` command line as a user runs it: every README command, and the
 //! clearest error of each command.
+//!
+//! Over 500 lines: one test per README command family, each as a user types it; they share
+//! the `zenarm up` fixture.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // test code: a failed expectation is a failed test
 
@@ -854,4 +857,29 @@ fn recordings_are_read_by_an_independent_reader_survive_sigkill_and_replay() {
 
 fn examples_path() -> &'static str {
     concat!(env!("CARGO_MANIFEST_DIR"), "/../programs/thesis-examples.ngc")
+}
+
+/// Issue "CLI": a full or closed standard output (`> /dev/full`, a pipe whose reader is
+/// gone) ends the command quietly with a non-zero status — it panicked with a backtrace,
+/// exit 101.
+#[test]
+fn a_full_or_closed_stdout_ends_quietly_with_a_non_zero_status() {
+    let full = std::fs::OpenOptions::new().write(true).open("/dev/full").expect("/dev/full");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_zenarm"))
+        .args(["fk", "1", "2", "3", "4", "5", "6"])
+        .stdout(full)
+        .output()
+        .expect("runs");
+    assert!(!o.status.success());
+    assert_eq!(o.status.code(), Some(74), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("panicked") && stderr(&o).contains("No space left"), "{}", stderr(&o));
+    let (reader, writer) = std::io::pipe().expect("a pipe");
+    drop(reader);
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_zenarm"))
+        .args(["model", "--robot", "puma560"])
+        .stdout(writer)
+        .output()
+        .expect("runs");
+    assert_eq!(o.status.code(), Some(141), "{}", stderr(&o));
+    assert!(stderr(&o).is_empty(), "quietly: {}", stderr(&o));
 }

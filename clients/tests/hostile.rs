@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 
 use common::Killed;
 use zenarm_client::Control;
-use zenarm_wire::codec::{decode, encode};
+use zenarm_wire::codec::encode;
 use zenarm_wire::keys;
 use zenarm_wire::msg::*;
 
@@ -184,15 +184,15 @@ fn valid_samples(lease: &str) -> Vec<(String, serde_json::Value)> {
 fn publications(lease: &str) -> Vec<(&'static str, serde_json::Value)> {
     use serde_json::json;
     vec![
-        ("stream/joints", json!({"v": 2, "lease": lease, "seq": 1 << 40, "joints": [0.0, 0.5, 1.5, 0.0, 0.8, 0.0]})),
+        ("stream/joints", json!({"v": 2, "lease": lease, "seq": 1u64 << 40, "joints": [0.0, 0.5, 1.5, 0.0, 0.8, 0.0]})),
         (
             "stream/pose",
-            json!({"v": 2, "lease": lease, "seq": 1 << 40,
+            json!({"v": 2, "lease": lease, "seq": 1u64 << 40,
                    "pose": {"position_m": [0.35, 0.05, 0.35], "quaternion_wxyz": [0.0, 0.0, 1.0, 0.0]}}),
         ),
         (
             "teleop/twist",
-            json!({"v": 2, "lease": lease, "seq": 1 << 40, "linear_m_s": [0.05, 0, 0], "angular_rad_s": [0, 0, 0]}),
+            json!({"v": 2, "lease": lease, "seq": 1u64 << 40, "linear_m_s": [0.05, 0, 0], "angular_rad_s": [0, 0, 0]}),
         ),
     ]
 }

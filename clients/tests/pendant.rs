@@ -63,9 +63,14 @@ impl Up {
 
     /// One HTTP/1.1 request; status and body.
     fn request(&self, method: &str, path: &str, headers: &[(&str, &str)], body: &str) -> (u16, String) {
+        self.request_as(&self.http.to_string(), method, path, headers, body)
+    }
+
+    /// One HTTP/1.1 request naming `host`; status and body.
+    fn request_as(&self, host: &str, method: &str, path: &str, headers: &[(&str, &str)], body: &str) -> (u16, String) {
         let mut s = TcpStream::connect_timeout(&self.http, Duration::from_secs(2)).expect("connect to the pendant");
         s.set_read_timeout(Some(Duration::from_secs(10))).expect("timeout");
-        let mut req = format!("{method} {path} HTTP/1.1\r\nHost: {}\r\nConnection: close\r\n", self.http);
+        let mut req = format!("{method} {path} HTTP/1.1\r\nHost: {host}\r\nConnection: close\r\n");
         for (k, v) in headers {
             req.push_str(&format!("{k}: {v}\r\n"));
         }
@@ -162,6 +167,20 @@ fn the_pendant_api_refuses_bad_requests_and_changes_nothing() {
         assert_eq!(r["ok"], false);
         assert!(r["message"].as_str().expect("message").contains(words), "{path} {body}: {r}");
     }
+    // DNS rebinding (issue): a page whose own name resolves to 127.0.0.1, so that its Host and
+    // its Origin agree, reaches nothing — neither AUTO nor releasing the e-stop, nor a view.
+    let evil = format!("evil.example:{}", up.http.port());
+    let origin = format!("http://{evil}");
+    for (path, body) in [("/api/cmd/mode", r#"{"mode": "auto"}"#), ("/api/estop", r#"{"pressed": false}"#)] {
+        let h = [("Content-Type", "application/json"), ("Origin", origin.as_str())];
+        let (st, b) = up.request_as(&evil, "POST", path, &h, body);
+        assert_eq!(st, 403, "{path}: {b}");
+    }
+    assert_eq!(up.request_as(&evil, "GET", "/api/view", &[], "").0, 403);
+    // The loopback names on the pendant's port are the pendant's own.
+    let local = format!("localhost:{}", up.http.port());
+    assert_eq!(up.request_as(&local, "GET", "/api/view", &[], "").0, 200);
+    assert_eq!(up.view("rx60")["mode"], "t1", "the mode did not change");
     // A body beyond the pendant's 64 KiB is not read at all (here an e-stop press with padding).
     let big = format!(r#"{{"pressed": true, "pad": "{}"}}"#, "x".repeat(100_000));
     let (st, r) = up.post("/api/estop", &big);

@@ -2,6 +2,10 @@
 //! slow motion in T1, so supervision, interpolation, the T1 TCP limiter with its Jacobian
 //! and FK all run every cycle), idle and with both cores loaded. Prints wake-up jitter and
 //! per-cycle compute time. `ZENARM_LOOP_SECONDS` sets the length of each run (default 60).
+//!
+//! Not criterion: what is measured is the lateness of each wake-up against a fixed grid of
+//! deadlines and its tail (p99.9, max) over a minute, not the mean time of back-to-back
+//! iterations that criterion reports; the loop records its own preallocated histograms.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // bench code
 

@@ -7,6 +7,9 @@
 //! 5. write drives (cyclic velocity).
 //!
 //! Nothing in `step` allocates, blocks or reads a clock.
+//!
+//! Over 500 lines: the control cycle's steps and the commands that change its state share
+//! the controller's fields; the drives, safety, motion, feed and group are modules of their own.
 
 use std::collections::VecDeque;
 
@@ -108,7 +111,8 @@ pub struct Controller<D: Drive> {
     group: GroupState,
     mode: Mode,
     inputs: SafetyInputs,
-    inputs_ns: u64,
+    /// When the safety inputs were last reported; `None` before the first report (silent).
+    inputs_ns: Option<u64>,
     motion: Motion,
     stop: Option<ActiveStop>,
     latched: Option<StopCause>,
@@ -180,7 +184,7 @@ impl<D: Drive> Controller<D> {
             group: GroupState::Disabled,
             mode: Mode::T1,
             inputs: SafetyInputs::default(),
-            inputs_ns: 0,
+            inputs_ns: None,
             motion: Motion::Hold,
             stop: None,
             latched: None,
@@ -259,7 +263,7 @@ impl<D: Drive> Controller<D> {
     /// Reports the safety inputs (the safety I/O's cyclic message; also its heartbeat).
     pub fn set_safety_inputs(&mut self, inputs: SafetyInputs, now_ns: u64) {
         self.inputs = inputs;
-        self.inputs_ns = now_ns;
+        self.inputs_ns = Some(now_ns);
     }
 
     /// Powers the drives on (starting the power-on sequence) or off.
@@ -347,7 +351,7 @@ impl<D: Drive> Controller<D> {
     /// Targets must lie within the soft limits.
     pub fn move_joints(&mut self, target: &[f64], speed_fraction: f64, now_ns: u64) -> Result<(), CommandError> {
         let t = self.check_joints(target, true)?;
-        if !(speed_fraction >= crate::motion::MIN_SPEED_FRACTION && speed_fraction <= 1.0) {
+        if !(crate::motion::MIN_SPEED_FRACTION..=1.0).contains(&speed_fraction) {
             return Err(CommandError::BadFraction { what: "speed fraction", value: speed_fraction });
         }
         self.check_can_move("move joints")?;
@@ -362,7 +366,7 @@ impl<D: Drive> Controller<D> {
         let model = &self.model;
         let tcp = |q: &[f64; AXES]| model.fk_tcp(q).map(|p| p.translation.vector).unwrap_or_default();
         let m = JointMove::plan_capped(self.q, t, v, self.amax, now_ns, cap, tcp);
-        if !(m.duration() <= crate::motion::MAX_MOTION_S) {
+        if !(0.0..=crate::motion::MAX_MOTION_S).contains(&m.duration()) {
             return Err(CommandError::TooLong { seconds: m.duration(), max: crate::motion::MAX_MOTION_S });
         }
         self.motion = Motion::Joint(m);
@@ -462,7 +466,7 @@ impl<D: Drive> Controller<D> {
             return Err(self.refuse("mode", ": stop the robot first"));
         }
         if mode == Mode::Auto {
-            if now_ns.saturating_sub(self.inputs_ns) > self.io_timeout_ns() {
+            if self.io_silent(now_ns) {
                 return Err(CommandError::ModeRefused { mode: "AUTO", reason: "the safety inputs are silent" });
             }
             if !self.inputs.door_closed {
@@ -482,8 +486,13 @@ impl<D: Drive> Controller<D> {
         (self.cfg.safety_io_timeout_ms * 1e6) as u64
     }
 
+    /// The safety inputs were never reported, or not within their timeout.
+    fn io_silent(&self, now_ns: u64) -> bool {
+        self.inputs_ns.is_none_or(|t| now_ns.saturating_sub(t) > self.io_timeout_ns())
+    }
+
     fn input_cause(&self, now_ns: u64) -> Option<StopCause> {
-        if now_ns.saturating_sub(self.inputs_ns) > self.io_timeout_ns() {
+        if self.io_silent(now_ns) {
             return Some(StopCause::SafetyIoSilent);
         }
         input_cause(&self.inputs, self.mode)
@@ -842,7 +851,7 @@ impl<D: Drive> Controller<D> {
             tcp_speed_m_s: self.tcp_speed,
             stopping: self.stop.map(|s| s.cause),
             latched: self.latched,
-            io_silent: self.now_ns.saturating_sub(self.inputs_ns) > self.io_timeout_ns(),
+            io_silent: self.io_silent(self.now_ns),
         }
     }
 }

@@ -352,17 +352,11 @@ fn comments_line_numbers_tape_markers_and_the_program_end() {
     assert_eq!(p.blocks[1].line, 3);
 }
 
-/// A small deterministic generator (xorshift64*).
-struct Rng(u64);
+/// The seeded generator of the fuzz (fastrand, the workspace's one).
+struct Rng(fastrand::Rng);
 impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
     fn below(&mut self, n: usize) -> usize {
-        (self.next() % n as u64) as usize
+        self.0.usize(0..n.max(1))
     }
 }
 
@@ -382,7 +376,7 @@ const ALPHABET: &[u8] = b"GXYZABCIJKHQFMNPSEDTW_=.-+0123456789 ();%\n\t#eR";
 
 #[test]
 fn a_million_random_and_mutated_programs_never_panic_and_every_error_is_positioned() {
-    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    let mut rng = Rng(fastrand::Rng::with_seed(0x9E37_79B9_7F4A_7C15));
     let (mut ok, mut failed) = (0u64, 0u64);
     let n = 1_000_000;
     for i in 0..n {
@@ -456,7 +450,7 @@ fn a_million_random_and_mutated_programs_never_panic_and_every_error_is_position
             for _ in 0..rng.below(24) {
                 s.push_str(WORDS[rng.below(WORDS.len())]);
                 if rng.below(3) > 0 {
-                    let v = (rng.next() % 20001) as f64 / 10.0 - 1000.0;
+                    let v = rng.below(20001) as f64 / 10.0 - 1000.0;
                     s.push_str(&format!("{v}"));
                 }
                 s.push(' ');

@@ -1,10 +1,16 @@
 //! Closed-form IK benchmark: zenarm's analytic solver against rs-opw-kinematics on the
 //! same 10 000 RX60 poses, in one run; first checks that both find the same solutions.
+//!
+//! Criterion measures each solver over the whole set; afterwards an interleaved summary
+//! (rounds alternating between the two, so machine noise hits both alike) prints the
+//! median per pose and the ratio. `docs/performance.md` records the output.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // bench code
 
 use std::hint::black_box;
 use std::time::Instant;
+
+use criterion::Criterion;
 
 use rs_opw_kinematics::glam::{DQuat, DVec3};
 use rs_opw_kinematics::kinematic_traits::{Kinematics, Pose as OpwPose};
@@ -22,6 +28,24 @@ fn opw_pose(p: &Pose) -> OpwPose {
     let iso = to_isometry(p);
     let (t, q) = (iso.translation.vector, iso.rotation);
     OpwPose::from_parts(DVec3::new(t.x, t.y, t.z), DQuat::from_xyzw(q.i, q.j, q.k, q.w))
+}
+
+/// Criterion: each solver over the whole set of poses.
+fn criterion_ik(targets: &[Pose], qs: &[[f64; 6]], opw_targets: &[OpwPose]) {
+    let ours = AnalyticSolver::new(presets::rx60()).unwrap();
+    let opw = opw_rx60();
+    let o = IkOptions::default();
+    let mut c = Criterion::default().configure_from_args();
+    let mut g = c.benchmark_group(format!("ik_rx60_{N}_poses"));
+    g.sample_size(20);
+    g.bench_function("zenarm analytic", |b| {
+        b.iter(|| targets.iter().zip(qs).map(|(t, q)| ours.solve(black_box(t), q, &o).solutions.len()).sum::<usize>())
+    });
+    g.bench_function("rs-opw-kinematics", |b| {
+        b.iter(|| opw_targets.iter().map(|t| opw.inverse(black_box(t)).len()).sum::<usize>())
+    });
+    g.finish();
+    c.final_summary();
 }
 
 fn main() {
@@ -50,6 +74,8 @@ fn main() {
     println!(
         "agreement over {N} poses: zenarm {ours_total} solutions, rs-opw-kinematics {theirs_total}; rs-opw solutions not found by zenarm: {missing}"
     );
+
+    criterion_ik(&targets, &qs, &opw_targets);
 
     let rounds = 31;
     let (mut ta, mut tb) = (Vec::new(), Vec::new());

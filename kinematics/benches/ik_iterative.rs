@@ -1,12 +1,17 @@
 //! Iterative IK benchmark: zenarm's damped-least-squares solver against the `k` crate's
 //! JacobianIkSolver on the same RX60 poses in one run — from random seeds, and seeded from
 //! the previous pose of a path — plus the 6 × 6 damped solve in nalgebra against faer.
+//!
+//! Criterion measures both solvers along the path and both libraries' 6 × 6 solve; the
+//! tables after it give what criterion does not: each solver's success rate, median and
+//! p99 per solve, from random seeds and along the path. `docs/performance.md` records them.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // bench code
 
 use std::hint::black_box;
 use std::time::Instant;
 
+use criterion::Criterion;
 use k::InverseKinematicsSolver;
 use nalgebra::{Cholesky, Matrix6, Vector6};
 use zenarm_kinematics::ik::{IkOptions, IkSolver, IkStatus, iterative::IterativeSolver};
@@ -55,6 +60,68 @@ impl Stats {
     }
 }
 
+/// The damped 6×6 system of one step: (J Jᵀ + λ²I) and an error.
+fn damped_system(m: &zenarm_kinematics::RobotModel, q: &[f64; 6]) -> (Matrix6<f64>, Vector6<f64>) {
+    let j = m.jacobian_geometric(q).unwrap();
+    (&j * j.transpose() + Matrix6::identity() * 1e-6, Vector6::new(0.01, -0.02, 0.005, 0.001, 0.002, -0.003))
+}
+
+/// Criterion: both solvers along the path (each pose seeded with the path's previous
+/// configuration), and the 6×6 damped solve in nalgebra and in faer.
+fn criterion_part(
+    ours: &IterativeSolver,
+    kchain: &k::SerialChain<f64>,
+    ksolver: &k::JacobianIkSolver<f64>,
+    path: &[[f64; 6]],
+    o: &IkOptions,
+) {
+    let m = presets::rx60();
+    let steps: Vec<(Pose, k::Isometry3<f64>, [f64; 6])> = path
+        .windows(2)
+        .take(1000)
+        .map(|w| {
+            let t = m.fk(&w[1]).unwrap();
+            let kt = k_pose(&t);
+            (t, kt, w[0])
+        })
+        .collect();
+    let mut c = Criterion::default().configure_from_args();
+    let mut g = c.benchmark_group(format!("iterative_ik_path_{}_poses", steps.len()));
+    g.sample_size(10);
+    g.bench_function("zenarm jacobian", |b| {
+        b.iter(|| steps.iter().filter(|(t, _, q0)| ours.solve(black_box(t), q0, o).status == IkStatus::Exact).count())
+    });
+    g.bench_function("k JacobianIkSolver", |b| {
+        b.iter(|| {
+            steps
+                .iter()
+                .filter(|(_, kt, q0)| {
+                    kchain.set_joint_positions_clamped(q0);
+                    ksolver.solve(kchain, black_box(kt)).is_ok()
+                })
+                .count()
+        })
+    });
+    g.finish();
+    let (a6, e) = damped_system(&m, &path[1]);
+    let fa = faer::Mat::<f64>::from_fn(6, 6, |r, c| a6[(r, c)]);
+    let mut g = c.benchmark_group("damped_6x6_cholesky_solve");
+    g.bench_function("nalgebra", |b| {
+        b.iter(|| Cholesky::new(black_box(a6)).map(|c| c.solve(&black_box(e))).unwrap()[0])
+    });
+    g.bench_function("faer", |b| {
+        b.iter(|| {
+            use faer::linalg::solvers::Solve;
+            let llt = black_box(&fa).llt(faer::Side::Lower).unwrap();
+            let mut rhs = faer::Mat::<f64>::from_fn(6, 1, |r, _| e[r]);
+            llt.solve_in_place(&mut rhs);
+            rhs[(0, 0)]
+        })
+    });
+    g.finish();
+    c.final_summary();
+}
+
 fn main() {
     let m = presets::rx60();
     let ours = IterativeSolver::new(m.clone());
@@ -98,14 +165,10 @@ fn main() {
     // 2. A path: each pose a small step from the previous, seeded with the previous answer.
     let mut q = truth[0];
     let mut path = Vec::with_capacity(N);
-    let mut s: u64 = 99;
+    let mut rng = fastrand::Rng::with_seed(99);
     for _ in 0..N {
         for (v, j) in q.iter_mut().zip(m.joints()) {
-            s ^= s >> 12;
-            s ^= s << 25;
-            s ^= s >> 27;
-            let u = (s.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64;
-            *v = (*v + (u - 0.5) * 0.004).clamp(j.limits.min + 0.01, j.limits.max - 0.01);
+            *v = (*v + (rng.f64() - 0.5) * 0.004).clamp(j.limits.min + 0.01, j.limits.max - 0.01);
         }
         path.push(q);
     }
@@ -139,10 +202,10 @@ fn main() {
     println!("{}", a.row());
     println!("{}", b.row());
 
+    criterion_part(&ours, &kchain, &ksolver, &path, &o);
+
     // 3. The damped 6×6 solve (J Jᵀ + λ²I) y = e: nalgebra against faer.
-    let j = m.jacobian_geometric(&truth[1]).unwrap();
-    let a6: Matrix6<f64> = &j * j.transpose() + Matrix6::identity() * 1e-6;
-    let e = Vector6::new(0.01, -0.02, 0.005, 0.001, 0.002, -0.003);
+    let (a6, e) = damped_system(&m, &truth[1]);
     let fa = faer::Mat::<f64>::from_fn(6, 6, |r, c| a6[(r, c)]);
     let rounds = 51;
     let reps = 20_000;

@@ -10,6 +10,9 @@
 //! follows the corrected one and the tests check the corrected entry:
 //! eq. 1.15 (R_y), 1.23 (r12), 1.32 (r21), 1.37/1.38 (ZYZ β < 0 branch),
 //! 1.59 (quaternion → matrix), 1.60/1.61 (matrix → quaternion), 1.55/1.56 (singular cases).
+//!
+//! Over 500 lines: one section per representation of the thesis's 1.1, each with both
+//! directions, so the equations read in the thesis's order.
 
 use nalgebra::{Matrix3, Rotation3, Unit, UnitQuaternion, Vector3};
 

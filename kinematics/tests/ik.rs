@@ -13,14 +13,14 @@ use zenarm_kinematics::model::presets::{self, Convention};
 use zenarm_kinematics::rotation::wrap_angle;
 use zenarm_kinematics::transform::{Pose, pose_distance};
 
-/// xorshift64* in [0, 1).
-struct Rng(u64);
+/// Seeded uniform joints (fastrand, the workspace's one seeded generator).
+struct Rng(fastrand::Rng);
 impl Rng {
+    fn new(seed: u64) -> Self {
+        Self(fastrand::Rng::with_seed(seed))
+    }
     fn next(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+        self.0.f64()
     }
     fn joints(&mut self, m: &RobotModel) -> [f64; 6] {
         let mut q = [0.0; 6];
@@ -39,7 +39,7 @@ fn check_random_poses(model: RobotModel, n: usize, seed: u64) {
     let name = model.name().to_string();
     let solver = AnalyticSolver::new(model).unwrap();
     let m = solver.model().clone();
-    let mut rng = Rng(seed);
+    let mut rng = Rng::new(seed);
     let (mut worst_p, mut worst_r) = (0.0f64, 0.0f64);
     let mut ill_conditioned = 0;
     for _ in 0..n {
@@ -103,7 +103,7 @@ fn every_model_form_solves_alike() {
 fn configurations_match_the_generic_classification() {
     let solver = AnalyticSolver::new(presets::rx60()).unwrap();
     let m = solver.model().clone();
-    let mut rng = Rng(17);
+    let mut rng = Rng::new(17);
     for _ in 0..2_000 {
         let q = rng.joints(&m);
         let r = solver.solve(&m.fk(&q).unwrap(), &q, &IkOptions::default());

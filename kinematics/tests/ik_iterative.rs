@@ -8,13 +8,14 @@ use zenarm_kinematics::model::RobotModel;
 use zenarm_kinematics::model::presets;
 use zenarm_kinematics::transform::{Pose, pose_distance};
 
-struct Rng(u64);
+/// Seeded uniform joints (fastrand, the workspace's one seeded generator).
+struct Rng(fastrand::Rng);
 impl Rng {
+    fn new(seed: u64) -> Self {
+        Self(fastrand::Rng::with_seed(seed))
+    }
     fn next(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+        self.0.f64()
     }
     fn joints(&mut self, m: &RobotModel) -> Vec<f64> {
         m.joints().iter().map(|j| j.limits.min + self.next() * j.limits.span()).collect()
@@ -29,7 +30,7 @@ fn opts() -> IkOptions {
 fn converges_from_nearby_seeds_and_respects_limits() {
     let s = IterativeSolver::new(presets::rx60());
     let m = s.model().clone();
-    let mut rng = Rng(5);
+    let mut rng = Rng::new(5);
     for _ in 0..500 {
         let q = rng.joints(&m);
         let seed: Vec<f64> = q.iter().map(|v| v + (rng.next() - 0.5) * 0.02).collect();
@@ -48,7 +49,7 @@ fn converges_from_nearby_seeds_and_respects_limits() {
 fn converges_from_random_seeds_with_restarts() {
     let s = IterativeSolver::new(presets::puma560());
     let m = s.model().clone();
-    let mut rng = Rng(9);
+    let mut rng = Rng::new(9);
     let mut ok = 0;
     for k in 0..300 {
         let q = rng.joints(&m);
@@ -74,7 +75,7 @@ fn solves_a_chain_without_a_spherical_wrist() {
     </robot>"#;
     let m = RobotModel::from_urdf_str(urdf, None).unwrap();
     let s = IterativeSolver::new(m.clone());
-    let mut rng = Rng(21);
+    let mut rng = Rng::new(21);
     for _ in 0..50 {
         let q = rng.joints(&m);
         let target = m.fk(&q).unwrap();

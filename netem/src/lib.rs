@@ -8,6 +8,9 @@
 //! TCP queue stops reading (back-pressure, as a real link's window), a full UDP queue drops.
 //! Timing runs on plain threads with `std::thread::sleep`, precise to tens of µs — the LAN
 //! scenario's 0.2 ms needs better than tokio's 1 ms timer.
+//!
+//! Over 500 lines: the TCP and UDP forwarders share the impairment model and its queue, and
+//! a third of the file is their tests.
 
 use std::collections::BinaryHeap;
 use std::io::{Read, Write};
@@ -115,22 +118,14 @@ impl Impairment {
     }
 }
 
-/// SplitMix64: a small, well-known generator, enough for impairment decisions.
+/// The impairment decisions' generator: seeded fastrand (the workspace's one).
 #[derive(Debug, Clone)]
-struct Rng(u64);
+struct Rng(fastrand::Rng);
 
 impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
     /// Uniform in [0, 1).
     fn unit(&mut self) -> f64 {
-        (self.next() >> 11) as f64 / (1u64 << 53) as f64
+        self.0.f64()
     }
 }
 
@@ -152,7 +147,14 @@ enum Fate {
 impl Shaper {
     fn new(imp: Impairment, start: Instant, dir: u64) -> Self {
         let seed = imp.seed ^ dir.wrapping_mul(0xA24B_AED4_963E_E407);
-        Self { imp, rng: Rng(seed), start, burst_left: 0, last_release: start, bw_free: start }
+        Self {
+            imp,
+            rng: Rng(fastrand::Rng::with_seed(seed)),
+            start,
+            burst_left: 0,
+            last_release: start,
+            bw_free: start,
+        }
     }
 
     fn lost(&mut self) -> bool {

@@ -1,10 +1,16 @@
 //! Kinematics over zenoh, in one run on loopback (two sessions, TCP): a raw get/reply of
 //! a 48-byte payload against an IK request through the kinematics node (overhead ratio at
 //! p50), and batch IK throughput (solutions per second).
+//!
+//! Criterion measures a raw get/reply and an IK request side by side; the table after it
+//! gives the interleaved p50 and p99 of each (a latency's tail, which criterion does not
+//! report) and the batch throughput. `docs/performance.md` records them.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // bench code
 
 use std::time::{Duration, Instant};
+
+use criterion::Criterion;
 
 use zenarm_kinematics::model::presets;
 use zenarm_nodes::kinematics_node::{self, SolverKind};
@@ -28,8 +34,44 @@ async fn round_trip(client: &zenoh::Session, key: &str, payload: &[u8]) -> f64 {
     t0.elapsed().as_secs_f64() * 1e6
 }
 
-#[tokio::main(flavor = "multi_thread", worker_threads = 2)]
-async fn main() {
+fn main() {
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
+    rt.block_on(run(&rt));
+}
+
+/// Criterion: `n` round trips of each request, timed as one.
+fn criterion_part(rt: &tokio::runtime::Runtime, client: &zenoh::Session, ik_key: &str, req: &[u8]) {
+    let mut c = Criterion::default().configure_from_args();
+    let mut g = c.benchmark_group("zenoh_round_trip_loopback");
+    g.sample_size(30);
+    for (name, key, payload) in
+        [("raw get-reply 48 B", "bench/raw", &[1u8; 48][..]), ("IK through the node", ik_key, req)]
+    {
+        g.bench_function(name, |b| {
+            b.iter_custom(|iters| {
+                // Criterion's loop is synchronous: each sample runs on a thread of its own
+                // that blocks on the runtime the sessions live in.
+                std::thread::scope(|s| {
+                    s.spawn(|| {
+                        rt.block_on(async {
+                            let t0 = Instant::now();
+                            for _ in 0..iters {
+                                round_trip(client, key, payload).await;
+                            }
+                            t0.elapsed()
+                        })
+                    })
+                    .join()
+                    .unwrap()
+                })
+            })
+        });
+    }
+    g.finish();
+    c.final_summary();
+}
+
+async fn run(rt: &tokio::runtime::Runtime) {
     let port = free_loopback_port().unwrap();
     let ep = format!("tcp/127.0.0.1:{port}");
     let node =
@@ -61,6 +103,7 @@ async fn main() {
     })
     .unwrap();
     let ik_key = kin("rx60", "analytic", KinService::Ik);
+    tokio::task::block_in_place(|| criterion_part(rt, &client, &ik_key, &req));
     let (mut a, mut b) = (Vec::with_capacity(N), Vec::with_capacity(N));
     for _ in 0..200 {
         round_trip(&client, "bench/raw", &[1u8; 48]).await;

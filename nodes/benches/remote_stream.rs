@@ -1,6 +1,9 @@
 //! 60 s of Cartesian set-points at 1 kHz through remote IK: six 10-second straight lines
 //! streamed by the controller node through the kinematics node (batches ahead of the
 //! loop), counting the control cycles that found no set-point ("starved").
+//!
+//! Not criterion: a soak at the control rate counting starved cycles, not a timing of
+//! repeated iterations.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // bench code
 

@@ -114,6 +114,17 @@ fn check_joints(model: &RobotModel, q: &[f64], field: &str) -> Result<(), Decode
     Ok(())
 }
 
+/// Options that depend on the model: one weight per joint, if any.
+fn check_options(model: &RobotModel, o: &IkOptionsMsg) -> Result<(), DecodeError> {
+    match &o.weights {
+        Some(w) if w.len() != model.dof() => Err(DecodeError::Invalid {
+            field: "options.weights".into(),
+            message: format!("needs {} values, got {}", model.dof(), w.len()),
+        }),
+        _ => Ok(()),
+    }
+}
+
 /// Answers one FK request.
 pub fn handle_fk(solver: &dyn IkSolver, bytes: &[u8]) -> Result<FkReply, DecodeError> {
     let r: FkRequest = decode(bytes)?;
@@ -165,6 +176,7 @@ pub fn handle_ik_batch_within(
 ) -> Result<IkBatchReply, DecodeError> {
     let r: IkBatchRequest = decode(bytes)?;
     check_joints(solver.model(), &r.seed, "seed")?;
+    check_options(solver.model(), &r.options)?;
     let targets = r
         .poses
         .iter()

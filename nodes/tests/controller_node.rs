@@ -23,7 +23,7 @@ async fn start() -> Rig {
     let stop = spawn_controller(&node, None);
     let client = client_of(&ep).await;
     let (state, _) = watch_state(&client).await;
-    wait(&state, 5.0, |_| true).await;
+    wait_msg(&state, 5.0, |m| !m.safety.io_silent).await;
     Rig { client, state, stop }
 }
 

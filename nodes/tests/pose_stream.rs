@@ -35,7 +35,7 @@ async fn a_streamed_circle_is_followed_and_bad_streams_stop_in_a_controlled_way(
     let client = client_of(&ep).await;
     let other = client_of(&ep).await;
     let (st, history) = watch_state(&client).await;
-    wait(&st, 5.0, |_| true).await;
+    wait_msg(&st, 5.0, |m| !m.safety.io_silent).await;
     let ctl = acquire(&client, "streamer").await.unwrap();
     let s0 = power_and_home(&ctl, &st).await;
     let m = presets::rx60();
@@ -148,7 +148,7 @@ async fn a_stop_is_not_followed_by_motion_from_poses_solved_after_it() {
     });
     let client = client_of(&ep).await;
     let (st, history) = watch_state(&client).await;
-    wait(&st, 5.0, |_| true).await;
+    wait_msg(&st, 5.0, |m| !m.safety.io_silent).await;
     let ctl = acquire(&client, "streamer").await.unwrap();
     let s0 = power_and_home(&ctl, &st).await;
     let r = command(&ctl, Command::SelectSolver { solver: "slow".into() }).await;

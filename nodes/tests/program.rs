@@ -50,7 +50,7 @@ async fn rig() -> Rig {
             }
         }
     });
-    wait(&st, 5.0, |_| true).await;
+    wait_msg(&st, 5.0, |m| !m.safety.io_silent).await;
     let control = acquire(&client, "programmer").await.unwrap();
     power_and_home(&control, &st).await;
     let r = command(&control, Command::Mode { mode: ModeMsg::Auto }).await;

@@ -9,7 +9,9 @@ mod common;
 
 use std::time::Duration;
 
-use common::{acquire, client_of, command, joints, listening_session, spawn_controller, spawn_kin, wait, watch_state};
+use common::{
+    acquire, client_of, command, joints, listening_session, spawn_controller, spawn_kin, wait, wait_msg, watch_state,
+};
 use zenarm_kinematics::model::presets;
 use zenarm_wire::msg::*;
 
@@ -20,7 +22,7 @@ async fn linear_moves_through_the_remote_node_and_a_lost_node_stops_the_robot() 
     let kin = spawn_kin(&node);
     let client = client_of(&ep).await;
     let (st, history) = watch_state(&client).await;
-    wait(&st, 5.0, |_| true).await;
+    wait_msg(&st, 5.0, |m| !m.safety.io_silent).await;
     let ctl = acquire(&client, "t").await.unwrap();
     assert!(command(&ctl, Command::Power { on: true }).await.ok);
     wait(&st, 3.0, |s| s["group"] == "standby").await;
@@ -58,8 +60,14 @@ async fn linear_moves_through_the_remote_node_and_a_lost_node_stops_the_robot() 
     assert!(r.ok, "{r:?}");
     wait(&st, 2.0, |s| s["group"] == "moving").await;
     tokio::time::sleep(Duration::from_millis(500)).await;
+    let killed = std::time::Instant::now();
     let _ = kin.send(true);
     wait(&st, 3.0, |s| s["latched"]["cause"] == "ik-pipeline-watchdog").await;
+    // docs/protocol.md: the stop begins after the look-ahead (200 ms) and the core's IK
+    // watchdog (100 ms), seen here at the next state message (measured ~390 ms; bound 600).
+    let began = killed.elapsed();
+    eprintln!("the kinematics node died; the stop began {} ms later", began.as_millis());
+    assert!(began < Duration::from_millis(600), "the stop began {began:?} after the node died");
     let s2 = wait(&st, 3.0, |s| s["velocities"].as_array().unwrap().iter().all(|v| v.as_f64().unwrap() == 0.0)).await;
     assert_eq!(s2["group"], "error-stop");
     // No joint jump: between state samples (10 ms) no joint moved more than its speed allows.

@@ -97,7 +97,7 @@ async fn every_role_may_do_what_the_table_says_and_nothing_else() {
     // The operator drives: lease, power on, FK through the router.
     let operator = zenoh::open(client_config("operator", port)).await.unwrap();
     let (st, _) = watch_state(&operator).await;
-    wait(&st, 5.0, |_| true).await;
+    wait_msg(&st, 5.0, |m| !m.safety.io_silent).await;
     let mut fk = None;
     for _ in 0..20 {
         fk = fk_from(&operator).await;

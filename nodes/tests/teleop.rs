@@ -49,7 +49,7 @@ async fn twists_jog_the_arm_and_silence_or_the_enabling_device_stop_it() {
     let client = client_of(&ep).await;
     let other = client_of(&ep).await;
     let (st, _) = watch_state(&client).await;
-    wait(&st, 5.0, |_| true).await;
+    wait_msg(&st, 5.0, |m| !m.safety.io_silent).await;
     let ctl = std::sync::Arc::new(acquire(&client, "jogger").await.unwrap());
     let s0 = power_and_home(&ctl, &st).await;
     let p0 = tcp(&s0);

@@ -11,6 +11,9 @@
 //!    controller's look-ahead buffer is bounded by construction).
 //!
 //! Every loop here is bounded in count and time, and every address is loopback.
+//!
+//! Over 500 lines: the scenarios (LAN, WLAN, outage, flapping, legacy) share one harness and
+//! one set of assertions; the table of each is a few lines.
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};

@@ -6,16 +6,11 @@ use rs_opw_kinematics::kinematics_impl::OPWKinematics;
 use rs_opw_kinematics::parameters::opw_kinematics::Parameters;
 use zenarm_kinematics::model::presets;
 
-/// `n` deterministic RX60 configurations, uniform within the joint ranges (xorshift64*).
+/// `n` deterministic RX60 configurations, uniform within the joint ranges (seeded fastrand).
 pub fn configurations(n: usize, seed: u64) -> Vec<[f64; 6]> {
     let m = presets::rx60();
-    let mut s = seed;
-    let mut next = move || {
-        s ^= s >> 12;
-        s ^= s << 25;
-        s ^= s >> 27;
-        (s.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut rng = fastrand::Rng::with_seed(seed);
+    let mut next = move || rng.f64();
     (0..n)
         .map(|_| {
             let mut q = [0.0; 6];

@@ -63,14 +63,6 @@ fn pose_error(target: &Pose, now: &Pose) -> (Vector6<f64>, f64, f64) {
     (Vector6::new(dp.x, dp.y, dp.z, dw.x, dw.y, dw.z), dp.norm(), aa.angle.abs())
 }
 
-/// xorshift64*: uniform in [0, 1).
-fn next_unit(s: &mut u64) -> f64 {
-    *s ^= *s >> 12;
-    *s ^= *s << 25;
-    *s ^= *s >> 27;
-    (s.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
-}
-
 struct Attempt {
     q: Vec<f64>,
     pos: f64,
@@ -155,7 +147,8 @@ impl IkSolver for IterativeSolver {
         let n = self.model.dof();
         let mut j = Matrix6xX::zeros(n);
         let mut iterations = 0;
-        let mut rng = o.seed.max(1);
+        // Restarts from seeded uniform joints: the result is a function of `o.seed`.
+        let mut rng = fastrand::Rng::with_seed(o.seed);
         let mut best: Option<Attempt> = None;
         let mut q = current.to_vec();
         loop {
@@ -169,7 +162,7 @@ impl IkSolver for IterativeSolver {
             }
             for (v, jt) in q.iter_mut().zip(self.model.joints()) {
                 let (lo, hi) = (jt.limits.min.max(-std::f64::consts::TAU), jt.limits.max.min(std::f64::consts::TAU));
-                *v = lo + next_unit(&mut rng) * (hi - lo);
+                *v = lo + rng.f64() * (hi - lo);
             }
         }
         let Some(b) = best else { return IkResult::invalid(self.name(), "no attempt was made") };

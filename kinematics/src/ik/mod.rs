@@ -295,7 +295,8 @@ pub(crate) fn choose(
     current_config: Option<Configuration>,
     o: &IkOptions,
 ) -> Result<usize, Rejection> {
-    let w = |i: usize| o.weights.as_ref().map_or(1.0, |w| w[i]);
+    // A weight not given (a list shorter than the chain) counts 1.
+    let w = |i: usize| o.weights.as_ref().and_then(|w| w.get(i).copied()).unwrap_or(1.0);
     let mut best: Option<(usize, f64)> = None;
     let mut any_in_limits = false;
     for (k, s) in solutions.iter().enumerate() {

@@ -2,6 +2,9 @@
 //! the streams, and the state publication. Commands for the core go to the control thread
 //! in the order they came; what takes longer than a cycle (planning a line or a program,
 //! waiting for the core's answer) runs in a task of its own, so the dispatcher never waits.
+//!
+//! Over 500 lines because it is one dispatcher: each verb's few lines beside the others, so a
+//! newcomer adds a verb in one place (the planners and checks it calls live in their own modules).
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, mpsc};
@@ -428,6 +431,18 @@ impl Node {
         };
         if let Err(r) = linear::startable(snap.homed, snap.group) {
             return r;
+        }
+        // In T1 the interpolation holds the TCP under the limit: a faster line would lag
+        // behind its own path. Refused, with the speed that runs.
+        let t1_cap = 0.96 * self.cfg.t1_tcp_speed_mm_s;
+        if snap.mode == Mode::T1 && speed_mm_s > t1_cap {
+            return CommandReply::err(
+                ReplyCode::InvalidValue,
+                format!(
+                    "in T1 a line runs at most {t1_cap:.0} mm/s (96 % of the T1 limit of {:.0} mm/s); switch to AUTO for faster lines",
+                    self.cfg.t1_tcp_speed_mm_s
+                ),
+            );
         }
         let Ok(start) = self.model.fk(&snap.joints) else {
             return CommandReply::err(ReplyCode::Refused, "the current joints have no forward kinematics");

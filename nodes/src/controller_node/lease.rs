@@ -12,6 +12,8 @@
 //!   the control thread ([`Deadline`]), which checks it every cycle and makes the stop
 //!   `lease-expired` the cycle it passes; a heartbeat that arrives after that is refused;
 //! - releasing, expiry and a hand-over are the only ways control changes.
+//!
+//! Over 500 lines: the type is ~400, the rest its unit tests (every rule of the lease beside it).
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -168,12 +170,15 @@ struct Ticket {
     until_ns: u64,
 }
 
+/// The source of the lease's random bytes (the OS's generator; a seeded one in tests).
+pub type RandomSource = Box<dyn FnMut(&mut [u8]) + Send>;
+
 /// The control lease of one robot.
 pub struct Lease {
     holder: Option<Holder>,
     ticket: Option<Ticket>,
     deadline: Deadline,
-    random: Box<dyn FnMut(&mut [u8]) + Send>,
+    random: RandomSource,
 }
 
 /// Randomness from the operating system (the default).
@@ -205,7 +210,7 @@ impl Lease {
     }
 
     /// [`Lease::new`] with another source of randomness (tests).
-    pub fn with_random(deadline: Deadline, random: Box<dyn FnMut(&mut [u8]) + Send>) -> Self {
+    pub fn with_random(deadline: Deadline, random: RandomSource) -> Self {
         Self { holder: None, ticket: None, deadline, random }
     }
 

@@ -70,7 +70,7 @@ impl Line {
         let vp = if tc == 0.0 { a * ta } else { v };
         let total = 2.0 * ta + tc;
         // Bounded before anything of the line's size exists.
-        if !(total <= MAX_MOTION_S) {
+        if !(0.0..=MAX_MOTION_S).contains(&total) {
             return Err(LineError::TooLong(total));
         }
         let steps = ((total / dt).ceil() as usize).max(1);

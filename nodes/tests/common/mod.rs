@@ -172,10 +172,26 @@ pub fn json(m: &StateMsg) -> serde_json::Value {
 pub async fn wait(st: &StateRx, secs: f64, mut pred: impl FnMut(&serde_json::Value) -> bool) -> serde_json::Value {
     let end = Instant::now() + Duration::from_secs_f64(secs);
     loop {
-        if let Some(m) = st.borrow().clone() {
+        let latest = st.borrow().clone();
+        if let Some(m) = latest {
             let s = json(&m);
             if pred(&s) {
                 return s;
+            }
+        }
+        assert!(Instant::now() < end, "not reached: {:?}", st.borrow().as_ref().map(json));
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+}
+
+/// Waits until the whole state message satisfies `pred`.
+pub async fn wait_msg(st: &StateRx, secs: f64, mut pred: impl FnMut(&StateMsg) -> bool) -> StateMsg {
+    let end = Instant::now() + Duration::from_secs_f64(secs);
+    loop {
+        let latest = st.borrow().clone();
+        if let Some(m) = latest {
+            if pred(&m) {
+                return m;
             }
         }
         assert!(Instant::now() < end, "not reached: {:?}", st.borrow().as_ref().map(json));

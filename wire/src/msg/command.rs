@@ -14,7 +14,7 @@ use crate::keys::valid_name;
 use crate::limits::{MAX_SPEED_MM_S, MIN_SPEED_FRACTION, MIN_SPEED_MM_S};
 
 /// The operating mode a client asks for.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum ModeMsg {
     /// Manual reduced speed.
@@ -383,7 +383,7 @@ impl ReplyCode {
 /// `cmd/<verb>` reply: ok, or an error with a code and a message saying what to do.
 /// Command refusals are ordinary replies with `ok: false` (the kinematics services answer
 /// errors with zenoh error replies instead; `docs/protocol.md`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CommandReply {
     /// Version.

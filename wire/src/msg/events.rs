@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 use super::{message, v_default};
 
 /// `zenarm/<robot>/events`: a command the controller answered (for logs and recordings).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct EventMsg {
     /// Version.
@@ -23,7 +23,7 @@ pub struct EventMsg {
 
 /// `bridge/udp/status` publication: what the legacy UDP bridge has seen (about once a
 /// second and whenever a session begins or ends).
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct BridgeStatusMsg {
     /// Version.

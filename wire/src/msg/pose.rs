@@ -8,7 +8,7 @@ use crate::codec::DecodeError;
 use crate::limits::MAX_POSITION_M;
 
 /// A pose: position (m) and unit quaternion (w, x, y, z).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PoseMsg {
     /// Position (m).

@@ -9,7 +9,7 @@ use crate::codec::{DecodeError, check_name};
 use crate::limits::MAX_PROGRAM_BYTES;
 
 /// `cmd/program` request: check a G-code program, or check and run it (`docs/programs.md`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ProgramRequest {
     /// Version.
@@ -32,7 +32,7 @@ pub struct ProgramRequest {
 }
 
 /// A problem the check found, or a remark, with its place in the program.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ProblemMsg {
     /// Line (from 1).
@@ -46,7 +46,7 @@ pub struct ProblemMsg {
 }
 
 /// `cmd/program` reply.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ProgramReply {
     /// Version.
@@ -97,7 +97,7 @@ impl ProgramReply {
 }
 
 /// `zenarm/<robot>/program`: the running (or last) program, at the state rate.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ProgramStatusMsg {
     /// Version.
@@ -126,7 +126,7 @@ pub struct ProgramStatusMsg {
 }
 
 /// Where a program run is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum ProgramStateMsg {
     /// Moving along its path.

@@ -9,7 +9,7 @@ use super::{EnablingMsg, message, v_default};
 /// `safety_io_timeout_ms`, 100 ms by default): the controller times each from its arrival,
 /// and silence is the stop `safety-io-silent`. A payload that does not decode counts as
 /// unsafe (as if the emergency stop were pressed).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SafetyIoMsg {
     /// Version.
@@ -28,7 +28,7 @@ pub struct SafetyIoMsg {
 /// `io/sim` query to the simulated safety I/O (`zenarm up`, `zenarm safety-io`): change
 /// some of its inputs (fields not given keep their value). A real safety I/O has no
 /// such key: its inputs are switches.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SimIoRequest {
     /// Version.

@@ -11,7 +11,7 @@ use crate::limits::MAX_NAME_BYTES;
 pub const AXES: usize = 6;
 
 /// The group's state (PLCopen motion group, thesis 7.2).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum GroupStateMsg {
     /// Drives off.
@@ -29,7 +29,7 @@ pub enum GroupStateMsg {
 }
 
 /// An axis's state (PLCopen single axis).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum AxisStateMsg {
     /// Power stage off.
@@ -49,7 +49,7 @@ pub enum AxisStateMsg {
 }
 
 /// A holding brake.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum BrakeMsg {
     /// Holding.
@@ -63,7 +63,7 @@ pub enum BrakeMsg {
 }
 
 /// The enabling device (three-position switch).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum EnablingMsg {
     /// Not pressed.
@@ -75,7 +75,7 @@ pub enum EnablingMsg {
 }
 
 /// The safety inputs as the controller last saw them.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SafetyInputsMsg {
     /// An emergency stop is pressed.
@@ -89,7 +89,7 @@ pub struct SafetyInputsMsg {
 }
 
 /// A stop cause: its name, the joint or drive it concerns, its category and its words.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct StopMsg {
     /// The cause's name: `emergency-stop`, `enabling-released`, `enabling-panic`,
@@ -113,7 +113,7 @@ pub struct StopMsg {
 }
 
 /// One stop of the controller's log.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct StopEntry {
     /// When it began (controller time, ns).
@@ -123,7 +123,7 @@ pub struct StopEntry {
 }
 
 /// An input that forbids motion now, and what clears it.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct InterlockMsg {
     /// What it is ("cage door open").
@@ -133,7 +133,7 @@ pub struct InterlockMsg {
 }
 
 /// The safety state for people, in the controller's own words.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SafetyMsg {
     /// `ok` (motion allowed), `info` (nothing wrong, e.g. drives off), `stopping`,
@@ -148,7 +148,7 @@ pub struct SafetyMsg {
 }
 
 /// The controller's snapshot of one cycle.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerStateMsg {
     /// Time of the cycle (ns since the controller started).
@@ -186,7 +186,7 @@ pub struct ControllerStateMsg {
 }
 
 /// `state` publication: the controller's snapshot, who holds control, its stops.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct StateMsg {
     /// Version.
@@ -210,7 +210,7 @@ pub struct StateMsg {
 
 /// What the controller node dropped or refused since start: publications are never
 /// answered, so their refusals are counted here.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct InboxStats {
     /// Messages that did not decode (any key).
@@ -246,7 +246,7 @@ impl StateMsg {
 }
 
 /// Counters of the controller's remote-IK pipeline since start.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PipelineStats {
     /// Cartesian motions started.

@@ -13,7 +13,7 @@ fn check_lease(l: &str) -> Result<(), DecodeError> {
 }
 
 /// `stream/joints` publication: one joint set-point from the client holding control.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct JointSetpointMsg {
     /// Version.
@@ -34,7 +34,7 @@ fn check_joint_sp(m: &JointSetpointMsg) -> Result<(), DecodeError> {
 
 /// `stream/pose` publication: one Cartesian (flange) set-point from the client holding
 /// control; the controller solves it on the selected kinematics node.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PoseSetpointMsg {
     /// Version.
@@ -57,7 +57,7 @@ fn check_pose_sp(m: &PoseSetpointMsg) -> Result<(), DecodeError> {
 /// holder, for jogging and teleoperation (keyboard, 3-D mouse, gamepad, vision).
 /// Publish at 20 Hz or more while moving (a twist counts for 100 ms); a zero twist for
 /// 300 ms, or silence, ends the jog with a controlled stop.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TwistMsg {
     /// Version.
