@@ -46,6 +46,7 @@ fn readme_commands_run() {
                     | &"replay"
                     | &"recover"
                     | &"pendant"
+                    | &"safety-io"
             )
         ) || (args.first() == Some(&"run") && !args.contains(&"--offline"))
         {
@@ -54,7 +55,8 @@ fn readme_commands_run() {
             // `secure_deployment_runs_as_separate_processes` run them (`run` without
             // `--offline`: `programs_are_checked_offline_and_run_against_up`; recordings:
             // `recordings_are_read_by_an_independent_reader_survive_sigkill_and_replay`; the pendant:
-            // `clients/tests/pendant.rs`).
+            // `clients/tests/pendant.rs`; the safety I/O:
+            // `a_safety_io_process_is_the_heartbeat_and_its_death_stops_the_robot`).
             n += 1;
             continue;
         }
@@ -262,6 +264,67 @@ fn kinematics_node_process_answers_over_zenoh() {
     let _ = child.wait();
     assert_eq!(result.solver, "jacobian");
     assert_eq!(result.status, IkStatusMsg::Exact);
+}
+
+/// `zenarm controller --no-sim-safety-io` with `zenarm safety-io` as a process of its own:
+/// before it publishes, the inputs count as silent and power on is refused; with it the
+/// robot powers on; when it is killed the robot stops (`safety-io-silent`).
+#[test]
+fn a_safety_io_process_is_the_heartbeat_and_its_death_stops_the_robot() {
+    use std::time::Duration;
+    use zenarm_wire::msg::*;
+    let _turn = common::one_controller_at_a_time();
+    let port = zenarm_nodes::net::free_loopback_port().expect("port");
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let spawn = |args: &[&str]| {
+        Killed(
+            std::process::Command::new(env!("CARGO_BIN_EXE_zenarm"))
+                .args(args)
+                .stdout(std::process::Stdio::null())
+                .spawn()
+                .expect("spawn"),
+        )
+    };
+    let _controller = spawn(&["controller", "--no-sim-safety-io", "--no-realtime", "--listen", &endpoint]);
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().expect("runtime");
+    rt.block_on(async {
+        let cfg = zenarm_nodes::net::NetConfig::connect_to(endpoint.clone()).to_zenoh().expect("config");
+        let mut session = None;
+        for _ in 0..100 {
+            if let Ok(s) = zenoh::open(cfg.clone()).await {
+                session = Some(s);
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        let s = session.expect("connected to the controller");
+        let st = zenarm_client::StateWatch::new(&s, "rx60").await.expect("state");
+        let first = st.first(Duration::from_secs(10)).await.expect("a state message");
+        assert!(first.safety.io_silent, "no safety I/O runs yet: {:?}", first.safety);
+        let ctl = zenarm_client::Control::acquire(&s, "rx60", "test", 1000.0).await.expect("control");
+        let r = ctl.command(Command::Power { on: true }).await.expect("an answer");
+        assert!(
+            !r.ok && r.message.as_deref().unwrap_or("").contains("silent"),
+            "power on without safety inputs: {r:?}"
+        );
+
+        let mut io = spawn(&["safety-io", "--connect", &endpoint]);
+        st.wait_for(Duration::from_secs(10), |m| !m.safety.io_silent).await.expect("the safety I/O heard");
+        ctl.must(Command::Power { on: true }).await.expect("power on");
+        st.wait_for(Duration::from_secs(5), |m| m.state.group == GroupStateMsg::Standby).await.expect("standby");
+
+        let _ = io.0.kill();
+        let _ = io.0.wait();
+        let m = st
+            .wait_for(Duration::from_secs(3), |m| {
+                m.state.latched.as_ref().is_some_and(|l| l.cause == "safety-io-silent")
+            })
+            .await
+            .expect("the robot stopped for the silent safety inputs");
+        assert!(m.safety.io_silent, "{:?}", m.safety);
+        let r = ctl.command(Command::Reset).await.expect("an answer");
+        assert!(!r.ok, "a reset while the safety inputs are silent: {r:?}");
+    });
 }
 
 /// `zenarm up` as a process: the controller publishes state and both solvers answer.
