@@ -235,6 +235,6 @@ fn main() {
     println!("\nDamped 6×6 Cholesky solve, median of {rounds} rounds of {reps}");
     println!("| library | median ns | ratio to nalgebra |");
     println!("|---|---:|---:|");
-    println!("| nalgebra 0.33 (fixed-size Matrix6) | {n_med:.1} | 1.00 |");
+    println!("| nalgebra 0.35 (fixed-size Matrix6) | {n_med:.1} | 1.00 |");
     println!("| faer 0.24 (dynamic Mat) | {f_med:.1} | {:.2} |", f_med / n_med);
 }

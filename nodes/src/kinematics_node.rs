@@ -11,8 +11,10 @@
 //! [`ErrorReply`] saying what was wrong; it never stops the node.
 //!
 //! **Bounded work** (`docs/reliability.md`): every request is bounded by the wire before it
-//! is solved (poses per batch, the iterative time budget ≤ 50 ms); IK runs off the zenoh
-//! event loop on at most [`workers`] threads, first come first served, with at most
+//! is solved (poses per batch, the iterative time budget ≤ 50 ms). FK and a closed-form IK
+//! (a few microseconds, [`IkSolver::fixed_cost`]) are answered at once; iterative IK and
+//! every batch run off the zenoh event loop on at most [`workers`] threads, first come
+//! first served, with at most
 //! [`MAX_PENDING`] requests in hand (more are answered `busy` at once); a batch stops
 //! after [`MAX_BATCH_SOLVE_MS`] and answers the poses solved so far (`partial`). One
 //! client cannot hold the node: the longest a request waits is the pending ones' bounded
@@ -285,6 +287,15 @@ pub async fn run(
             }
             q = ik.recv_async() => {
                 let Ok(q) = q else { break };
+                if solver.fixed_cost() {
+                    // A closed form is a few microseconds: answered here, as FK is (a hop
+                    // to a worker thread cost more than the solve).
+                    match handle_ik(solver.as_ref(), &payload(&q)) {
+                        Ok(r) => reply_ok(&q, &r).await,
+                        Err(e) => reply_error(&q, &e).await,
+                    }
+                    continue;
+                }
                 let (s, bytes) = (solver.clone(), payload(&q));
                 work.take(q, move || handle_ik(s.as_ref(), &bytes));
             }

@@ -264,3 +264,38 @@ fn an_infinite_distance_is_written_as_a_number() {
     assert!(!text.contains("null,") && text.contains("\"distance_m\":1.7976931348623157e+308"), "{text}");
     assert_eq!(decode::<IkBatchReply>(text.as_bytes()).unwrap(), reply);
 }
+
+#[test]
+fn an_ik_status_is_an_object_with_the_fields_of_its_kind_only() {
+    use zenarm_kinematics::ik::{IkOptions, IkSolver, analytic::AnalyticSolver};
+    let s = AnalyticSolver::new(presets::rx60()).unwrap();
+    let q = [0.2, 0.3, 1.2, 0.1, 0.6, 0.0];
+    let mut m = IkReply::from_result(&s.solve(&s.model().fk(&q).unwrap(), &q, &IkOptions::default()), 3.5);
+    // Every kind round-trips.
+    for status in [
+        IkStatusMsg::Exact,
+        IkStatusMsg::Approximate { position_error_m: 1e-4, orientation_error_rad: 2e-4 },
+        IkStatusMsg::Unreachable { distance_m: 0.25 },
+        IkStatusMsg::NoAdmissible { reason: zenarm_kinematics::ik::Rejection::JointLimits },
+        IkStatusMsg::InvalidInput { message: "bad".into() },
+    ] {
+        m.status = status;
+        let back: IkReply = decode(&encode(&m).unwrap()).unwrap();
+        assert_eq!(back, m);
+    }
+    m.status = IkStatusMsg::Exact;
+    let text = String::from_utf8(encode(&m).unwrap()).unwrap();
+    assert!(text.contains(r#""status":{"kind":"exact"}"#), "{text}");
+    // Positional, a field of another kind, a missing field: refused.
+    for (bad, says) in [
+        (r#""status":["exact"]"#, "status"),
+        (r#""status":["approximate",0.1,0.2]"#, "status"),
+        (r#""status":{"kind":"exact","distance_m":1.0}"#, "unknown field `distance_m`"),
+        (r#""status":{"kind":"unreachable"}"#, "missing field `distance_m`"),
+        (r#""status":{"kind":"approximate","position_error_m":null,"orientation_error_rad":0.1}"#, "null"),
+    ] {
+        let t = text.replace(r#""status":{"kind":"exact"}"#, bad);
+        let e = decode::<IkReply>(t.as_bytes()).unwrap_err();
+        assert!(e.to_string().contains(says), "{bad}: {e}");
+    }
+}

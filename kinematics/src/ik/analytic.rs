@@ -217,6 +217,10 @@ impl IkSolver for AnalyticSolver {
         "analytic"
     }
 
+    fn fixed_cost(&self) -> bool {
+        true // eqs. of docs/kinematics.md: at most 8 closed-form solutions, ~2 µs
+    }
+
     fn model(&self) -> &RobotModel {
         &self.model
     }

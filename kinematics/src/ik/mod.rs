@@ -214,6 +214,12 @@ pub trait IkSolver: Send + Sync {
     fn model(&self) -> &RobotModel;
     /// Solves for `target`, choosing the solution nearest `current`.
     fn solve(&self, target: &Pose, current: &[f64], options: &IkOptions) -> IkResult;
+    /// Whether one solve takes a small, fixed time: a closed form (a few microseconds, no
+    /// iterations, no time budget). A node may answer it at once; an iterative solver's
+    /// requests it hands to a worker.
+    fn fixed_cost(&self) -> bool {
+        false
+    }
 }
 
 /// Checks the inputs every solver needs; returns the flange target.

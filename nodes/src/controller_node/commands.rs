@@ -111,6 +111,62 @@ pub(crate) async fn reply<M: Message>(q: &Query, m: &M) {
     }
 }
 
+/// Where a decoded verb goes: the control thread, the node itself, or a refusal.
+#[derive(Debug, PartialEq)]
+pub(crate) enum Routed {
+    /// A command for the core, in order, on the control thread.
+    Core(Cmd),
+    /// The solver of the next motion (the node's own state).
+    SelectSolver(String),
+    /// A line planned by the node, then streamed through the remote-IK pipeline.
+    MoveLinear {
+        /// Target flange pose, base frame.
+        pose: PoseMsg,
+        /// Path speed (mm/s), bounded by the wire.
+        speed_mm_s: f64,
+    },
+    /// Refused before it reaches anything.
+    Refused(CommandReply),
+}
+
+/// The default `move_joint` speed fraction when the request names none.
+pub(crate) const DEFAULT_SPEED_FRACTION: f64 = 0.5;
+
+/// Routes a typed verb (decoded once by the wire, bounds checked there) to who carries it
+/// out. Pure, so the mapping is unit-tested without zenoh.
+pub(crate) fn route(c: Command) -> Routed {
+    Routed::Core(match c {
+        Command::SelectSolver { solver } => return Routed::SelectSolver(solver),
+        Command::MoveLinear { pose, speed_mm_s } => return Routed::MoveLinear { pose, speed_mm_s },
+        Command::Power { on } => Cmd::Power(on),
+        Command::Home => Cmd::Home,
+        Command::Reset => Cmd::Reset,
+        Command::Mode { mode } => Cmd::Mode(match mode {
+            ModeMsg::T1 => Mode::T1,
+            ModeMsg::Auto => Mode::Auto,
+        }),
+        Command::MoveJoint { target, speed_fraction } => match <[f64; 6]>::try_from(target.as_slice()) {
+            Ok(t) => Cmd::MoveJoint(t, speed_fraction.unwrap_or(DEFAULT_SPEED_FRACTION)),
+            Err(_) => {
+                return Routed::Refused(CommandReply::err(
+                    ReplyCode::InvalidValue,
+                    format!("`target` needs 6 joint values, got {}", target.len()),
+                ));
+            }
+        },
+        Command::Stop => Cmd::Stop,
+        Command::Pause => Cmd::Feed(0.0),
+        Command::Resume => Cmd::Feed(1.0),
+        Command::Abort => Cmd::Abort,
+        other => {
+            return Routed::Refused(CommandReply::err(
+                ReplyCode::UnknownVerb,
+                format!("no command `{}`", other.verb()),
+            ));
+        }
+    })
+}
+
 fn refusal(e: &Refuse) -> CommandReply {
     let (code, words) = e.reply();
     CommandReply::err(code, words)
@@ -306,8 +362,8 @@ impl Node {
                 return self.answer(&verb, &q, &refusal(&e)).await;
             }
         }
-        let cmd = match req.command {
-            Command::SelectSolver { solver } => {
+        let cmd = match route(req.command) {
+            Routed::SelectSolver(solver) => {
                 let moving = self.shared.snapshot().map(|s| s.group) == Some(GroupState::Moving);
                 let r = if moving {
                     CommandReply::err(ReplyCode::Refused, "switch solvers between motions, not during one")
@@ -319,7 +375,7 @@ impl Node {
                 };
                 return self.answer(&verb, &q, &r).await;
             }
-            Command::MoveLinear { pose, speed_mm_s } => {
+            Routed::MoveLinear { pose, speed_mm_s } => {
                 if self.planning.swap(true, Ordering::AcqRel) {
                     let r = CommandReply::err(ReplyCode::Refused, "a program or a line is being planned");
                     return self.answer(&verb, &q, &r).await;
@@ -332,31 +388,8 @@ impl Node {
                 });
                 return;
             }
-            Command::Power { on } => Cmd::Power(on),
-            Command::Home => Cmd::Home,
-            Command::Reset => Cmd::Reset,
-            Command::Mode { mode } => Cmd::Mode(match mode {
-                ModeMsg::T1 => Mode::T1,
-                ModeMsg::Auto => Mode::Auto,
-            }),
-            Command::MoveJoint { target, speed_fraction } => match <[f64; 6]>::try_from(target.as_slice()) {
-                Ok(t) => Cmd::MoveJoint(t, speed_fraction.unwrap_or(0.5)),
-                Err(_) => {
-                    let r = CommandReply::err(
-                        ReplyCode::InvalidValue,
-                        format!("`target` needs 6 joint values, got {}", target.len()),
-                    );
-                    return self.answer(&verb, &q, &r).await;
-                }
-            },
-            Command::Stop => Cmd::Stop,
-            Command::Pause => Cmd::Feed(0.0),
-            Command::Resume => Cmd::Feed(1.0),
-            Command::Abort => Cmd::Abort,
-            _ => {
-                let r = CommandReply::err(ReplyCode::UnknownVerb, format!("no command `{verb}`"));
-                return self.answer(&verb, &q, &r).await;
-            }
+            Routed::Refused(r) => return self.answer(&verb, &q, &r).await,
+            Routed::Core(cmd) => cmd,
         };
         let abort = cmd == Cmd::Abort;
         // Sent now, in order; answered when the control thread has taken it.
@@ -532,6 +565,64 @@ impl Node {
                 angular: nalgebra::Vector3::from(m.angular_rad_s),
                 at_ns: a.at_ns,
             });
+        }
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code
+mod tests {
+    use super::*;
+
+    /// The bytes a client sends for `verb`, decoded as the node decodes them, then routed.
+    fn routed(verb: &str, json: &str) -> Result<Routed, CommandDecodeError> {
+        CommandRequest::decode(verb, json.as_bytes()).map(|r| route(r.command))
+    }
+
+    #[test]
+    fn every_verb_decodes_to_its_own_command_and_goes_where_it_belongs() {
+        let l = r#""v":2,"lease":"00112233aabbccdd","seq":1"#;
+        let cases: [(&str, String, Cmd); 9] = [
+            ("power", format!(r#"{{{l},"on":true}}"#), Cmd::Power(true)),
+            ("power", format!(r#"{{{l},"on":false}}"#), Cmd::Power(false)),
+            ("home", format!("{{{l}}}"), Cmd::Home),
+            ("reset", format!("{{{l}}}"), Cmd::Reset),
+            ("mode", format!(r#"{{{l},"mode":"t1"}}"#), Cmd::Mode(Mode::T1)),
+            ("stop", r#"{"v":2}"#.to_string(), Cmd::Stop),
+            ("pause", format!("{{{l}}}"), Cmd::Feed(0.0)),
+            ("resume", format!("{{{l}}}"), Cmd::Feed(1.0)),
+            ("abort", format!("{{{l}}}"), Cmd::Abort),
+        ];
+        for (verb, json, want) in cases {
+            assert_eq!(routed(verb, &json).unwrap(), Routed::Core(want), "{verb} {json}");
+        }
+        let mj = format!(r#"{{{l},"target":[0.1,0.2,0.3,0.4,0.5,0.6]}}"#);
+        assert_eq!(
+            routed("move_joint", &mj).unwrap(),
+            Routed::Core(Cmd::MoveJoint([0.1, 0.2, 0.3, 0.4, 0.5, 0.6], DEFAULT_SPEED_FRACTION))
+        );
+        let ss = format!(r#"{{{l},"solver":"jacobian"}}"#);
+        assert_eq!(routed("select_solver", &ss).unwrap(), Routed::SelectSolver("jacobian".into()));
+        let ml = format!(
+            r#"{{{l},"pose":{{"position_m":[0.3,0.0,0.4],"quaternion_wxyz":[0.0,1.0,0.0,0.0]}},"speed_mm_s":100.0}}"#
+        );
+        assert!(
+            matches!(routed("move_linear", &ml).unwrap(), Routed::MoveLinear { speed_mm_s, .. } if speed_mm_s == 100.0)
+        );
+    }
+
+    #[test]
+    fn a_field_of_another_verb_or_a_short_target_never_reaches_the_core() {
+        let l = r#""v":2,"lease":"00112233aabbccdd","seq":1"#;
+        // The issue's `cmd/home {"on": true}` homed; now it is malformed.
+        assert!(routed("home", &format!(r#"{{{l},"on":true}}"#)).is_err());
+        assert!(routed("power", &format!(r#"{{{l},"mode":"t1"}}"#)).is_err());
+        assert!(matches!(routed("launch", "{}"), Err(CommandDecodeError::UnknownVerb(_))));
+        let five = format!(r#"{{{l},"target":[0.1,0.2,0.3,0.4,0.5]}}"#);
+        match routed("move_joint", &five) {
+            Ok(Routed::Refused(r)) => assert_eq!(r.code.as_deref(), Some("invalid-value"), "{r:?}"),
+            Err(_) => {} // refused by the wire already: also never reaches the core
+            other => panic!("a 5-joint target reached {other:?}"),
         }
     }
 }

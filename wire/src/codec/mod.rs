@@ -11,6 +11,7 @@
 //!   ([`Message::validate`]), checked before the message is used.
 
 mod finite;
+mod strict;
 
 use serde::Serialize;
 use serde::de::DeserializeOwned;
@@ -171,18 +172,13 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, DecodeError> {
     }
     let malformed =
         |e: serde_json::Error| DecodeError::Malformed { message: e.to_string(), line: e.line(), column: e.column() };
-    let m: M = serde_json::from_slice(bytes).map_err(malformed)?;
-    // The shape: every place the message has an object, the payload must have one too.
-    let input: serde_json::Value = serde_json::from_slice(bytes).map_err(malformed)?;
-    let output = serde_json::to_value(&m).map_err(|e| DecodeError::invalid("message", e.to_string()))?;
-    if let Some(path) = positional(&input, &output, String::new()) {
-        let at = if path.is_empty() { "the message".to_string() } else { format!("`{path}`") };
-        return Err(DecodeError::Malformed {
-            message: format!("{at} is an array where an object is expected (fields are named, never positional)"),
-            line: 1,
-            column: 1,
-        });
-    }
+    // One pass, objects only (`strict`).
+    let mut de = serde_json::Deserializer::from_slice(bytes);
+    let m = match M::deserialize(strict::Strict(&mut de)).and_then(|m| de.end().map(|()| m)) {
+        Ok(m) => m,
+        Err(e) if e.to_string().contains(strict::POSITIONAL) => return Err(positional_at::<M>(bytes, &e)),
+        Err(e) => return Err(malformed(e)),
+    };
     if m.version() != VERSION {
         return Err(DecodeError::WrongVersion { got: m.version(), expected: VERSION });
     }
@@ -192,6 +188,23 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, DecodeError> {
 
 /// The path of the first array in `input` where `output` (the decoded message written
 /// back) has an object.
+/// The refusal of a positional array, naming its place. Only on this path is the payload
+/// read a second time, leniently, to compare its shape with the message's: every place the
+/// message has an object, the payload must have one too.
+fn positional_at<M: Message>(bytes: &[u8], e: &serde_json::Error) -> DecodeError {
+    let path = (|| {
+        let m: M = serde_json::from_slice(bytes).ok()?;
+        let input: serde_json::Value = serde_json::from_slice(bytes).ok()?;
+        let output = serde_json::to_value(&m).ok()?;
+        positional(&input, &output, String::new())
+    })();
+    let at = match path {
+        Some(p) if !p.is_empty() => format!("`{p}`"),
+        _ => "the message".to_string(),
+    };
+    DecodeError::Malformed { message: format!("{at} is {}", strict::POSITIONAL), line: e.line(), column: e.column() }
+}
+
 fn positional(input: &serde_json::Value, output: &serde_json::Value, path: String) -> Option<String> {
     use serde_json::Value::{Array, Object};
     match (input, output) {

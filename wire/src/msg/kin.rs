@@ -148,7 +148,7 @@ fn check_ik(r: &IkRequest) -> Result<(), DecodeError> {
 
 /// The outcome of an IK solve.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+#[serde(tag = "kind", rename_all = "kebab-case", try_from = "IkStatusRepr")]
 pub enum IkStatusMsg {
     /// Within tolerance.
     Exact,
@@ -174,6 +174,73 @@ pub enum IkStatusMsg {
         /// What was wrong.
         message: String,
     },
+}
+
+/// How an [`IkStatusMsg`] is read: as a plain object, so that a positional array is refused
+/// here as everywhere on the wire (serde reads an internally tagged enum through a buffer
+/// the strict decoder cannot reach), then checked against its kind.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct IkStatusRepr {
+    kind: IkStatusKind,
+    #[serde(default, deserialize_with = "number_if_present")]
+    position_error_m: Option<f64>,
+    #[serde(default, deserialize_with = "number_if_present")]
+    orientation_error_rad: Option<f64>,
+    #[serde(default, deserialize_with = "number_if_present")]
+    distance_m: Option<f64>,
+    #[serde(default)]
+    reason: Option<Rejection>,
+    #[serde(default)]
+    message: Option<String>,
+}
+
+#[derive(Deserialize, Clone, Copy)]
+#[serde(rename_all = "kebab-case")]
+enum IkStatusKind {
+    Exact,
+    Approximate,
+    Unreachable,
+    NoAdmissible,
+    InvalidInput,
+}
+
+impl TryFrom<IkStatusRepr> for IkStatusMsg {
+    type Error = String;
+
+    fn try_from(r: IkStatusRepr) -> Result<Self, String> {
+        let given = [
+            ("position_error_m", r.position_error_m.is_some()),
+            ("orientation_error_rad", r.orientation_error_rad.is_some()),
+            ("distance_m", r.distance_m.is_some()),
+            ("reason", r.reason.is_some()),
+            ("message", r.message.is_some()),
+        ];
+        let (kind, fields): (&str, &[&str]) = match r.kind {
+            IkStatusKind::Exact => ("exact", &[]),
+            IkStatusKind::Approximate => ("approximate", &["position_error_m", "orientation_error_rad"]),
+            IkStatusKind::Unreachable => ("unreachable", &["distance_m"]),
+            IkStatusKind::NoAdmissible => ("no-admissible", &["reason"]),
+            IkStatusKind::InvalidInput => ("invalid-input", &["message"]),
+        };
+        for (name, present) in given {
+            if present != fields.contains(&name) {
+                let what = if present { "unknown field" } else { "missing field" };
+                return Err(format!("{what} `{name}` for the status `{kind}`"));
+            }
+        }
+        let f = |v: Option<f64>| v.unwrap_or_default();
+        Ok(match r.kind {
+            IkStatusKind::Exact => Self::Exact,
+            IkStatusKind::Approximate => Self::Approximate {
+                position_error_m: f(r.position_error_m),
+                orientation_error_rad: f(r.orientation_error_rad),
+            },
+            IkStatusKind::Unreachable => Self::Unreachable { distance_m: f(r.distance_m) },
+            IkStatusKind::NoAdmissible => Self::NoAdmissible { reason: r.reason.unwrap_or(Rejection::JointLimits) },
+            IkStatusKind::InvalidInput => Self::InvalidInput { message: r.message.unwrap_or_default() },
+        })
+    }
 }
 
 /// A float for the wire: non-finite values (which JSON cannot carry) become the largest
