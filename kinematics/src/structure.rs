@@ -1,8 +1,11 @@
 //! The structure of an articulated arm with a spherical wrist — the class of the
-//! RX60 and the Puma 560 (thesis section 3.1) — found from the model's geometry.
+//! RX60 and the Puma 560 (thesis section 3.1) and of the OPW arms (Brandstötter,
+//! Angerer & Hofbaur 2014: KUKA, ABB, Fanuc, Stäubli TX2) — found from the model's
+//! geometry.
 //!
-//! Axis 1 vertical-ish, axis 2 ⟂ axis 1 and crossing it (the shoulder), axis 3 ∥
-//! axis 2 (the elbow), axes 4, 5, 6 meeting in one point (the wrist centre).
+//! Axis 1 vertical-ish, axis 2 ⟂ axis 1 (crossing it, or at a shoulder radius a1 from
+//! it along their common perpendicular), axis 3 ∥ axis 2 (the elbow), axes 4, 5, 6
+//! meeting in one point (the wrist centre).
 //! Everything is measured at q = 0 in the world frame, so DH, POE and URDF
 //! descriptions of one arm give the same numbers.
 
@@ -20,8 +23,14 @@ pub const STRUCTURE_TOL: f64 = 1e-9;
 /// Lengths of an articulated arm with spherical wrist (m), measured at q = 0.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ArmStructure {
-    /// The shoulder point: where axis 2 crosses axis 1 (world frame, q = 0).
+    /// The shoulder point: the foot on axis 2 of the common perpendicular of axes 1
+    /// and 2 — where axis 2 crosses axis 1 when it does (world frame, q = 0).
     pub shoulder: Vector3<f64>,
+    /// The foot of that perpendicular on axis 1 (the shoulder itself when a1 = 0).
+    pub axis1_point: Vector3<f64>,
+    /// Shoulder radius a1: the distance between axes 1 and 2 (0 on the RX60 and the
+    /// Puma 560; 25 mm on a KUKA KR6 R700 sixx).
+    pub shoulder_radius: f64,
     /// Axis 1 direction (world).
     pub axis1: Vector3<f64>,
     /// Upper arm: distance between the parallel axes 2 and 3.
@@ -82,10 +91,12 @@ impl ArmStructure {
         if w2.cross(&w3).norm() > STRUCTURE_TOL {
             return Err(fail("axis 3 is not parallel to axis 2"));
         }
-        let (shoulder, miss) = nearest_point(&l[0..2]).ok_or_else(|| fail("axes 1 and 2 are parallel"))?;
-        if miss > STRUCTURE_TOL {
-            return Err(fail("axis 2 does not cross axis 1 (an OPW a1 offset is not supported here)"));
-        }
+        // The common perpendicular of two perpendicular lines (p₁, ω₁), (p₂, ω₂): its feet are
+        // p₁ + ω₁ ω₁·(p₂ − p₁) and p₂ + ω₂ ω₂·(p₁ − p₂); a1 is their distance.
+        let (p1, p2) = (l[0].0, l[1].0);
+        let axis1_point = p1 + w1 * w1.dot(&(p2 - p1));
+        let shoulder = p2 + w2 * w2.dot(&(p1 - p2));
+        let shoulder_radius = (shoulder - axis1_point).norm();
         let (wc, miss) = nearest_point(&l[3..6]).ok_or_else(|| fail("wrist axes are parallel"))?;
         if miss > STRUCTURE_TOL {
             return Err(fail("axes 4, 5, 6 do not meet in one point (no spherical wrist)"));
@@ -95,6 +106,8 @@ impl ArmStructure {
         let fore = perp(wc - l[2].0, &w3);
         Ok(Self {
             shoulder,
+            axis1_point,
+            shoulder_radius: if shoulder_radius > STRUCTURE_TOL { shoulder_radius } else { 0.0 },
             axis1: w1,
             upper_arm: upper.norm(),
             forearm: fore.norm(),

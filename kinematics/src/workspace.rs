@@ -20,6 +20,14 @@
 //!   ──┼───────────┼──► ρ
 //!     │b          R
 //! ```
+//!
+//! **OPW arms** (axis 2 at a shoulder radius a1 from axis 1): turning axis 1 carries
+//! axis 2 around a circle of radius a1, so in the arm plane the wrist centre lies in
+//! an annulus L₂ − L₃ ≤ ‖(x, h) − (±a1, 0)‖ ≤ L₂ + L₃ about the shoulder in front
+//! (+a1, shoulder front) or behind (−a1, the arm turned by π), with
+//! x = √(ρ² − b²) the distance within the arm plane. The region in the half-plane is
+//! the union of the two annuli for x ≥ 0; distances are measured in the (x, h) plane
+//! (the true distance when b = 0, as on every OPW arm with a1 ≠ 0 we ship).
 
 use nalgebra::Vector3;
 
@@ -59,12 +67,16 @@ pub struct Workspace {
     pub centre: Vector3<f64>,
     /// Axis 1 direction (world, unit).
     pub axis: Vector3<f64>,
-    /// Outer radius R.
+    /// Outer radius R: the farthest reach from `centre` (with a1: √((L₂ + L₃ + a1)² + b²)).
     pub outer_radius: f64,
-    /// Inner radius r_in.
+    /// Inner radius r_in: the nearest (with a1: √(max(|L₂ − L₃| − a1, 0)² + b²), a bound).
     pub inner_radius: f64,
     /// Cylinder radius |b|.
     pub cylinder_radius: f64,
+    /// Shoulder radius a1 (0 for the RX60 class; then the region is the one above).
+    pub shoulder_radius: f64,
+    /// L₂ + L₃ and |L₂ − L₃|: the annulus of the arm plane about the shoulder.
+    arm_reach: (f64, f64),
 }
 
 impl Workspace {
@@ -82,10 +94,12 @@ impl Workspace {
         let s = ArmStructure::detect(model)?;
         let b2 = s.offset * s.offset;
         Ok(Self {
-            centre: s.shoulder,
+            shoulder_radius: s.shoulder_radius,
+            arm_reach: (s.upper_arm + s.forearm, (s.upper_arm - s.forearm).abs()),
+            centre: s.axis1_point,
             axis: s.axis1,
-            outer_radius: ((s.upper_arm + s.forearm).powi(2) + b2).sqrt(),
-            inner_radius: ((s.upper_arm - s.forearm).powi(2) + b2).sqrt(),
+            outer_radius: ((s.upper_arm + s.forearm + s.shoulder_radius).powi(2) + b2).sqrt(),
+            inner_radius: (((s.upper_arm - s.forearm).abs() - s.shoulder_radius).max(0.0).powi(2) + b2).sqrt(),
             cylinder_radius: s.offset,
         })
     }
@@ -99,6 +113,9 @@ impl Workspace {
 
     /// The nearest reachable point in the half-plane, and its distance.
     fn nearest_2d(&self, rho: f64, h: f64) -> ((f64, f64), f64) {
+        if self.shoulder_radius > 0.0 {
+            return self.nearest_2d_offset(rho, h);
+        }
         let (rr, ri, b) = (self.outer_radius, self.inner_radius, self.cylinder_radius);
         let inside = |x: f64, y: f64| {
             let r = (x * x + y * y).sqrt();
@@ -128,6 +145,50 @@ impl Workspace {
             .fold(((b, 0.0), f64::INFINITY), |best, c| if c.1 < best.1 { c } else { best })
     }
 
+    /// [`Self::nearest_2d`] for an OPW arm (a1 > 0): the nearest point of the union of the
+    /// two annuli about (±a1, 0) with x ≥ 0, in x = √(ρ² − b²); returned as (ρ, h).
+    fn nearest_2d_offset(&self, rho: f64, h: f64) -> ((f64, f64), f64) {
+        let (a1, b) = (self.shoulder_radius, self.cylinder_radius);
+        let (lo_hi, lo_in) = self.arm_reach;
+        let x = (rho * rho - b * b).max(0.0).sqrt();
+        let below_cylinder = (b - rho).max(0.0);
+        let in_annulus = |cx: f64, px: f64, py: f64| {
+            let r = (px - cx).hypot(py);
+            r <= lo_hi + 1e-15 && r >= lo_in - 1e-15
+        };
+        let inside = |px: f64, py: f64| px >= -1e-15 && (in_annulus(a1, px, py) || in_annulus(-a1, px, py));
+        let to_rho = |px: f64| (px.max(0.0) * px.max(0.0) + b * b).sqrt();
+        if inside(x, h) {
+            return ((to_rho(x), h), below_cylinder);
+        }
+        let mut cands = [(0.0, 0.0); 14];
+        let mut n = 0;
+        for cx in [a1, -a1] {
+            let r = (x - cx).hypot(h);
+            for rad in [lo_hi, lo_in] {
+                if r > 0.0 {
+                    cands[n] = (cx + (x - cx) * rad / r, h * rad / r);
+                    n += 1;
+                }
+                // Where the circle meets x = 0.
+                if rad >= a1 {
+                    let z = (rad * rad - a1 * a1).sqrt();
+                    cands[n] = (0.0, z);
+                    cands[n + 1] = (0.0, -z);
+                    n += 2;
+                }
+            }
+        }
+        cands[n] = (0.0, h);
+        n += 1;
+        let (best, d) = cands[..n]
+            .iter()
+            .filter(|&&(px, py)| inside(px, py))
+            .map(|&c| (c, (c.0 - x).hypot(c.1 - h)))
+            .fold(((0.0, 0.0), f64::INFINITY), |best, c| if c.1 < best.1 { c } else { best });
+        ((to_rho(best.0), best.1), d.hypot(below_cylinder))
+    }
+
     /// Classifies a wrist-centre position; `tol` (m) is the border's half-width.
     ///
     /// # Example
@@ -145,11 +206,23 @@ impl Workspace {
     pub fn classify(&self, p: &Vector3<f64>, tol: f64) -> Result<Region> {
         ensure_finite(p.as_slice(), "point")?;
         let (rho, h) = self.half_plane(p);
-        let r = (rho * rho + h * h).sqrt();
-        let border = Border {
-            outer_sphere: (r - self.outer_radius).abs() <= tol,
-            inner_sphere: (r - self.inner_radius).abs() <= tol,
-            inner_cylinder: (rho - self.cylinder_radius).abs() <= tol,
+        let border = if self.shoulder_radius > 0.0 {
+            // Distances from the shoulder in front of and behind axis 1, in the arm plane.
+            let x = (rho * rho - self.cylinder_radius.powi(2)).max(0.0).sqrt();
+            let (rf, rb) = ((x - self.shoulder_radius).hypot(h), (x + self.shoulder_radius).hypot(h));
+            let on = |r: f64, rad: f64| (r - rad).abs() <= tol;
+            Border {
+                outer_sphere: on(rf, self.arm_reach.0) || on(rb, self.arm_reach.0),
+                inner_sphere: on(rf, self.arm_reach.1) || on(rb, self.arm_reach.1),
+                inner_cylinder: (rho - self.cylinder_radius).abs() <= tol,
+            }
+        } else {
+            let r = (rho * rho + h * h).sqrt();
+            Border {
+                outer_sphere: (r - self.outer_radius).abs() <= tol,
+                inner_sphere: (r - self.inner_radius).abs() <= tol,
+                inner_cylinder: (rho - self.cylinder_radius).abs() <= tol,
+            }
         };
         let on = border.outer_sphere || border.inner_sphere || border.inner_cylinder;
         let (_, dist) = self.nearest_2d(rho, h);

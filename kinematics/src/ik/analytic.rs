@@ -24,7 +24,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::subproblems::{Angle, perp, rotate_sc, sp2_perpendicular, sp3};
+use super::subproblems::{Angle, perp, rotate_sc, sp1_angle, sp2_perpendicular, sp3};
 use super::{
     Configuration, Elbow, IkOptions, IkResult, IkSolution, IkSolver, IkStatus, Joints, Shoulder, Wrist, choose,
     nearest_turns, validate,
@@ -41,6 +41,11 @@ use crate::workspace::{Region, Workspace};
 /// Below this |sin θ5| the wrist is treated as exactly singular (the split of θ4 + θ6
 /// then changes the orientation by at most this angle).
 pub const WRIST_SINGULAR_EPS: f64 = 1e-12;
+
+/// How far (in the cosine of subproblem 3) a shoulder branch of an OPW arm may miss the
+/// arm's reach and still count as a solution: round-off at the stretched or folded arm,
+/// where the clamp is what makes the border reachable at all.
+pub const SP3_CLAMP_EPS: f64 = 1e-10;
 
 /// The closed-form solver (name `analytic`).
 #[derive(Debug, Clone)]
@@ -61,6 +66,11 @@ pub struct AnalyticSolver {
     k22b: Matrix3<f64>,
     s23: f64,
     s6: f64,
+    /// Axis 2 passes axis 1 at a distance (an OPW shoulder radius a1): θ1 by subproblem 4.
+    offset_path: bool,
+    axis1_point: Vector3<f64>,
+    n12: Vector3<f64>,
+    d_w2: f64,
 }
 
 impl AnalyticSolver {
@@ -110,6 +120,10 @@ impl AnalyticSolver {
             k,
             upper_arm: perp(&(r[2] - arm.shoulder), &w[1]),
             workspace: Workspace::of(&model)?,
+            offset_path: arm.shoulder_radius > 0.0,
+            axis1_point: arm.axis1_point,
+            n12: w[0].cross(&w[1]),
+            d_w2: w[1].dot(&(p0 - arm.axis1_point)),
             shoulder: arm.shoulder,
             wrist_in_flange: arm.wrist_in_flange,
             r0: *t0.rotation.matrix(),
@@ -132,6 +146,103 @@ impl AnalyticSolver {
         self.basis + self.k2b * s + self.k22b * (1.0 - c)
     }
 
+    /// The up to 4 arm solutions (θ1, θ2, θ3) that put the wrist centre at `wc`.
+    ///
+    /// Axis 2 crossing axis 1 (RX60, Puma 560): θ3 by subproblem 3, then (θ1, θ2) by
+    /// subproblem 2 on the two perpendicular axes through the shoulder — section 2 of
+    /// `docs/kinematics.md`. Axis 2 at a shoulder radius a1 (OPW arms): [`Self::arms_offset`].
+    fn arms(&self, wc: &Vector3<f64>, current: &[f64], out: &mut [Arm; 4]) -> usize {
+        if self.offset_path {
+            return self.arms_offset(wc, current, out);
+        }
+        let w = &self.w;
+        let mut n = 0;
+        let delta = (wc - self.shoulder).norm();
+        let Some(s3) = sp3(&w[2], &self.r[2], &self.p0, &self.shoulder, delta) else { return 0 };
+        let d0 = self.p0 - self.r[2];
+        for t3 in s3.angles {
+            let sc3 = t3.sin_cos();
+            let rd = rotate_sc(&w[2], sc3, &d0);
+            let elbow = self.elbow_of(&rd);
+            let p1 = self.r[2] + rd;
+            let Some(s2) = sp2_perpendicular(&w[0], &w[1], &self.shoulder, &p1, wc) else { continue };
+            for (k, (a1, a2)) in s2.pairs.into_iter().enumerate() {
+                // Branch 0 has γ ≥ 0, branch 1 γ ≤ 0; Front ⇔ γ < 0.
+                let shoulder = if k == 1 { Shoulder::Front } else { Shoulder::Back };
+                out[n] = Arm { q: [a1, a2, Angle { theta: t3, sc: sc3 }], shoulder, elbow };
+                n += 1;
+            }
+        }
+        n
+    }
+
+    /// Arm solutions of an OPW arm, whose axis 2 passes axis 1 at the shoulder radius a1
+    /// (section 6 of `docs/kinematics.md`):
+    /// 1. **θ1 — subproblem 4.** Rotations about axes 2 and 3 (both ∥ ω₂) keep the
+    ///    ω₂-component of the wrist centre, so ω₂(θ1)·(w − c₁) = d with
+    ///    d = ω₂·(p₀ − c₁), c₁ on axis 1. With ω₂(θ) = ω₂ cos θ + (ω₁ × ω₂) sin θ
+    ///    (ω₁ ⟂ ω₂) this is A cos θ + B sin θ = d, A = ω₂·v, B = (ω₁ × ω₂)·v, v = w − c₁:
+    ///    θ1 = atan2(B, A) ± arccos(d/ρ), ρ = √(A² + B²) (ρ < |d|: the inner cylinder,
+    ///    clamped; ρ = 0: on axis 1, θ1 free — the current one and its opposite).
+    ///    Shoulder `Front` ⇔ v·(ω₁ × ω₂(θ1)) = B cos θ1 − A sin θ1 < 0, the measure of
+    ///    [`RobotModel::configuration`].
+    /// 2. **θ3 — subproblem 3** about axis 3 for the distance ‖w′ − s‖ from the shoulder
+    ///    s (a point of axis 2), w′ = Rot(ω₁, −θ1)(w − c₁) + c₁ the wrist centre seen
+    ///    before joint 1 turns.
+    /// 3. **θ2 — subproblem 1** about axis 2: p₁ − s onto w′ − s, p₁ = e^{[𝒮₃]θ₃}p₀.
+    fn arms_offset(&self, wc: &Vector3<f64>, current: &[f64], out: &mut [Arm; 4]) -> usize {
+        let w = &self.w;
+        let v = wc - self.axis1_point;
+        let (a, b) = (w[1].dot(&v), self.n12.dot(&v));
+        let rho = a.hypot(b);
+        let t1s = if rho < 1e-12 {
+            [current[0], current[0] + std::f64::consts::PI]
+        } else {
+            let phi = b.atan2(a);
+            let c = (self.d_w2 / rho).clamp(-1.0, 1.0).acos();
+            [phi - c, phi + c]
+        };
+        let d0 = self.p0 - self.r[2];
+        // Each θ1 puts the shoulder on its own side of axis 1, a1 nearer to or farther from
+        // the wrist centre: a branch whose distance is beyond the arm (subproblem 3
+        // clamped) has no solution — unless neither branch reaches (a target outside the
+        // workspace moved to its border: the nearest-reachable answer keeps the clamped one).
+        let branch = |t1: f64| {
+            let sc1 = t1.sin_cos();
+            let wp = rotate_sc(&w[0], (-sc1.0, sc1.1), &v) + self.axis1_point - self.shoulder;
+            (t1, sc1, wp, sp3(&w[2], &self.r[2], &self.p0, &self.shoulder, wp.norm()))
+        };
+        let branches = t1s.map(branch);
+        let reach = |b: &Option<super::subproblems::Sp3>| b.is_some_and(|s| s.clamped <= SP3_CLAMP_EPS);
+        let any_reaches = branches.iter().any(|b| reach(&b.3));
+        let mut n = 0;
+        for (t1, sc1, wp, s3) in branches {
+            if any_reaches && !reach(&s3) {
+                continue;
+            }
+            let Some(s3) = s3 else { continue };
+            let shoulder = if b * sc1.1 - a * sc1.0 < 0.0 { Shoulder::Front } else { Shoulder::Back };
+            for t3 in s3.angles {
+                let sc3 = t3.sin_cos();
+                let rd = rotate_sc(&w[2], sc3, &d0);
+                let elbow = self.elbow_of(&rd);
+                let p1 = self.r[2] + rd - self.shoulder;
+                let a2 =
+                    sp1_angle(&w[1], &p1, &wp, 1e-15).unwrap_or(Angle { theta: current[1], sc: current[1].sin_cos() });
+                out[n] = Arm { q: [Angle { theta: t1, sc: sc1 }, a2, Angle { theta: t3, sc: sc3 }], shoulder, elbow };
+                n += 1;
+            }
+        }
+        n
+    }
+
+    /// Elbow up ⇔ (u × f)·ω₃ > 0 for the upper arm u and the forearm f = rd ⟂ ω₃.
+    #[inline]
+    fn elbow_of(&self, rd: &Vector3<f64>) -> Elbow {
+        let f = perp(rd, &self.w[2]);
+        if self.upper_arm.cross(&f).dot(&self.w[2]) > 0.0 { Elbow::Up } else { Elbow::Down }
+    }
+
     /// All 8 raw solutions (before turns and limits) for flange rotation `rt` and wrist
     /// centre `wc`, with their configurations; returns how many were written.
     ///
@@ -143,70 +254,68 @@ impl AnalyticSolver {
     /// Since ω₂ ∥ ω₃, Rot(ω₂,θ2)Rot(ω₃,θ3) = Rot(ω₂, θ2 + σ₂₃θ3).
     fn raw(&self, rt: &Matrix3<f64>, wc: &Vector3<f64>, current: &[f64], out: &mut [Raw; 8]) -> usize {
         use std::f64::consts::PI;
-        let w = &self.w;
-        let mut n = 0;
-        let delta = (wc - self.shoulder).norm();
-        let Some(s3) = sp3(&w[2], &self.r[2], &self.p0, &self.shoulder, delta) else { return 0 };
+        let mut arms = [Arm { q: [Angle::ZERO; 3], shoulder: Shoulder::Front, elbow: Elbow::Up }; 4];
+        let na = self.arms(wc, current, &mut arms);
         // M = R · R₀ᵀ · B, so that R′ = (R₁₂₃B)ᵀ M.
         let m = rt * self.r0.transpose() * self.basis;
-        let d0 = self.p0 - self.r[2];
-        for t3 in s3.angles {
-            let sc3 = t3.sin_cos();
-            let rd = rotate_sc(&w[2], sc3, &d0);
-            let f = perp(&rd, &w[2]);
-            let elbow = if self.upper_arm.cross(&f).dot(&w[2]) > 0.0 { Elbow::Up } else { Elbow::Down };
-            let p1 = self.r[2] + rd;
-            let Some(s2) = sp2_perpendicular(&w[0], &w[1], &self.shoulder, &p1, wc) else { continue };
-            for (k, (a1, a2)) in s2.pairs.into_iter().enumerate() {
-                // Branch 0 has γ ≥ 0, branch 1 γ ≤ 0; Front ⇔ γ < 0.
-                let shoulder = if k == 1 { Shoulder::Front } else { Shoulder::Back };
-                let (t1, t2, sc1, sc2) = (a1.theta, a2.theta, a1.sc, a2.sc);
-                // sin, cos of θ2 + σ₂₃θ3 by the angle-sum formulas.
-                let (s3s, c3) = (self.s23 * sc3.0, sc3.1);
-                let sc23 = (sc2.0 * c3 + sc2.1 * s3s, sc2.1 * c3 - sc2.0 * s3s);
-                let rp = (self.rot(0, sc1) * self.rot2_basis(sc23)).transpose() * m;
-                let st = (rp[(0, 2)] * rp[(0, 2)] + rp[(1, 2)] * rp[(1, 2)]).sqrt();
-                let (noflip, flip) =
-                    if self.s6 > 0.0 { (Wrist::NoFlip, Wrist::Flip) } else { (Wrist::Flip, Wrist::NoFlip) };
-                if st < WRIST_SINGULAR_EPS {
-                    // Axes 4 and 6 in line: only θ4 + σθ6 is defined; split it from the current joints.
-                    let (t5, sum, sigma) = if rp[(2, 2)] > 0.0 {
-                        (0.0, rp[(1, 0)].atan2(rp[(0, 0)]), self.s6)
-                    } else {
-                        (PI, (-rp[(1, 0)]).atan2(rp[(1, 1)]), -self.s6)
-                    };
-                    let e = wrap_angle(sum - (current[3] + sigma * current[5]));
-                    let (t4, t6) = (current[3] + e / 2.0, current[5] + sigma * e / 2.0);
-                    let q = [t1, t2, t3, t4, t5, t6];
-                    let sc = [sc1, sc2, sc3, t4.sin_cos(), t5.sin_cos(), t6.sin_cos()];
-                    for wrist in [noflip, flip] {
-                        out[n] = (q, sc, Configuration { shoulder, elbow, wrist });
-                        n += 1;
-                    }
+        let mut n = 0;
+        for arm in &arms[..na] {
+            let (shoulder, elbow) = (arm.shoulder, arm.elbow);
+            let [a1, a2, a3] = arm.q;
+            let (t1, t2, t3, sc1, sc2, sc3) = (a1.theta, a2.theta, a3.theta, a1.sc, a2.sc, a3.sc);
+            // sin, cos of θ2 + σ₂₃θ3 by the angle-sum formulas.
+            let (s3s, c3) = (self.s23 * sc3.0, sc3.1);
+            let sc23 = (sc2.0 * c3 + sc2.1 * s3s, sc2.1 * c3 - sc2.0 * s3s);
+            let rp = (self.rot(0, sc1) * self.rot2_basis(sc23)).transpose() * m;
+            let st = (rp[(0, 2)] * rp[(0, 2)] + rp[(1, 2)] * rp[(1, 2)]).sqrt();
+            let (noflip, flip) =
+                if self.s6 > 0.0 { (Wrist::NoFlip, Wrist::Flip) } else { (Wrist::Flip, Wrist::NoFlip) };
+            if st < WRIST_SINGULAR_EPS {
+                // Axes 4 and 6 in line: only θ4 + σθ6 is defined; split it from the current joints.
+                let (t5, sum, sigma) = if rp[(2, 2)] > 0.0 {
+                    (0.0, rp[(1, 0)].atan2(rp[(0, 0)]), self.s6)
                 } else {
-                    let a5 = Angle::atan2(st, rp[(2, 2)]);
-                    let a4 = Angle::atan2(rp[(1, 2)], rp[(0, 2)]);
-                    let (t5, t4, (s4, c4), (s5, c5)) = (a5.theta, a4.theta, a4.sc, a5.sc);
-                    let ap = Angle::atan2(c4 * rp[(1, 0)] - s4 * rp[(0, 0)], c4 * rp[(1, 1)] - s4 * rp[(0, 1)]);
-                    let (psi, (sp, cp)) = (ap.theta, ap.sc);
-                    let sg = self.s6;
-                    out[n] = (
-                        [t1, t2, t3, t4, t5, sg * psi],
-                        [sc1, sc2, sc3, (s4, c4), (s5, c5), (sg * sp, cp)],
-                        Configuration { shoulder, elbow, wrist: noflip },
-                    );
-                    // The flip (θ4 + π, −θ5, θ6 + π): sin/cos by sin(x + π) = −sin x, cos(x + π) = −cos x.
-                    out[n + 1] = (
-                        [t1, t2, t3, t4 + PI, -t5, sg * (psi + PI)],
-                        [sc1, sc2, sc3, (-s4, -c4), (-s5, c5), (-sg * sp, -cp)],
-                        Configuration { shoulder, elbow, wrist: flip },
-                    );
-                    n += 2;
+                    (PI, (-rp[(1, 0)]).atan2(rp[(1, 1)]), -self.s6)
+                };
+                let e = wrap_angle(sum - (current[3] + sigma * current[5]));
+                let (t4, t6) = (current[3] + e / 2.0, current[5] + sigma * e / 2.0);
+                let q = [t1, t2, t3, t4, t5, t6];
+                let sc = [sc1, sc2, sc3, t4.sin_cos(), t5.sin_cos(), t6.sin_cos()];
+                for wrist in [noflip, flip] {
+                    out[n] = (q, sc, Configuration { shoulder, elbow, wrist });
+                    n += 1;
                 }
+            } else {
+                let a5 = Angle::atan2(st, rp[(2, 2)]);
+                let a4 = Angle::atan2(rp[(1, 2)], rp[(0, 2)]);
+                let (t5, t4, (s4, c4), (s5, c5)) = (a5.theta, a4.theta, a4.sc, a5.sc);
+                let ap = Angle::atan2(c4 * rp[(1, 0)] - s4 * rp[(0, 0)], c4 * rp[(1, 1)] - s4 * rp[(0, 1)]);
+                let (psi, (sp, cp)) = (ap.theta, ap.sc);
+                let sg = self.s6;
+                out[n] = (
+                    [t1, t2, t3, t4, t5, sg * psi],
+                    [sc1, sc2, sc3, (s4, c4), (s5, c5), (sg * sp, cp)],
+                    Configuration { shoulder, elbow, wrist: noflip },
+                );
+                // The flip (θ4 + π, −θ5, θ6 + π): sin/cos by sin(x + π) = −sin x, cos(x + π) = −cos x.
+                out[n + 1] = (
+                    [t1, t2, t3, t4 + PI, -t5, sg * (psi + PI)],
+                    [sc1, sc2, sc3, (-s4, -c4), (-s5, c5), (-sg * sp, -cp)],
+                    Configuration { shoulder, elbow, wrist: flip },
+                );
+                n += 2;
             }
         }
         n
     }
+}
+
+/// One arm solution: (θ1, θ2, θ3) with sines and cosines, and its shoulder and elbow.
+#[derive(Debug, Clone, Copy)]
+struct Arm {
+    q: [Angle; 3],
+    shoulder: Shoulder,
+    elbow: Elbow,
 }
 
 /// One raw solution and its configuration.

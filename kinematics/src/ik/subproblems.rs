@@ -69,7 +69,6 @@ pub(crate) fn sp1_angle(w: &Vector3<f64>, u: &Vector3<f64>, v: &Vector3<f64>, ep
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Sp3 {
     pub(crate) angles: [f64; 2],
-    #[allow(dead_code)] // kept for the border diagnostics of the docs
     pub(crate) clamped: f64,
 }
 

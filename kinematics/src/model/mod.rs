@@ -9,6 +9,7 @@
 pub(crate) mod chain;
 
 pub mod file;
+pub mod opw;
 pub mod presets;
 pub mod urdf;
 

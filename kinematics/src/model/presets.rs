@@ -1,5 +1,7 @@
 //! Built-in robots: Stäubli RX60 (the default), RX60L and Puma 560, each in
-//! standard DH, modified DH and product-of-exponentials form.
+//! standard DH, modified DH and product-of-exponentials form; and three OPW arms
+//! (KUKA KR 6 R700 sixx, ABB IRB 2400/10, Stäubli TX2-60) built from their OPW
+//! parameters ([`super::opw`]) as product-of-exponentials chains.
 //!
 //! The three forms of one arm are written down independently (not converted
 //! from one another) and the tests check that they give the same FK to 1e-12 m.
@@ -28,6 +30,7 @@ use std::f64::consts::FRAC_PI_2 as H;
 
 use nalgebra::{Matrix3, Rotation3, Translation3, Vector3};
 
+use super::opw::OpwParameters;
 use super::{Chain, DhLink, Joint, JointKind, JointLimits, ModifiedDhLink, PoeChain, RobotModel};
 use crate::screw::Twist;
 use crate::transform::Pose;
@@ -44,8 +47,14 @@ pub enum Convention {
     Poe,
 }
 
-/// Names accepted by [`by_name`].
+/// The presets written in all three conventions (see [`by_name_as`]).
 pub const NAMES: [&str; 3] = ["rx60", "rx60l", "puma560"];
+
+/// The OPW presets (product of exponentials from their OPW parameters only).
+pub const OPW_NAMES: [&str; 3] = ["kr6r700", "irb2400", "tx2-60"];
+
+/// Every name accepted by [`by_name`]: [`NAMES`] then [`OPW_NAMES`].
+pub const ALL: [&str; 6] = ["rx60", "rx60l", "puma560", "kr6r700", "irb2400", "tx2-60"];
 
 /// A preset by name (`rx60`, `rx60l`, `puma560`; case-insensitive), in standard DH.
 ///
@@ -56,7 +65,12 @@ pub const NAMES: [&str; 3] = ["rx60", "rx60l", "puma560"];
 /// assert!(presets::by_name("ur5").is_none());
 /// ```
 pub fn by_name(name: &str) -> Option<RobotModel> {
-    by_name_as(name, Convention::Dh)
+    match name.to_ascii_lowercase().as_str() {
+        "kr6r700" | "kr6-r700-sixx" => Some(kuka_kr6_r700_sixx()),
+        "irb2400" | "irb2400-10" => Some(abb_irb2400_10()),
+        "tx2-60" | "tx260" => Some(staubli_tx2_60()),
+        _ => by_name_as(name, Convention::Dh),
+    }
 }
 
 /// A preset by name in the given convention.
@@ -88,6 +102,107 @@ fn trusted(name: &str, chain: Chain, joints: Vec<Joint>) -> RobotModel {
         Ok(m) => m,
         Err(e) => unreachable!("built-in preset {name} is invalid: {e}"),
     }
+}
+
+fn opw(name: &str, p: &OpwParameters, joints: [(f64, f64, f64); 6]) -> RobotModel {
+    let joints =
+        joints.iter().enumerate().map(|(i, &(lo, hi, v))| revolute(&format!("J{}", i + 1), lo, hi, v)).collect();
+    // As for `trusted`: fixed constants, built and checked by the tests.
+    match p.model(name, joints) {
+        Ok(m) => m,
+        Err(e) => unreachable!("built-in preset {name} is invalid: {e}"),
+    }
+}
+
+/// KUKA KR 6 R700 sixx (KR AGILUS). OPW parameters of the ROS-Industrial
+/// `kuka_kr6_support` package (`opw_parameters_kr6r700sixx.yaml`, the set
+/// rs-opw-kinematics ships as `kuka_kr6_r700_sixx`): a1 = 25, a2 = −35, b = 0,
+/// c1 = 400, c2 = 315, c3 = 365, c4 = 80 mm, offset −90° on A2, signs (−, +, +, −, +, −)
+/// (KUKA's axes 1, 4, 6 turn clockwise seen from above). Ranges and speeds: KUKA's
+/// *KR AGILUS sixx specification*, as carried by the same package: A1 ±170° 360°/s,
+/// A2 −190°…+45° 300°/s, A3 −120°…+156° 360°/s, A4 ±185° 381°/s, A5 ±120° 388°/s,
+/// A6 ±350° 615°/s.
+pub fn kuka_kr6_r700_sixx() -> RobotModel {
+    let p = OpwParameters {
+        a1: 0.025,
+        a2: -0.035,
+        b: 0.0,
+        c1: 0.400,
+        c2: 0.315,
+        c3: 0.365,
+        c4: 0.080,
+        offsets: [0.0, -H, 0.0, 0.0, 0.0, 0.0],
+        signs: [-1.0, 1.0, 1.0, -1.0, 1.0, -1.0],
+    };
+    let j = [
+        (-170.0, 170.0, 360.0),
+        (-190.0, 45.0, 300.0),
+        (-120.0, 156.0, 360.0),
+        (-185.0, 185.0, 381.0),
+        (-120.0, 120.0, 388.0),
+        (-350.0, 350.0, 615.0),
+    ];
+    opw("KUKA KR 6 R700 sixx", &p, j)
+}
+
+/// ABB IRB 2400/10. OPW parameters of the ROS-Industrial `abb_irb2400_support`
+/// package (the set rs-opw-kinematics ships as `irb2400_10`): a1 = 100, a2 = −135,
+/// b = 0, c1 = 615, c2 = 705, c3 = 755, c4 = 85 mm, offset −90° on axis 3 (ABB's
+/// axis 3 is 0 with the forearm horizontal). Ranges and speeds: ABB's *IRB 2400
+/// product specification* for the /10 variant: axis 1 ±180° 150°/s, axis 2
+/// −100°…+110° 150°/s, axis 3 −60°…+65° 150°/s, axis 4 ±200° 360°/s, axis 5 ±120°
+/// 360°/s, axis 6 ±400° 450°/s.
+pub fn abb_irb2400_10() -> RobotModel {
+    let p = OpwParameters {
+        a1: 0.100,
+        a2: -0.135,
+        b: 0.0,
+        c1: 0.615,
+        c2: 0.705,
+        c3: 0.755,
+        c4: 0.085,
+        offsets: [0.0, 0.0, -H, 0.0, 0.0, 0.0],
+        signs: [1.0; 6],
+    };
+    let j = [
+        (-180.0, 180.0, 150.0),
+        (-100.0, 110.0, 150.0),
+        (-60.0, 65.0, 150.0),
+        (-200.0, 200.0, 360.0),
+        (-120.0, 120.0, 360.0),
+        (-400.0, 400.0, 450.0),
+    ];
+    opw("ABB IRB 2400/10", &p, j)
+}
+
+/// Stäubli TX2-60: the RX60's successor with the TX60 arm — b = 20 mm shoulder
+/// offset, c1 = 375 mm, upper arm c2 = 290 mm, forearm c3 = 310 mm, flange c4 = 70 mm
+/// (reach 670 mm), upright at zero like the RX60 (Stäubli's *TX2-60 data sheet*).
+/// Ranges: J1 ±180°, J2 ±127.5°, J3 ±142.5°, J4 ±270°, J5 −121°…+132.5°, J6 ±270°
+/// (data sheet). Speeds are the data sheet's nominal values as we read them (435, 410,
+/// 540, 995, 1065, 1445 °/s); not checked against a controller's machine data.
+/// rs-opw-kinematics has no TX2-60 set; the tests give it these parameters.
+pub fn staubli_tx2_60() -> RobotModel {
+    let p = OpwParameters {
+        a1: 0.0,
+        a2: 0.0,
+        b: 0.020,
+        c1: 0.375,
+        c2: 0.290,
+        c3: 0.310,
+        c4: 0.070,
+        offsets: [0.0; 6],
+        signs: [1.0; 6],
+    };
+    let j = [
+        (-180.0, 180.0, 435.0),
+        (-127.5, 127.5, 410.0),
+        (-142.5, 142.5, 540.0),
+        (-270.0, 270.0, 995.0),
+        (-121.0, 132.5, 1065.0),
+        (-270.0, 270.0, 1445.0),
+    ];
+    opw("Stäubli TX2-60", &p, j)
 }
 
 fn rx60_joints() -> Vec<Joint> {
@@ -239,6 +354,15 @@ pub fn puma560_as(c: Convention) -> RobotModel {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_name_is_a_preset_and_the_opw_ones_are_of_the_closed_form_class() {
+        for name in ALL {
+            let m = by_name(name).unwrap_or_else(|| panic!("{name}"));
+            assert_eq!(m.dof(), 6, "{name}");
+            assert!(crate::structure::ArmStructure::detect(&m).is_ok(), "{name}");
+        }
+    }
 
     #[test]
     fn every_preset_builds_in_every_convention() {
