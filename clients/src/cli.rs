@@ -587,11 +587,9 @@ impl RobotArgs {
         }
         match presets::by_name(&self.robot) {
             Some(m) => Ok(m),
-            None => bail!(
-                "unknown robot `{}`: choose one of {} (see `zenarm robots`)",
-                self.robot,
-                presets::NAMES.join(", ")
-            ),
+            None => {
+                bail!("unknown robot `{}`: choose one of {} (see `zenarm robots`)", self.robot, presets::ALL.join(", "))
+            }
         }
     }
 }

@@ -21,6 +21,11 @@ struct FkReport {
     rotation: [[f64; 3]; 3],
     rpy_deg: [f64; 3],
     quaternion_wxyz: [f64; 4],
+    /// Which frame `position_mm`, `rotation`, `rpy_deg` and `quaternion_wxyz` are of:
+    /// `tcp` when the model has a tool, else `flange`.
+    frame: &'static str,
+    /// The flange position when the pose above is the TCP's.
+    flange_mm: Option<[f64; 3]>,
     wrist_centre_mm: Option<[f64; 3]>,
     singularities: Option<SingularityJson>,
     limit_violation: Option<String>,
@@ -44,7 +49,10 @@ pub(crate) fn fk(robot: &RobotArgs, joints: &[f64], rad: bool, json: bool) -> Re
         bail!("{} has {} joints but {} values were given", m.name(), m.dof(), joints.len());
     }
     let q: Vec<f64> = if rad { joints.to_vec() } else { joints.iter().map(|d| d.to_radians()).collect() };
-    let t = m.fk(&q)?;
+    let flange = m.fk(&q)?;
+    // With a `[tool]` in the model the pose printed is the TCP's (flange · tool).
+    let has_tool = *m.tool() != zenarm_kinematics::Pose::identity();
+    let t = if has_tool { flange * m.tool() } else { flange };
     let r = t.rotation.matrix();
     let rpy = rotation_to_rpy(&t.rotation).first;
     let quat = rotation_to_quaternion(&t.rotation).first;
@@ -61,7 +69,9 @@ pub(crate) fn fk(robot: &RobotArgs, joints: &[f64], rad: bool, json: bool) -> Re
         ],
         rpy_deg: [rpy.roll.to_degrees(), rpy.pitch.to_degrees(), rpy.yaw.to_degrees()],
         quaternion_wxyz: [quat.w, quat.i, quat.j, quat.k],
-        wrist_centre_mm: arm.map(|a| mm(&a.wrist_centre(&t))),
+        frame: if has_tool { "tcp" } else { "flange" },
+        flange_mm: has_tool.then(|| mm(&flange.translation.vector)),
+        wrist_centre_mm: arm.map(|a| mm(&a.wrist_centre(&flange))),
         singularities: sing.map(|s| SingularityJson {
             wrist: s.wrist,
             elbow: s.elbow,
@@ -74,7 +84,7 @@ pub(crate) fn fk(robot: &RobotArgs, joints: &[f64], rad: bool, json: bool) -> Re
         println!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
     }
-    println!("{} — flange pose", report.robot);
+    println!("{} — {} pose", report.robot, if has_tool { "TCP (flange · tool)" } else { "flange" });
     println!(
         "  position   x {:9.3}  y {:9.3}  z {:9.3}  mm",
         report.position_mm[0], report.position_mm[1], report.position_mm[2]
@@ -84,6 +94,9 @@ pub(crate) fn fk(robot: &RobotArgs, joints: &[f64], rad: bool, json: bool) -> Re
     println!("  quaternion w {:.6}  x {:.6}  y {:.6}  z {:.6}", qn[0], qn[1], qn[2], qn[3]);
     for row in report.rotation {
         println!("  R          [{:9.6} {:9.6} {:9.6}]", row[0], row[1], row[2]);
+    }
+    if let Some(f) = report.flange_mm {
+        println!("  flange     x {:9.3}  y {:9.3}  z {:9.3}  mm", f[0], f[1], f[2]);
     }
     if let Some(w) = report.wrist_centre_mm {
         println!("  wrist centre {:9.3} {:9.3} {:9.3} mm", w[0], w[1], w[2]);
@@ -139,6 +152,19 @@ pub(crate) fn workspace(robot: &RobotArgs, p: &[f64], json: bool) -> Result<()> 
     Ok(())
 }
 
+/// The one exit-code rule of `zenarm ik`, for every solver: success when a solution was
+/// chosen that reaches the target (status exact), or — with `--nearest` — the nearest
+/// reachable one; an unreachable pose, a miss without `--nearest` (an iterative solver
+/// out of time), no admissible solution or bad input exit 1 with the status.
+fn reaches(status: &zenarm_kinematics::ik::IkStatus, chosen: bool, nearest: bool) -> bool {
+    use zenarm_kinematics::ik::IkStatus;
+    match status {
+        IkStatus::Exact => chosen,
+        IkStatus::Approximate { .. } => nearest && chosen,
+        _ => false,
+    }
+}
+
 pub(crate) fn ik(
     robot: &RobotArgs,
     pose: &[f64],
@@ -147,7 +173,9 @@ pub(crate) fn ik(
     which: IkSolverArg,
     json: bool,
 ) -> Result<()> {
-    use zenarm_kinematics::ik::{IkOptions, IkSolver, IkStatus, analytic::AnalyticSolver, iterative::IterativeSolver};
+    use zenarm_kinematics::ik::{
+        IkOptions, IkSolver, IkStatus, TargetFrame, analytic::AnalyticSolver, iterative::IterativeSolver,
+    };
     use zenarm_kinematics::rotation::{RollPitchYaw, rpy_to_rotation};
     let m = robot.load()?;
     let mut solvers: Vec<Box<dyn IkSolver>> = Vec::new();
@@ -169,7 +197,10 @@ pub(crate) fn ik(
     let [x, y, z, r, p, yaw] = [pose[0], pose[1], pose[2], pose[3], pose[4], pose[5]];
     let rot = rpy_to_rotation(RollPitchYaw { roll: r.to_radians(), pitch: p.to_radians(), yaw: yaw.to_radians() });
     let target = zenarm_kinematics::Pose::from_parts(nalgebra::Translation3::new(x / 1e3, y / 1e3, z / 1e3), rot);
-    let opts = IkOptions { nearest_reachable: nearest, ..Default::default() };
+    // With a `[tool]` in the model the pose given is the TCP's; the solvers take it off.
+    let has_tool = *m.tool() != zenarm_kinematics::Pose::identity();
+    let frame = if has_tool { TargetFrame::Tcp } else { TargetFrame::Flange };
+    let opts = IkOptions { nearest_reachable: nearest, frame, ..Default::default() };
     let mut reports = Vec::new();
     let mut failure = None;
     for solver in &solvers {
@@ -190,7 +221,7 @@ pub(crate) fn ik(
             IkStatus::InvalidInput(e) => format!("invalid input: {e}"),
             other => format!("{other:?}"),
         };
-        if matches!(res.status, IkStatus::InvalidInput(_) | IkStatus::Unreachable { .. }) {
+        if !reaches(&res.status, res.chosen.is_some(), nearest) {
             failure = Some(status.clone());
         }
         if json {
@@ -213,8 +244,9 @@ pub(crate) fn ik(
             }));
         } else {
             println!(
-                "{} — solver {}: {status}, {} solution(s) in {micros:.1} µs{}",
+                "{}{} — solver {}: {status}, {} solution(s) in {micros:.1} µs{}",
                 m.name(),
+                if has_tool { " (TCP target)" } else { "" },
                 res.solver,
                 res.solutions.len(),
                 if res.iterations > 0 { format!(", {} iterations", res.iterations) } else { String::new() }
@@ -246,7 +278,7 @@ pub(crate) fn model(robot: &RobotArgs) -> Result<()> {
 
 /// `zenarm robots`: the built-in robots.
 pub(crate) fn robots() -> Result<()> {
-    for n in presets::NAMES {
+    for n in presets::ALL {
         if let Some(m) = presets::by_name(n) {
             println!("{n:8} {}", m.name());
         }

@@ -96,8 +96,23 @@ fn main() -> std::process::ExitCode {
     }
 }
 
+/// clap takes `-1.5` as a value but not `-1.5e-05` (it reads a flag `-1`): an argument
+/// that is a negative number in exponent form is rewritten in plain decimals — the same
+/// f64 (Rust prints the shortest decimal that parses back to it), so nothing changes but
+/// that `zenarm fk --rad 1e-5 -1.5e-05 0 0 0 0` works without `--`.
+fn negative_numbers_plain(args: impl Iterator<Item = std::ffi::OsString>) -> Vec<std::ffi::OsString> {
+    args.map(|a| match a.to_str() {
+        Some(t) if t.starts_with('-') && t.contains(['e', 'E']) => match t.parse::<f64>() {
+            Ok(v) if v.is_finite() => format!("{v}").into(),
+            _ => a,
+        },
+        _ => a,
+    })
+    .collect()
+}
+
 fn run_cli() -> Result<()> {
-    let cli = Cli::parse();
+    let cli = Cli::parse_from(negative_numbers_plain(std::env::args_os()));
     match cli.command {
         Command::Fk { robot, joints, rad, json } => kin_cmd::fk(&robot, &joints, rad, json),
         Command::Workspace { robot, point_mm, json } => kin_cmd::workspace(&robot, &point_mm, json),

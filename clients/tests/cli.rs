@@ -211,6 +211,87 @@ fn ik_returns_all_solutions_and_round_trips_fk() {
     assert!(stdout(&o).contains("approximate"));
 }
 
+/// Negative numbers in exponent form are values, not flags (`-1.5e-05` used to need `--`).
+#[test]
+fn negative_numbers_in_exponent_form_need_no_double_dash() {
+    let plain = zenarm(&["fk", "--rad", "--json", "--", "1e-5", "-1.5e-05", "0", "0", "0", "0"]);
+    let bare = zenarm(&["fk", "--rad", "--json", "1e-5", "-1.5e-05", "0", "0", "0", "0"]);
+    assert!(bare.status.success(), "{}", stderr(&bare));
+    assert_eq!(stdout(&plain), stdout(&bare));
+    let o = zenarm(&["ik", "400", "0", "400", "0", "90", "-1.0E-3"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+/// One exit-code rule for every solver: a pose that is not reached fails.
+#[test]
+fn an_unreachable_pose_fails_with_either_solver() {
+    for solver in ["analytic", "jacobian"] {
+        let o = zenarm(&["ik", "--solver", solver, "2000", "0", "0", "0", "0", "0"]);
+        assert_eq!(o.status.code(), Some(1), "{solver}: {}{}", stdout(&o), stderr(&o));
+        let o = zenarm(&["ik", "--solver", solver, "2000", "0", "0", "0", "0", "0", "--nearest"]);
+        if solver == "analytic" {
+            assert!(o.status.success(), "{solver} --nearest: {}", stderr(&o));
+        }
+        let o = zenarm(&["ik", "--solver", solver, "400", "0", "400", "0", "90", "0"]);
+        assert!(o.status.success(), "{solver}: {}", stderr(&o));
+    }
+}
+
+/// A `[tool]` in a model file: `fk` prints the TCP (and the flange), `ik` solves for it.
+#[test]
+fn a_tool_in_the_model_file_is_printed_and_solved_for() {
+    let o = zenarm(&["model"]);
+    let text = stdout(&o);
+    let (head, tail) = text.split_once("[tool]").expect("a [tool] section");
+    let tail = tail.replacen("0.0,\n    0.0,\n    0.0,\n]", "0.0,\n    0.0,\n    0.1,\n]", 1);
+    assert_ne!(tail, text.split_once("[tool]").expect("tool").1, "the tool's xyz_m was edited");
+    let dir = std::env::temp_dir().join(format!("zenarm-cli-tool-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let path = dir.join("rx60-tool.toml");
+    std::fs::write(&path, format!("{head}[tool]{tail}")).expect("write");
+    let model = path.to_str().expect("utf-8 path");
+    let fk = |extra: &[&str]| {
+        let mut a = vec!["fk", "--json"];
+        a.extend_from_slice(extra);
+        a.extend_from_slice(&["0", "0", "0", "0", "0", "0"]);
+        let o = zenarm(&a);
+        assert!(o.status.success(), "{}", stderr(&o));
+        serde_json::from_str::<serde_json::Value>(&stdout(&o)).expect("JSON")
+    };
+    let with = fk(&["--model", model]);
+    let without = fk(&[]);
+    assert_eq!(with["frame"], "tcp");
+    assert_eq!(without["frame"], "flange");
+    // Upright at zero: the TCP 100 mm above the flange (941 mm), which is still given.
+    assert!((with["position_mm"][2].as_f64().expect("z") - 1041.0).abs() < 1e-9, "{with}");
+    assert!((with["flange_mm"][2].as_f64().expect("z") - 941.0).abs() < 1e-9, "{with}");
+    // ik of the TCP pose gives back joints whose TCP is that pose.
+    let q = ["10", "20", "30", "40", "50", "60"];
+    let mut a = vec!["fk", "--json", "--model", model];
+    a.extend_from_slice(&q);
+    let v: serde_json::Value = serde_json::from_str(&stdout(&zenarm(&a))).expect("JSON");
+    let num = |k: &str, i: usize| v[k][i].as_f64().expect("f64").to_string();
+    let pose = [
+        num("position_mm", 0),
+        num("position_mm", 1),
+        num("position_mm", 2),
+        num("rpy_deg", 0),
+        num("rpy_deg", 1),
+        num("rpy_deg", 2),
+    ];
+    let mut a = vec!["ik", "--json", "--model", model, "--current", "10,20,30,40,50,60", "--"];
+    a.extend(pose.iter().map(String::as_str));
+    let o = zenarm(&a);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("JSON");
+    let chosen = r["chosen"].as_u64().expect("chosen") as usize;
+    for (got, want) in r["solutions"][chosen]["joints_deg"].as_array().expect("joints").iter().zip(q) {
+        let want: f64 = want.parse().expect("number");
+        assert!((got.as_f64().expect("f64") - want).abs() < 1e-6, "{r}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// `zenarm kinematics` as a separate process, asked over zenoh on loopback.
 #[test]
 fn kinematics_node_process_answers_over_zenoh() {

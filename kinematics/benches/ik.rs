@@ -101,4 +101,60 @@ fn main() {
     println!("|---|---:|---:|");
     println!("| zenarm analytic (8 solutions, FK-checked, selection) | {a:.3} | {:.2} |", a / b);
     println!("| rs-opw-kinematics `inverse` | {b:.3} | 1.00 |");
+
+    opw_robots(rounds);
+}
+
+/// The OPW presets against rs-opw-kinematics with its own parameter sets for the same
+/// robots (the TX2-60, which it does not ship, with ours): interleaved rounds as above.
+fn opw_robots(rounds: usize) {
+    use rs_opw_kinematics::kinematics_impl::OPWKinematics;
+    use rs_opw_kinematics::parameters::opw_kinematics::Parameters;
+    let robots = [
+        ("kr6r700", Parameters::kuka_kr6_r700_sixx()),
+        ("irb2400", Parameters::irb2400_10()),
+        ("tx2-60", Parameters { b: 0.020, c1: 0.375, c2: 0.290, c3: 0.310, c4: 0.070, ..Parameters::new() }),
+    ];
+    println!(
+        "\nClosed-form IK on the OPW presets, {N} poses each, median of {rounds} interleaved rounds (µs per pose)"
+    );
+    println!("| robot | zenarm µs/pose | rs-opw-kinematics µs/pose | ratio |");
+    println!("|---|---:|---:|---:|");
+    let o = IkOptions::default();
+    for (name, params) in robots {
+        let m = presets::by_name(name).unwrap();
+        let ours = AnalyticSolver::new(m.clone()).unwrap();
+        let peer = OPWKinematics::new(params);
+        let mut rng = fastrand::Rng::with_seed(0x0F0E);
+        let qs: Vec<[f64; 6]> = (0..N)
+            .map(|_| {
+                let mut q = [0.0; 6];
+                for (v, j) in q.iter_mut().zip(m.joints()) {
+                    *v = j.limits.min + rng.f64() * j.limits.span();
+                }
+                q
+            })
+            .collect();
+        let targets: Vec<Pose> = qs.iter().map(|q| m.fk(q).unwrap()).collect();
+        let peer_targets: Vec<OpwPose> = targets.iter().map(opw_pose).collect();
+        let (mut ta, mut tb) = (Vec::new(), Vec::new());
+        for _ in 0..rounds {
+            let start = Instant::now();
+            let mut acc = 0usize;
+            for (t, q) in targets.iter().zip(&qs) {
+                acc += ours.solve(black_box(t), q, &o).solutions.len();
+            }
+            black_box(acc);
+            ta.push(start.elapsed().as_secs_f64() * 1e6 / N as f64);
+            let start = Instant::now();
+            let mut acc = 0usize;
+            for t in &peer_targets {
+                acc += peer.inverse(black_box(t)).len();
+            }
+            black_box(acc);
+            tb.push(start.elapsed().as_secs_f64() * 1e6 / N as f64);
+        }
+        let (a, b) = (median(&mut ta), median(&mut tb));
+        println!("| {} | {a:.3} | {b:.3} | {:.2} |", m.name(), a / b);
+    }
 }

@@ -121,7 +121,8 @@ fn closed_form_and_rs_opw_kinematics_find_the_same_solutions() {
                 j.copy_from_slice(&s.joints);
                 let (pp, pr) = pose_gap(&target, &peer.forward(&j));
                 worst = (worst.0.max(dp).max(pp), worst.1.max(dr));
-                assert!(dp <= 1e-10 && dr <= 1e-9 && pp <= 1e-10, "{name} {q:?}: {s:?} peer {pp}");
+                // The peer's rotation gap is an acos of a quaternion dot: ~1e-8 resolution.
+                assert!(dp <= 1e-10 && dr <= 1e-9 && pp <= 1e-10 && pr <= 1e-7, "{name} {q:?}: {s:?} peer {pp} {pr}");
             }
             let theirs = peer.inverse(&peer_pose(&target));
             ours_total += r.solutions.len();
@@ -148,5 +149,27 @@ fn closed_form_and_rs_opw_kinematics_find_the_same_solutions() {
         // The peer drops solutions it finds ill-conditioned near singular poses; ours are
         // all exact (checked above), so they may only be more.
         assert!(extra <= theirs_total / 1000, "{name}: {extra} solutions the peer does not have");
+    }
+}
+
+#[test]
+fn a_configuration_exactly_at_a_joint_limit_is_admissible() {
+    // Every preset, each joint in turn put exactly on its lower or upper limit: the
+    // solution that regenerates the configuration comes back a few ulps past the limit
+    // by round-off; it must still be admissible (and chosen, being the nearest).
+    let mut rng = fastrand::Rng::with_seed(5);
+    for name in presets::ALL {
+        let m = presets::by_name(name).unwrap();
+        let solver = AnalyticSolver::new(m.clone()).unwrap();
+        for k in 0..120 {
+            let mut q = random_joints(&m, &mut rng);
+            let j = k % 6;
+            let l = m.joints()[j].limits;
+            q[j] = if k % 12 < 6 { l.min } else { l.max };
+            let r = solver.solve(&m.fk(&q).unwrap(), &q, &IkOptions::default());
+            let chosen = r.chosen_joints().unwrap_or_else(|| panic!("{name} {q:?}: {:?}", r.status));
+            assert!(same_mod_2pi(chosen, &q), "{name} {q:?}: chose {chosen:?}");
+            assert!(m.first_limit_violation(chosen).is_none(), "{name}: {chosen:?} reported outside");
+        }
     }
 }

@@ -1,5 +1,6 @@
-//! The closed-form solver for articulated arms with a spherical wrist (thesis ch. 4
-//! and 8; `docs/kinematics.md` derives every step).
+//! The closed-form solver for articulated arms with a spherical wrist — the RX60 class
+//! (thesis ch. 4 and 8) and the OPW arms, whose axis 2 passes axis 1 at a shoulder
+//! radius a1 (KUKA, ABB, Stäubli TX2); `docs/kinematics.md` derives every step.
 //!
 //! # Method: kinematic decoupling with Paden–Kahan subproblems
 //! In the world frame at q = 0 let axis i be (ωᵢ, rᵢ), s the shoulder (where axes 1
@@ -177,7 +178,7 @@ impl AnalyticSolver {
     }
 
     /// Arm solutions of an OPW arm, whose axis 2 passes axis 1 at the shoulder radius a1
-    /// (section 6 of `docs/kinematics.md`):
+    /// (section 9 of `docs/kinematics.md`):
     /// 1. **θ1 — subproblem 4.** Rotations about axes 2 and 3 (both ∥ ω₂) keep the
     ///    ω₂-component of the wrist centre, so ω₂(θ1)·(w − c₁) = d with
     ///    d = ω₂·(p₀ − c₁), c₁ on axis 1. With ω₂(θ) = ω₂ cos θ + (ω₁ × ω₂) sin θ

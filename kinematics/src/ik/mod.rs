@@ -1,7 +1,8 @@
 //! Inverse kinematics: one trait, two solvers — thesis chapters 4 and 8.
 //!
 //! - [`analytic::AnalyticSolver`]: closed form for articulated arms with a spherical
-//!   wrist (RX60, Puma 560, any arm whose axis 2 crosses axis 1): kinematic decoupling,
+//!   wrist (RX60, Puma 560, and the OPW arms whose axis 2 passes axis 1 at a distance:
+//!   KUKA KR 6 R700 sixx, ABB IRB 2400/10, Stäubli TX2-60): kinematic decoupling,
 //!   all 8 solutions, border handling, the wrist singularity split continuously;
 //! - [`iterative::IterativeSolver`]: damped least squares (Levenberg–Marquardt) for any chain.
 //!
@@ -253,29 +254,46 @@ pub(crate) fn validate(model: &RobotModel, target: &Pose, current: &[f64], o: &I
     })
 }
 
+/// How far past a joint limit a solution may come back and still count as on it (rad or
+/// m): the round-off of a solve. A configuration exactly at a limit (J2 = −127.5° on the
+/// RX60) comes back a few ulps (~1e-15) past it, and near a singular pose the round-off
+/// grows (a Puma 560 pose with J4 at its limit came back 1.7e-12 rad past it); within
+/// this margin the value is put on the limit. 1e-9 rad moves a point 1 m away by 1 nm.
+pub const LIMIT_ROUNDOFF: f64 = 1e-9;
+
+/// `x` on joint range `l` allowing [`LIMIT_ROUNDOFF`]: the value to use (clamped onto the
+/// limit), or `None` when outside.
+fn within(l: &crate::model::JointLimits, x: f64) -> Option<f64> {
+    (x >= l.min - LIMIT_ROUNDOFF && x <= l.max + LIMIT_ROUNDOFF).then(|| x.clamp(l.min, l.max))
+}
+
 /// Moves each joint by whole turns to the value nearest `current` within its limits
 /// (joints with a range over ±180°, such as J4 and J6 of the RX60, have two or more
-/// candidates). Returns whether all joints fit their limits.
+/// candidates), allowing [`LIMIT_ROUNDOFF`] at the limits. Returns whether all joints fit.
 pub(crate) fn nearest_turns(model: &RobotModel, q: &mut [f64], current: &[f64]) -> bool {
     let mut ok = true;
     for ((v, c), j) in q.iter_mut().zip(current).zip(model.joints()) {
         if j.kind != crate::model::JointKind::Revolute {
-            ok &= j.limits.contains(*v);
+            match within(&j.limits, *v) {
+                Some(x) => *v = x,
+                None => ok = false,
+            }
             continue;
         }
         // The representative nearest to the current value…
         let diff = c - *v;
         let base = if diff.abs() <= std::f64::consts::PI { *v } else { *v + (diff / TAU).round() * TAU };
-        if j.limits.contains(base) {
-            *v = base; // …is within limits: nothing nearer exists.
+        if let Some(x) = within(&j.limits, base) {
+            *v = x; // …is within limits: nothing nearer exists.
             continue;
         }
         // …otherwise the nearest of the other turns that is within limits.
         let mut best: Option<f64> = None;
         for k in -2..=2 {
-            let cand = base + k as f64 * TAU;
-            if j.limits.contains(cand) && best.is_none_or(|b| (cand - c).abs() < (b - c).abs()) {
-                best = Some(cand);
+            if let Some(cand) = within(&j.limits, base + k as f64 * TAU) {
+                if best.is_none_or(|b| (cand - c).abs() < (b - c).abs()) {
+                    best = Some(cand);
+                }
             }
         }
         match best {

@@ -68,12 +68,12 @@ impl OpwParameters {
         let mut pose = Pose::identity();
         let mut out = [(Pose::identity(), z); 6];
         for (i, (t, axis)) in steps.into_iter().enumerate() {
-            let at_joint = pose * Pose::from_parts(Translation3::from(t), Rotation3::identity().into());
+            let at_joint = pose * Pose::from_parts(Translation3::from(t), Rotation3::identity());
             let world_axis = at_joint.rotation * axis;
             pose = at_joint
                 * Pose::from_parts(
                     Translation3::identity(),
-                    Rotation3::from_axis_angle(&Unit::new_unchecked(axis), theta[i]).into(),
+                    Rotation3::from_axis_angle(&Unit::new_unchecked(axis), theta[i]),
                 );
             out[i] = (pose, world_axis);
         }

@@ -23,7 +23,7 @@
 //! # Puma 560
 //! Standard DH parameters of Corke & Armstrong-Hélouvry (the "Robotics Toolbox"
 //! model): a2 = 431.8 mm, a3 = 20.3 mm, d3 = 150.05 mm, d4 = 431.8 mm; joint
-//! ranges from the same model. Speeds are **assumed** round values (no datasheet
+//! ranges from the same model (its `qlim`). Speeds are **assumed** round values (no datasheet
 //! figure at hand): 180 °/s for J1–J3, 360 °/s for J4–J6.
 
 use std::f64::consts::FRAC_PI_2 as H;
@@ -340,10 +340,13 @@ pub fn puma560_as(c: Convention) -> RobotModel {
             Chain::Poe(PoeChain { screws, link_homes })
         }
     };
+    // The Toolbox model's qlim in its own frames: J2 [−45°, 225°], J3 [−225°, 45°] — the
+    // ready pose (0, 90°, −90°, 0, 0, 0) stands the arm up, inside both (these two ranges
+    // were swapped before, which put the ready pose outside).
     let joints = vec![
         revolute("J1", -160.0, 160.0, 180.0),
-        revolute("J2", -225.0, 45.0, 180.0),
-        revolute("J3", -45.0, 225.0, 180.0),
+        revolute("J2", -45.0, 225.0, 180.0),
+        revolute("J3", -225.0, 45.0, 180.0),
         revolute("J4", -110.0, 170.0, 360.0),
         revolute("J5", -100.0, 100.0, 360.0),
         revolute("J6", -266.0, 266.0, 360.0),
@@ -361,6 +364,18 @@ mod tests {
             let m = by_name(name).unwrap_or_else(|| panic!("{name}"));
             assert_eq!(m.dof(), 6, "{name}");
             assert!(crate::structure::ArmStructure::detect(&m).is_ok(), "{name}");
+        }
+    }
+
+    #[test]
+    fn the_puma_ready_pose_stands_up_within_its_limits() {
+        let q = [0.0, 90f64.to_radians(), -90f64.to_radians(), 0.0, 0.0, 0.0];
+        for c in [Convention::Dh, Convention::ModifiedDh, Convention::Poe] {
+            let m = puma560_as(c);
+            assert_eq!(m.first_limit_violation(&q), None, "{c:?}");
+            let p = m.fk(&q).unwrap().translation.vector;
+            // Upright: the upper arm and the forearm (431.8 mm each) stacked above the shoulder.
+            assert!((p.z - (0.4318 + 0.4318)).abs() < 0.03, "{c:?}: {p:?}");
         }
     }
 
