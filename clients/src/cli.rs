@@ -14,7 +14,7 @@ use crate::pendant;
 /// An IK solver of the library or a kinematics node.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub(crate) enum SolverArg {
-    /// The closed form (arms with a spherical wrist).
+    /// The closed form (a spherical wrist: RX60 class and OPW arms; or three parallel axes: UR family).
     Analytic,
     /// Damped least squares (any chain).
     Jacobian,
@@ -560,7 +560,7 @@ pub(crate) struct ControllerArgs {
 
 #[derive(Args)]
 pub(crate) struct RobotArgs {
-    /// Built-in robot: rx60 (default), rx60l, puma560.
+    /// Built-in robot: rx60 (default), rx60l, puma560, kr6r700, irb2400, tx2-60, ur5e, ur10e (`zenarm robots`).
     #[arg(long, default_value = "rx60", conflicts_with_all = ["model", "urdf"])]
     pub robot: String,
     /// A TOML model file instead of a built-in robot.

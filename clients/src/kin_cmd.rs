@@ -179,11 +179,15 @@ pub(crate) fn ik(
     use zenarm_kinematics::rotation::{RollPitchYaw, rpy_to_rotation};
     let m = robot.load()?;
     let mut solvers: Vec<Box<dyn IkSolver>> = Vec::new();
+    let mut family = None;
     if matches!(which, IkSolverArg::Analytic | IkSolverArg::All) {
         match AnalyticSolver::new(m.clone()) {
-            Ok(s) => solvers.push(Box::new(s)),
+            Ok(s) => {
+                family = Some(s.family());
+                solvers.push(Box::new(s));
+            }
             Err(e) if which == IkSolverArg::All => eprintln!("analytic solver skipped: {e}"),
-            Err(e) => bail!("the closed-form solver needs an arm with a spherical wrist ({e}); try --solver jacobian"),
+            Err(e) => bail!("{e}; try --solver jacobian"),
         }
     }
     if matches!(which, IkSolverArg::Jacobian | IkSolverArg::All) {
@@ -239,15 +243,18 @@ pub(crate) fn ik(
                 })
                 .collect();
             reports.push(serde_json::json!({
-                "solver": res.solver, "status": status, "chosen": res.chosen, "solutions": sols,
+                "solver": res.solver, "family": if res.solver == "analytic" { family } else { None }, "status": status, "chosen": res.chosen, "solutions": sols,
                 "iterations": res.iterations, "solve_time_us": micros
             }));
         } else {
+            let solver_name = match family {
+                Some(f) if res.solver == "analytic" => format!("analytic ({f})"),
+                _ => res.solver.to_string(),
+            };
             println!(
-                "{}{} — solver {}: {status}, {} solution(s) in {micros:.1} µs{}",
+                "{}{} — solver {solver_name}: {status}, {} solution(s) in {micros:.1} µs{}",
                 m.name(),
                 if has_tool { " (TCP target)" } else { "" },
-                res.solver,
                 res.solutions.len(),
                 if res.iterations > 0 { format!(", {} iterations", res.iterations) } else { String::new() }
             );

@@ -40,7 +40,7 @@ use crate::NodeError;
 /// The solvers a node can run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SolverKind {
-    /// The closed form (articulated arms with a spherical wrist).
+    /// The closed form (a spherical wrist — RX60 class, OPW arms — or three parallel axes — UR family).
     Analytic,
     /// Damped least squares (any chain).
     Jacobian,

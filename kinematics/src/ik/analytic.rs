@@ -25,6 +25,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 
+use super::parallel::ThreeParallel;
 use super::subproblems::{Angle, perp, rotate_sc, sp1_angle, sp2_perpendicular, sp3};
 use super::{
     Configuration, Elbow, IkOptions, IkResult, IkSolution, IkSolver, IkStatus, Joints, Shoulder, Wrist, choose,
@@ -48,9 +49,9 @@ pub const WRIST_SINGULAR_EPS: f64 = 1e-12;
 /// where the clamp is what makes the border reachable at all.
 pub const SP3_CLAMP_EPS: f64 = 1e-10;
 
-/// The closed-form solver (name `analytic`).
+/// The closed form of an arm with a spherical wrist (RX60 class, OPW arms).
 #[derive(Debug, Clone)]
-pub struct AnalyticSolver {
+pub(crate) struct SphericalWrist {
     model: RobotModel,
     w: [Vector3<f64>; 6],
     r: [Vector3<f64>; 6],
@@ -74,23 +75,9 @@ pub struct AnalyticSolver {
     d_w2: f64,
 }
 
-impl AnalyticSolver {
+impl SphericalWrist {
     /// Builds the solver, or says why the arm is not of the class.
-    ///
-    /// # Example
-    /// ```
-    /// use zenarm_kinematics::ik::{analytic::AnalyticSolver, IkOptions, IkSolver, IkStatus};
-    /// use zenarm_kinematics::model::presets;
-    /// let solver = AnalyticSolver::new(presets::rx60()).unwrap();
-    /// let q = [0.2, 0.3, 1.2, -0.4, 0.8, 0.1];
-    /// let target = solver.model().fk(&q).unwrap();
-    /// let r = solver.solve(&target, &q, &IkOptions::default());
-    /// assert_eq!(r.status, IkStatus::Exact);
-    /// assert_eq!(r.solutions.len(), 8);
-    /// let chosen = r.chosen_joints().unwrap();
-    /// assert!(chosen.iter().zip(&q).all(|(a, b)| (a - b).abs() < 1e-9));
-    /// ```
-    pub fn new(model: RobotModel) -> Result<Self> {
+    pub(crate) fn new(model: RobotModel) -> Result<Self> {
         let arm = ArmStructure::detect(&model)?;
         let mut s = [Twist::new(Vector3::zeros(), Vector3::zeros()); 6];
         let t0 = walk(&model.compiled, model.base(), &[0.0; 6], |_, _| {}, |i, t| s[i] = *t);
@@ -319,10 +306,98 @@ struct Arm {
     elbow: Elbow,
 }
 
+/// The closed-form solver (name `analytic`): the family is found from the model's axes —
+/// a spherical wrist (the RX60 class and the OPW arms, [`SphericalWrist`]) or three
+/// parallel axes (the UR family, [`ThreeParallel`]).
+#[derive(Debug, Clone)]
+pub struct AnalyticSolver(Family);
+
+#[derive(Debug, Clone)]
+enum Family {
+    Spherical(Box<SphericalWrist>),
+    Parallel(Box<ThreeParallel>),
+}
+
+impl AnalyticSolver {
+    /// Builds the solver for the family the arm belongs to, or says why it belongs to none.
+    ///
+    /// # Example
+    /// ```
+    /// use zenarm_kinematics::ik::{analytic::AnalyticSolver, IkOptions, IkSolver, IkStatus};
+    /// use zenarm_kinematics::model::presets;
+    /// let solver = AnalyticSolver::new(presets::rx60()).unwrap();
+    /// assert_eq!(solver.family(), "spherical wrist");
+    /// let q = [0.2, 0.3, 1.2, -0.4, 0.8, 0.1];
+    /// let target = solver.model().fk(&q).unwrap();
+    /// let r = solver.solve(&target, &q, &IkOptions::default());
+    /// assert_eq!(r.status, IkStatus::Exact);
+    /// assert_eq!(r.solutions.len(), 8);
+    /// let chosen = r.chosen_joints().unwrap();
+    /// assert!(chosen.iter().zip(&q).all(|(a, b)| (a - b).abs() < 1e-9));
+    /// ```
+    pub fn new(model: RobotModel) -> Result<Self> {
+        let spherical = match SphericalWrist::new(model.clone()) {
+            Ok(s) => return Ok(Self(Family::Spherical(Box::new(s)))),
+            Err(e) => e,
+        };
+        match ThreeParallel::new(model) {
+            Ok(p) => Ok(Self(Family::Parallel(Box::new(p)))),
+            Err(parallel) => Err(KinematicsError::Structure {
+                message: format!(
+                    "no closed-form family fits: not a spherical wrist ({}); not three parallel axes ({})",
+                    structure_reason(&spherical),
+                    structure_reason(&parallel)
+                ),
+            }),
+        }
+    }
+
+    /// The family detected: `spherical wrist` (RX60 class, OPW arms) or
+    /// `three parallel axes` (UR family).
+    pub fn family(&self) -> &'static str {
+        match &self.0 {
+            Family::Spherical(_) => "spherical wrist",
+            Family::Parallel(_) => "three parallel axes",
+        }
+    }
+
+    fn inner(&self) -> &dyn IkSolver {
+        match &self.0 {
+            Family::Spherical(s) => s.as_ref(),
+            Family::Parallel(p) => p.as_ref(),
+        }
+    }
+}
+
+fn structure_reason(e: &KinematicsError) -> String {
+    match e {
+        KinematicsError::Structure { message } => message.clone(),
+        other => other.to_string(),
+    }
+}
+
+impl IkSolver for AnalyticSolver {
+    fn name(&self) -> &'static str {
+        "analytic"
+    }
+
+    fn fixed_cost(&self) -> bool {
+        true
+    }
+
+    fn model(&self) -> &RobotModel {
+        self.inner().model()
+    }
+
+    fn solve(&self, target: &Pose, current: &[f64], o: &IkOptions) -> IkResult {
+        self.inner().solve(target, current, o)
+    }
+}
+
 /// One raw solution and its configuration.
 type Raw = ([f64; 6], [(f64, f64); 6], Configuration);
 
-impl IkSolver for AnalyticSolver {
+impl IkSolver for SphericalWrist {
     fn name(&self) -> &'static str {
         "analytic"
     }

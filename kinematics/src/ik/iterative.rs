@@ -43,9 +43,9 @@ impl IterativeSolver {
     /// use zenarm_kinematics::ik::{iterative::IterativeSolver, IkOptions, IkSolver, IkStatus};
     /// use zenarm_kinematics::model::presets;
     /// let solver = IterativeSolver::new(presets::puma560());
-    /// let q = [0.3, -0.6, 2.0, 0.2, 0.7, -0.4];
+    /// let q = [0.3, 0.6, -2.0, 0.2, 0.7, -0.4];
     /// let target = solver.model().fk(&q).unwrap();
-    /// let near = [0.25, -0.55, 2.05, 0.25, 0.65, -0.35];
+    /// let near = [0.25, 0.55, -2.05, 0.25, 0.65, -0.35];
     /// let r = solver.solve(&target, &near, &IkOptions { position_tolerance: 1e-9, ..Default::default() });
     /// assert_eq!(r.status, IkStatus::Exact);
     /// assert!(r.iterations < 20);

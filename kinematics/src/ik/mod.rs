@@ -11,6 +11,7 @@
 
 pub mod analytic;
 pub mod iterative;
+pub(crate) mod parallel;
 pub(crate) mod subproblems;
 
 use std::f64::consts::TAU;

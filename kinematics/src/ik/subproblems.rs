@@ -139,6 +139,40 @@ pub(crate) fn sp2_perpendicular(
     Some(Sp2 { pairs, clamped })
 }
 
+/// Result of subproblem 4: two angles (equal at the border), whether the equation holds
+/// for every θ (degenerate), and whether |D| > ρ had to be clamped, by how much.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Sp4 {
+    pub(crate) angles: [f64; 2],
+    pub(crate) degenerate: bool,
+    pub(crate) clamped: bool,
+    pub(crate) deficit: f64,
+}
+
+/// Subproblem 4: the angles θ with hᵀ Rot(k, θ) p = d (k unit).
+///
+/// # Math
+/// Rodrigues (thesis eq. 1.51): hᵀRp = A cos θ + B sin θ + C with
+/// A = hᵀp − (hᵀk)(kᵀp), B = hᵀ(k × p), C = (hᵀk)(kᵀp); so
+/// θ = atan2(B, A) ± arccos((d − C)/ρ), ρ = √(A² + B²) (Elias & Wen, IK-Geo, SP4).
+/// ρ = 0: every θ solves it (or none) — `degenerate`. |d − C| > ρ: no θ does; the
+/// argument is clamped (the nearest θ) and `deficit` is |d − C| − ρ.
+pub(crate) fn sp4(h: &Vector3<f64>, k: &Vector3<f64>, p: &Vector3<f64>, d: f64) -> Sp4 {
+    let (hk, kp) = (h.dot(k), k.dot(p));
+    let a = h.dot(p) - hk * kp;
+    let b = h.dot(&k.cross(p));
+    let dd = d - hk * kp;
+    let rho = a.hypot(b);
+    if rho < 1e-12 {
+        return Sp4 { angles: [0.0, 0.0], degenerate: true, clamped: false, deficit: 0.0 };
+    }
+    let phi = b.atan2(a);
+    let excess = dd.abs() - rho;
+    let clamped = excess > 1e-12 * rho.max(1.0);
+    let c = (dd / rho).clamp(-1.0, 1.0).acos();
+    Sp4 { angles: [phi - c, phi + c], degenerate: false, clamped, deficit: excess.max(0.0) }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -166,6 +200,22 @@ mod tests {
             assert!(((pt - q).norm() - 2.0).abs() < 1e-12);
         }
         assert!(sp3(&w, &r, &p, &q, 10.0).unwrap().clamped > 0.0);
+    }
+
+    #[test]
+    fn sp4_finds_both_angles_and_says_when_none_exists() {
+        let (h, k, p) = (Vector3::new(0.3, -0.2, 0.9), Vector3::new(0.0, 0.6, 0.8), Vector3::new(1.0, 0.5, -0.2));
+        let t = 0.83;
+        let d = h.dot(&rotate(&k, t, &p));
+        let s = sp4(&h, &k, &p, d);
+        assert!(!s.degenerate && !s.clamped);
+        for a in s.angles {
+            assert!((h.dot(&rotate(&k, a, &p)) - d).abs() < 1e-12);
+        }
+        assert!(s.angles.iter().any(|a| crate::rotation::wrap_angle(a - t).abs() < 1e-12));
+        let far = sp4(&h, &k, &p, 10.0);
+        assert!(far.clamped && far.deficit > 8.0);
+        assert!(sp4(&k, &k, &p, 0.1).degenerate, "h on the axis: hᵀRp does not depend on θ");
     }
 
     #[test]

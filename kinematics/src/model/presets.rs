@@ -1,7 +1,8 @@
 //! Built-in robots: Stäubli RX60 (the default), RX60L and Puma 560, each in
 //! standard DH, modified DH and product-of-exponentials form; and three OPW arms
 //! (KUKA KR 6 R700 sixx, ABB IRB 2400/10, Stäubli TX2-60) built from their OPW
-//! parameters ([`super::opw`]) as product-of-exponentials chains.
+//! parameters ([`super::opw`]) as product-of-exponentials chains; and two UR e-series
+//! arms (UR5e, UR10e) from Universal Robots' DH tables.
 //!
 //! The three forms of one arm are written down independently (not converted
 //! from one another) and the tests check that they give the same FK to 1e-12 m.
@@ -53,8 +54,11 @@ pub const NAMES: [&str; 3] = ["rx60", "rx60l", "puma560"];
 /// The OPW presets (product of exponentials from their OPW parameters only).
 pub const OPW_NAMES: [&str; 3] = ["kr6r700", "irb2400", "tx2-60"];
 
-/// Every name accepted by [`by_name`]: [`NAMES`] then [`OPW_NAMES`].
-pub const ALL: [&str; 6] = ["rx60", "rx60l", "puma560", "kr6r700", "irb2400", "tx2-60"];
+/// The presets with three parallel axes (standard DH only).
+pub const UR_NAMES: [&str; 2] = ["ur5e", "ur10e"];
+
+/// Every name accepted by [`by_name`]: [`NAMES`], [`OPW_NAMES`], [`UR_NAMES`].
+pub const ALL: [&str; 8] = ["rx60", "rx60l", "puma560", "kr6r700", "irb2400", "tx2-60", "ur5e", "ur10e"];
 
 /// A preset by name (`rx60`, `rx60l`, `puma560`; case-insensitive), in standard DH.
 ///
@@ -69,6 +73,8 @@ pub fn by_name(name: &str) -> Option<RobotModel> {
         "kr6r700" | "kr6-r700-sixx" => Some(kuka_kr6_r700_sixx()),
         "irb2400" | "irb2400-10" => Some(abb_irb2400_10()),
         "tx2-60" | "tx260" => Some(staubli_tx2_60()),
+        "ur5e" => Some(ur5e()),
+        "ur10e" => Some(ur10e()),
         _ => by_name_as(name, Convention::Dh),
     }
 }
@@ -203,6 +209,40 @@ pub fn staubli_tx2_60() -> RobotModel {
         (-270.0, 270.0, 1445.0),
     ];
     opw("Stäubli TX2-60", &p, j)
+}
+
+/// A UR e-series arm from Universal Robots' published DH table ("DH parameters for
+/// calculations of kinematics and dynamics"): d1, a2, a3, d4, d5, d6 with
+/// α = (90°, 0, 0, 90°, −90°, 0); every joint ±360°.
+fn ur(name: &str, (d1, a2, a3, d4, d5, d6): (f64, f64, f64, f64, f64, f64), speeds: [f64; 6]) -> RobotModel {
+    let l = |d: f64, a: f64, alpha: f64| DhLink { d, a, alpha, theta_offset: 0.0 };
+    let chain = Chain::Dh(vec![
+        l(d1, 0.0, H),
+        l(0.0, a2, 0.0),
+        l(0.0, a3, 0.0),
+        l(d4, 0.0, H),
+        l(d5, 0.0, -H),
+        l(d6, 0.0, 0.0),
+    ]);
+    let joints = (0..6).map(|i| revolute(&format!("J{}", i + 1), -360.0, 360.0, speeds[i])).collect();
+    trusted(name, chain, joints)
+}
+
+/// Universal Robots UR5e: d1 = 162.5, a2 = −425, a3 = −392.2, d4 = 133.3, d5 = 99.7,
+/// d6 = 99.6 mm (UR's DH table); joint speeds 180°/s (UR5e technical specifications).
+pub fn ur5e() -> RobotModel {
+    ur("Universal Robots UR5e", (0.1625, -0.425, -0.3922, 0.1333, 0.0997, 0.0996), [180.0; 6])
+}
+
+/// Universal Robots UR10e: d1 = 180.7, a2 = −612.7, a3 = −571.55, d4 = 174.15,
+/// d5 = 119.85, d6 = 116.55 mm (UR's DH table); joint speeds 120°/s for the base and
+/// shoulder, 180°/s for the others (UR10e technical specifications).
+pub fn ur10e() -> RobotModel {
+    ur(
+        "Universal Robots UR10e",
+        (0.1807, -0.6127, -0.57155, 0.17415, 0.11985, 0.11655),
+        [120.0, 120.0, 180.0, 180.0, 180.0, 180.0],
+    )
 }
 
 fn rx60_joints() -> Vec<Joint> {
@@ -359,11 +399,14 @@ mod tests {
     use super::*;
 
     #[test]
-    fn every_name_is_a_preset_and_the_opw_ones_are_of_the_closed_form_class() {
+    fn every_name_is_a_preset_with_a_closed_form() {
+        use crate::ik::analytic::AnalyticSolver;
         for name in ALL {
             let m = by_name(name).unwrap_or_else(|| panic!("{name}"));
             assert_eq!(m.dof(), 6, "{name}");
-            assert!(crate::structure::ArmStructure::detect(&m).is_ok(), "{name}");
+            let family = AnalyticSolver::new(m).unwrap_or_else(|e| panic!("{name}: {e}")).family();
+            let want = if UR_NAMES.contains(&name) { "three parallel axes" } else { "spherical wrist" };
+            assert_eq!(family, want, "{name}");
         }
     }
 

@@ -1,0 +1,296 @@
+//! Closed form for arms with three parallel axes — the UR family (UR3/5/10/16, the
+//! e-series and their clones): axes 2, 3, 4 parallel, axis 1 ⟂ axis 2, axes 5 and 6
+//! crossing in one point, no spherical wrist. Up to 8 solutions by subproblem
+//! decomposition (the IK-Geo family "three parallel axes", Elias & Wen), each step one
+//! Paden–Kahan subproblem on the model's own axes; section 10 of `docs/kinematics.md`.
+//!
+//! In the world frame at q = 0 let axis i be (ωᵢ, rᵢ), T₀ the flange and R₀ its rotation;
+//! T(q) = e^{[𝒮₁]q₁} ⋯ e^{[𝒮₆]q₆} T₀. Rotations about axes parallel to ω₂ keep ω₂ and
+//! the ω₂-component of every point, and Rot(ω₂,θ2)Rot(ω₃,θ3)Rot(ω₄,θ4) =
+//! Rot(ω₂, θ2 + σ₃θ3 + σ₄θ4) (σᵢ = ω₂·ωᵢ = ±1). So:
+//! 1. **θ1 — subproblem 4** on the point c where axes 5 and 6 cross (fixed by joints 5
+//!    and 6, so at c_T = T T₀⁻¹ c in the target): ω₂(θ1)·(c_T − r₁) = ω₂·(c − r₁);
+//! 2. **θ5 — subproblem 4** on directions: with R_r = Rot(ω₁,θ1)ᵀ R R₀ᵀ = R₂₃₄R₅R₆,
+//!    ω₂ᵀ Rot(ω₅,θ5) ω₆ = ω₂ᵀ R_r ω₆;
+//! 3. **θ6 — subproblem 1**: Rot(ω₆,θ6) R_rᵀω₂ = Rot(ω₅,−θ5) ω₂ (free when both lie on
+//!    axis 6: the wrist singularity, where the current θ6 is kept);
+//! 4. **θ2 + σ₃θ3 + σ₄θ4 — subproblem 1** about ω₂: R₂₃₄ = R_r R₆ᵀ R₅ᵀ;
+//! 5. **θ3 — subproblem 3, θ2 — subproblem 1**: a point r₄ of axis 4 is moved only by
+//!    joints 2 and 3: e^{[𝒮₂]θ2}e^{[𝒮₃]θ3} r₄ = x with
+//!    x = e^{−[𝒮₁]θ1} T T₀⁻¹ e^{−[𝒮₆]θ6} e^{−[𝒮₅]θ5} r₄ — a planar two-link arm;
+//! 6. θ4 = σ₄(θ₂₃₄ − θ2 − σ₃θ3).
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::subproblems::{Angle, perp, rotate_sc, sp1_angle, sp3, sp4};
+use super::{
+    Configuration, Elbow, IkOptions, IkResult, IkSolution, IkSolver, IkStatus, Joints, Shoulder, Wrist, choose,
+    nearest_turns, validate,
+};
+use crate::error::{KinematicsError, Result};
+use crate::model::RobotModel;
+use crate::model::chain::walk;
+use crate::screw::Twist;
+use crate::structure::{STRUCTURE_TOL, line_of};
+use crate::transform::{Pose, pose_distance};
+
+/// Below this the vector that fixes θ6 lies on axis 6 (the wrist singularity).
+const WRIST_EPS: f64 = 1e-12;
+
+/// The closed form of a three-parallel-axes arm.
+#[derive(Debug, Clone)]
+pub(crate) struct ThreeParallel {
+    model: RobotModel,
+    w: [Vector3<f64>; 6],
+    r: [Vector3<f64>; 6],
+    /// Where axes 5 and 6 cross (world, q = 0), and the same point in the flange frame.
+    c56: Vector3<f64>,
+    c56_in_flange: Vector3<f64>,
+    /// A point of axis 4 (the foot of its common perpendicular with axis 5).
+    r4: Vector3<f64>,
+    t0_inv: Pose,
+    r0: Matrix3<f64>,
+    sigma3: f64,
+    sigma4: f64,
+    upper_arm: Vector3<f64>,
+    /// |L₂ ± L₃|: the reach of the planar two-link arm (axes 2, 3 to axis 4).
+    reach: (f64, f64),
+}
+
+/// Foot on line (p₂, d₂) of the common perpendicular with line (p₁, d₁), and the distance.
+fn foot(p1: &Vector3<f64>, d1: &Vector3<f64>, p2: &Vector3<f64>, d2: &Vector3<f64>) -> Option<(Vector3<f64>, f64)> {
+    let b = d1.dot(d2);
+    let den = 1.0 - b * b;
+    if den < 1e-12 {
+        return None; // parallel
+    }
+    let w = p1 - p2;
+    let t2 = (d2.dot(&w) - b * d1.dot(&w)) / den;
+    let t1 = (b * d2.dot(&w) - d1.dot(&w)) / den;
+    let (x1, x2) = (p1 + d1 * t1, p2 + d2 * t2);
+    Some((x2, (x1 - x2).norm()))
+}
+
+impl ThreeParallel {
+    /// Builds the solver, or says which property of the family the arm lacks.
+    pub(crate) fn new(model: RobotModel) -> Result<Self> {
+        let fail = |m: &str| KinematicsError::Structure { message: m.to_string() };
+        if model.dof() != 6 || model.joints().iter().any(|j| j.kind != crate::model::JointKind::Revolute) {
+            return Err(fail("needs six revolute joints"));
+        }
+        let mut s = [Twist::new(Vector3::zeros(), Vector3::zeros()); 6];
+        let t0 = walk(&model.compiled, model.base(), &[0.0; 6], |_, _| {}, |i, t| s[i] = *t);
+        let mut w = [Vector3::zeros(); 6];
+        let mut r = [Vector3::zeros(); 6];
+        for i in 0..6 {
+            let (p, d) = line_of(&s[i]);
+            w[i] = d;
+            r[i] = p;
+        }
+        let par = |a: &Vector3<f64>, b: &Vector3<f64>| a.cross(b).norm() <= STRUCTURE_TOL;
+        if !(par(&w[1], &w[2]) && par(&w[1], &w[3])) {
+            return Err(fail("axes 2, 3 and 4 are not parallel"));
+        }
+        if w[0].dot(&w[1]).abs() > STRUCTURE_TOL {
+            return Err(fail("axis 2 is not perpendicular to axis 1"));
+        }
+        if par(&w[3], &w[4]) || par(&w[4], &w[5]) {
+            return Err(fail("axis 5 is parallel to axis 4 or 6"));
+        }
+        let (c56, miss) = foot(&r[4], &w[4], &r[5], &w[5]).ok_or_else(|| fail("axes 5 and 6 are parallel"))?;
+        if miss > STRUCTURE_TOL {
+            return Err(fail("axes 5 and 6 do not cross"));
+        }
+        let (r4, _) = foot(&r[4], &w[4], &r[3], &w[3]).ok_or_else(|| fail("axes 4 and 5 are parallel"))?;
+        let l2 = perp(&(r[2] - r[1]), &w[1]);
+        let l3 = perp(&(r4 - r[2]), &w[2]).norm();
+        if l2.norm() < STRUCTURE_TOL || l3 < STRUCTURE_TOL {
+            return Err(fail("axes 2, 3 and 4 must be apart (an upper arm and a forearm)"));
+        }
+        Ok(Self {
+            c56_in_flange: t0.inverse_transform_point(&c56.into()).coords,
+            t0_inv: t0.inverse(),
+            r0: *t0.rotation.matrix(),
+            sigma3: w[1].dot(&w[2]).signum(),
+            sigma4: w[1].dot(&w[3]).signum(),
+            reach: (l2.norm() + l3, (l2.norm() - l3).abs()),
+            upper_arm: l2,
+            c56,
+            r4,
+            w,
+            r,
+            model,
+        })
+    }
+
+    /// The configuration of joints `q`, by the signs that name the solutions in [`Self::raw`].
+    fn configuration_of(&self, q: &[f64]) -> Option<Configuration> {
+        let w = &self.w;
+        let t = self.model.fk(q).ok()?;
+        let v = t.transform_point(&self.c56_in_flange.into()).coords - self.r[0];
+        let shoulder = if v.dot(&w[0].cross(&rotate_sc(&w[0], q[0].sin_cos(), &w[1]))) < 0.0 {
+            Shoulder::Front
+        } else {
+            Shoulder::Back
+        };
+        let f = perp(&rotate_sc(&w[2], q[2].sin_cos(), &(self.r4 - self.r[2])), &w[2]);
+        let elbow = if self.upper_arm.cross(&f).dot(&w[2]) > 0.0 { Elbow::Up } else { Elbow::Down };
+        let wrist = if w[1].cross(&rotate_sc(&w[4], q[4].sin_cos(), &w[5])).dot(&w[4]) > 0.0 {
+            Wrist::NoFlip
+        } else {
+            Wrist::Flip
+        };
+        Some(Configuration { shoulder, elbow, wrist })
+    }
+
+    /// Rotation of point `x` about axis i by the angle with (sin, cos) `sc`.
+    #[inline]
+    fn turn(&self, i: usize, sc: (f64, f64), x: &Vector3<f64>) -> Vector3<f64> {
+        self.r[i] + rotate_sc(&self.w[i], sc, &(x - self.r[i]))
+    }
+
+    /// The raw solutions for the flange target; the flag says whether some branch reached
+    /// the target (else all are the clamped nearest ones), the distance estimates how far
+    /// the arm falls short when none does.
+    fn raw(&self, flange: &Pose, current: &[f64], out: &mut Vec<([f64; 6], Configuration)>) -> (bool, f64) {
+        let w = &self.w;
+        let rt = flange.rotation.matrix();
+        let ct = flange.transform_point(&self.c56_in_flange.into()).coords;
+        let v = ct - self.r[0];
+        // 1. θ1: (Rot(ω₁,θ1)ω₂)·v = ω₂·(c − r₁), i.e. vᵀ Rot(ω₁, θ1) ω₂ = d.
+        let d1 = w[1].dot(&(self.c56 - self.r[0]));
+        let s1 = sp4(&v, &w[0], &w[1], d1);
+        let t1s = if s1.degenerate { [current[0], current[0] + std::f64::consts::PI] } else { s1.angles };
+        let mut best_short = f64::INFINITY;
+        let mut any = false;
+        let mut all: Vec<([f64; 6], Configuration, bool)> = Vec::with_capacity(8);
+        for t1 in t1s {
+            let sc1 = t1.sin_cos();
+            let shoulder =
+                if v.dot(&w[0].cross(&rotate_sc(&w[0], sc1, &w[1]))) < 0.0 { Shoulder::Front } else { Shoulder::Back };
+            let r1t = nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_unchecked(w[0]), t1);
+            // 2. θ5 from R_r = Rot(ω₁,θ1)ᵀ R R₀ᵀ.
+            let rr = r1t.matrix().transpose() * rt * self.r0.transpose();
+            let d5 = w[1].dot(&(rr * w[5]));
+            let s5 = sp4(&w[1], &w[4], &w[5], d5);
+            let t5s = if s5.degenerate { [current[4], current[4]] } else { s5.angles };
+            for (k5, t5) in t5s.into_iter().enumerate() {
+                if s5.degenerate && k5 == 1 {
+                    continue;
+                }
+                let sc5 = t5.sin_cos();
+                let wrist = if w[1].cross(&rotate_sc(&w[4], sc5, &w[5])).dot(&w[4]) > 0.0 {
+                    Wrist::NoFlip
+                } else {
+                    Wrist::Flip
+                };
+                // 3. θ6: Rot(ω₆,θ6) R_rᵀω₂ = Rot(ω₅,−θ5) ω₂.
+                let u = rr.transpose() * w[1];
+                let target6 = rotate_sc(&w[4], (-sc5.0, sc5.1), &w[1]);
+                let a6 = sp1_angle(&w[5], &u, &target6, WRIST_EPS)
+                    .unwrap_or(Angle { theta: current[5], sc: current[5].sin_cos() });
+                // 4. θ2 + σ₃θ3 + σ₄θ4 about ω₂: R₂₃₄ = R_r R₆ᵀ R₅ᵀ.
+                let rot = |i: usize, (s, c): (f64, f64)| {
+                    let k = crate::rotation::skew(&w[i]);
+                    Matrix3::identity() + k * s + k * k * (1.0 - c)
+                };
+                let r234 = rr * rot(5, a6.sc).transpose() * rot(4, sc5).transpose();
+                let n = w[0].cross(&w[1]);
+                let n = if n.norm() > 0.5 { n } else { perp(&Vector3::x(), &w[1]).normalize() };
+                let sum = sp1_angle(&w[1], &n, &(r234 * n), 1e-15).map_or(0.0, |a| a.theta);
+                // 5. The point of axis 4 moved by joints 2 and 3 only.
+                let x1 = self.turn(4, (-sc5.0, sc5.1), &self.r4);
+                let x2 = self.turn(5, (-a6.sc.0, a6.sc.1), &x1);
+                let x3 = flange.transform_point(&self.t0_inv.transform_point(&x2.into())).coords;
+                let x4 = self.turn(0, (-sc1.0, sc1.1), &x3);
+                let delta = (x4 - self.r[1]).norm();
+                let Some(s3) = sp3(&w[2], &self.r[2], &self.r4, &self.r[1], delta) else { continue };
+                let reaches = s3.clamped <= super::analytic::SP3_CLAMP_EPS && !s1.clamped;
+                if !reaches {
+                    let planar = perp(&(x4 - self.r[1]), &w[1]).norm();
+                    let short = (planar - self.reach.0).max(self.reach.1 - planar).max(0.0) + s1.deficit;
+                    best_short = best_short.min(short);
+                }
+                any |= reaches;
+                for t3 in s3.angles {
+                    let sc3 = t3.sin_cos();
+                    let rd = rotate_sc(&w[2], sc3, &(self.r4 - self.r[2]));
+                    let f = perp(&rd, &w[2]);
+                    let elbow = if self.upper_arm.cross(&f).dot(&w[2]) > 0.0 { Elbow::Up } else { Elbow::Down };
+                    let p1 = self.r[2] + rd - self.r[1];
+                    let t2 = sp1_angle(&w[1], &p1, &(x4 - self.r[1]), 1e-15).map_or(current[1], |a| a.theta);
+                    let t4 = self.sigma4 * (sum - t2 - self.sigma3 * t3);
+                    all.push(([t1, t2, t3, t4, t5, a6.theta], Configuration { shoulder, elbow, wrist }, reaches));
+                }
+            }
+        }
+        out.extend(all.into_iter().filter(|(_, _, r)| *r || !any).map(|(q, c, _)| (q, c)));
+        (any, if any { 0.0 } else { best_short })
+    }
+}
+
+impl IkSolver for ThreeParallel {
+    fn name(&self) -> &'static str {
+        "analytic"
+    }
+
+    fn fixed_cost(&self) -> bool {
+        true
+    }
+
+    fn model(&self) -> &RobotModel {
+        &self.model
+    }
+
+    fn solve(&self, target: &Pose, current: &[f64], o: &IkOptions) -> IkResult {
+        let flange = match validate(&self.model, target, current, o) {
+            Ok(f) => f,
+            Err(e) => return IkResult::invalid(self.name(), e),
+        };
+        let mut raw = Vec::with_capacity(8);
+        let (reaches, short) = self.raw(&flange, current, &mut raw);
+        if !reaches && !o.nearest_reachable {
+            return IkResult {
+                solver: self.name(),
+                solutions: vec![],
+                chosen: None,
+                status: IkStatus::Unreachable { distance: if short.is_finite() { short } else { 0.0 } },
+                iterations: 0,
+            };
+        }
+        let mut solutions = Vec::with_capacity(raw.len());
+        for (mut q, configuration) in raw {
+            // Checked with the model's own FK (the chain product, not the subproblem algebra).
+            let (position_error, orientation_error) = match self.model.fk(&q) {
+                Ok(p) if q.iter().all(|v| v.is_finite()) => pose_distance(&p, &flange),
+                _ => (f64::INFINITY, f64::INFINITY),
+            };
+            let within_limits = nearest_turns(&self.model, &mut q, current);
+            solutions.push(IkSolution {
+                joints: Joints::from_slice(&q),
+                configuration: Some(configuration),
+                within_limits,
+                position_error,
+                orientation_error,
+            });
+        }
+        let best = solutions.iter().map(|s| s.position_error).fold(f64::INFINITY, f64::min);
+        let best_rot = solutions.iter().map(|s| s.orientation_error).fold(f64::INFINITY, f64::min);
+        let status = if solutions.is_empty() {
+            IkStatus::Unreachable { distance: 0.0 }
+        } else if !reaches || best > o.position_tolerance || best_rot > o.orientation_tolerance {
+            IkStatus::Approximate { position_error: best, orientation_error: best_rot }
+        } else {
+            IkStatus::Exact
+        };
+        // The generic configuration measure needs a spherical wrist: on this family the
+        // current joints are named by the same three signs as the solutions.
+        let current_config = if o.keep_configuration { self.configuration_of(current) } else { None };
+        let (chosen, status) = match choose(&solutions, current, current_config, o) {
+            Ok(k) => (Some(k), status),
+            Err(rej) if matches!(status, IkStatus::Exact) => (None, IkStatus::NoAdmissible(rej)),
+            Err(_) => (None, status),
+        };
+        IkResult { solver: self.name(), solutions, chosen, status, iterations: 0 }
+    }
+}
