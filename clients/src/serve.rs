@@ -282,6 +282,13 @@ pub(crate) fn kinematics_node(
         bail!("robot name `{key_name}` is not a key-expression chunk: use letters, digits, - and _ (set --name)");
     }
     let kind = SolverKind::parse(solver.name()).context("unknown solver")?;
+    // Which closed-form family the arm was found to be (the build below says why, if none).
+    let family = match kind {
+        SolverKind::Analytic => zenarm_kinematics::ik::analytic::AnalyticSolver::new(model.clone())
+            .map(|s| format!(" (closed form: {})", s.family()))
+            .unwrap_or_default(),
+        SolverKind::Jacobian => String::new(),
+    };
     let solver = kind.build(model)?;
     let listen = if listen.is_empty() && zenoh_config.is_none() { vec![DEFAULT_LISTEN.to_string()] } else { listen };
     let net = NetConfig { listen: listen.clone(), connect: connect.clone(), config_file: zenoh_config.clone() };
@@ -290,10 +297,10 @@ pub(crate) fn kinematics_node(
         let session = zenoh::open(net.to_zenoh()?).await.map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
         let name = solver.name();
         match &zenoh_config {
-            Some(p) => println!("kinematics node `{name}` for {key_name}, zenoh config {}", p.display()),
-            None => {
-                println!("kinematics node `{name}` for {key_name}: listening on {listen:?}, connecting to {connect:?}")
-            }
+            Some(p) => println!("kinematics node `{name}`{family} for {key_name}, zenoh config {}", p.display()),
+            None => println!(
+                "kinematics node `{name}`{family} for {key_name}: listening on {listen:?}, connecting to {connect:?}"
+            ),
         }
         println!("  ask zenarm/{key_name}/kin/{name}/ik (or kin/*/ik for every solver); Ctrl-C stops");
         kinematics_node::run(session, &key_name, solver, async {
