@@ -520,9 +520,13 @@ impl UdpArgs {
 
 #[derive(Args)]
 pub(crate) struct ControllerArgs {
-    /// The robot's name in the key expressions (`zenarm/<name>/…`).
-    #[arg(long, default_value = "rx60", value_parser = robot_name)]
-    pub name: String,
+    /// The built-in robot to simulate: rx60 (default), rx60l, puma560, kr6r700, irb2400,
+    /// tx2-60, ur5e, ur10e (`zenarm robots`).
+    #[arg(long, default_value = "rx60")]
+    pub robot: String,
+    /// The robot's name in the key expressions (`zenarm/<name>/…`; default: the --robot).
+    #[arg(long, value_parser = robot_name)]
+    pub name: Option<String>,
     /// Do not run the simulated safety I/O (a real safety I/O publishes `io/safety`;
     /// until it does, and whenever it falls silent, the robot may not move).
     #[arg(long)]

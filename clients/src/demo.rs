@@ -120,8 +120,46 @@ fn tcp_within(m: &StateMsg, goal: &nalgebra::Vector3<f64>, tol: f64) -> bool {
     (nalgebra::Vector3::from(m.state.tcp_m) - goal).norm() < tol
 }
 
-/// Runs the circle test against the controller of `robot` reachable from `s`.
+/// The circle of the test for an arm: the thesis's about (374, 49, 320) mm on the RX60;
+/// on another preset the same circle (radius 50 mm, horizontal, orientation held) through
+/// the flange of its ready pose ([`presets::ready`]), so that it lies in that arm's
+/// workspace.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Circle {
+    centre: [f64; 3],
+    hold: nalgebra::Rotation3<f64>,
+}
+
+impl Circle {
+    /// The circle for preset `name` (an unknown name: the RX60's).
+    pub(crate) fn for_preset(name: &str) -> Result<Self> {
+        use zenarm_kinematics::model::presets;
+        match (presets::by_name(name), presets::ready(name)) {
+            (Some(m), Some(q)) if !matches!(name, "rx60") => {
+                let t = m.fk(&q).context("fk")?;
+                let p = t.translation.vector;
+                Ok(Self { centre: [p.x - RADIUS, p.y, p.z], hold: t.rotation })
+            }
+            // The orientation held: the thesis's start posture's.
+            _ => Ok(Self { centre: CENTRE, hold: presets::rx60().fk(&sim::START_JOINTS).context("fk")?.rotation }),
+        }
+    }
+}
+
+/// Runs the circle test against the controller of `robot` reachable from `s` (the arm
+/// is the preset of that name, else the RX60).
 pub async fn circle(s: &zenoh::Session, robot: &str, progress: bool) -> Result<CircleResult> {
+    circle_for(s, robot, Circle::for_preset(robot)?, progress).await
+}
+
+/// [`circle`] on a given circle.
+pub(crate) async fn circle_for(
+    s: &zenoh::Session,
+    robot: &str,
+    circle: Circle,
+    progress: bool,
+) -> Result<CircleResult> {
+    let Circle { centre: cen, hold } = circle;
     let w = StateWatch::new(s, robot).await?;
     let first = first(&w).await?;
     let c = take_control_as(s, robot, CLIENT).await?;
@@ -132,15 +170,9 @@ pub async fn circle(s: &zenoh::Session, robot: &str, progress: bool) -> Result<C
             }
         };
         prepare(&c, &w, &first, &say).await?;
-        // The orientation held: the thesis's start posture's.
-        let model = zenarm_kinematics::model::presets::rx60();
-        let hold = model.fk(&sim::START_JOINTS).context("fk")?.rotation;
         let at = |i: usize| {
             let a = i as f64 / POINTS as f64 * std::f64::consts::TAU;
-            Pose::from_parts(
-                Translation3::new(CENTRE[0] + RADIUS * a.cos(), CENTRE[1] + RADIUS * a.sin(), CENTRE[2]),
-                hold,
-            )
+            Pose::from_parts(Translation3::new(cen[0] + RADIUS * a.cos(), cen[1] + RADIUS * a.sin(), cen[2]), hold)
         };
         say("approach the circle (move_linear through the remote IK pipeline)");
         must(&c, Command::MoveLinear { pose: PoseMsg::from_pose(&at(0)), speed_mm_s: 100.0 }).await?;
@@ -169,7 +201,7 @@ pub async fn circle(s: &zenoh::Session, robot: &str, progress: bool) -> Result<C
         let duration_s = t0.elapsed().as_secs_f64();
         must(&c, Command::Stop).await?;
         until(&w, "the stop", 3.0, |m| m.state.group == GroupStateMsg::Standby).await?;
-        stats(&tcp, duration_s)
+        stats(&tcp, duration_s, cen)
     }
     .await;
     let _ = c.release().await;
@@ -189,17 +221,18 @@ fn sample_tcp(w: &StateWatch, last_time: &mut u64, i: usize) -> Result<Option<[f
     Ok(Some(m.state.tcp_m))
 }
 
-/// Radius and height errors of TCP samples against the thesis's circle.
-fn stats(tcp: &[[f64; 3]], duration_s: f64) -> Result<CircleResult> {
+/// Radius and height errors of TCP samples against the circle about `centre`.
+fn stats(tcp: &[[f64; 3]], duration_s: f64, centre: [f64; 3]) -> Result<CircleResult> {
+    let c = centre;
     if tcp.is_empty() {
         bail!("no TCP samples were published during the circle");
     }
     let (mut worst, mut sum, mut worst_z) = (0.0f64, 0.0, 0.0f64);
     for p in tcp {
-        let e = (((p[0] - CENTRE[0]).powi(2) + (p[1] - CENTRE[1]).powi(2)).sqrt() - RADIUS).abs();
+        let e = (((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2)).sqrt() - RADIUS).abs();
         worst = worst.max(e);
         sum += e;
-        worst_z = worst_z.max((p[2] - CENTRE[2]).abs());
+        worst_z = worst_z.max((p[2] - c[2]).abs());
     }
     Ok(CircleResult {
         samples: tcp.len(),
@@ -341,7 +374,7 @@ pub async fn legacy_circle(
     if let Some(l) = end.state.latched {
         bail!("the robot did not stop cleanly: {}", l.words);
     }
-    stats(&tcp, duration_s)
+    stats(&tcp, duration_s, CENTRE)
 }
 
 /// Prints a result.

@@ -21,7 +21,8 @@ pub(crate) fn serve(
     use zenarm_nodes::kinematics_node::{self, SolverKind};
     use zenarm_nodes::net::{DEFAULT_LISTEN, NetConfig};
     let ControllerArgs {
-        name: robot,
+        robot: preset,
+        name,
         no_sim_safety_io,
         listen,
         connect,
@@ -32,6 +33,26 @@ pub(crate) fn serve(
         no_realtime,
         record: record_to,
     } = args;
+    let Some(model) = presets::by_name(&preset) else {
+        bail!("unknown robot `{preset}`: choose one of {} (see `zenarm robots`)", presets::ALL.join(", "));
+    };
+    let start = presets::ready(&preset).context("a built-in robot without a ready pose")?;
+    let robot = name.unwrap_or_else(|| preset.to_ascii_lowercase());
+    if !zenarm_wire::keys::valid_name(&robot) {
+        bail!("robot name `{robot}` is not a key-expression chunk: use letters, digits, - and _ (set --name)");
+    }
+    let rx60_family = matches!(preset.to_ascii_lowercase().as_str(), "rx60" | "rx60l");
+    let circle = demo::Circle::for_preset(&preset.to_ascii_lowercase())?;
+    // The legacy UDP protocol carries the RX60's joints (with its 5→6 coupling): no bridge
+    // for another arm.
+    let bridge = if rx60_family {
+        bridge
+    } else {
+        if bridge.is_some() {
+            println!("  no legacy UDP bridge: its protocol is the RX60's (docs/bridge.md)");
+        }
+        None
+    };
     if !(lookahead_ms.is_finite() && (1.0..=60_000.0).contains(&lookahead_ms)) {
         bail!("--lookahead-ms must be in [1, 60000], got {lookahead_ms}");
     }
@@ -55,7 +76,7 @@ pub(crate) fn serve(
         let mut tasks = Vec::new();
         if with_kinematics {
             for kind in [SolverKind::Analytic, SolverKind::Jacobian] {
-                let solver = kind.build(presets::rx60())?;
+                let solver = kind.build(model.clone())?;
                 let (s, mut rx, r) = (session.clone(), rx.clone(), robot.clone());
                 tasks.push(tokio::spawn(async move {
                     kinematics_node::run(s, &r, solver, async move {
@@ -100,10 +121,10 @@ pub(crate) fn serve(
             if !at.ip().is_loopback() {
                 println!("  warning: the pendant has no authentication: anyone who reaches {at} can move the robot");
             }
-            let (s, mut prx, r) = (session.clone(), rx.clone(), robot.clone());
+            let (s, mut prx, r, m) = (session.clone(), rx.clone(), robot.clone(), model.clone());
             tasks.push(tokio::spawn(async move {
                 bound
-                    .run(s, &r, presets::rx60(), async move {
+                    .run(s, &r, m, async move {
                         let _ = prx.changed().await;
                     })
                     .await
@@ -113,11 +134,13 @@ pub(crate) fn serve(
         let (s, mut crx) = (session.clone(), rx.clone());
         let opts = zenarm_nodes::controller_node::Options {
             robot: robot.clone(),
-            cfg: zenarm_controller::config::ControllerConfig::default(),
+            cfg: zenarm_controller::sim::config_for(&preset, zenarm_controller::config::ControllerConfig::default()),
             state_rate_hz,
             realtime: !no_realtime,
             lookahead: (lookahead_ms.round() as usize).max(1),
             mirror,
+            model: model.clone(),
+            start,
         };
         tasks.push(tokio::spawn(async move {
             zenarm_nodes::controller_node::run_with(s, opts, async move {
@@ -135,9 +158,12 @@ pub(crate) fn serve(
             })
         });
         if with_kinematics {
-            println!("zenarm up: simulated Stäubli RX60 — controller node and kinematics nodes (analytic, jacobian)");
+            println!("zenarm up: simulated {} — controller node and kinematics nodes (analytic, jacobian)", model.name());
         } else {
-            println!("zenarm controller: simulated Stäubli RX60 — start kinematics nodes with `zenarm kinematics`");
+            println!(
+                "zenarm controller: simulated {} — start kinematics nodes with `zenarm kinematics --robot {preset}`",
+                model.name()
+            );
         }
         match &zenoh_config {
             Some(p) => println!("  zenoh configuration {}", p.display()),
@@ -170,11 +196,12 @@ pub(crate) fn serve(
             };
             let c = zenoh::open(client.to_zenoh()?).await.map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
             println!("demo: the thesis's circle test over zenoh (IK on the kinematics node)");
-            match demo::circle(&c, &robot, true).await {
+            match demo::circle_for(&c, &robot, circle, true).await {
                 Ok(r) => demo::print(&r, false),
                 Err(e) => eprintln!("demo failed: {e:#}"),
             }
-            if let Some(a) = bridge_addr {
+            // The thesis's legacy client solves for the RX60 itself (its IK, its circle).
+            if let (Some(a), true) = (bridge_addr, preset.eq_ignore_ascii_case("rx60")) {
                 println!("demo: the same circle as the thesis's legacy UDP client (Appendix A.1) through the bridge");
                 match demo::legacy_circle(&c, &robot, a, true).await {
                     Ok(r) => demo::print(&r, false),

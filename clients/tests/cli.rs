@@ -567,6 +567,47 @@ fn up_demo_draws_the_circle_through_remote_ik() {
     assert!(seen.lines().any(|l| l.trim_start().starts_with("pendant: http://127.0.0.1:")), "{seen}");
 }
 
+/// `zenarm up --robot <preset> --demo` drives other arms in simulation: an OPW arm with a
+/// shoulder radius (KUKA), a three-parallel-axes arm (UR5e) and the Puma 560 each draw the
+/// circle through remote IK within the RX60's bound. (All eight presets were run by hand:
+/// radius error 0.023–0.027 mm; three here to keep CI short.)
+#[test]
+fn up_drives_other_arms_through_the_circle() {
+    use std::io::{BufRead, BufReader};
+    for robot in ["kr6r700", "ur5e", "puma560"] {
+        let _turn = common::one_controller_at_a_time();
+        let port = zenarm_nodes::net::free_loopback_port().expect("port");
+        let endpoint = format!("tcp/127.0.0.1:{port}");
+        let mut child = Killed(
+            std::process::Command::new(env!("CARGO_BIN_EXE_zenarm"))
+                .args(["up", "--robot", robot, "--demo", "--no-realtime", "--listen", &endpoint, "--no-pendant"])
+                .stdout(std::process::Stdio::piped())
+                .spawn()
+                .expect("spawn zenarm up --robot"),
+        );
+        let out = child.0.stdout.take().expect("stdout");
+        let mut seen = String::new();
+        for line in BufReader::new(out).lines() {
+            let line = line.expect("a line");
+            seen.push_str(&line);
+            seen.push('\n');
+            if line.starts_with("still serving") {
+                break;
+            }
+        }
+        let name = zenarm_kinematics::model::presets::by_name(robot).expect("preset").name().to_string();
+        assert!(seen.contains(&format!("simulated {name}")), "{seen}");
+        assert!(seen.contains("no legacy UDP bridge"), "the bridge is the RX60's: {seen}");
+        let errs: Vec<f64> = seen
+            .lines()
+            .filter(|l| l.starts_with("circle done"))
+            .filter_map(|l| l.split("radius error max ").nth(1)?.split(' ').next()?.parse().ok())
+            .collect();
+        assert_eq!(errs.len(), 1, "{robot}: {seen}");
+        assert!(errs[0] <= 0.5, "{robot}: radius error {} mm", errs[0]);
+    }
+}
+
 /// The secure deployment as three processes: `zenarm controller` under the shipped secure
 /// configuration, `zenarm kinematics` authenticated as `kinematics`, and the circle demo as
 /// `operator` — plus an unauthenticated demo, which cannot take control.

@@ -173,3 +173,30 @@ fn a_configuration_exactly_at_a_joint_limit_is_admissible() {
         }
     }
 }
+
+#[test]
+fn every_preset_has_a_ready_pose_about_which_the_circle_is_reachable() {
+    use zenarm_kinematics::ik::IkStatus;
+    for name in presets::ALL {
+        let m = presets::by_name(name).unwrap();
+        let q0 = presets::ready(name).unwrap_or_else(|| panic!("{name}: no ready pose"));
+        assert_eq!(m.first_limit_violation(&q0), None, "{name}");
+        assert!(m.min_singular_value(&q0).unwrap() > 0.05, "{name}: near a singularity");
+        let solver = AnalyticSolver::new(m.clone()).unwrap();
+        let start = m.fk(&q0).unwrap();
+        let mut q = q0.to_vec();
+        let o = IkOptions { keep_configuration: true, ..IkOptions::default() };
+        // The thesis's circle (radius 50 mm, 600 points, orientation held) about the flange.
+        for i in 0..=600 {
+            let a = i as f64 / 600.0 * std::f64::consts::TAU;
+            let c = start.translation.vector + nalgebra::Vector3::new(0.05 * (a.cos() - 1.0), 0.05 * a.sin(), 0.0);
+            let t = Pose::from_parts(nalgebra::Translation3::from(c), start.rotation);
+            let r = solver.solve(&t, &q, &o);
+            assert_eq!(r.status, IkStatus::Exact, "{name} point {i}");
+            let next = r.chosen_joints().unwrap_or_else(|| panic!("{name} point {i}: none admissible"));
+            let step = next.iter().zip(&q).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            assert!(step < 0.1, "{name} point {i}: a jump of {step} rad");
+            q = next.to_vec();
+        }
+    }
+}

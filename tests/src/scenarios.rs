@@ -388,12 +388,9 @@ impl Rig {
             zenoh::open(peer(vec![endpoint.clone(), udp_endpoint.clone()], None)?).await.map_err(|e| e.to_string())?;
         let (stop, mut rx) = tokio::sync::watch::channel(false);
         let opts = controller_node::Options {
-            robot: "rx60".into(),
-            cfg: zenarm_controller::config::ControllerConfig::default(),
             state_rate_hz: 100.0,
-            realtime: false,
             lookahead: lookahead_ms,
-            mirror: None,
+            ..controller_node::Options::new("rx60", zenarm_controller::config::ControllerConfig::default())
         };
         let n2 = node.clone();
         tokio::spawn(async move {

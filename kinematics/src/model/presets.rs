@@ -89,6 +89,30 @@ pub fn by_name_as(name: &str, c: Convention) -> Option<RobotModel> {
     }
 }
 
+/// A relaxed, non-singular pose of a preset (rad) — where the simulated arm starts and
+/// homes, and about whose flange the demo's circle is drawn: the upper arm raised, the
+/// forearm forward, the wrist bent 45° (on the UR arms their usual "tool down" pose).
+/// Each is checked by the tests: within limits, away from every singularity, and a 50 mm
+/// circle about it reachable in one configuration.
+///
+/// # Example
+/// ```
+/// use zenarm_kinematics::model::presets;
+/// let q = presets::ready("rx60").unwrap();
+/// assert!((q[2].to_degrees() - 90.0).abs() < 1e-12);
+/// ```
+pub fn ready(name: &str) -> Option<[f64; 6]> {
+    let deg: [f64; 6] = match name.to_ascii_lowercase().as_str() {
+        "rx60" | "rx60l" | "tx2-60" | "tx260" => [0.0, 30.0, 90.0, 0.0, 45.0, 0.0],
+        "puma560" | "puma" => [0.0, 45.0, -135.0, 0.0, 45.0, 0.0],
+        "kr6r700" | "kr6-r700-sixx" => [0.0, -90.0, 90.0, 0.0, 45.0, 0.0],
+        "irb2400" | "irb2400-10" => [0.0, 0.0, 0.0, 0.0, 45.0, 0.0],
+        "ur5e" | "ur10e" => [0.0, -90.0, 90.0, -90.0, -90.0, 0.0],
+        _ => return None,
+    };
+    Some(deg.map(f64::to_radians))
+}
+
 fn rad_of_deg(d: f64) -> f64 {
     d.to_radians()
 }

@@ -46,6 +46,7 @@ pub const CONTROL_ANSWER: Duration = Duration::from_secs(1);
 
 /// What [`Node::new`] is made of.
 pub(crate) struct Parts {
+    pub model: RobotModel,
     pub session: Session,
     pub robot: String,
     pub cfg: ControllerConfig,
@@ -174,7 +175,7 @@ fn refusal(e: &Refuse) -> CommandReply {
 
 impl Node {
     pub fn new(p: Parts) -> Result<Arc<Self>, NodeError> {
-        let model = zenarm_kinematics::model::presets::rx60();
+        let model = p.model;
         let (pose_tx, pose_rx) = tokio::sync::mpsc::channel(POSE_QUEUE);
         let dt = p.cfg.period_ns as f64 * 1e-9;
         let deadline = p.shared.lease_deadline.clone();

@@ -50,6 +50,7 @@ use std::time::Duration;
 use zenarm_controller::config::ControllerConfig;
 use zenarm_controller::rt::{run_fixed_rate, setup_realtime};
 use zenarm_controller::sim;
+use zenarm_kinematics::model::RobotModel;
 use zenarm_wire::codec::encode;
 use zenarm_wire::keys;
 use zenarm_wire::msg::*;
@@ -85,12 +86,26 @@ pub struct Options {
     /// published as well, and nothing is accepted: the public endpoint beside an
     /// authenticated one (`config/secure/`, docs/deploy.md).
     pub mirror: Option<Session>,
+    /// The arm (the simulated RX60 by default; any six-axis model).
+    pub model: RobotModel,
+    /// Where the simulated arm stands at start-up and homes to (rad).
+    pub start: [f64; 6],
 }
 
 impl Options {
-    /// The defaults for `robot`: 50 Hz state, no real-time, the default look-ahead.
+    /// The defaults for `robot`: the simulated RX60, 50 Hz state, no real-time, the default
+    /// look-ahead.
     pub fn new(robot: &str, cfg: ControllerConfig) -> Self {
-        Self { robot: robot.into(), cfg, state_rate_hz: 50.0, realtime: false, lookahead: LOOKAHEAD, mirror: None }
+        Self {
+            robot: robot.into(),
+            cfg,
+            state_rate_hz: 50.0,
+            realtime: false,
+            lookahead: LOOKAHEAD,
+            mirror: None,
+            model: zenarm_kinematics::model::presets::rx60(),
+            start: sim::START_JOINTS,
+        }
     }
 }
 
@@ -116,7 +131,7 @@ pub async fn run_with(
     opts: Options,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<(), NodeError> {
-    let Options { robot, cfg, state_rate_hz, realtime, lookahead, mirror } = opts;
+    let Options { robot, cfg, state_rate_hz, realtime, lookahead, mirror, model, start } = opts;
     if !(1..=60_000).contains(&lookahead) {
         return Err(NodeError::Model(format!("lookahead must be 1..=60000 cycles, got {lookahead}")));
     }
@@ -131,7 +146,7 @@ pub async fn run_with(
     // Each carries the halt count at its arrival (see `Shared::halts`).
     let (stream_tx, stream_rx) = mpsc::sync_channel::<(u64, [f64; 6])>(64);
     let period = cfg.period_ns;
-    let core = sim::rx60(cfg.clone(), sim::START_JOINTS).map_err(|e| NodeError::Model(e.to_string()))?;
+    let core = sim::arm(model.clone(), cfg.clone(), start).map_err(|e| NodeError::Model(e.to_string()))?;
     let sh = shared.clone();
     let control = std::thread::Builder::new()
         .name("zenarm-control".into())
@@ -160,6 +175,7 @@ pub async fn run_with(
         None => None,
     };
     let node = commands::Node::new(commands::Parts {
+        model,
         session: session.clone(),
         robot: robot.clone(),
         cfg,

@@ -48,12 +48,10 @@ pub fn spawn_controller_with(
     let io = zenarm_nodes::safety_io::spawn(session, "rx60");
     tokio::spawn(async move {
         let opts = controller_node::Options {
-            robot: "rx60".into(),
-            cfg,
             state_rate_hz: 100.0,
-            realtime: false,
             lookahead,
             mirror,
+            ..controller_node::Options::new("rx60", cfg)
         };
         controller_node::run_with(s, opts, async move {
             let _ = rx.changed().await;
