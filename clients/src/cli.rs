@@ -521,7 +521,7 @@ impl UdpArgs {
 #[derive(Args)]
 pub(crate) struct ControllerArgs {
     /// The built-in robot to simulate: rx60 (default), rx60l, puma560, kr6r700, irb2400,
-    /// tx2-60, ur5e, ur10e (`zenarm robots`).
+    /// m10ia, tx2-60, ur5e, ur10e (`zenarm robots`).
     #[arg(long, default_value = "rx60")]
     pub robot: String,
     /// The robot's name in the key expressions (`zenarm/<name>/…`; default: the --robot).
@@ -564,7 +564,7 @@ pub(crate) struct ControllerArgs {
 
 #[derive(Args)]
 pub(crate) struct RobotArgs {
-    /// Built-in robot: rx60 (default), rx60l, puma560, kr6r700, irb2400, tx2-60, ur5e, ur10e (`zenarm robots`).
+    /// Built-in robot: rx60 (default), rx60l, puma560, kr6r700, irb2400, m10ia, tx2-60, ur5e, ur10e (`zenarm robots`).
     #[arg(long, default_value = "rx60", conflicts_with_all = ["model", "urdf"])]
     pub robot: String,
     /// A TOML model file instead of a built-in robot.

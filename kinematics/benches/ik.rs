@@ -103,6 +103,53 @@ fn main() {
     println!("| rs-opw-kinematics `inverse` | {b:.3} | 1.00 |");
 
     opw_robots(rounds);
+    ur_robots(rounds);
+}
+
+/// The UR presets against ik-geo (three parallel axes, two intersecting), interleaved.
+fn ur_robots(rounds: usize) {
+    use ik_geo::robot::IKSolver;
+    use nalgebra_032 as na;
+    println!("\nClosed-form IK on the UR presets, {N} poses each, median of {rounds} interleaved rounds (µs per pose)");
+    println!("| robot | zenarm µs/pose | ik-geo µs/pose | ratio |");
+    println!("|---|---:|---:|---:|");
+    let o = IkOptions::default();
+    for name in presets::UR_NAMES {
+        let m = presets::by_name(name).unwrap();
+        let ours = AnalyticSolver::new(m.clone()).unwrap();
+        let (peer, r0) = common::ik_geo_robot(&m);
+        let mut rng = fastrand::Rng::with_seed(0x0F0F);
+        let qs: Vec<[f64; 6]> =
+            (0..N).map(|_| std::array::from_fn(|_| (rng.f64() * 2.0 - 1.0) * std::f64::consts::PI)).collect();
+        let targets: Vec<Pose> = qs.iter().map(|q| m.fk(q).unwrap()).collect();
+        let peer_targets: Vec<(na::Matrix3<f64>, na::Vector3<f64>)> = targets
+            .iter()
+            .map(|t| {
+                let rr = t.rotation.matrix() * r0.transpose();
+                let p = t.translation.vector;
+                (na::Matrix3::from_fn(|i, j| rr[(i, j)]), na::Vector3::new(p.x, p.y, p.z))
+            })
+            .collect();
+        let (mut ta, mut tb) = (Vec::new(), Vec::new());
+        for _ in 0..rounds {
+            let start = Instant::now();
+            let mut acc = 0usize;
+            for (t, q) in targets.iter().zip(&qs) {
+                acc += ours.solve(black_box(t), q, &o).solutions.len();
+            }
+            black_box(acc);
+            ta.push(start.elapsed().as_secs_f64() * 1e6 / N as f64);
+            let start = Instant::now();
+            let mut acc = 0usize;
+            for (r, p) in &peer_targets {
+                acc += peer.ik(black_box(*r), black_box(*p)).len();
+            }
+            black_box(acc);
+            tb.push(start.elapsed().as_secs_f64() * 1e6 / N as f64);
+        }
+        let (a, b) = (median(&mut ta), median(&mut tb));
+        println!("| {} | {a:.3} | {b:.3} | {:.2} |", m.name(), a / b);
+    }
 }
 
 /// The OPW presets against rs-opw-kinematics with its own parameter sets for the same
@@ -113,6 +160,7 @@ fn opw_robots(rounds: usize) {
     let robots = [
         ("kr6r700", Parameters::kuka_kr6_r700_sixx()),
         ("irb2400", Parameters::irb2400_10()),
+        ("m10ia", Parameters::fanuc_m10ia()),
         ("tx2-60", Parameters { b: 0.020, c1: 0.375, c2: 0.290, c3: 0.310, c4: 0.070, ..Parameters::new() }),
     ];
     println!(

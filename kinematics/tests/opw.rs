@@ -24,6 +24,7 @@ fn peer_params(name: &str) -> Parameters {
     match name {
         "kr6r700" => Parameters::kuka_kr6_r700_sixx(),
         "irb2400" => Parameters::irb2400_10(),
+        "m10ia" => Parameters::fanuc_m10ia(),
         // The peer ships neither: the same numbers as our presets' OPW parameters.
         "tx2-60" => Parameters { b: 0.020, c1: 0.375, c2: 0.290, c3: 0.310, c4: 0.070, ..Parameters::new() },
         "rx60" => Parameters { b: 0.049, c1: 0.341, c2: 0.290, c3: 0.310, c4: 0.0, ..Parameters::new() },
@@ -31,7 +32,7 @@ fn peer_params(name: &str) -> Parameters {
     }
 }
 
-const ROBOTS: [&str; 4] = ["kr6r700", "irb2400", "tx2-60", "rx60"];
+const ROBOTS: [&str; 5] = ["kr6r700", "irb2400", "m10ia", "tx2-60", "rx60"];
 
 fn peer_pose(p: &Pose) -> OpwPose {
     let iso = to_isometry(p);

@@ -1,9 +1,8 @@
 //! The closed form of the three-parallel-axes family (UR5e, UR10e): on random poses the
 //! generating joints are always among the solutions and every solution is exact by the
-//! model's own FK; and none is missing against an independent solver — the iterative
-//! (damped least squares) one started from 100 seeds per pose, whose every converged
-//! answer must be one of ours. (The `ik-geo` crate would be the natural peer, but it
-//! builds the NLopt C library and a third nalgebra; the issue allows this fallback.)
+//! model's own FK; the same solution sets as the `ik-geo` crate (IK-Geo's own
+//! implementation); and none missing against the iterative (damped least squares) solver
+//! started from 100 seeds per pose, whose every converged answer must be one of ours.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // test code
 
@@ -11,6 +10,10 @@ use zenarm_kinematics::ik::{IkOptions, IkSolver, IkStatus, analytic::AnalyticSol
 use zenarm_kinematics::model::presets;
 use zenarm_kinematics::rotation::wrap_angle;
 use zenarm_kinematics::transform::pose_distance;
+
+#[path = "../benches/common/mod.rs"]
+mod common;
+use common::ik_geo_robot;
 
 /// Poses per robot for the exactness check (the issue's 100 000).
 const POSES: usize = 100_000;
@@ -142,4 +145,75 @@ fn an_unreachable_pose_is_refused_with_a_distance_or_answered_nearest() {
     let r = solver.solve(&far, &[0.0; 6], &o);
     assert!(matches!(r.status, IkStatus::Approximate { .. }), "{r:?}");
     assert!(r.chosen.is_some());
+}
+
+#[test]
+fn at_the_wrist_singularity_the_answer_stays_exact_and_keeps_the_current_theta6() {
+    // θ5 = 0 makes axis 6 parallel to axes 2, 3, 4: the pose fixes only a one-parameter
+    // family of (θ2, θ3, θ4, θ6). The solver keeps the current θ6 and solves the others for
+    // it, so a path through the singularity does not jump.
+    let m = presets::ur5e();
+    let solver = AnalyticSolver::new(m.clone()).unwrap();
+    let q = [0.3, -1.2, 1.1, -0.5, 0.0, 0.7];
+    let target = m.fk(&q).unwrap();
+    let mut current = q;
+    current[5] += 0.2;
+    let r = solver.solve(&target, &current, &IkOptions::default());
+    assert_eq!(r.status, IkStatus::Exact, "{r:?}");
+    for s in &r.solutions {
+        let (dp, dr) = pose_distance(&m.fk(&s.joints).unwrap(), &target);
+        assert!(dp <= 1e-10 && dr <= 1e-9, "{s:?}");
+    }
+    let c = r.chosen_joints().unwrap();
+    assert!(wrap_angle(c[5] - current[5]).abs() < 1e-9, "θ6 kept: {c:?}");
+    // Turning the target about the tool axis moves the joints smoothly, from step to step.
+    let mut cur = c.to_vec();
+    for k in 1..50 {
+        let spin = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::z_axis(), 0.01 * k as f64);
+        let t = zenarm_kinematics::Pose::from_parts(target.translation, target.rotation * spin);
+        let r = solver.solve(&t, &cur, &IkOptions::default());
+        assert_eq!(r.status, IkStatus::Exact);
+        let next = r.chosen_joints().unwrap();
+        let step = next.iter().zip(&cur).map(|(a, b)| wrap_angle(a - b).abs()).fold(0.0, f64::max);
+        assert!(step < 0.05, "step {k}: a jump of {step} rad");
+        cur = next.to_vec();
+    }
+}
+
+#[test]
+fn closed_form_and_ik_geo_find_the_same_ur_solutions() {
+    use ik_geo::robot::IKSolver;
+    use nalgebra_032 as na;
+    let mut rng = fastrand::Rng::with_seed(31);
+    for name in presets::UR_NAMES {
+        let m = presets::by_name(name).unwrap();
+        let ours = AnalyticSolver::new(m.clone()).unwrap();
+        let (peer, r0) = ik_geo_robot(&m);
+        let (mut ours_total, mut theirs_total, mut missing, mut extra) = (0usize, 0usize, 0usize, 0usize);
+        for _ in 0..POSES {
+            let q = random_q(&mut rng);
+            let t = m.fk(&q).unwrap();
+            let r = ours.solve(&t, &q, &IkOptions::default());
+            let rr = t.rotation.matrix() * r0.transpose();
+            let rot = na::Matrix3::from_fn(|i, j| rr[(i, j)]);
+            let p = t.translation.vector;
+            let theirs: Vec<Vec<f64>> = peer
+                .ik(rot, na::Vector3::new(p.x, p.y, p.z))
+                .into_iter()
+                .filter(|(_, ls)| !ls)
+                .map(|(s, _)| s.iter().copied().collect())
+                .collect();
+            ours_total += r.solutions.len();
+            theirs_total += theirs.len();
+            missing += theirs.iter().filter(|t| !r.solutions.iter().any(|s| same_mod_2pi(&s.joints, t))).count();
+            extra += r.solutions.iter().filter(|s| !theirs.iter().any(|t| same_mod_2pi(&s.joints, t))).count();
+        }
+        println!(
+            "{name}: {POSES} poses, ours {ours_total}, ik-geo {theirs_total}, ik-geo's not in ours {missing}, ours not in ik-geo's {extra}"
+        );
+        assert_eq!(missing, 0, "{name}: ik-geo found solutions we did not");
+        // ik-geo may drop near-singular solutions it solves only in least squares; ours are
+        // all exact (checked by FK in the test above), so they may only be a few more.
+        assert!(extra <= theirs_total / 1000, "{name}: {extra} solutions ik-geo does not have");
+    }
 }

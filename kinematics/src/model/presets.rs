@@ -1,6 +1,6 @@
 //! Built-in robots: Stäubli RX60 (the default), RX60L and Puma 560, each in
-//! standard DH, modified DH and product-of-exponentials form; and three OPW arms
-//! (KUKA KR 6 R700 sixx, ABB IRB 2400/10, Stäubli TX2-60) built from their OPW
+//! standard DH, modified DH and product-of-exponentials form; and four OPW arms
+//! (KUKA KR 6 R700 sixx, ABB IRB 2400/10, Fanuc M-10iA, Stäubli TX2-60) built from their OPW
 //! parameters ([`super::opw`]) as product-of-exponentials chains; and two UR e-series
 //! arms (UR5e, UR10e) from Universal Robots' DH tables.
 //!
@@ -52,13 +52,13 @@ pub enum Convention {
 pub const NAMES: [&str; 3] = ["rx60", "rx60l", "puma560"];
 
 /// The OPW presets (product of exponentials from their OPW parameters only).
-pub const OPW_NAMES: [&str; 3] = ["kr6r700", "irb2400", "tx2-60"];
+pub const OPW_NAMES: [&str; 4] = ["kr6r700", "irb2400", "m10ia", "tx2-60"];
 
 /// The presets with three parallel axes (standard DH only).
 pub const UR_NAMES: [&str; 2] = ["ur5e", "ur10e"];
 
 /// Every name accepted by [`by_name`]: [`NAMES`], [`OPW_NAMES`], [`UR_NAMES`].
-pub const ALL: [&str; 8] = ["rx60", "rx60l", "puma560", "kr6r700", "irb2400", "tx2-60", "ur5e", "ur10e"];
+pub const ALL: [&str; 9] = ["rx60", "rx60l", "puma560", "kr6r700", "irb2400", "m10ia", "tx2-60", "ur5e", "ur10e"];
 
 /// A preset by name (`rx60`, `rx60l`, `puma560`; case-insensitive), in standard DH.
 ///
@@ -73,6 +73,7 @@ pub fn by_name(name: &str) -> Option<RobotModel> {
         "kr6r700" | "kr6-r700-sixx" => Some(kuka_kr6_r700_sixx()),
         "irb2400" | "irb2400-10" => Some(abb_irb2400_10()),
         "tx2-60" | "tx260" => Some(staubli_tx2_60()),
+        "m10ia" | "m-10ia" => Some(fanuc_m10ia()),
         "ur5e" => Some(ur5e()),
         "ur10e" => Some(ur10e()),
         _ => by_name_as(name, Convention::Dh),
@@ -107,6 +108,7 @@ pub fn ready(name: &str) -> Option<[f64; 6]> {
         "puma560" | "puma" => [0.0, 45.0, -135.0, 0.0, 45.0, 0.0],
         "kr6r700" | "kr6-r700-sixx" => [0.0, -90.0, 90.0, 0.0, 45.0, 0.0],
         "irb2400" | "irb2400-10" => [0.0, 0.0, 0.0, 0.0, 45.0, 0.0],
+        "m10ia" | "m-10ia" => [0.0, 0.0, 0.0, 0.0, -45.0, 0.0],
         "ur5e" | "ur10e" => [0.0, -90.0, 90.0, -90.0, -90.0, 0.0],
         _ => return None,
     };
@@ -203,6 +205,39 @@ pub fn abb_irb2400_10() -> RobotModel {
         (-400.0, 400.0, 450.0),
     ];
     opw("ABB IRB 2400/10", &p, j)
+}
+
+/// Fanuc M-10iA. OPW parameters of the ROS-Industrial `fanuc_m10ia_support` package (the
+/// set rs-opw-kinematics ships as `fanuc_m10ia`): a1 = 150, a2 = −200, b = 0, c1 = 450,
+/// c2 = 600, c3 = 640, c4 = 100 mm, offsets −90° on J3 and 180° on J6, signs
+/// (+, +, −, −, −, −). Joint values are ROS-Industrial's, in which J3 is the controller's
+/// J3 + J2 (Fanuc's J2/J3 interaction) and the flange is the `tool0` frame. Ranges and
+/// speeds of that package's URDF, after *FANUC Robot M-10iA Mechanical Unit Operator's
+/// Manual* B-82754EN/09 (rad, rad/s): J1 ±3.14 at 3.67, J2 −1.57…2.79 at 3.32, J3
+/// −3.14…4.61 at 3.67, J4 and J5 ±3.31 at 6.98, J6 ±6.28 at 10.47.
+#[allow(clippy::approx_constant)] // the published limits are 3.14 and 6.28 rad, not π and 2π
+pub fn fanuc_m10ia() -> RobotModel {
+    let p = OpwParameters {
+        a1: 0.150,
+        a2: -0.200,
+        b: 0.0,
+        c1: 0.450,
+        c2: 0.600,
+        c3: 0.640,
+        c4: 0.100,
+        offsets: [0.0, 0.0, -H, 0.0, 0.0, std::f64::consts::PI],
+        signs: [1.0, 1.0, -1.0, -1.0, -1.0, -1.0],
+    };
+    let r = |lo: f64, hi: f64, v: f64| (lo.to_degrees(), hi.to_degrees(), v.to_degrees());
+    let j = [
+        r(-3.14, 3.14, 3.67),
+        r(-1.57, 2.79, 3.32),
+        r(-3.14, 4.61, 3.67),
+        r(-3.31, 3.31, 6.98),
+        r(-3.31, 3.31, 6.98),
+        r(-6.28, 6.28, 10.47),
+    ];
+    opw("Fanuc M-10iA", &p, j)
 }
 
 /// Stäubli TX2-60: the RX60's successor with the TX60 arm — b = 20 mm shoulder
