@@ -130,6 +130,19 @@ pub(crate) enum Routed {
     Refused(CommandReply),
 }
 
+/// What `select_solver` says about `solver` for this arm: for `analytic`, the closed-form
+/// family detected (`closed form: spherical wrist`, `… three parallel axes`), or why the
+/// arm has none (then it is refused: the remote pipeline would get no answers).
+pub(crate) fn solver_family(model: &RobotModel, solver: &str) -> Result<Option<String>, String> {
+    if solver != "analytic" {
+        return Ok(None);
+    }
+    match zenarm_kinematics::ik::analytic::AnalyticSolver::new(model.clone()) {
+        Ok(s) => Ok(Some(format!("closed form: {}", s.family()))),
+        Err(e) => Err(format!("{e}; select `jacobian`")),
+    }
+}
+
 /// The default `move_joint` speed fraction when the request names none.
 pub(crate) const DEFAULT_SPEED_FRACTION: f64 = 0.5;
 
@@ -369,10 +382,15 @@ impl Node {
                 let r = if moving {
                     CommandReply::err(ReplyCode::Refused, "switch solvers between motions, not during one")
                 } else {
-                    if let Ok(mut g) = self.solver.lock() {
-                        *g = solver;
+                    match solver_family(&self.model, &solver) {
+                        Ok(family) => {
+                            if let Ok(mut g) = self.solver.lock() {
+                                *g = solver;
+                            }
+                            CommandReply { message: family, ..CommandReply::ok() }
+                        }
+                        Err(why) => CommandReply::err(ReplyCode::Refused, why),
                     }
-                    CommandReply::ok()
                 };
                 return self.answer(&verb, &q, &r).await;
             }
@@ -578,6 +596,28 @@ mod tests {
     /// The bytes a client sends for `verb`, decoded as the node decodes them, then routed.
     fn routed(verb: &str, json: &str) -> Result<Routed, CommandDecodeError> {
         CommandRequest::decode(verb, json.as_bytes()).map(|r| route(r.command))
+    }
+
+    #[test]
+    fn select_solver_names_the_closed_form_family_or_says_why_there_is_none() {
+        use zenarm_kinematics::model::presets;
+        let f = |m: &RobotModel, s: &str| solver_family(m, s);
+        assert_eq!(f(&presets::rx60(), "analytic"), Ok(Some("closed form: spherical wrist".into())));
+        assert_eq!(f(&presets::ur5e(), "analytic"), Ok(Some("closed form: three parallel axes".into())));
+        assert_eq!(f(&presets::ur5e(), "jacobian"), Ok(None));
+        // A chain of neither family: refused with both reasons.
+        let chain = zenarm_kinematics::model::Chain::Dh(
+            (0..6)
+                .map(|i| zenarm_kinematics::model::DhLink { d: 0.1, a: 0.2, alpha: 0.3 * i as f64, theta_offset: 0.0 })
+                .collect(),
+        );
+        let joints = presets::rx60().joints().to_vec();
+        let odd = RobotModel::new("odd", chain, joints, Default::default(), Default::default()).unwrap();
+        let e = f(&odd, "analytic").unwrap_err();
+        assert!(
+            e.contains("not a spherical wrist") && e.contains("not three parallel axes") && e.contains("jacobian"),
+            "{e}"
+        );
     }
 
     #[test]
