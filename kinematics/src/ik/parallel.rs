@@ -29,7 +29,7 @@ use super::{
 };
 use crate::error::{KinematicsError, Result};
 use crate::model::RobotModel;
-use crate::model::chain::walk;
+use crate::model::chain::{advance_sc, finish_partial, start_at, walk};
 use crate::screw::Twist;
 use crate::structure::{STRUCTURE_TOL, line_of};
 use crate::transform::{Pose, pose_distance};
@@ -55,7 +55,13 @@ pub(crate) struct ThreeParallel {
     upper_arm: Vector3<f64>,
     /// |L₂ ± L₃|: the reach of the planar two-link arm (axes 2, 3 to axis 4).
     reach: (f64, f64),
+    /// [ωᵢ]× and its square, for Rodrigues' formula from (sin, cos).
+    k: [Matrix3<f64>; 6],
+    k2: [Matrix3<f64>; 6],
 }
+
+/// One raw solution: joints, their (sin, cos), the configuration, whether its branch reaches.
+type RawSolution = ([f64; 6], [(f64, f64); 6], Configuration, bool);
 
 /// Foot on line (p₂, d₂) of the common perpendicular with line (p₁, d₁), and the distance.
 fn foot(p1: &Vector3<f64>, d1: &Vector3<f64>, p2: &Vector3<f64>, d2: &Vector3<f64>) -> Option<(Vector3<f64>, f64)> {
@@ -107,7 +113,10 @@ impl ThreeParallel {
         if l2.norm() < STRUCTURE_TOL || l3 < STRUCTURE_TOL {
             return Err(fail("axes 2, 3 and 4 must be apart (an upper arm and a forearm)"));
         }
+        let k = w.map(|a| crate::rotation::skew(&a));
         Ok(Self {
+            k2: k.map(|m| m * m),
+            k,
             c56_in_flange: t0.inverse_transform_point(&c56.into()).coords,
             t0_inv: t0.inverse(),
             r0: *t0.rotation.matrix(),
@@ -143,6 +152,12 @@ impl ThreeParallel {
         Some(Configuration { shoulder, elbow, wrist })
     }
 
+    /// Rot(ωᵢ, θ) from (sin θ, cos θ) (Rodrigues, thesis eq. 1.51).
+    #[inline]
+    fn rot(&self, i: usize, (s, c): (f64, f64)) -> Matrix3<f64> {
+        Matrix3::identity() + self.k[i] * s + self.k2[i] * (1.0 - c)
+    }
+
     /// Rotation of point `x` about axis i by the angle with (sin, cos) `sc`.
     #[inline]
     fn turn(&self, i: usize, sc: (f64, f64), x: &Vector3<f64>) -> Vector3<f64> {
@@ -152,7 +167,7 @@ impl ThreeParallel {
     /// The raw solutions for the flange target; the flag says whether some branch reached
     /// the target (else all are the clamped nearest ones), the distance estimates how far
     /// the arm falls short when none does.
-    fn raw(&self, flange: &Pose, current: &[f64], out: &mut Vec<([f64; 6], Configuration)>) -> (bool, f64) {
+    fn raw(&self, flange: &Pose, current: &[f64], all: &mut [RawSolution; 8]) -> (usize, bool, f64) {
         let w = &self.w;
         let rt = flange.rotation.matrix();
         let ct = flange.transform_point(&self.c56_in_flange.into()).coords;
@@ -163,14 +178,13 @@ impl ThreeParallel {
         let t1s = if s1.degenerate { [current[0], current[0] + std::f64::consts::PI] } else { s1.angles };
         let mut best_short = f64::INFINITY;
         let mut any = false;
-        let mut all: Vec<([f64; 6], Configuration, bool)> = Vec::with_capacity(8);
+        let mut n = 0;
         for t1 in t1s {
             let sc1 = t1.sin_cos();
             let shoulder =
                 if v.dot(&w[0].cross(&rotate_sc(&w[0], sc1, &w[1]))) < 0.0 { Shoulder::Front } else { Shoulder::Back };
-            let r1t = nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_unchecked(w[0]), t1);
             // 2. θ5 from R_r = Rot(ω₁,θ1)ᵀ R R₀ᵀ.
-            let rr = r1t.matrix().transpose() * rt * self.r0.transpose();
+            let rr = self.rot(0, sc1).transpose() * rt * self.r0.transpose();
             let d5 = w[1].dot(&(rr * w[5]));
             let s5 = sp4(&w[1], &w[4], &w[5], d5);
             let t5s = if s5.degenerate { [current[4], current[4]] } else { s5.angles };
@@ -190,14 +204,10 @@ impl ThreeParallel {
                 let a6 = sp1_angle(&w[5], &u, &target6, WRIST_EPS)
                     .unwrap_or(Angle { theta: current[5], sc: current[5].sin_cos() });
                 // 4. θ2 + σ₃θ3 + σ₄θ4 about ω₂: R₂₃₄ = R_r R₆ᵀ R₅ᵀ.
-                let rot = |i: usize, (s, c): (f64, f64)| {
-                    let k = crate::rotation::skew(&w[i]);
-                    Matrix3::identity() + k * s + k * k * (1.0 - c)
-                };
-                let r234 = rr * rot(5, a6.sc).transpose() * rot(4, sc5).transpose();
-                let n = w[0].cross(&w[1]);
-                let n = if n.norm() > 0.5 { n } else { perp(&Vector3::x(), &w[1]).normalize() };
-                let sum = sp1_angle(&w[1], &n, &(r234 * n), 1e-15).map_or(0.0, |a| a.theta);
+                let r234 = rr * self.rot(5, a6.sc).transpose() * self.rot(4, sc5).transpose();
+                let u2 = w[0].cross(&w[1]);
+                let u2 = if u2.norm() > 0.5 { u2 } else { perp(&Vector3::x(), &w[1]).normalize() };
+                let sum = sp1_angle(&w[1], &u2, &(r234 * u2), 1e-15).map_or(0.0, |a| a.theta);
                 // 5. The point of axis 4 moved by joints 2 and 3 only.
                 let x1 = self.turn(4, (-sc5.0, sc5.1), &self.r4);
                 let x2 = self.turn(5, (-a6.sc.0, a6.sc.1), &x1);
@@ -218,14 +228,22 @@ impl ThreeParallel {
                     let f = perp(&rd, &w[2]);
                     let elbow = if self.upper_arm.cross(&f).dot(&w[2]) > 0.0 { Elbow::Up } else { Elbow::Down };
                     let p1 = self.r[2] + rd - self.r[1];
-                    let t2 = sp1_angle(&w[1], &p1, &(x4 - self.r[1]), 1e-15).map_or(current[1], |a| a.theta);
-                    let t4 = self.sigma4 * (sum - t2 - self.sigma3 * t3);
-                    all.push(([t1, t2, t3, t4, t5, a6.theta], Configuration { shoulder, elbow, wrist }, reaches));
+                    let a2 = sp1_angle(&w[1], &p1, &(x4 - self.r[1]), 1e-15)
+                        .unwrap_or(Angle { theta: current[1], sc: current[1].sin_cos() });
+                    let t4 = self.sigma4 * (sum - a2.theta - self.sigma3 * t3);
+                    if n < all.len() {
+                        all[n] = (
+                            [t1, a2.theta, t3, t4, t5, a6.theta],
+                            [sc1, a2.sc, sc3, t4.sin_cos(), sc5, a6.sc],
+                            Configuration { shoulder, elbow, wrist },
+                            reaches,
+                        );
+                        n += 1;
+                    }
                 }
             }
         }
-        out.extend(all.into_iter().filter(|(_, _, r)| *r || !any).map(|(q, c, _)| (q, c)));
-        (any, if any { 0.0 } else { best_short })
+        (n, any, if any { 0.0 } else { best_short })
     }
 }
 
@@ -247,8 +265,9 @@ impl IkSolver for ThreeParallel {
             Ok(f) => f,
             Err(e) => return IkResult::invalid(self.name(), e),
         };
-        let mut raw = Vec::with_capacity(8);
-        let (reaches, short) = self.raw(&flange, current, &mut raw);
+        let blank = Configuration { shoulder: Shoulder::Front, elbow: Elbow::Up, wrist: Wrist::NoFlip };
+        let mut raw = [([0.0; 6], [(0.0, 1.0); 6], blank, false); 8];
+        let (n, reaches, short) = self.raw(&flange, current, &mut raw);
         if !reaches && !o.nearest_reachable {
             return IkResult {
                 solver: self.name(),
@@ -258,12 +277,18 @@ impl IkSolver for ThreeParallel {
                 iterations: 0,
             };
         }
-        let mut solutions = Vec::with_capacity(raw.len());
-        for (mut q, configuration) in raw {
-            // Checked with the model's own FK (the chain product, not the subproblem algebra).
-            let (position_error, orientation_error) = match self.model.fk(&q) {
-                Ok(p) if q.iter().all(|v| v.is_finite()) => pose_distance(&p, &flange),
-                _ => (f64::INFINITY, f64::INFINITY),
+        let mut solutions = Vec::with_capacity(n);
+        let c = &self.model.compiled;
+        // Where some branch reaches, the clamped ones are not solutions.
+        for &(mut q, sc, configuration, _) in raw[..n].iter().filter(|r| r.3 || !reaches) {
+            // Checked with the model's own FK (the chain product, not the subproblem algebra),
+            // from the sines and cosines the solve already has.
+            let (position_error, orientation_error) = if q.iter().all(|v| v.is_finite()) {
+                let mut p = start_at(self.model.base());
+                advance_sc(c, &mut p, &q, &sc, 0..6);
+                pose_distance(&finish_partial(c, p), &flange)
+            } else {
+                (f64::INFINITY, f64::INFINITY)
             };
             let within_limits = nearest_turns(&self.model, &mut q, current);
             solutions.push(IkSolution {
