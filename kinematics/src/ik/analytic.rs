@@ -148,8 +148,7 @@ impl SphericalWrist {
         let delta = (wc - self.shoulder).norm();
         let Some(s3) = sp3(&w[2], &self.r[2], &self.p0, &self.shoulder, delta) else { return 0 };
         let d0 = self.p0 - self.r[2];
-        for t3 in s3.angles {
-            let sc3 = t3.sin_cos();
+        for (t3, sc3) in s3.angles.into_iter().zip(s3.sc) {
             let rd = rotate_sc(&w[2], sc3, &d0);
             let elbow = self.elbow_of(&rd);
             let p1 = self.r[2] + rd;
@@ -210,8 +209,7 @@ impl SphericalWrist {
             }
             let Some(s3) = s3 else { continue };
             let shoulder = if b * sc1.1 - a * sc1.0 < 0.0 { Shoulder::Front } else { Shoulder::Back };
-            for t3 in s3.angles {
-                let sc3 = t3.sin_cos();
+            for (t3, sc3) in s3.angles.into_iter().zip(s3.sc) {
                 let rd = rotate_sc(&w[2], sc3, &d0);
                 let elbow = self.elbow_of(&rd);
                 let p1 = self.r[2] + rd - self.shoulder;

@@ -55,6 +55,8 @@ pub(crate) struct ThreeParallel {
     upper_arm: Vector3<f64>,
     /// |L₂ ± L₃|: the reach of the planar two-link arm (axes 2, 3 to axis 4).
     reach: (f64, f64),
+    /// A unit vector ⟂ ω₂ (ω₁ × ω₂), turned by R₂₃₄ to find θ₂₃₄.
+    n12: Vector3<f64>,
     /// [ωᵢ]× and its square, for Rodrigues' formula from (sin, cos).
     k: [Matrix3<f64>; 6],
     k2: [Matrix3<f64>; 6],
@@ -115,6 +117,7 @@ impl ThreeParallel {
         }
         let k = w.map(|a| crate::rotation::skew(&a));
         Ok(Self {
+            n12: w[0].cross(&w[1]).normalize(),
             k2: k.map(|m| m * m),
             k,
             c56_in_flange: t0.inverse_transform_point(&c56.into()).coords,
@@ -169,49 +172,57 @@ impl ThreeParallel {
     /// the arm falls short when none does.
     fn raw(&self, flange: &Pose, current: &[f64], all: &mut [RawSolution; 8]) -> (usize, bool, f64) {
         let w = &self.w;
-        let rt = flange.rotation.matrix();
+        // R R₀ᵀ and T T₀⁻¹, once per solve.
+        let rt0 = flange.rotation.matrix() * self.r0.transpose();
+        let tt0 = flange * self.t0_inv;
         let ct = flange.transform_point(&self.c56_in_flange.into()).coords;
         let v = ct - self.r[0];
         // 1. θ1: (Rot(ω₁,θ1)ω₂)·v = ω₂·(c − r₁), i.e. vᵀ Rot(ω₁, θ1) ω₂ = d.
         let d1 = w[1].dot(&(self.c56 - self.r[0]));
         let s1 = sp4(&v, &w[0], &w[1], d1);
-        let t1s = if s1.degenerate { [current[0], current[0] + std::f64::consts::PI] } else { s1.angles };
+        let t1s = if s1.degenerate {
+            let sc = current[0].sin_cos();
+            [(current[0], sc), (current[0] + std::f64::consts::PI, (-sc.0, -sc.1))]
+        } else {
+            [(s1.angles[0], s1.sc[0]), (s1.angles[1], s1.sc[1])]
+        };
         let mut best_short = f64::INFINITY;
         let mut any = false;
         let mut n = 0;
-        for t1 in t1s {
-            let sc1 = t1.sin_cos();
+        for (t1, sc1) in t1s {
             let shoulder =
                 if v.dot(&w[0].cross(&rotate_sc(&w[0], sc1, &w[1]))) < 0.0 { Shoulder::Front } else { Shoulder::Back };
             // 2. θ5 from R_r = Rot(ω₁,θ1)ᵀ R R₀ᵀ.
-            let rr = self.rot(0, sc1).transpose() * rt * self.r0.transpose();
+            let rr = self.rot(0, sc1).transpose() * rt0;
             let d5 = w[1].dot(&(rr * w[5]));
+            let u = rr.transpose() * w[1];
             let s5 = sp4(&w[1], &w[4], &w[5], d5);
-            let t5s = if s5.degenerate { [current[4], current[4]] } else { s5.angles };
-            for (k5, t5) in t5s.into_iter().enumerate() {
+            let t5s = if s5.degenerate {
+                [(current[4], current[4].sin_cos()); 2]
+            } else {
+                [(s5.angles[0], s5.sc[0]), (s5.angles[1], s5.sc[1])]
+            };
+            for (k5, (t5, sc5)) in t5s.into_iter().enumerate() {
                 if s5.degenerate && k5 == 1 {
                     continue;
                 }
-                let sc5 = t5.sin_cos();
                 let wrist = if w[1].cross(&rotate_sc(&w[4], sc5, &w[5])).dot(&w[4]) > 0.0 {
                     Wrist::NoFlip
                 } else {
                     Wrist::Flip
                 };
                 // 3. θ6: Rot(ω₆,θ6) R_rᵀω₂ = Rot(ω₅,−θ5) ω₂.
-                let u = rr.transpose() * w[1];
                 let target6 = rotate_sc(&w[4], (-sc5.0, sc5.1), &w[1]);
                 let a6 = sp1_angle(&w[5], &u, &target6, WRIST_EPS)
                     .unwrap_or(Angle { theta: current[5], sc: current[5].sin_cos() });
                 // 4. θ2 + σ₃θ3 + σ₄θ4 about ω₂: R₂₃₄ = R_r R₆ᵀ R₅ᵀ.
                 let r234 = rr * self.rot(5, a6.sc).transpose() * self.rot(4, sc5).transpose();
-                let u2 = w[0].cross(&w[1]);
-                let u2 = if u2.norm() > 0.5 { u2 } else { perp(&Vector3::x(), &w[1]).normalize() };
-                let sum = sp1_angle(&w[1], &u2, &(r234 * u2), 1e-15).map_or(0.0, |a| a.theta);
+                let u2 = self.n12;
+                let sum = sp1_angle(&w[1], &u2, &(r234 * u2), 1e-15).unwrap_or(Angle::ZERO);
                 // 5. The point of axis 4 moved by joints 2 and 3 only.
                 let x1 = self.turn(4, (-sc5.0, sc5.1), &self.r4);
                 let x2 = self.turn(5, (-a6.sc.0, a6.sc.1), &x1);
-                let x3 = flange.transform_point(&self.t0_inv.transform_point(&x2.into())).coords;
+                let x3 = tt0.transform_point(&x2.into()).coords;
                 let x4 = self.turn(0, (-sc1.0, sc1.1), &x3);
                 let delta = (x4 - self.r[1]).norm();
                 let Some(s3) = sp3(&w[2], &self.r[2], &self.r4, &self.r[1], delta) else { continue };
@@ -222,19 +233,22 @@ impl ThreeParallel {
                     best_short = best_short.min(short);
                 }
                 any |= reaches;
-                for t3 in s3.angles {
-                    let sc3 = t3.sin_cos();
+                for (t3, sc3) in s3.angles.into_iter().zip(s3.sc) {
                     let rd = rotate_sc(&w[2], sc3, &(self.r4 - self.r[2]));
                     let f = perp(&rd, &w[2]);
                     let elbow = if self.upper_arm.cross(&f).dot(&w[2]) > 0.0 { Elbow::Up } else { Elbow::Down };
                     let p1 = self.r[2] + rd - self.r[1];
                     let a2 = sp1_angle(&w[1], &p1, &(x4 - self.r[1]), 1e-15)
                         .unwrap_or(Angle { theta: current[1], sc: current[1].sin_cos() });
-                    let t4 = self.sigma4 * (sum - a2.theta - self.sigma3 * t3);
+                    let t4 = self.sigma4 * (sum.theta - a2.theta - self.sigma3 * t3);
+                    // (sin, cos) of θ4 = σ₄(θ₂₃₄ − θ2 − σ₃θ3) by the angle-difference formulas.
+                    let diff = |(sa, ca): (f64, f64), (sb, cb): (f64, f64)| (sa * cb - ca * sb, ca * cb + sa * sb);
+                    let x = diff(diff(sum.sc, a2.sc), (self.sigma3 * sc3.0, sc3.1));
+                    let sc4 = (self.sigma4 * x.0, x.1);
                     if n < all.len() {
                         all[n] = (
                             [t1, a2.theta, t3, t4, t5, a6.theta],
-                            [sc1, a2.sc, sc3, t4.sin_cos(), sc5, a6.sc],
+                            [sc1, a2.sc, sc3, sc4, sc5, a6.sc],
                             Configuration { shoulder, elbow, wrist },
                             reaches,
                         );
@@ -279,14 +293,26 @@ impl IkSolver for ThreeParallel {
         }
         let mut solutions = Vec::with_capacity(n);
         let c = &self.model.compiled;
+        // Link 1 of the check is shared by the solutions of one θ1 (they come in a row).
+        let mut link1: Option<(f64, crate::model::chain::Partial)> = None;
         // Where some branch reaches, the clamped ones are not solutions.
         for &(mut q, sc, configuration, _) in raw[..n].iter().filter(|r| r.3 || !reaches) {
             // Checked with the model's own FK (the chain product, not the subproblem algebra),
             // from the sines and cosines the solve already has.
             let (position_error, orientation_error) = if q.iter().all(|v| v.is_finite()) {
-                let mut p = start_at(self.model.base());
-                advance_sc(c, &mut p, &q, &sc, 0..6);
-                pose_distance(&finish_partial(c, p), &flange)
+                if link1.as_ref().is_none_or(|(t1, _)| *t1 != q[0]) {
+                    let mut p = start_at(self.model.base());
+                    advance_sc(c, &mut p, &q, &sc, 0..1);
+                    link1 = Some((q[0], p));
+                }
+                match &link1 {
+                    Some((_, p1)) => {
+                        let mut p = p1.clone();
+                        advance_sc(c, &mut p, &q, &sc, 1..6);
+                        pose_distance(&finish_partial(c, p), &flange)
+                    }
+                    None => (f64::INFINITY, f64::INFINITY),
+                }
             } else {
                 (f64::INFINITY, f64::INFINITY)
             };

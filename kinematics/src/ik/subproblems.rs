@@ -69,7 +69,15 @@ pub(crate) fn sp1_angle(w: &Vector3<f64>, u: &Vector3<f64>, v: &Vector3<f64>, ep
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Sp3 {
     pub(crate) angles: [f64; 2],
+    /// (sin, cos) of each angle, by the angle-sum formulas (no trigonometric call).
+    pub(crate) sc: [(f64, f64); 2],
     pub(crate) clamped: f64,
+}
+
+/// (sin, cos) of θ₀ ∓ φ from those of θ₀ and φ.
+#[inline]
+fn minus_plus((s0, c0): (f64, f64), (sp, cp): (f64, f64)) -> [(f64, f64); 2] {
+    [(s0 * cp - c0 * sp, c0 * cp + s0 * sp), (s0 * cp + c0 * sp, c0 * cp - s0 * sp)]
 }
 
 /// Subproblem 3: the angles θ about (ω, r) that bring point `p` to distance `delta`
@@ -90,11 +98,12 @@ pub(crate) fn sp3(w: &Vector3<f64>, r: &Vector3<f64>, p: &Vector3<f64>, q: &Vect
     }
     let h = w.dot(&(p - q));
     let d2 = delta * delta - h * h;
-    let theta0 = w.dot(&up.cross(&vp)).atan2(up.dot(&vp));
+    let a0 = Angle::atan2(w.dot(&up.cross(&vp)), up.dot(&vp));
     let c = (nu * nu + nv * nv - d2) / (2.0 * nu * nv);
     let cc = c.clamp(-1.0, 1.0);
     let phi = cc.acos();
-    Some(Sp3 { angles: [theta0 - phi, theta0 + phi], clamped: (c - cc).abs() })
+    let sc = minus_plus(a0.sc, ((1.0 - cc * cc).max(0.0).sqrt(), cc));
+    Some(Sp3 { angles: [a0.theta - phi, a0.theta + phi], sc, clamped: (c - cc).abs() })
 }
 
 /// Result of subproblem 2: up to two (θ1, θ2) pairs, and the clamping of γ².
@@ -144,6 +153,8 @@ pub(crate) fn sp2_perpendicular(
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Sp4 {
     pub(crate) angles: [f64; 2],
+    /// (sin, cos) of each angle, by the angle-sum formulas.
+    pub(crate) sc: [(f64, f64); 2],
     pub(crate) degenerate: bool,
     pub(crate) clamped: bool,
     pub(crate) deficit: f64,
@@ -164,13 +175,15 @@ pub(crate) fn sp4(h: &Vector3<f64>, k: &Vector3<f64>, p: &Vector3<f64>, d: f64) 
     let dd = d - hk * kp;
     let rho = a.hypot(b);
     if rho < 1e-12 {
-        return Sp4 { angles: [0.0, 0.0], degenerate: true, clamped: false, deficit: 0.0 };
+        return Sp4 { angles: [0.0, 0.0], sc: [(0.0, 1.0); 2], degenerate: true, clamped: false, deficit: 0.0 };
     }
     let phi = b.atan2(a);
     let excess = dd.abs() - rho;
     let clamped = excess > 1e-12 * rho.max(1.0);
-    let c = (dd / rho).clamp(-1.0, 1.0).acos();
-    Sp4 { angles: [phi - c, phi + c], degenerate: false, clamped, deficit: excess.max(0.0) }
+    let ca = (dd / rho).clamp(-1.0, 1.0);
+    let c = ca.acos();
+    let sc = minus_plus((b / rho, a / rho), ((1.0 - ca * ca).max(0.0).sqrt(), ca));
+    Sp4 { angles: [phi - c, phi + c], sc, degenerate: false, clamped, deficit: excess.max(0.0) }
 }
 
 #[cfg(test)]
@@ -195,9 +208,10 @@ mod tests {
         let (p, q) = (Vector3::new(2.0, 0.0, 0.5), Vector3::new(-1.0, 0.5, 0.0));
         let s = sp3(&w, &r, &p, &q, 2.0).unwrap();
         assert_eq!(s.clamped, 0.0);
-        for t in s.angles {
+        for (t, sc) in s.angles.into_iter().zip(s.sc) {
             let pt = r + rotate(&w, t, &(p - r));
             assert!(((pt - q).norm() - 2.0).abs() < 1e-12);
+            assert!((sc.0 - t.sin()).abs() < 1e-12 && (sc.1 - t.cos()).abs() < 1e-12);
         }
         assert!(sp3(&w, &r, &p, &q, 10.0).unwrap().clamped > 0.0);
     }
@@ -209,8 +223,9 @@ mod tests {
         let d = h.dot(&rotate(&k, t, &p));
         let s = sp4(&h, &k, &p, d);
         assert!(!s.degenerate && !s.clamped);
-        for a in s.angles {
-            assert!((h.dot(&rotate(&k, a, &p)) - d).abs() < 1e-12);
+        for (a, sc) in s.angles.iter().zip(s.sc) {
+            assert!((h.dot(&rotate(&k, *a, &p)) - d).abs() < 1e-12);
+            assert!((sc.0 - a.sin()).abs() < 1e-12 && (sc.1 - a.cos()).abs() < 1e-12);
         }
         assert!(s.angles.iter().any(|a| crate::rotation::wrap_angle(a - t).abs() < 1e-12));
         let far = sp4(&h, &k, &p, 10.0);
