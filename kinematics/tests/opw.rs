@@ -201,3 +201,27 @@ fn every_preset_has_a_ready_pose_about_which_the_circle_is_reachable() {
         }
     }
 }
+
+#[test]
+fn a_preset_written_to_a_model_file_and_read_back_gets_the_same_closed_form() {
+    // A user's own arm arrives as a TOML (or URDF) file: the family is found from the
+    // file's axes, not from the preset's name, and the answers are the same.
+    use zenarm_kinematics::model::RobotModel;
+    let mut rng = fastrand::Rng::with_seed(9);
+    for name in presets::ALL {
+        let m = presets::by_name(name).unwrap();
+        let text = m.to_toml_string().unwrap();
+        let back = <RobotModel>::from_toml_str(&text).unwrap();
+        let (a, b) = (AnalyticSolver::new(m.clone()).unwrap(), AnalyticSolver::new(back).unwrap());
+        assert_eq!(a.family(), b.family(), "{name}");
+        for _ in 0..200 {
+            let q = random_joints(&m, &mut rng);
+            let t = m.fk(&q).unwrap();
+            let (ra, rb) = (a.solve(&t, &q, &IkOptions::default()), b.solve(&t, &q, &IkOptions::default()));
+            assert_eq!(ra.solutions.len(), rb.solutions.len(), "{name}");
+            for (x, y) in ra.solutions.iter().zip(&rb.solutions) {
+                assert!(same_mod_2pi(&x.joints, &y.joints.as_slice().try_into().unwrap()), "{name}");
+            }
+        }
+    }
+}
