@@ -78,24 +78,11 @@ fn main() {
     criterion_ik(&targets, &qs, &opw_targets);
 
     let rounds = 31;
-    let (mut ta, mut tb) = (Vec::new(), Vec::new());
-    for _ in 0..rounds {
-        let start = Instant::now();
-        let mut acc = 0usize;
-        for (t, q) in targets.iter().zip(&qs) {
-            acc += ours.solve(black_box(t), q, &o).solutions.len();
-        }
-        black_box(acc);
-        ta.push(start.elapsed().as_secs_f64() * 1e6 / N as f64);
-        let start = Instant::now();
-        let mut acc = 0usize;
-        for t in &opw_targets {
-            acc += opw.inverse(black_box(t)).len();
-        }
-        black_box(acc);
-        tb.push(start.elapsed().as_secs_f64() * 1e6 / N as f64);
-    }
-    let (a, b) = (median(&mut ta), median(&mut tb));
+    let (a, b) = interleaved(
+        rounds,
+        || targets.iter().zip(&qs).map(|(t, q)| ours.solve(black_box(t), q, &o).solutions.len()).sum(),
+        || opw_targets.iter().map(|t| opw.inverse(black_box(t)).len()).sum(),
+    );
     println!("\nClosed-form IK, RX60, {N} poses, all solutions, median of {rounds} interleaved rounds (µs per pose)");
     println!("| solver | median µs/pose | ratio to rs-opw-kinematics |");
     println!("|---|---:|---:|");
@@ -130,24 +117,11 @@ fn ur_robots(rounds: usize) {
                 (na::Matrix3::from_fn(|i, j| rr[(i, j)]), na::Vector3::new(p.x, p.y, p.z))
             })
             .collect();
-        let (mut ta, mut tb) = (Vec::new(), Vec::new());
-        for _ in 0..rounds {
-            let start = Instant::now();
-            let mut acc = 0usize;
-            for (t, q) in targets.iter().zip(&qs) {
-                acc += ours.solve(black_box(t), q, &o).solutions.len();
-            }
-            black_box(acc);
-            ta.push(start.elapsed().as_secs_f64() * 1e6 / N as f64);
-            let start = Instant::now();
-            let mut acc = 0usize;
-            for (r, p) in &peer_targets {
-                acc += peer.ik(black_box(*r), black_box(*p)).len();
-            }
-            black_box(acc);
-            tb.push(start.elapsed().as_secs_f64() * 1e6 / N as f64);
-        }
-        let (a, b) = (median(&mut ta), median(&mut tb));
+        let (a, b) = interleaved(
+            rounds,
+            || targets.iter().zip(&qs).map(|(t, q)| ours.solve(black_box(t), q, &o).solutions.len()).sum(),
+            || peer_targets.iter().map(|(r, p)| peer.ik(black_box(*r), black_box(*p)).len()).sum(),
+        );
         println!("| {} | {a:.3} | {b:.3} | {:.2} |", m.name(), a / b);
     }
 }
@@ -185,24 +159,27 @@ fn opw_robots(rounds: usize) {
             .collect();
         let targets: Vec<Pose> = qs.iter().map(|q| m.fk(q).unwrap()).collect();
         let peer_targets: Vec<OpwPose> = targets.iter().map(opw_pose).collect();
-        let (mut ta, mut tb) = (Vec::new(), Vec::new());
-        for _ in 0..rounds {
-            let start = Instant::now();
-            let mut acc = 0usize;
-            for (t, q) in targets.iter().zip(&qs) {
-                acc += ours.solve(black_box(t), q, &o).solutions.len();
-            }
-            black_box(acc);
-            ta.push(start.elapsed().as_secs_f64() * 1e6 / N as f64);
-            let start = Instant::now();
-            let mut acc = 0usize;
-            for t in &peer_targets {
-                acc += peer.inverse(black_box(t)).len();
-            }
-            black_box(acc);
-            tb.push(start.elapsed().as_secs_f64() * 1e6 / N as f64);
-        }
-        let (a, b) = (median(&mut ta), median(&mut tb));
+        let (a, b) = interleaved(
+            rounds,
+            || targets.iter().zip(&qs).map(|(t, q)| ours.solve(black_box(t), q, &o).solutions.len()).sum(),
+            || peer_targets.iter().map(|t| peer.inverse(black_box(t)).len()).sum(),
+        );
         println!("| {} | {a:.3} | {b:.3} | {:.2} |", m.name(), a / b);
     }
+}
+
+/// Medians (µs per pose, over N poses) of `rounds` alternating timings of `ours` and
+/// `theirs`, so that machine noise hits both alike; each returns a count, kept from the
+/// optimizer by `black_box`.
+fn interleaved(rounds: usize, mut ours: impl FnMut() -> usize, mut theirs: impl FnMut() -> usize) -> (f64, f64) {
+    let (mut ta, mut tb) = (Vec::new(), Vec::new());
+    for _ in 0..rounds {
+        let start = Instant::now();
+        black_box(ours());
+        ta.push(start.elapsed().as_secs_f64() * 1e6 / N as f64);
+        let start = Instant::now();
+        black_box(theirs());
+        tb.push(start.elapsed().as_secs_f64() * 1e6 / N as f64);
+    }
+    (median(&mut ta), median(&mut tb))
 }

@@ -28,8 +28,8 @@ use nalgebra::{Matrix3, Vector3};
 use super::parallel::ThreeParallel;
 use super::subproblems::{Angle, perp, rotate_sc, sp1_angle, sp2_perpendicular, sp3};
 use super::{
-    Configuration, Elbow, IkOptions, IkResult, IkSolution, IkSolver, IkStatus, Joints, Shoulder, Wrist, choose,
-    nearest_turns, validate,
+    Configuration, Elbow, IkOptions, IkResult, IkSolution, IkSolver, IkStatus, Joints, Shoulder, Wrist,
+    closed_form_result, nearest_turns, validate,
 };
 use crate::error::{KinematicsError, Result};
 use crate::model::RobotModel;
@@ -471,21 +471,7 @@ impl IkSolver for SphericalWrist {
                 orientation_error,
             });
         }
-        let best = solutions.iter().map(|s| s.position_error).fold(f64::INFINITY, f64::min);
-        let best_rot = solutions.iter().map(|s| s.orientation_error).fold(f64::INFINITY, f64::min);
-        let status = if solutions.is_empty() {
-            IkStatus::Unreachable { distance: 0.0 }
-        } else if approximate || best > o.position_tolerance || best_rot > o.orientation_tolerance {
-            IkStatus::Approximate { position_error: best, orientation_error: best_rot }
-        } else {
-            IkStatus::Exact
-        };
         let current_config = if o.keep_configuration { self.model.configuration(current).ok() } else { None };
-        let (chosen, status) = match choose(&solutions, current, current_config, o) {
-            Ok(k) => (Some(k), status),
-            Err(rej) if matches!(status, IkStatus::Exact) => (None, IkStatus::NoAdmissible(rej)),
-            Err(_) => (None, status),
-        };
-        IkResult { solver: self.name(), solutions, chosen, status, iterations: 0 }
+        closed_form_result(self.name(), solutions, approximate, current, current_config, o)
     }
 }

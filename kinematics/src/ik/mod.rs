@@ -312,6 +312,35 @@ pub(crate) fn nearest_turns(model: &RobotModel, q: &mut [f64], current: &[f64]) 
     ok
 }
 
+/// The result of a closed-form solve from its checked solutions: `Exact` when the best
+/// residuals are within tolerance (and the target was not moved to the workspace's border,
+/// `approximate`), else `Approximate`; the chosen solution by [`choose`], and
+/// `NoAdmissible` when exact solutions exist but none may be chosen.
+pub(crate) fn closed_form_result(
+    solver: &'static str,
+    solutions: Vec<IkSolution>,
+    approximate: bool,
+    current: &[f64],
+    current_config: Option<Configuration>,
+    o: &IkOptions,
+) -> IkResult {
+    let best = solutions.iter().map(|s| s.position_error).fold(f64::INFINITY, f64::min);
+    let best_rot = solutions.iter().map(|s| s.orientation_error).fold(f64::INFINITY, f64::min);
+    let status = if solutions.is_empty() {
+        IkStatus::Unreachable { distance: 0.0 }
+    } else if approximate || best > o.position_tolerance || best_rot > o.orientation_tolerance {
+        IkStatus::Approximate { position_error: best, orientation_error: best_rot }
+    } else {
+        IkStatus::Exact
+    };
+    let (chosen, status) = match choose(&solutions, current, current_config, o) {
+        Ok(k) => (Some(k), status),
+        Err(rej) if matches!(status, IkStatus::Exact) => (None, IkStatus::NoAdmissible(rej)),
+        Err(_) => (None, status),
+    };
+    IkResult { solver, solutions, chosen, status, iterations: 0 }
+}
+
 /// Chooses among solutions: within limits, same configuration when asked, nearest in
 /// the weighted joint distance Σ wᵢ (qᵢ − cᵢ)² (thesis listing 8.4, appendix version).
 pub(crate) fn choose(
