@@ -179,13 +179,9 @@ pub(crate) fn ik(
     use zenarm_kinematics::rotation::{RollPitchYaw, rpy_to_rotation};
     let m = robot.load()?;
     let mut solvers: Vec<Box<dyn IkSolver>> = Vec::new();
-    let mut family = None;
     if matches!(which, IkSolverArg::Analytic | IkSolverArg::All) {
         match AnalyticSolver::new(m.clone()) {
-            Ok(s) => {
-                family = Some(s.family());
-                solvers.push(Box::new(s));
-            }
+            Ok(s) => solvers.push(Box::new(s)),
             Err(e) if which == IkSolverArg::All => eprintln!("analytic solver skipped: {e}"),
             Err(e) => bail!("{e}; try --solver jacobian"),
         }
@@ -210,6 +206,7 @@ pub(crate) fn ik(
     for solver in &solvers {
         let start = std::time::Instant::now();
         let res = solver.solve(&target, &cur, &opts);
+        let family = solver.closed_form_family();
         let micros = start.elapsed().as_secs_f64() * 1e6;
         let status = match &res.status {
             IkStatus::Exact => "exact".to_string(),
@@ -243,13 +240,13 @@ pub(crate) fn ik(
                 })
                 .collect();
             reports.push(serde_json::json!({
-                "solver": res.solver, "family": if res.solver == "analytic" { family } else { None }, "status": status, "chosen": res.chosen, "solutions": sols,
+                "solver": res.solver, "family": family, "status": status, "chosen": res.chosen, "solutions": sols,
                 "iterations": res.iterations, "solve_time_us": micros
             }));
         } else {
             let solver_name = match family {
-                Some(f) if res.solver == "analytic" => format!("analytic ({f})"),
-                _ => res.solver.to_string(),
+                Some(f) => format!("{} ({f})", res.solver),
+                None => res.solver.to_string(),
             };
             println!(
                 "{}{} — solver {solver_name}: {status}, {} solution(s) in {micros:.1} µs{}",

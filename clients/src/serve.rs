@@ -309,14 +309,9 @@ pub(crate) fn kinematics_node(
         bail!("robot name `{key_name}` is not a key-expression chunk: use letters, digits, - and _ (set --name)");
     }
     let kind = SolverKind::parse(solver.name()).context("unknown solver")?;
-    // Which closed-form family the arm was found to be (the build below says why, if none).
-    let family = match kind {
-        SolverKind::Analytic => zenarm_kinematics::ik::analytic::AnalyticSolver::new(model.clone())
-            .map(|s| format!(" (closed form: {})", s.family()))
-            .unwrap_or_default(),
-        SolverKind::Jacobian => String::new(),
-    };
     let solver = kind.build(model)?;
+    // Which closed-form family the arm was found to be (the build says why, if none).
+    let family = solver.closed_form_family().map(|f| format!(" (closed form: {f})")).unwrap_or_default();
     let listen = if listen.is_empty() && zenoh_config.is_none() { vec![DEFAULT_LISTEN.to_string()] } else { listen };
     let net = NetConfig { listen: listen.clone(), connect: connect.clone(), config_file: zenoh_config.clone() };
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;

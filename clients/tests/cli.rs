@@ -517,22 +517,28 @@ fn radius_error(out: &str) -> f64 {
 #[test]
 fn up_demo_draws_the_circle_through_remote_ik() {
     let _turn = common::one_controller_at_a_time();
+    let seen = up_demo_output(&["--udp-listen", "127.0.0.1:0", "--pendant-addr", "127.0.0.1:0"]);
+    // Two circles: over zenoh with remote IK, then the legacy UDP client through the bridge.
+    let results = circle_errors(&seen);
+    assert_eq!(results.len(), 2, "{seen}");
+    for err in results {
+        assert!(err <= 0.5, "radius error {err} mm");
+    }
+    // It says where the pendant is, on loopback.
+    assert!(seen.lines().any(|l| l.trim_start().starts_with("pendant: http://127.0.0.1:")), "{seen}");
+}
+
+/// `zenarm up --demo --no-realtime` on a free loopback port with `extra` arguments: what it
+/// prints until it says it is still serving (the process is killed afterwards).
+fn up_demo_output(extra: &[&str]) -> String {
     use std::io::{BufRead, BufReader};
     let port = zenarm_nodes::net::free_loopback_port().expect("port");
     let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut args = vec!["up", "--demo", "--no-realtime", "--listen", &endpoint];
+    args.extend_from_slice(extra);
     let mut child = Killed(
         std::process::Command::new(env!("CARGO_BIN_EXE_zenarm"))
-            .args([
-                "up",
-                "--demo",
-                "--no-realtime",
-                "--listen",
-                &endpoint,
-                "--udp-listen",
-                "127.0.0.1:0",
-                "--pendant-addr",
-                "127.0.0.1:0",
-            ])
+            .args(&args)
             .stdout(std::process::Stdio::piped())
             .spawn()
             .expect("spawn zenarm up --demo"),
@@ -547,9 +553,12 @@ fn up_demo_draws_the_circle_through_remote_ik() {
             break;
         }
     }
-    // Two circles: over zenoh with remote IK, then the legacy UDP client through the bridge.
-    let results: Vec<f64> = seen
-        .lines()
+    seen
+}
+
+/// The radius errors (mm) of the `circle done` lines (an unparsable one fails the test).
+fn circle_errors(seen: &str) -> Vec<f64> {
+    seen.lines()
         .filter(|l| l.starts_with("circle done"))
         .map(|line| {
             line.split("radius error max ")
@@ -558,51 +567,22 @@ fn up_demo_draws_the_circle_through_remote_ik() {
                 .and_then(|v| v.parse().ok())
                 .unwrap_or_else(|| panic!("unparsable: {line}"))
         })
-        .collect();
-    assert_eq!(results.len(), 2, "{seen}");
-    for err in results {
-        assert!(err <= 0.5, "radius error {err} mm");
-    }
-    // It says where the pendant is, on loopback.
-    assert!(seen.lines().any(|l| l.trim_start().starts_with("pendant: http://127.0.0.1:")), "{seen}");
+        .collect()
 }
 
 /// `zenarm up --robot <preset> --demo` drives other arms in simulation: an OPW arm with a
 /// shoulder radius (KUKA), a three-parallel-axes arm (UR5e) and the Puma 560 each draw the
-/// circle through remote IK within the RX60's bound. (All eight presets were run by hand:
+/// circle through remote IK within the RX60's bound. (The eight presets besides the RX60 were run by hand:
 /// radius error 0.023–0.027 mm; three here to keep CI short.)
 #[test]
 fn up_drives_other_arms_through_the_circle() {
-    use std::io::{BufRead, BufReader};
     for robot in ["kr6r700", "ur5e", "puma560"] {
         let _turn = common::one_controller_at_a_time();
-        let port = zenarm_nodes::net::free_loopback_port().expect("port");
-        let endpoint = format!("tcp/127.0.0.1:{port}");
-        let mut child = Killed(
-            std::process::Command::new(env!("CARGO_BIN_EXE_zenarm"))
-                .args(["up", "--robot", robot, "--demo", "--no-realtime", "--listen", &endpoint, "--no-pendant"])
-                .stdout(std::process::Stdio::piped())
-                .spawn()
-                .expect("spawn zenarm up --robot"),
-        );
-        let out = child.0.stdout.take().expect("stdout");
-        let mut seen = String::new();
-        for line in BufReader::new(out).lines() {
-            let line = line.expect("a line");
-            seen.push_str(&line);
-            seen.push('\n');
-            if line.starts_with("still serving") {
-                break;
-            }
-        }
+        let seen = up_demo_output(&["--robot", robot, "--no-pendant"]);
         let name = zenarm_kinematics::model::presets::by_name(robot).expect("preset").name().to_string();
         assert!(seen.contains(&format!("simulated {name}")), "{seen}");
         assert!(seen.contains("no legacy UDP bridge"), "the bridge is the RX60's: {seen}");
-        let errs: Vec<f64> = seen
-            .lines()
-            .filter(|l| l.starts_with("circle done"))
-            .filter_map(|l| l.split("radius error max ").nth(1)?.split(' ').next()?.parse().ok())
-            .collect();
+        let errs = circle_errors(&seen);
         assert_eq!(errs.len(), 1, "{robot}: {seen}");
         assert!(errs[0] <= 0.5, "{robot}: radius error {} mm", errs[0]);
     }

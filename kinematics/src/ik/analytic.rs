@@ -28,16 +28,16 @@ use nalgebra::{Matrix3, Vector3};
 use super::parallel::ThreeParallel;
 use super::subproblems::{Angle, perp, rotate_sc, sp1_angle, sp2_perpendicular, sp3};
 use super::{
-    Configuration, Elbow, IkOptions, IkResult, IkSolution, IkSolver, IkStatus, Joints, Shoulder, Wrist,
-    closed_form_result, nearest_turns, validate,
+    Configuration, Elbow, IkOptions, IkResult, IkSolver, IkStatus, Shoulder, Wrist, checked_solutions,
+    closed_form_result, validate,
 };
 use crate::error::{KinematicsError, Result};
 use crate::model::RobotModel;
-use crate::model::chain::{advance_sc, finish_partial, start_at, walk};
+use crate::model::chain::walk;
 use crate::rotation::{skew, wrap_angle};
 use crate::screw::Twist;
 use crate::structure::{ArmStructure, STRUCTURE_TOL, line_of};
-use crate::transform::{Pose, pose_distance};
+use crate::transform::Pose;
 use crate::workspace::{Region, Workspace};
 
 /// Below this |sin θ5| the wrist is treated as exactly singular (the split of θ4 + θ6
@@ -390,6 +390,10 @@ impl IkSolver for AnalyticSolver {
     fn solve(&self, target: &Pose, current: &[f64], o: &IkOptions) -> IkResult {
         self.inner().solve(target, current, o)
     }
+
+    fn closed_form_family(&self) -> Option<&'static str> {
+        Some(self.family())
+    }
 }
 
 /// One raw solution and its configuration.
@@ -435,42 +439,11 @@ impl IkSolver for SphericalWrist {
             Ok(_) => {}
             Err(e) => return IkResult::invalid(self.name(), e.to_string()),
         }
-        let mut solutions = Vec::with_capacity(8);
         let blank = Configuration { shoulder: Shoulder::Front, elbow: Elbow::Up, wrist: Wrist::NoFlip };
         let mut raw = [([0.0; 6], [(0.0, 1.0); 6], blank); 8];
         let n = self.raw(flange.rotation.matrix(), &wc, current, &mut raw);
-        let c = &self.model.compiled;
-        let mut arm = None;
-        for (k, &(mut q, sc, configuration)) in raw[..n].iter().enumerate() {
-            // Check each solution with the model's own FK (the chain product, independent of
-            // the subproblem algebra), reusing the sines and cosines already computed; the two
-            // wrist solutions of one arm solution (k even, k odd) share links 1–3.
-            let (position_error, orientation_error) = if q.iter().all(|v| v.is_finite()) {
-                if k % 2 == 0 {
-                    let mut p = start_at(self.model.base());
-                    advance_sc(c, &mut p, &q, &sc, 0..3);
-                    arm = Some(p);
-                }
-                match &arm {
-                    Some(p) => {
-                        let mut w = p.clone();
-                        advance_sc(c, &mut w, &q, &sc, 3..6);
-                        pose_distance(&finish_partial(c, w), &flange)
-                    }
-                    None => (f64::INFINITY, f64::INFINITY),
-                }
-            } else {
-                (f64::INFINITY, f64::INFINITY)
-            };
-            let within_limits = nearest_turns(&self.model, &mut q, current);
-            solutions.push(IkSolution {
-                joints: Joints::from_slice(&q),
-                configuration: Some(configuration),
-                within_limits,
-                position_error,
-                orientation_error,
-            });
-        }
+        // The two wrist solutions of one arm solution share links 1–3 of the check.
+        let solutions = checked_solutions(&self.model, &flange, current, 3, raw[..n].iter().copied());
         let current_config = if o.keep_configuration { self.model.configuration(current).ok() } else { None };
         closed_form_result(self.name(), solutions, approximate, current, current_config, o)
     }

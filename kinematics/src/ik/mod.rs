@@ -222,6 +222,11 @@ pub trait IkSolver: Send + Sync {
     fn fixed_cost(&self) -> bool {
         false
     }
+    /// The closed-form family the solver was built for (`spherical wrist`, `three parallel
+    /// axes`); `None` for an iterative solver.
+    fn closed_form_family(&self) -> Option<&'static str> {
+        None
+    }
 }
 
 /// Checks the inputs every solver needs; returns the flange target.
@@ -310,6 +315,52 @@ pub(crate) fn nearest_turns(model: &RobotModel, q: &mut [f64], current: &[f64]) 
         }
     }
     ok
+}
+
+/// Closed-form solutions as returned: each checked with the model's own FK (the chain
+/// product, independent of the subproblem algebra) from the sines and cosines the solve
+/// already has, then moved by whole turns into the limits ([`nearest_turns`]). Links
+/// `0..shared` of the check are evaluated once for consecutive solutions whose first
+/// `shared` joints are the same (the wrist pair of one arm solution; the branches of one θ1).
+pub(crate) fn checked_solutions(
+    model: &RobotModel,
+    flange: &Pose,
+    current: &[f64],
+    shared: usize,
+    raw: impl Iterator<Item = ([f64; 6], [(f64, f64); 6], Configuration)>,
+) -> Vec<IkSolution> {
+    use crate::model::chain::{Partial, advance_sc, finish_partial, start_at};
+    let c = &model.compiled;
+    let mut prefix: Option<([f64; 6], Partial)> = None;
+    let mut out = Vec::with_capacity(8);
+    for (mut q, sc, configuration) in raw {
+        let (position_error, orientation_error) = if q.iter().all(|v| v.is_finite()) {
+            if prefix.as_ref().is_none_or(|(k, _)| k[..shared] != q[..shared]) {
+                let mut p = start_at(model.base());
+                advance_sc(c, &mut p, &q, &sc, 0..shared);
+                prefix = Some((q, p));
+            }
+            match &prefix {
+                Some((_, p)) => {
+                    let mut w = p.clone();
+                    advance_sc(c, &mut w, &q, &sc, shared..6);
+                    crate::transform::pose_distance(&finish_partial(c, w), flange)
+                }
+                None => (f64::INFINITY, f64::INFINITY),
+            }
+        } else {
+            (f64::INFINITY, f64::INFINITY)
+        };
+        let within_limits = nearest_turns(model, &mut q, current);
+        out.push(IkSolution {
+            joints: Joints::from_slice(&q),
+            configuration: Some(configuration),
+            within_limits,
+            position_error,
+            orientation_error,
+        });
+    }
+    out
 }
 
 /// The result of a closed-form solve from its checked solutions: `Exact` when the best

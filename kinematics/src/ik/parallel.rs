@@ -24,15 +24,15 @@ use nalgebra::{Matrix3, Vector3};
 
 use super::subproblems::{Angle, perp, rotate_sc, sp1_angle, sp3, sp4};
 use super::{
-    Configuration, Elbow, IkOptions, IkResult, IkSolution, IkSolver, IkStatus, Joints, Shoulder, Wrist,
-    closed_form_result, nearest_turns, validate,
+    Configuration, Elbow, IkOptions, IkResult, IkSolver, IkStatus, Shoulder, Wrist, checked_solutions,
+    closed_form_result, validate,
 };
 use crate::error::{KinematicsError, Result};
 use crate::model::RobotModel;
-use crate::model::chain::{advance_sc, finish_partial, start_at, walk};
+use crate::model::chain::walk;
 use crate::screw::Twist;
 use crate::structure::{STRUCTURE_TOL, line_of};
-use crate::transform::{Pose, pose_distance};
+use crate::transform::Pose;
 
 /// Below this the vector that fixes θ6 lies on axis 6 (the wrist singularity).
 const WRIST_EPS: f64 = 1e-12;
@@ -291,40 +291,10 @@ impl IkSolver for ThreeParallel {
                 iterations: 0,
             };
         }
-        let mut solutions = Vec::with_capacity(n);
-        let c = &self.model.compiled;
-        // Link 1 of the check is shared by the solutions of one θ1 (they come in a row).
-        let mut link1: Option<(f64, crate::model::chain::Partial)> = None;
-        // Where some branch reaches, the clamped ones are not solutions.
-        for &(mut q, sc, configuration, _) in raw[..n].iter().filter(|r| r.3 || !reaches) {
-            // Checked with the model's own FK (the chain product, not the subproblem algebra),
-            // from the sines and cosines the solve already has.
-            let (position_error, orientation_error) = if q.iter().all(|v| v.is_finite()) {
-                if link1.as_ref().is_none_or(|(t1, _)| *t1 != q[0]) {
-                    let mut p = start_at(self.model.base());
-                    advance_sc(c, &mut p, &q, &sc, 0..1);
-                    link1 = Some((q[0], p));
-                }
-                match &link1 {
-                    Some((_, p1)) => {
-                        let mut p = p1.clone();
-                        advance_sc(c, &mut p, &q, &sc, 1..6);
-                        pose_distance(&finish_partial(c, p), &flange)
-                    }
-                    None => (f64::INFINITY, f64::INFINITY),
-                }
-            } else {
-                (f64::INFINITY, f64::INFINITY)
-            };
-            let within_limits = nearest_turns(&self.model, &mut q, current);
-            solutions.push(IkSolution {
-                joints: Joints::from_slice(&q),
-                configuration: Some(configuration),
-                within_limits,
-                position_error,
-                orientation_error,
-            });
-        }
+        // Where some branch reaches, the clamped ones are not solutions; the solutions of
+        // one θ1 (they come in a row) share link 1 of the check.
+        let kept = raw[..n].iter().filter(|r| r.3 || !reaches).map(|&(q, sc, c, _)| (q, sc, c));
+        let solutions = checked_solutions(&self.model, &flange, current, 1, kept);
         // The generic configuration measure needs a spherical wrist: on this family the
         // current joints are named by the same three signs as the solutions.
         let current_config = if o.keep_configuration { self.configuration_of(current) } else { None };

@@ -71,6 +71,8 @@ pub(crate) struct Node {
     /// The control period (s).
     pub dt: f64,
     pub model: RobotModel,
+    /// The arm's closed-form family, or why it has none ([`closed_form_of`]).
+    pub closed_form: Result<&'static str, String>,
     pub verifier: Arc<Verifier>,
     pub solver: SolverName,
     pub lease: Mutex<Lease>,
@@ -130,15 +132,24 @@ pub(crate) enum Routed {
     Refused(CommandReply),
 }
 
-/// What `select_solver` says about `solver` for this arm: for `analytic`, the closed-form
-/// family detected (`closed form: spherical wrist`, `… three parallel axes`), or why the
-/// arm has none (then it is refused: the remote pipeline would get no answers).
-pub(crate) fn solver_family(model: &RobotModel, solver: &str) -> Result<Option<String>, String> {
+/// The closed-form family of the controller's arm, or why it has none — found once, when
+/// the node starts (`select_solver` reports it, it does not rebuild a solver per request).
+pub(crate) fn closed_form_of(model: &RobotModel) -> Result<&'static str, String> {
+    zenarm_kinematics::ik::analytic::AnalyticSolver::new(model.clone()).map(|s| s.family()).map_err(|e| e.to_string())
+}
+
+/// What `select_solver` says about `solver`: for `analytic`, the closed-form family
+/// detected (`closed form: spherical wrist`, `… three parallel axes`), or why the arm has
+/// none (then it is refused: the remote pipeline would get no answers).
+pub(crate) fn solver_family(
+    closed_form: &Result<&'static str, String>,
+    solver: &str,
+) -> Result<Option<String>, String> {
     if solver != "analytic" {
         return Ok(None);
     }
-    match zenarm_kinematics::ik::analytic::AnalyticSolver::new(model.clone()) {
-        Ok(s) => Ok(Some(format!("closed form: {}", s.family()))),
+    match closed_form {
+        Ok(f) => Ok(Some(format!("closed form: {f}"))),
         Err(e) => Err(format!("{e}; select `jacobian`")),
     }
 }
@@ -204,6 +215,7 @@ impl Node {
             lookahead: p.lookahead,
             dt,
             verifier: Arc::new(Verifier::new(model.clone())),
+            closed_form: closed_form_of(&model),
             model,
             solver: Arc::new(Mutex::new("analytic".to_string())),
             lease: Mutex::new(Lease::new(deadline)),
@@ -382,7 +394,7 @@ impl Node {
                 let r = if moving {
                     CommandReply::err(ReplyCode::Refused, "switch solvers between motions, not during one")
                 } else {
-                    match solver_family(&self.model, &solver) {
+                    match solver_family(&self.closed_form, &solver) {
                         Ok(family) => {
                             if let Ok(mut g) = self.solver.lock() {
                                 *g = solver;
@@ -601,7 +613,7 @@ mod tests {
     #[test]
     fn select_solver_names_the_closed_form_family_or_says_why_there_is_none() {
         use zenarm_kinematics::model::presets;
-        let f = |m: &RobotModel, s: &str| solver_family(m, s);
+        let f = |m: &RobotModel, s: &str| solver_family(&closed_form_of(m), s);
         assert_eq!(f(&presets::rx60(), "analytic"), Ok(Some("closed form: spherical wrist".into())));
         assert_eq!(f(&presets::ur5e(), "analytic"), Ok(Some("closed form: three parallel axes".into())));
         assert_eq!(f(&presets::ur5e(), "jacobian"), Ok(None));
