@@ -63,6 +63,29 @@ pub(crate) fn line_of(s: &Twist) -> (Vector3<f64>, Vector3<f64>) {
     (s.omega.cross(&s.v), s.omega)
 }
 
+/// The six joint axes of a six-joint model at q = 0 in the world frame — directions ωᵢ and
+/// the point rᵢ of each nearest the origin — and the flange pose there: what the closed
+/// forms are built from.
+pub(crate) fn axes_at_zero(model: &RobotModel) -> ([Vector3<f64>; 6], [Vector3<f64>; 6], Pose) {
+    let mut s = [Twist::new(Vector3::zeros(), Vector3::zeros()); 6];
+    let t0 = walk(
+        &model.compiled,
+        model.base(),
+        &[0.0; 6],
+        |_, _| {},
+        |i, t| {
+            if let Some(x) = s.get_mut(i) {
+                *x = *t;
+            }
+        },
+    );
+    let (mut w, mut r) = ([Vector3::zeros(); 6], [Vector3::zeros(); 6]);
+    for i in 0..6 {
+        (r[i], w[i]) = line_of(&s[i]);
+    }
+    (w, r, t0)
+}
+
 impl ArmStructure {
     /// Finds the structure of `model`, or says which property is missing.
     ///

@@ -33,10 +33,8 @@ use super::{
 };
 use crate::error::{KinematicsError, Result};
 use crate::model::RobotModel;
-use crate::model::chain::walk;
 use crate::rotation::{skew, wrap_angle};
-use crate::screw::Twist;
-use crate::structure::{ArmStructure, STRUCTURE_TOL, line_of};
+use crate::structure::{ArmStructure, STRUCTURE_TOL, axes_at_zero};
 use crate::transform::Pose;
 use crate::workspace::{Region, Workspace};
 
@@ -79,15 +77,7 @@ impl SphericalWrist {
     /// Builds the solver, or says why the arm is not of the class.
     pub(crate) fn new(model: RobotModel) -> Result<Self> {
         let arm = ArmStructure::detect(&model)?;
-        let mut s = [Twist::new(Vector3::zeros(), Vector3::zeros()); 6];
-        let t0 = walk(&model.compiled, model.base(), &[0.0; 6], |_, _| {}, |i, t| s[i] = *t);
-        let mut w = [Vector3::zeros(); 6];
-        let mut r = [Vector3::zeros(); 6];
-        for i in 0..6 {
-            let (p, d) = line_of(&s[i]);
-            w[i] = d;
-            r[i] = p;
-        }
+        let (w, r, t0) = axes_at_zero(&model);
         let fail = |m: &str| KinematicsError::Structure { message: m.to_string() };
         if (w[3].dot(&w[5]).abs() - 1.0).abs() > STRUCTURE_TOL {
             return Err(fail("axes 4 and 6 must be parallel at q = 0 (a straight wrist)"));

@@ -29,9 +29,7 @@ use super::{
 };
 use crate::error::{KinematicsError, Result};
 use crate::model::RobotModel;
-use crate::model::chain::walk;
-use crate::screw::Twist;
-use crate::structure::{STRUCTURE_TOL, line_of};
+use crate::structure::{STRUCTURE_TOL, axes_at_zero};
 use crate::transform::Pose;
 
 /// Below this the vector that fixes θ6 lies on axis 6 (the wrist singularity).
@@ -86,15 +84,7 @@ impl ThreeParallel {
         if model.dof() != 6 || model.joints().iter().any(|j| j.kind != crate::model::JointKind::Revolute) {
             return Err(fail("needs six revolute joints"));
         }
-        let mut s = [Twist::new(Vector3::zeros(), Vector3::zeros()); 6];
-        let t0 = walk(&model.compiled, model.base(), &[0.0; 6], |_, _| {}, |i, t| s[i] = *t);
-        let mut w = [Vector3::zeros(); 6];
-        let mut r = [Vector3::zeros(); 6];
-        for i in 0..6 {
-            let (p, d) = line_of(&s[i]);
-            w[i] = d;
-            r[i] = p;
-        }
+        let (w, r, t0) = axes_at_zero(&model);
         let par = |a: &Vector3<f64>, b: &Vector3<f64>| a.cross(b).norm() <= STRUCTURE_TOL;
         if !(par(&w[1], &w[2]) && par(&w[1], &w[3])) {
             return Err(fail("axes 2, 3 and 4 are not parallel"));
