@@ -125,7 +125,9 @@ impl Bound {
     /// Runs until `shutdown` resolves; an open session is stopped and released first.
     pub async fn run(self, z: Zenoh, shutdown: impl std::future::Future<Output = ()>) -> Result<(), BridgeError> {
         let Bound { socket, cfg } = self;
-        let listen = socket.local_addr().map(|a| a.to_string()).unwrap_or_default();
+        let local = socket.local_addr().ok();
+        let listen = local.map(|a| a.to_string()).unwrap_or_default();
+        let port = local.map_or(cfg.listen.port(), |a| a.port());
         let robot_view: Arc<Mutex<Option<RobotView>>> = Arc::new(Mutex::new(None));
         let sub = z.declare_subscriber(keys::state(&cfg.robot)).await?;
         let rv = robot_view.clone();
@@ -138,10 +140,10 @@ impl Bound {
                 }
             }
         });
-        let _token = z.liveliness().declare_token(keys::alive(&cfg.robot, "bridge-udp")).await?;
+        let _token = z.liveliness().declare_token(keys::alive(&cfg.robot, &keys::bridge_node(port))).await?;
         let mut session = Session::new(cfg.session.clone());
         let mut link = Link { z: z.clone(), robot: cfg.robot.clone(), control: None };
-        let status_key = keys::bridge_status(&cfg.robot);
+        let status_key = keys::bridge_status(&cfg.robot, port);
         let mut buf = [0u8; 2048];
         let mut tick = tokio::time::interval(TICK);
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);

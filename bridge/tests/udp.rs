@@ -46,7 +46,7 @@ async fn rig() -> Rig {
     let (bridge, bstop) = start_bridge(&node).await;
     let client = zenoh::open(NetConfig::connect_to(ep).to_zenoh().unwrap()).await.unwrap();
     let (st, history) = watch_state(&client).await;
-    let sub = client.declare_subscriber(keys::bridge_status("rx60")).await.unwrap();
+    let sub = client.declare_subscriber(keys::bridge_status_all("rx60")).await.unwrap();
     let (tx, status) = tokio::sync::watch::channel(None);
     tokio::spawn(async move {
         while let Ok(s) = sub.recv_async().await {

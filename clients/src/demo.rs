@@ -267,7 +267,7 @@ pub async fn legacy_circle(
     };
     let solver = AnalyticSolver::new(zenarm_kinematics::model::presets::rx60())?;
     let w = StateWatch::new(s, robot).await?;
-    let bridge = Latest::<BridgeStatusMsg>::on(s, keys::bridge_status(robot)).await?;
+    let bridge = Latest::<BridgeStatusMsg>::on(s, keys::bridge_status(robot, udp.port())).await?;
     let first = first(&w).await?;
     // The listing's path: linspace(0, 2π, 600) about (374, 49, 320) mm, r = 50 mm.
     let point = |i: usize| {

@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use anyhow::{Result, anyhow, bail};
 use zenarm_controller::config::ControllerConfig;
-use zenarm_controller::program::{Context, Limits, LocalIk, Problem, ProblemKind, Program, plan};
+use zenarm_controller::program::{Context, Limits, LocalIk, ProblemKind, check};
 use zenarm_kinematics::ik::IkSolver;
 use zenarm_kinematics::model::presets;
 use zenarm_wire::codec::decode;
@@ -22,9 +22,13 @@ use zenarm_wire::msg::*;
 use crate::demo::{must, take_control_as};
 use zenarm_client::Control;
 
-/// Prints one problem like a compiler: `file:line:col: kind: message`, the line, a caret.
-fn show(file: &str, text: &str, line: usize, col: usize, kind: &str, message: &str) {
-    eprintln!("{file}:{line}:{col}: {kind}: {message}");
+/// Prints one problem like a compiler: `file:line:col: kind: message`, the line, a caret;
+/// a problem that may only follow from an earlier one says so.
+fn show(file: &str, text: &str, line: usize, col: usize, kind: &str, message: &str, knock_on_of: Option<usize>) {
+    match knock_on_of {
+        Some(l) => eprintln!("{file}:{line}:{col}: {kind}: {message} (may only follow from line {l})"),
+        None => eprintln!("{file}:{line}:{col}: {kind}: {message}"),
+    }
     if let Some(src) = text.split('\n').nth(line.saturating_sub(1)) {
         let src = src.trim_end_matches('\r');
         eprintln!("{line:5} | {src}");
@@ -32,8 +36,47 @@ fn show(file: &str, text: &str, line: usize, col: usize, kind: &str, message: &s
     }
 }
 
+/// A program file's text: UTF-8 (a byte-order mark is dropped), or UTF-16 with its
+/// byte-order mark (as some Windows editors save it). Anything else is refused with the
+/// line and column of the first byte that is not UTF-8.
+pub(crate) fn program_text(bytes: &[u8], file: &str) -> Result<String> {
+    let utf16 = |le: bool| -> Result<String> {
+        let body = &bytes[2..];
+        if body.len() % 2 != 0 {
+            bail!("{file}: a UTF-16 file of an odd number of bytes (cut off?); save it as UTF-8");
+        }
+        let units = body
+            .chunks_exact(2)
+            .map(|c| if le { u16::from_le_bytes([c[0], c[1]]) } else { u16::from_be_bytes([c[0], c[1]]) });
+        char::decode_utf16(units)
+            .collect::<Result<String, _>>()
+            .map_err(|e| anyhow!("{file}: not valid UTF-16 ({e}); save it as UTF-8"))
+    };
+    match bytes {
+        [0xEF, 0xBB, 0xBF, rest @ ..] => program_text(rest, file),
+        [0xFF, 0xFE, ..] => utf16(true),
+        [0xFE, 0xFF, ..] => utf16(false),
+        _ => match std::str::from_utf8(bytes) {
+            Ok(t) => Ok(t.to_string()),
+            Err(e) => {
+                let good = &bytes[..e.valid_up_to()];
+                let line = good.iter().filter(|&&b| b == b'\n').count() + 1;
+                let start = good.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+                let col = String::from_utf8_lossy(&good[start..]).chars().count() + 1;
+                let hint = if bytes.iter().take(64).filter(|&&b| b == 0).count() > 8 {
+                    " (it looks like UTF-16 without a byte-order mark)"
+                } else {
+                    ""
+                };
+                bail!("{file}:{line}:{col}: the file is not UTF-8 text{hint}; save it as UTF-8")
+            }
+        },
+    }
+}
+
 fn read(path: &Path) -> Result<(String, String)> {
-    let text = std::fs::read_to_string(path).map_err(|e| anyhow!("cannot read {}: {e}", path.display()))?;
+    let bytes = std::fs::read(path).map_err(|e| anyhow!("cannot read {}: {e}", path.display()))?;
+    let text = program_text(&bytes, &path.display().to_string())?;
     let mut name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "program".into());
     // A name on the wire is at most MAX_NAME_BYTES: a longer file name is cut at a character.
     while name.len() > zenarm_wire::limits::MAX_NAME_BYTES {
@@ -59,18 +102,13 @@ pub fn check_offline(path: &Path, joints_deg: &[f64], t1: bool, solver: &str, js
         *x = d.to_radians();
     }
     let cfg = ControllerConfig::default();
-    let result = match Program::parse(&text) {
-        Err(e) => Err(vec![Problem { line: e.line, col: e.col, kind: ProblemKind::Syntax, message: e.message }]),
-        Ok(p) => {
-            let ctx = Context {
-                model: &model,
-                start,
-                limits: Limits::for_controller(&model, &cfg, t1),
-                workspace_mm: cfg.workspace.map(|w| (w.min_mm, w.max_mm)),
-            };
-            plan(&p, &ctx, &mut LocalIk(s.as_ref()))
-        }
+    let ctx = Context {
+        model: &model,
+        start,
+        limits: Limits::for_controller(&model, &cfg, t1),
+        workspace_mm: cfg.workspace.map(|w| (w.min_mm, w.max_mm)),
     };
+    let result = check(&text, &ctx, &mut LocalIk(s.as_ref()));
     let kind =
         |k: ProblemKind| serde_json::to_value(k).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default();
     match result {
@@ -83,9 +121,9 @@ pub fn check_offline(path: &Path, joints_deg: &[f64], t1: bool, solver: &str, js
                 println!("{v}");
             } else {
                 for n in &p.notes {
-                    show(&name, &text, n.line, n.col, "note", &n.message);
+                    show(&name, &text, n.line, n.col, "note", &n.message, None);
                 }
-                let len: f64 = p.segments.iter().map(|s| s.length_mm).sum();
+                let len = p.segments.iter().fold(0.0, |a, s| a + s.length_mm);
                 println!(
                     "{name}: the check passed — {} segments, {len:.1} mm of path, {:.2} s{}",
                     p.segments.len(),
@@ -100,7 +138,7 @@ pub fn check_offline(path: &Path, joints_deg: &[f64], t1: bool, solver: &str, js
                 println!("{}", serde_json::json!({ "ok": false, "problems": problems }));
             } else {
                 for p in &problems {
-                    show(&name, &text, p.line, p.col, &kind(p.kind), &p.message);
+                    show(&name, &text, p.line, p.col, &kind(p.kind), &p.message, p.knock_on_of);
                 }
             }
             bail!("{name}: the check found {} problem(s)", problems.len())
@@ -124,7 +162,7 @@ fn refused(name: &str, text: &str, r: &ProgramReply, json: bool) -> anyhow::Erro
         println!("{}", serde_json::to_string(r).unwrap_or_default());
     } else {
         for p in &r.problems {
-            show(name, text, p.line, p.col, &p.kind, &p.message);
+            show(name, text, p.line, p.col, &p.kind, &p.message, p.knock_on_of);
         }
     }
     match r.code.as_deref() {
@@ -191,7 +229,7 @@ pub async fn run(s: &zenoh::Session, robot: &str, path: &Path, check_only: bool,
             println!("{}", serde_json::to_string(&r)?);
         } else {
             for n in &r.notes {
-                show(&name, &text, n.line, n.col, "note", &n.message);
+                show(&name, &text, n.line, n.col, "note", &n.message, None);
             }
             println!(
                 "{name}: the check passed — {} segments, {:.1} mm of path, {:.2} s",
@@ -221,28 +259,30 @@ async fn execute(s: &zenoh::Session, c: &Control, robot: &str, name: &str, text:
     let tty = std::io::stdout().is_terminal();
     if !json {
         for n in &r.notes {
-            show(name, text, n.line, n.col, "note", &n.message);
+            show(name, text, n.line, n.col, "note", &n.message, None);
         }
+        let keys = if std::io::stdin().is_terminal() {
+            "p Enter: pause, r: resume, a: abort; Ctrl-C aborts"
+        } else {
+            "p, r, a on standard input, one per line: pause, resume, abort; Ctrl-C aborts"
+        };
         println!(
-            "{name}: checked, running — {} segments, {:.1} mm of path, {:.2} s (p Enter: pause, r: resume, a: abort; Ctrl-C aborts)",
+            "{name}: checked, running — {} segments, {:.1} mm of path, {:.2} s ({keys})",
             r.segments, r.length_mm, r.duration_s
         );
     }
-    // Keys from the terminal: p, r, a (each followed by Enter).
-    let (ktx, mut krx) = tokio::sync::mpsc::channel::<char>(8);
-    if std::io::stdin().is_terminal() {
-        std::thread::spawn(move || {
-            let mut line = String::new();
-            while std::io::stdin().read_line(&mut line).is_ok_and(|n| n > 0) {
-                if let Some(ch) = line.trim().chars().next() {
-                    if ktx.blocking_send(ch).is_err() {
-                        break;
-                    }
-                }
-                line.clear();
+    // Commands from standard input, a terminal or a pipe: p, r, a (one per line).
+    let (ktx, mut krx) = tokio::sync::mpsc::channel::<String>(8);
+    std::thread::spawn(move || {
+        let mut line = String::new();
+        while std::io::stdin().read_line(&mut line).is_ok_and(|n| n > 0) {
+            let word = line.trim().to_string();
+            if !word.is_empty() && ktx.blocking_send(word).is_err() {
+                break;
             }
-        });
-    }
+            line.clear();
+        }
+    });
     let mut last_line = 0;
     let mut aborting = false;
     let deadline = tokio::time::Instant::now() + crate::bounded_secs(r.duration_s * 20.0 + 600.0);
@@ -256,8 +296,16 @@ async fn execute(s: &zenoh::Session, c: &Control, robot: &str, name: &str, text:
                     eprintln!("{e:#}");
                 }
             }
-            k = krx.recv() => {
-                let cmd = match k { Some('p') => Command::Pause, Some('r') => Command::Resume, Some('a') => Command::Abort, _ => continue };
+            Some(k) = krx.recv() => {
+                let cmd = match k.as_str() {
+                    "p" | "pause" => Command::Pause,
+                    "r" | "resume" => Command::Resume,
+                    "a" | "abort" => Command::Abort,
+                    other => {
+                        eprintln!("`{other}` is not a command here: p pauses, r resumes, a aborts (then Enter)");
+                        continue;
+                    }
+                };
                 if let Err(e) = must(c, cmd).await {
                     eprintln!("{e:#}");
                 }

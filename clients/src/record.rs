@@ -65,7 +65,6 @@ fn channels(robot: &str) -> Vec<(&'static str, Chan)> {
         ("teleop/twist", c(t("teleop/twist"), "zenarm.TwistMsg", schema_of::<TwistMsg>())),
         ("io/safety", c(t("io/safety"), "zenarm.SafetyIoMsg", schema_of::<SafetyIoMsg>())),
         ("program", c(t("program"), "zenarm.ProgramStatusMsg", schema_of::<ProgramStatusMsg>())),
-        ("bridge/udp/status", c(t("bridge/udp/status"), "zenarm.BridgeStatusMsg", schema_of::<BridgeStatusMsg>())),
     ]
 }
 
@@ -77,6 +76,10 @@ fn now_ns() -> u64 {
 struct Writer {
     w: mcap::Writer<BufWriter<File>>,
     ids: HashMap<&'static str, u16>,
+    /// The channel of each legacy bridge (by its UDP port), added when it is first heard.
+    bridges: HashMap<u16, u16>,
+    bridge_schema: u16,
+    robot: String,
     seq: u32,
     counts: BTreeMap<String, u64>,
     topics: HashMap<&'static str, String>,
@@ -99,9 +102,19 @@ impl Writer {
             ids.insert(key, id);
             topics.insert(key, c.topic);
         }
+        let bridge_schema = w
+            .add_schema(
+                "zenarm.BridgeStatusMsg",
+                "jsonschema",
+                schema_of::<zenarm_wire::msg::BridgeStatusMsg>().as_bytes(),
+            )
+            .map_err(|e| anyhow!("mcap: {e}"))?;
         Ok(Self {
             w,
             ids,
+            bridges: HashMap::new(),
+            bridge_schema,
+            robot: robot.to_string(),
             seq: 0,
             counts: BTreeMap::new(),
             topics,
@@ -113,12 +126,32 @@ impl Writer {
 
     fn put(&mut self, key: &'static str, t: u64, data: &[u8]) -> Result<()> {
         let Some(&channel_id) = self.ids.get(key) else { return Ok(()) };
+        let topic = self.topics.get(key).cloned().unwrap_or_default();
+        self.write(channel_id, topic, t, data)
+    }
+
+    /// A legacy bridge's status, on the channel of its port.
+    fn bridge(&mut self, port: u16, t: u64, data: &[u8]) -> Result<()> {
+        let topic = format!("/{}", zenarm_wire::keys::bridge_status(&self.robot, port));
+        let channel_id = match self.bridges.get(&port) {
+            Some(&id) => id,
+            None => {
+                let id = self
+                    .w
+                    .add_channel(self.bridge_schema, &topic, "json", &BTreeMap::new())
+                    .map_err(|e| anyhow!("mcap: {e}"))?;
+                self.bridges.insert(port, id);
+                id
+            }
+        };
+        self.write(channel_id, topic, t, data)
+    }
+
+    fn write(&mut self, channel_id: u16, topic: String, t: u64, data: &[u8]) -> Result<()> {
         self.seq = self.seq.wrapping_add(1);
         let h = mcap::records::MessageHeader { channel_id, sequence: self.seq, log_time: t, publish_time: t };
         self.w.write_to_known_channel(&h, data).map_err(|e| anyhow!("mcap: {e}"))?;
-        if let Some(topic) = self.topics.get(key) {
-            *self.counts.entry(topic.clone()).or_default() += 1;
-        }
+        *self.counts.entry(topic).or_default() += 1;
         // Close the chunk and flush every second: a crash loses at most that second.
         if self.last_flush.elapsed() >= Duration::from_secs(1) {
             self.w.flush().map_err(|e| anyhow!("mcap: {e}"))?;
@@ -213,8 +246,13 @@ pub async fn record(
                     "teleop/twist" => w.put("teleop/twist", t, &bytes)?,
                     "io/safety" => w.put("io/safety", t, &bytes)?,
                     "program" => w.put("program", t, &bytes)?,
-                    "bridge/udp/status" => w.put("bridge/udp/status", t, &bytes)?,
-                    _ => {}
+                    other => {
+                        // bridge/udp/<port>/status
+                        let port = other.strip_prefix("bridge/udp/").and_then(|r| r.strip_suffix("/status"));
+                        if let Some(port) = port.and_then(|p| p.parse::<u16>().ok()) {
+                            w.bridge(port, t, &bytes)?;
+                        }
+                    }
                 }
             }
         }

@@ -850,6 +850,41 @@ fn programs_are_checked_offline_and_run_against_up() {
     std::fs::write(&typo, "G01 X10 Y0 Y0\n").expect("write");
     let o = zenarm(&["run", "--check", "--offline", typo.to_str().expect("path")]);
     assert!(stderr(&o).contains("typo.ngc:1:12: syntax: `Y` appears twice"), "{}", stderr(&o));
+    // Every problem of a program, like a compiler: a syntax error does not hide the rest.
+    let four = concat!(env!("CARGO_MANIFEST_DIR"), "/../programs/four-problems.ngc");
+    let four_found = |o: &std::process::Output| {
+        let e = stderr(o);
+        for (at, kind) in
+            [(":5:32:", "syntax"), (":6:1:", "unreachable"), (":8:1:", "joint-limit"), (":11:1:", "workspace")]
+        {
+            assert!(e.contains(&format!("four-problems.ngc{at} {kind}:")), "{kind} at {at}: {e}");
+        }
+        assert!(e.contains("4 problem(s)"), "{e}");
+        assert!(!e.contains("may only follow"), "four separate problems: {e}");
+    };
+    let o = zenarm(&["run", "--check", "--offline", four]);
+    assert!(!o.status.success());
+    four_found(&o);
+    // An empty program is not a pass; a UTF-16 file (with its byte-order mark) is read; a
+    // file in another encoding is refused with the place of its first stray byte.
+    let empty = dir.join("empty.ngc");
+    std::fs::write(&empty, "; nothing here\n").expect("write");
+    let o = zenarm(&["run", "--check", "--offline", empty.to_str().expect("path")]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("empty.ngc:1:1: empty: the program has nothing to run"), "{}", stderr(&o));
+    let utf16 = dir.join("utf16.ngc");
+    let text = std::fs::read_to_string(examples).expect("examples");
+    let mut bytes = vec![0xFF, 0xFE];
+    bytes.extend(text.encode_utf16().flat_map(u16::to_le_bytes));
+    std::fs::write(&utf16, bytes).expect("write");
+    let o = zenarm(&["run", "--check", "--offline", utf16.to_str().expect("path")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("the check passed — 11 segments"), "{}", stdout(&o));
+    let latin1 = dir.join("latin1.ngc");
+    std::fs::write(&latin1, b"G90\nG01 X10 ; 10 \xB0C\n").expect("write");
+    let o = zenarm(&["run", "--check", "--offline", latin1.to_str().expect("path")]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("latin1.ngc:2:14: the file is not UTF-8 text"), "{}", stderr(&o));
 
     // Against `zenarm up`: the controller checks from the robot's joints, then runs.
     let up = Up::start(&["--no-bridge"]);
@@ -865,6 +900,9 @@ fn programs_are_checked_offline_and_run_against_up() {
     assert!(stderr(&o).contains("bad.ngc:3:1: unreachable:"), "{}", stderr(&o));
     let o = z(&["run", "--check", examples]);
     assert!(o.status.success(), "{}", stderr(&o));
+    let o = z(&["run", "--check", four]);
+    assert!(!o.status.success());
+    four_found(&o);
     let square = dir.join("square.ngc");
     std::fs::write(&square, "G92 X350 Y0 Z350\nG101 X0 Y0 Z0\nF9000\nG01 X40\nY40\nX0\nY0\nM30\n").expect("write");
     let o = z(&["run", square.to_str().expect("path")]);
@@ -882,6 +920,25 @@ fn programs_are_checked_offline_and_run_against_up() {
     let end: serde_json::Value = serde_json::from_str(stdout(&o).trim()).expect("JSON");
     assert_eq!(end["state"], "done", "{end}");
     assert_eq!(end["segments"], 5);
+    // p, r, a on a pipe (not a terminal) are commands too: `a` aborts the run.
+    let slow = dir.join("slow.ngc");
+    std::fs::write(&slow, "G92 X350 Y0 Z350\nG101 X0 Y0 Z0\nF1500\nG01 X40\nY40\nX0\nY0\nM30\n").expect("write");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_zenarm"))
+        .args(["run", slow.to_str().expect("path"), "--connect", &up.ep])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn run");
+    {
+        use std::io::Write as _;
+        let mut stdin = child.stdin.take().expect("stdin");
+        stdin.write_all(b"x\na\n").expect("write a");
+    }
+    let o = child.wait_with_output().expect("run's output");
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("slow.ngc: aborted at line"), "{}", stdout(&o));
+    assert!(stderr(&o).contains("`x` is not a command here"), "{}", stderr(&o));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

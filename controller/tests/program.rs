@@ -8,7 +8,7 @@
 use nalgebra::Vector3;
 use zenarm_controller::config::ControllerConfig;
 use zenarm_controller::program::plan::{SegmentKind, Target};
-use zenarm_controller::program::{Context, Limits, LocalIk, Plan, Problem, ProblemKind, Program, plan};
+use zenarm_controller::program::{Context, Limits, LocalIk, Plan, Problem, ProblemKind, Program, check};
 use zenarm_controller::sim::START_JOINTS;
 use zenarm_kinematics::ik::IkSolver;
 use zenarm_kinematics::ik::analytic::AnalyticSolver;
@@ -22,10 +22,8 @@ fn limits() -> Limits {
 fn try_plan(text: &str) -> Result<Plan, Vec<Problem>> {
     let m = presets::rx60();
     let solver = AnalyticSolver::new(m.clone()).unwrap();
-    let prog = Program::parse(text)
-        .map_err(|e| vec![Problem { line: e.line, col: e.col, kind: ProblemKind::Syntax, message: e.message }])?;
     let ctx = Context { model: &m, start: START_JOINTS, limits: limits(), workspace_mm: None };
-    plan(&prog, &ctx, &mut LocalIk(&solver))
+    check(text, &ctx, &mut LocalIk(&solver))
 }
 
 fn plan_ok(text: &str) -> Plan {
@@ -305,6 +303,77 @@ fn every_problem_is_reported_not_only_the_first() {
     only(&p, ProblemKind::JointLimit, 5);
 }
 
+/// The shipped example of four separate problems (programs/four-problems.ngc).
+const FOUR_PROBLEMS: &str = include_str!("../../programs/four-problems.ngc");
+
+#[test]
+fn the_check_reports_a_syntax_error_and_the_problems_after_it_each_once_in_line_order() {
+    let p = problems(FOUR_PROBLEMS);
+    let got: Vec<(usize, ProblemKind, Option<usize>)> = p.iter().map(|x| (x.line, x.kind, x.knock_on_of)).collect();
+    assert_eq!(
+        got,
+        [
+            (5, ProblemKind::Syntax, None),
+            (6, ProblemKind::Unreachable, None),
+            (8, ProblemKind::JointLimit, None),
+            (11, ProblemKind::Workspace, None),
+        ],
+        "{p:#?}"
+    );
+}
+
+#[test]
+fn every_syntax_error_is_reported_and_the_good_lines_are_still_planned() {
+    // Four bad lines among good ones: four errors; the check still plans the good lines
+    // (the unreachable point after them is found).
+    let text = "F6000\nG01 X400 Y0 Z400 A180 B15 C180\nG07\nG01 X410 R1\nG01 X\nM99\nG01 X900 Y0 Z400 A180 B15 C180\n";
+    let p = problems(text);
+    let syntax: Vec<usize> = p.iter().filter(|x| x.kind == ProblemKind::Syntax).map(|x| x.line).collect();
+    assert_eq!(syntax, [3, 4, 5, 6], "{p:#?}");
+    only(&p, ProblemKind::Unreachable, 7);
+    assert!(p.windows(2).all(|w| (w[0].line, w[0].col) <= (w[1].line, w[1].col)), "not in line order: {p:#?}");
+    // Parse alone agrees: the same four lines, and the first is what `parse` returns.
+    let r = Program::parse_recovering(text);
+    assert_eq!(r.errors.iter().map(|e| e.line).collect::<Vec<_>>(), [3, 4, 5, 6]);
+    assert_eq!(Program::parse(text).unwrap_err(), r.errors[0]);
+}
+
+#[test]
+fn problems_that_may_only_follow_from_a_skipped_line_are_marked_as_such() {
+    // A relative move after a skipped one: where line 5 ends depends on line 4, which did
+    // not parse, so its problem is marked as maybe following from line 4. The joint move
+    // of line 7 to a full pose ends the doubt: line 8's problem is its own.
+    let text = "F6000\nG01 X400 Y0 Z400 A180 B15 C180\nG91\nG01 X-100 R1\nG01 X250\nG90\nG101 X400 Y0 Z400 A180 B15 C180\nG01 X900\n";
+    let p = problems(text);
+    let got: Vec<(usize, ProblemKind, Option<usize>)> = p.iter().map(|x| (x.line, x.kind, x.knock_on_of)).collect();
+    assert_eq!(
+        got,
+        [(4, ProblemKind::Syntax, None), (5, ProblemKind::Unreachable, Some(4)), (8, ProblemKind::Unreachable, None)],
+        "{p:#?}"
+    );
+    assert!(p[1].to_string().ends_with("(may only follow from line 4)"), "{}", p[1]);
+    // An unreached end taints the blocks after it in the same way.
+    let text = "F6000\nG01 X400 Y0 Z400 A180 B15 C180\nG01 X900\nG01 Z300\n";
+    let p = problems(text);
+    let got: Vec<(usize, Option<usize>)> = p.iter().map(|x| (x.line, x.knock_on_of)).collect();
+    assert_eq!(got, [(3, None), (4, Some(3))], "{p:#?}");
+}
+
+#[test]
+fn an_empty_program_has_nothing_to_run() {
+    for text in ["", "; only a comment\n\n", "G90\nF3000\nM30\n"] {
+        let p = problems(text);
+        assert_eq!(p.len(), 1, "{text:?}: {p:#?}");
+        assert_eq!(p[0].kind, ProblemKind::Empty, "{text:?}");
+        assert!(p[0].message.contains("nothing to run"), "{}", p[0]);
+    }
+    // A program whose only line did not parse: the syntax error, and the emptiness marked
+    // as following from it.
+    let p = problems("G01 X400 R5\n");
+    let got: Vec<(ProblemKind, Option<usize>)> = p.iter().map(|x| (x.kind, x.knock_on_of)).collect();
+    assert_eq!(got, [(ProblemKind::Empty, Some(1)), (ProblemKind::Syntax, None)], "{p:#?}");
+}
+
 #[test]
 fn a_feed_above_the_robot_is_refused() {
     let p = problems("G01 X400 F600000\n");
@@ -457,15 +526,25 @@ fn a_million_random_and_mutated_programs_never_panic_and_every_error_is_position
             }
             s
         };
+        // Recovering parse: every error positioned, at most one per line, in line order,
+        // and the first one is what the plain parse returns.
+        let r = Program::parse_recovering(&text);
+        let lines: Vec<&str> = text.split('\n').collect();
+        for e in &r.errors {
+            assert!(e.line >= 1 && e.line <= lines.len(), "line {} of {}: {text:?}", e.line, lines.len());
+            let width = lines[e.line - 1].chars().count();
+            assert!(e.col >= 1 && e.col <= width + 1, "col {} of {width}: {text:?} → {e}", e.col);
+            assert!(!e.message.is_empty());
+        }
+        assert!(r.errors.windows(2).all(|w| w[0].line <= w[1].line), "{text:?}");
         match Program::parse(&text) {
-            Ok(_) => ok += 1,
+            Ok(p) => {
+                assert!(r.errors.is_empty() && r.program == p, "{text:?}");
+                ok += 1;
+            }
             Err(e) => {
+                assert_eq!(r.errors.first(), Some(&e), "{text:?}");
                 failed += 1;
-                let lines: Vec<&str> = text.split('\n').collect();
-                assert!(e.line >= 1 && e.line <= lines.len(), "line {} of {}: {text:?}", e.line, lines.len());
-                let width = lines[e.line - 1].chars().count();
-                assert!(e.col >= 1 && e.col <= width + 1, "col {} of {width}: {text:?} → {e}", e.col);
-                assert!(!e.message.is_empty());
             }
         }
     }

@@ -760,7 +760,7 @@ async fn run_legacy(s: &Scenario) -> Result<Outcome, String> {
     let st2 = status.clone();
     let _status_sub = rig
         .client
-        .declare_subscriber(keys::bridge_status("rx60"))
+        .declare_subscriber(keys::bridge_status_all("rx60"))
         .callback(move |sample| {
             if let Ok(m) = decode::<BridgeStatusMsg>(&sample.payload().to_bytes()) {
                 if let Ok(mut g) = st2.lock() {

@@ -11,7 +11,7 @@
 //! | `zenarm/<robot>/kin/<solver>/fk` | queryable | forward kinematics |
 //! | `zenarm/<robot>/kin/<solver>/ik` | queryable | inverse kinematics, all solutions |
 //! | `zenarm/<robot>/kin/<solver>/ik_batch` | queryable | many poses in one request |
-//! | `zenarm/<robot>/bridge/udp/status` | publication | the legacy UDP bridge's counters |
+//! | `zenarm/<robot>/bridge/udp/<port>/status` | publication | the counters of the legacy UDP bridge on `port` |
 //! | `zenarm/<robot>/alive/<node>` | liveliness token | who is up |
 //!
 //! Ask every solver at once with `zenarm/<robot>/kin/*/ik`.
@@ -126,9 +126,20 @@ pub fn program(robot: &str) -> String {
     format!("{ROOT}/{robot}/program")
 }
 
-/// `zenarm/<robot>/bridge/udp/status`.
-pub fn bridge_status(robot: &str) -> String {
-    format!("{ROOT}/{robot}/bridge/udp/status")
+/// `zenarm/<robot>/bridge/udp/<port>/status`: the counters of the legacy UDP bridge that
+/// listens on `port` (one key per bridge, so that two bridges of one robot are told apart).
+pub fn bridge_status(robot: &str, port: u16) -> String {
+    format!("{ROOT}/{robot}/bridge/udp/{port}/status")
+}
+
+/// `zenarm/<robot>/bridge/udp/*/status`: every legacy bridge's counters.
+pub fn bridge_status_all(robot: &str) -> String {
+    format!("{ROOT}/{robot}/bridge/udp/*/status")
+}
+
+/// The liveliness name of the legacy UDP bridge listening on `port` (`bridge-udp-<port>`).
+pub fn bridge_node(port: u16) -> String {
+    format!("bridge-udp-{port}")
 }
 
 /// `zenarm/<robot>/alive/<node>`.

@@ -11,5 +11,5 @@ pub mod gcode;
 pub mod path;
 pub mod plan;
 
-pub use gcode::{Program, ProgramError};
-pub use plan::{Context, Limits, LocalIk, PathIk, Plan, Problem, ProblemKind, Reach, plan};
+pub use gcode::{Program, ProgramError, Recovered};
+pub use plan::{Context, Limits, LocalIk, PathIk, Plan, Problem, ProblemKind, Reach, check, plan};

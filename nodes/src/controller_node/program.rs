@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use nalgebra::Vector3;
 use zenarm_controller::group::GroupState;
 use zenarm_controller::program::plan::{SegmentKind, Target};
-use zenarm_controller::program::{Context, Limits, PathIk, Plan, Problem, ProblemKind, Program, Reach, plan};
+use zenarm_controller::program::{Context, Limits, PathIk, Plan, Problem, Program, Reach, check};
 use zenarm_controller::safety::Mode;
 use zenarm_kinematics::Pose;
 use zenarm_kinematics::ik::Rejection;
@@ -127,24 +127,28 @@ pub(crate) fn reach_of(status: &IkStatusMsg, joints: Option<&[f64]>) -> Reach {
 
 fn problem_msg(p: &Problem) -> ProblemMsg {
     let kind = serde_json::to_value(p.kind).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default();
-    ProblemMsg { line: p.line, col: p.col, kind, message: p.message.clone() }
+    ProblemMsg { line: p.line, col: p.col, kind, message: p.message.clone(), knock_on_of: p.knock_on_of }
+}
+
+fn check_failed(name: &str, problems: &[Problem]) -> ProgramReply {
+    let mut r =
+        ProgramReply::err(ReplyCode::CheckFailed, format!("{name}: {} problem(s); nothing moved", problems.len()));
+    r.problems = problems.iter().map(problem_msg).collect();
+    r
 }
 
 /// Parses, plans and checks a program; unless `check_only`, starts it.
 pub(crate) async fn check_and_start(ctx: &Node, req: &ProgramRequest, id: u64) -> ProgramReply {
-    let program = match Program::parse(&req.text) {
-        Ok(p) => p,
-        Err(e) => {
-            let p = Problem { line: e.line, col: e.col, kind: ProblemKind::Syntax, message: e.message };
-            let mut r = ProgramReply::err(ReplyCode::CheckFailed, format!("{}: {p}", req.name));
-            r.problems = vec![problem_msg(&p)];
-            return r;
-        }
-    };
     let Some(snap) = ctx.shared.snapshot() else {
         return ProgramReply::err(ReplyCode::Refused, "the controller has not started yet");
     };
     if !snap.homed {
+        // The syntax needs no robot: its errors are reported before the geometry's refusal.
+        let syntax: Vec<Problem> =
+            Program::parse_recovering(&req.text).errors.into_iter().map(Problem::syntax).collect();
+        if !syntax.is_empty() {
+            return check_failed(&req.name, &syntax);
+        }
         return ProgramReply::err(
             ReplyCode::Refused,
             "home the robot first: a program is planned from the current joints",
@@ -165,10 +169,11 @@ pub(crate) async fn check_and_start(ctx: &Node, req: &ProgramRequest, id: u64) -
         handle: tokio::runtime::Handle::current(),
         last_rtt: Duration::from_millis(5),
     };
+    let text = req.text.clone();
     let (model, start, workspace) = (ctx.model.clone(), snap.joints, ctx.cfg.workspace.map(|w| (w.min_mm, w.max_mm)));
     let planned = tokio::task::spawn_blocking(move || {
         let c = Context { model: &model, start, limits, workspace_mm: workspace };
-        let r = plan(&program, &c, &mut ik);
+        let r = check(&text, &c, &mut ik);
         (r, ik.last_rtt)
     })
     .await;
@@ -178,14 +183,7 @@ pub(crate) async fn check_and_start(ctx: &Node, req: &ProgramRequest, id: u64) -
     };
     let p = match result {
         Ok(p) => p,
-        Err(problems) => {
-            let mut r = ProgramReply::err(
-                ReplyCode::CheckFailed,
-                format!("{}: {} problem(s); nothing moved", req.name, problems.len()),
-            );
-            r.problems = problems.iter().map(problem_msg).collect();
-            return r;
-        }
+        Err(problems) => return check_failed(&req.name, &problems),
     };
     let mut r = ProgramReply {
         v: VERSION,
@@ -196,7 +194,7 @@ pub(crate) async fn check_and_start(ctx: &Node, req: &ProgramRequest, id: u64) -
         notes: p.notes.iter().map(problem_msg).collect(),
         segments: p.segments.len(),
         duration_s: p.duration_s(),
-        length_mm: p.segments.iter().map(|s| s.length_mm).sum(),
+        length_mm: p.segments.iter().fold(0.0, |a, s| a + s.length_mm),
         id: None,
     };
     if req.check_only {

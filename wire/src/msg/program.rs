@@ -39,10 +39,15 @@ pub struct ProblemMsg {
     pub line: usize,
     /// Column (from 1).
     pub col: usize,
-    /// `syntax`, `geometry`, `unreachable`, `joint-limit`, `workspace`, `singularity`, `speed`, `too-long`, `ik`.
+    /// `syntax`, `geometry`, `unreachable`, `joint-limit`, `workspace`, `singularity`, `speed`, `too-long`, `ik`, `empty`.
     pub kind: String,
     /// What and where, in words.
     pub message: String,
+    /// The line of an earlier problem this one may only follow from (a skipped line, or a
+    /// block whose end was not reached), when no problem-free block fixed the whole pose
+    /// in between.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub knock_on_of: Option<usize>,
 }
 
 /// `cmd/program` reply.

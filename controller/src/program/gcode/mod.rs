@@ -213,8 +213,20 @@ pub struct Program {
     pub blocks: Vec<Block>,
 }
 
+/// A program parsed with recovery: every block that parsed, and an error for every line
+/// that did not (those lines are skipped, the rest is parsed under the modal state as it
+/// was before them).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Recovered {
+    /// The blocks that parsed.
+    pub program: Program,
+    /// One error per line that did not parse (and an unclosed spline), in line order.
+    pub errors: Vec<ProgramError>,
+}
+
 impl Program {
-    /// Parses a whole program; the first error stops the parse.
+    /// Parses a whole program; the first error is returned ([`Program::parse_recovering`]
+    /// reports them all).
     ///
     /// # Example
     /// ```
@@ -225,35 +237,72 @@ impl Program {
     /// assert_eq!((e.line, e.col), (1, 10));
     /// ```
     pub fn parse(text: &str) -> Result<Self, ProgramError> {
+        let r = Self::parse_recovering(text);
+        match r.errors.into_iter().next() {
+            Some(e) => Err(e),
+            None => Ok(r.program),
+        }
+    }
+
+    /// Parses a whole program the way a compiler does: a line that does not lex or parse
+    /// gives its error and is skipped (the modal state stays as it was before it), and the
+    /// parse goes on at the next line, so that every syntax error is reported.
+    ///
+    /// # Example
+    /// ```
+    /// use zenarm_controller::program::gcode::Program;
+    /// let r = Program::parse_recovering("G01 X100 R5\nG01 X100\nG07\n");
+    /// assert_eq!(r.errors.iter().map(|e| e.line).collect::<Vec<_>>(), [1, 3]);
+    /// assert_eq!(r.program.blocks.len(), 1); // line 2
+    /// ```
+    pub fn parse_recovering(text: &str) -> Recovered {
         if text.len() > MAX_PROGRAM_BYTES {
-            return Err(err(1, 1, format!("program larger than {} MiB", MAX_PROGRAM_BYTES >> 20)));
+            return Recovered {
+                program: Self { blocks: Vec::new() },
+                errors: vec![err(1, 1, format!("program larger than {} MiB", MAX_PROGRAM_BYTES >> 20))],
+            };
         }
         let mut m = Modal { motion: None, plane: Plane::Xy, in_spline: None };
         let mut blocks = Vec::new();
+        let mut errors = Vec::new();
         let mut ended = false;
         let mut last_line = 1;
         for (k, raw) in text.split('\n').enumerate() {
             let line = k + 1;
             last_line = line;
-            let words = lex(raw, line)?;
+            let words = match lex(raw, line) {
+                Ok(w) => w,
+                Err(e) => {
+                    errors.push(e);
+                    continue;
+                }
+            };
             if words.is_empty() || ended {
                 continue; // blank, comment-only, or after the program end (still lexed)
             }
-            let block = parse_block(&words, line, &mut m)?;
-            if block.commands.contains(&Command::End) {
-                ended = true;
-            }
-            if !block.commands.is_empty() {
-                blocks.push(block);
+            // The modal state is only taken from a block that parsed.
+            let mut next = m;
+            match parse_block(&words, line, &mut next) {
+                Ok(block) => {
+                    m = next;
+                    if block.commands.contains(&Command::End) {
+                        ended = true;
+                    }
+                    if !block.commands.is_empty() {
+                        blocks.push(block);
+                    }
+                }
+                Err(e) => errors.push(e),
             }
         }
         if let Some(l) = m.in_spline {
-            return Err(err(
+            errors.push(err(
                 l,
                 1,
                 format!("the spline opened here with G801 is not closed with G802 (program ends at line {last_line})"),
             ));
         }
-        Ok(Self { blocks })
+        errors.sort_by_key(|e| (e.line, e.col));
+        Recovered { program: Self { blocks }, errors }
     }
 }

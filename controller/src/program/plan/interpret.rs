@@ -79,7 +79,7 @@ pub(super) enum Seg {
 }
 
 fn geo_err(b: &Block, msg: impl Into<String>) -> Problem {
-    Problem { line: b.line, col: b.col, kind: ProblemKind::Geometry, message: msg.into() }
+    Problem::new(b.line, b.col, ProblemKind::Geometry, msg)
 }
 
 /// The program-frame target of Cartesian words from the current pose.
@@ -119,15 +119,15 @@ pub(super) fn interpret(
         Command::Feed(f) => {
             let v = f / 60.0;
             if v > lim.tcp_speed_max_mm_s {
-                return Err(Problem {
+                return Err(Problem::new(
                     line,
                     col,
-                    kind: ProblemKind::Speed,
-                    message: format!(
+                    ProblemKind::Speed,
+                    format!(
                         "F{f} ({v:.0} mm/s) is above the robot's TCP speed limit of {:.0} mm/s",
                         lim.tcp_speed_max_mm_s
                     ),
-                });
+                ));
             }
             st.feed_mm_s = v;
             if let Some(s) = &mut st.spline {
@@ -188,11 +188,11 @@ pub(super) fn interpret(
             }
             if let Some(k) = model.first_limit_violation(&q1) {
                 let l = &model.joints()[k].limits;
-                return Err(Problem {
+                return Err(Problem::new(
                     line,
                     col,
-                    kind: ProblemKind::JointLimit,
-                    message: format!(
+                    ProblemKind::JointLimit,
+                    format!(
                         "Q{} = {:.2}° is outside joint {}'s range [{:.1}°, {:.1}°]",
                         k + 1,
                         q1[k].to_degrees(),
@@ -200,7 +200,7 @@ pub(super) fn interpret(
                         l.min.to_degrees(),
                         l.max.to_degrees()
                     ),
-                });
+                ));
             }
             let fraction = if *rapid { 1.0 } else { lim.joint_feed };
             vec![Seg::Joint { line, col, q1, fraction }]
@@ -319,15 +319,15 @@ pub(super) fn interpret(
             st.tcp = Pose::from_parts(Translation3::from(p), r);
             if let Some(s) = &mut st.spline {
                 if s.points.len() >= MAX_SPLINE_POINTS {
-                    return Err(Problem {
+                    return Err(Problem::new(
                         line,
                         col,
-                        kind: ProblemKind::TooLong,
-                        message: format!(
+                        ProblemKind::TooLong,
+                        format!(
                             "the spline of line {} has more than {MAX_SPLINE_POINTS} points (MAX_SPLINE_POINTS): split it",
                             s.line
                         ),
-                    });
+                    ));
                 }
                 s.points.push(p);
             }
@@ -343,12 +343,12 @@ pub(super) fn interpret(
                 }
             };
             let Some(sp) = Spline::fit(&sb.points, end_of(&sb.start), end_of(boundary)) else {
-                return Err(Problem {
-                    line: sb.line,
-                    col: sb.col,
-                    kind: ProblemKind::Geometry,
-                    message: "the spline needs at least one point other than its start".into(),
-                });
+                return Err(Problem::new(
+                    sb.line,
+                    sb.col,
+                    ProblemKind::Geometry,
+                    "the spline needs at least one point other than its start",
+                ));
             };
             let r = st.tcp.rotation;
             vec![Seg::Cart {

@@ -21,7 +21,7 @@ use zenarm_kinematics::ik::{IkOptions, IkSolver, IkStatus, Rejection};
 use zenarm_kinematics::singularity::SingularityThresholds;
 use zenarm_kinematics::{Pose, RobotModel};
 
-use super::gcode::{Plane, Program};
+use super::gcode::{Block, CartWords, Command, Plane, Program};
 use crate::AXES;
 
 mod interpret;
@@ -176,6 +176,18 @@ pub enum ProblemKind {
     TooLong,
     /// The IK could not be asked.
     Ik,
+    /// Nothing to run (no block moves or waits).
+    Empty,
+}
+
+impl ProblemKind {
+    /// Whether the planner, going on after a problem of this kind, starts the next block
+    /// from a pose the program did not reach (an unreached end, a move not made) — so the
+    /// next blocks' problems may only follow from it. A workspace or speed problem leaves
+    /// the arm where the program put it.
+    pub fn leaves_pose_in_question(self) -> bool {
+        matches!(self, Self::Geometry | Self::Unreachable | Self::JointLimit | Self::Singularity | Self::Ik)
+    }
 }
 
 /// A problem (or, in [`Plan::notes`], a remark) with its place in the program.
@@ -189,11 +201,33 @@ pub struct Problem {
     pub kind: ProblemKind,
     /// What and where, in words.
     pub message: String,
+    /// The line of an earlier problem this one may only follow from: the block started
+    /// from a state that an earlier line left in question (a line that did not parse and
+    /// was skipped, or a block with a problem), and no problem-free block has fixed the
+    /// whole pose since (an absolute move with all of X Y Z A B C, or Q1 … Q6).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub knock_on_of: Option<usize>,
+}
+
+impl Problem {
+    /// A problem at `line`, `col`, not (yet) known to follow from another.
+    pub fn new(line: usize, col: usize, kind: ProblemKind, message: impl Into<String>) -> Self {
+        Self { line, col, kind, message: message.into(), knock_on_of: None }
+    }
+
+    /// The parser's error, as a problem of the check.
+    pub fn syntax(e: crate::program::ProgramError) -> Self {
+        Self::new(e.line, e.col, ProblemKind::Syntax, e.message)
+    }
 }
 
 impl std::fmt::Display for Problem {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "line {}, column {}: {}", self.line, self.col, self.message)
+        write!(f, "line {}, column {}: {}", self.line, self.col, self.message)?;
+        if let Some(l) = self.knock_on_of {
+            write!(f, " (may only follow from line {l})")?;
+        }
+        Ok(())
     }
 }
 
@@ -300,6 +334,14 @@ impl Plan {
     }
 }
 
+fn mark_knock_on(found: &mut [Problem], taint: Option<usize>) {
+    if let Some(t) = taint {
+        for p in found {
+            p.knock_on_of.get_or_insert(t);
+        }
+    }
+}
+
 /// What the planner needs besides the program.
 pub struct Context<'a> {
     /// The robot.
@@ -312,17 +354,48 @@ pub struct Context<'a> {
     pub workspace_mm: Option<([f64; 3], [f64; 3])>,
 }
 
-/// Plans and checks a program. `Err` lists every problem found, each with its line.
+/// Parses a program's text with recovery ([`Program::parse_recovering`]), plans and checks
+/// it: `Err` lists every problem, syntax and geometry alike, in line order. A line that
+/// did not parse is skipped for the geometry; the problems that may only follow from it
+/// (or from an earlier problem) carry [`Problem::knock_on_of`].
+pub fn check(text: &str, ctx: &Context, ik: &mut dyn PathIk) -> Result<Plan, Vec<Problem>> {
+    let parsed = Program::parse_recovering(text);
+    let skipped: Vec<usize> = parsed.errors.iter().map(|e| e.line).collect();
+    let syntax: Vec<Problem> = parsed.errors.into_iter().map(Problem::syntax).collect();
+    match (plan_after(&parsed.program, &skipped, ctx, ik), syntax.is_empty()) {
+        (Ok(p), true) => Ok(p),
+        (Ok(_), false) => Err(syntax),
+        (Err(mut problems), _) => {
+            problems.extend(syntax);
+            problems.sort_by_key(|p| (p.line, p.col));
+            Err(problems)
+        }
+    }
+}
+
+/// Plans and checks a parsed program. `Err` lists every problem found, each with its line.
 pub fn plan(program: &Program, ctx: &Context, ik: &mut dyn PathIk) -> Result<Plan, Vec<Problem>> {
+    plan_after(program, &[], ctx, ik)
+}
+
+/// Whether a block, once run without a problem, leaves the pose independent of where it
+/// started: an absolute Cartesian move with all six coordinates, or all six joints.
+fn fixes_pose(b: &Block, abs: bool) -> bool {
+    let full = |w: &CartWords| w.xyz.iter().chain(&w.abc).all(Option::is_some);
+    abs && b.commands.iter().any(|c| match c {
+        Command::Linear { to, .. } | Command::JointToPose { to, .. } => full(to),
+        Command::Arc { to, .. } | Command::ArcVia { to, .. } => full(to),
+        Command::JointMove { q, .. } => q.iter().all(Option::is_some),
+        _ => false,
+    })
+}
+
+/// [`plan`] of a program whose lines `skipped` did not parse.
+fn plan_after(program: &Program, skipped: &[usize], ctx: &Context, ik: &mut dyn PathIk) -> Result<Plan, Vec<Problem>> {
     let model = ctx.model;
     let lim = &ctx.limits;
     let Ok(flange0) = model.fk(&ctx.start) else {
-        return Err(vec![Problem {
-            line: 1,
-            col: 1,
-            kind: ProblemKind::Geometry,
-            message: "the start joints have no forward kinematics".into(),
-        }]);
+        return Err(vec![Problem::new(1, 1, ProblemKind::Geometry, "the start joints have no forward kinematics")]);
     };
     let mut st = St {
         abs: true,
@@ -343,7 +416,14 @@ pub fn plan(program: &Program, ctx: &Context, ik: &mut dyn PathIk) -> Result<Pla
     // or an hour's dwell is refused by its size, not found out by running out of memory.
     let max_samples = ((lim.max_duration_s / lim.dt).max(0.0) as usize).min(MAX_PLAN_SAMPLES);
     let mut budget = Budget { samples_left: max_samples, path_left: MAX_PATH_SAMPLES, exceeded: false };
+    // The line whose problem the current state may carry (see Problem::knock_on_of).
+    let mut taint: Option<usize> = None;
+    let mut skips = skipped.iter().copied().peekable();
     'blocks: for b in &program.blocks {
+        while let Some(l) = skips.next_if(|&l| l < b.line) {
+            taint = taint.or(Some(l));
+        }
+        let before = problems.len();
         for c in &b.commands {
             let segs = match interpret(b, c, &mut st, model, lim) {
                 Ok(s) => s,
@@ -363,10 +443,45 @@ pub fn plan(program: &Program, ctx: &Context, ik: &mut dyn PathIk) -> Result<Pla
                 };
                 run_segment(s, &mut st, ctx, ik, &mut out);
                 if budget.exceeded {
+                    mark_knock_on(&mut problems[before..], taint);
                     break 'blocks; // reported once, with its line: the rest is not planned
                 }
             }
         }
+        let found = problems[before..].iter().any(|p| p.kind.leaves_pose_in_question());
+        if taint.is_some() && fixes_pose(b, st.abs) {
+            // A target written out in full is the block's own: a joint target outside the
+            // limits, or an end out of reach, is a problem wherever the block started.
+            let joint_target = b.commands.iter().any(|c| matches!(c, Command::JointMove { .. }));
+            let end = ik.solve_path(&[st.tcp * st.tool.inverse()], &st.q).ok();
+            let end_out_of_reach = matches!(end.as_deref(), Some([Reach::OutOfReach(_)]));
+            for p in &mut problems[before..] {
+                let own = (p.kind == ProblemKind::JointLimit && joint_target)
+                    || (p.kind == ProblemKind::Unreachable && end_out_of_reach);
+                if !own {
+                    mark_knock_on(std::slice::from_mut(p), taint);
+                }
+            }
+        } else {
+            mark_knock_on(&mut problems[before..], taint);
+        }
+        if found {
+            taint = taint.or(Some(b.line));
+        } else if fixes_pose(b, st.abs) {
+            taint = None;
+        }
+    }
+    if problems.is_empty() && samples.is_empty() {
+        let line = program.blocks.first().map_or(1, |b| b.line);
+        problems.push(Problem {
+            knock_on_of: skipped.first().copied(),
+            ..Problem::new(
+                line,
+                1,
+                ProblemKind::Empty,
+                "the program has nothing to run: no block moves the robot or waits",
+            )
+        });
     }
     if !problems.is_empty() {
         problems.sort_by_key(|p| (p.line, p.col));

@@ -42,7 +42,7 @@ pub(super) struct Out<'a> {
 
 impl Out<'_> {
     fn problem(&mut self, line: usize, col: usize, kind: ProblemKind, message: String) {
-        self.problems.push(Problem { line, col, kind, message });
+        self.problems.push(Problem::new(line, col, kind, message));
     }
 
     /// Takes `n` set-points (of `seconds`) from the budget, or reports the program too long
@@ -330,12 +330,12 @@ pub(super) fn run_segment(s: Seg, st: &mut St, ctx: &Context, ik: &mut dyn PathI
                     st.q = qs[n];
                     return;
                 }
-                out.notes.push(Problem {
+                out.notes.push(Problem::new(
                     line,
                     col,
-                    kind: ProblemKind::Speed,
-                    message: format!("slowed to {:.0} mm/s by joint {}'s speed limit", v * 1e3, i + 1),
-                });
+                    ProblemKind::Speed,
+                    format!("slowed to {:.0} mm/s by joint {}'s speed limit", v * 1e3, i + 1),
+                ));
             }
             // Forward and backward passes (rest to rest).
             let mut v = vec![0.0; n + 1];
