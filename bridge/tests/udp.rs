@@ -375,3 +375,33 @@ async fn a_slow_answer_of_the_controller_never_holds_up_the_legacy_stream() {
         tokio::time::sleep(Duration::from_millis(10)).await;
     }
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn two_bridges_of_one_robot_publish_their_status_on_keys_of_their_own() {
+    let r = rig().await;
+    let (second, _stop) = start_bridge(&r.client).await;
+    // Each bridge's status arrives on the key of its port, with its own listen address.
+    let sub = r.client.declare_subscriber(keys::bridge_status_all("rx60")).await.unwrap();
+    let mut seen = std::collections::BTreeMap::new();
+    let until = tokio::time::Instant::now() + Duration::from_secs(5);
+    while seen.len() < 2 && tokio::time::Instant::now() < until {
+        let Ok(Ok(s)) = tokio::time::timeout_at(until, sub.recv_async()).await else { break };
+        let m = decode::<BridgeStatusMsg>(&s.payload().to_bytes()).unwrap();
+        seen.insert(s.key_expr().as_str().to_string(), m.listen);
+    }
+    let want: std::collections::BTreeMap<String, String> =
+        [r.bridge, second].iter().map(|a| (keys::bridge_status("rx60", a.port()), a.to_string())).collect();
+    assert_eq!(seen, want);
+    // And each has its own liveliness token.
+    let replies = r.client.liveliness().get(keys::alive_all("rx60")).await.unwrap();
+    let mut alive = Vec::new();
+    while let Ok(Ok(reply)) = tokio::time::timeout(Duration::from_secs(2), replies.recv_async()).await {
+        if let Ok(s) = reply.result() {
+            alive.push(s.key_expr().as_str().to_string());
+        }
+    }
+    for a in [r.bridge, second] {
+        let token = keys::alive("rx60", &keys::bridge_node(a.port()));
+        assert!(alive.contains(&token), "{token} in {alive:?}");
+    }
+}

@@ -1077,6 +1077,96 @@ fn recordings_are_read_by_an_independent_reader_survive_sigkill_and_replay() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Issue 17: a recording carries only its own stops (the controller's older history is not
+/// replayed into it), a program run leaves its events, and every message of every channel
+/// matches its channel's schema (validated by the Python `jsonschema` package), each schema
+/// naming its fields.
+#[test]
+fn a_recording_after_earlier_stops_holds_only_its_own_and_every_message_matches_its_schema() {
+    let _turn = common::one_controller_at_a_time();
+    let dir = std::env::temp_dir().join(format!("zenarm-rec-own-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let up = Up::start(&["--no-bridge"]);
+    let ok = |args: &[&str]| {
+        let o = up.z(args);
+        assert!(o.status.success(), "`zenarm {}`: {}", args.join(" "), stderr(&o));
+    };
+    ok(&["power", "on"]);
+    ok(&["home"]);
+    // Five stops, each reset and the drives powered again.
+    let group = || {
+        let o = up.z(&["status", "--json", "--once"]);
+        let st: serde_json::Value = serde_json::from_str(stdout(&o).trim()).expect("status JSON");
+        st["state"]["group"].as_str().unwrap_or_default().to_string()
+    };
+    for _ in 0..5 {
+        ok(&["estop"]);
+        ok(&["estop", "--release"]);
+        if group().contains("error") {
+            ok(&["reset"]);
+        }
+        if group() == "disabled" {
+            ok(&["power", "on"]);
+        }
+    }
+    let o = up.z(&["status", "--json", "--once"]);
+    let st: serde_json::Value = serde_json::from_str(stdout(&o).trim()).expect("status JSON");
+    assert!(st["stops"].as_array().map_or(0, Vec::len) >= 5, "the controller's log has the 5 stops: {st}");
+    let record = |file: &std::path::Path, secs: &str| {
+        Killed(
+            std::process::Command::new(env!("CARGO_BIN_EXE_zenarm"))
+                .args(["record", file.to_str().expect("path"), "--seconds", secs, "--connect", &up.ep])
+                .stdout(std::process::Stdio::null())
+                .stderr(std::process::Stdio::null())
+                .spawn()
+                .expect("spawn record"),
+        )
+    };
+    // 10 s with a program run and no stop: no stop message, the run's events.
+    let quiet = dir.join("quiet.mcap");
+    let mut rec = record(&quiet, "10");
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let square = dir.join("square.ngc");
+    std::fs::write(&square, "G92 X350 Y0 Z350\nG101 X0 Y0 Z0\nF6000\nG01 X30\nY30\nX0\nY0\nM30\n").expect("write");
+    ok(&["run", square.to_str().expect("path")]);
+    assert!(rec.0.wait().expect("record ends").success());
+    let v = read_mcap(&quiet);
+    assert_eq!(
+        v["channels"]["/zenarm/rx60/stops"].as_u64().unwrap_or(0),
+        0,
+        "5 earlier stops, none in these 10 s: {v}"
+    );
+    let span = (v["last_ns"].as_f64().unwrap_or(0.0) - v["first_ns"].as_f64().unwrap_or(0.0)) * 1e-9;
+    assert!(span > 9.0, "a 10 s recording spans {span:.1} s");
+    let verbs: Vec<&str> = v["verbs"].as_array().expect("verbs").iter().filter_map(|x| x.as_str()).collect();
+    assert!(verbs.contains(&"program"), "the run's start is an event: {verbs:?}");
+    assert!(verbs.contains(&"program/done"), "the run's outcome is an event: {verbs:?}");
+    let validated = |v: &serde_json::Value| {
+        assert_eq!(v["invalid"], serde_json::json!({}), "every message matches its schema: {}", v["first_error"]);
+        let fields = v["schema_fields"].as_object().expect("schemas");
+        for (topic, n) in v["channels"].as_object().expect("channels") {
+            let f = fields.get(topic).and_then(|f| f.as_array()).map_or(0, Vec::len);
+            assert!(f >= 1, "{topic} ({n} messages): its schema names no field (a bare object)");
+        }
+    };
+    validated(&v);
+    for topic in ["/zenarm/rx60/state", "/tf", "/zenarm/rx60/events", "/zenarm/rx60/program", "/zenarm/rx60/io/safety"]
+    {
+        assert!(v["channels"][topic].as_u64().unwrap_or(0) > 0, "{topic} recorded: {v}");
+    }
+    // A stop while recording: exactly that one.
+    let stopped = dir.join("stopped.mcap");
+    let mut rec = record(&stopped, "4");
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    ok(&["estop"]);
+    ok(&["estop", "--release"]);
+    assert!(rec.0.wait().expect("record ends").success());
+    let v = read_mcap(&stopped);
+    assert_eq!(v["channels"]["/zenarm/rx60/stops"], 1, "one stop, once: {v}");
+    validated(&v);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 fn examples_path() -> &'static str {
     concat!(env!("CARGO_MANIFEST_DIR"), "/../programs/thesis-examples.ngc")
 }

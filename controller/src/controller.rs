@@ -406,6 +406,22 @@ impl<D: Drive> Controller<D> {
         Ok(())
     }
 
+    /// The end of a stream whose last set-point has been reached: that set-point becomes
+    /// the held pose and the group returns to standby, as at the end of a joint move. Not a
+    /// stop — nothing is logged; the interpolation (eq. 7.1, with its speed and acceleration
+    /// bounds) settles the last micro-metres. Refused unless a stream of `source` runs.
+    pub fn finish_stream(&mut self, source: SetpointSource) -> Result<(), CommandError> {
+        match (self.group, &self.motion) {
+            (GroupState::Moving, Motion::Stream { source: s, target, .. }) if *s == source => {
+                self.hold = *target;
+                self.motion = Motion::Hold;
+                self.group = GroupState::Standby;
+                Ok(())
+            }
+            _ => Err(self.refuse("finish stream", ": no stream of this source is running")),
+        }
+    }
+
     /// A controlled stop (category 2, no reset needed afterwards).
     pub fn stop(&mut self, now_ns: u64) -> Result<(), CommandError> {
         match self.group {

@@ -28,6 +28,9 @@ pub(crate) enum Cmd {
     Mode(Mode),
     MoveJoint([f64; 6], f64),
     Stop,
+    /// The client's pose or set-point stream is over and holds its last point: back to
+    /// standby on it, without a stop (a jog released).
+    EndStream,
     /// A controlled stop with this cause (lease lapsed, remote IK failed).
     External(StopCause),
     /// Feed hold of the running path: pause (`0`) or resume (`1`).
@@ -190,6 +193,7 @@ impl<D: Drive> ControlLoop<D> {
                 Cmd::Mode(m) => c.set_mode(m, t).map_err(|e| e.to_string()),
                 Cmd::MoveJoint(q, f) => c.move_joints(&q, f, t).map_err(|e| e.to_string()),
                 Cmd::Stop => c.stop(t).map_err(|e| e.to_string()),
+                Cmd::EndStream => c.finish_stream(SetpointSource::Client).map_err(|e| e.to_string()),
                 Cmd::External(cause) => {
                     c.external_stop(cause, t);
                     Ok(())
@@ -282,7 +286,10 @@ impl<D: Drive> ControlLoop<D> {
                     let here = self.c.joints();
                     let off = q.iter().zip(&here).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
                     if off < 2e-5 || t >= until {
-                        let _ = self.c.stop(t);
+                        // The path's end, held: standby on it (a finished path is not a stop).
+                        if self.c.finish_stream(SetpointSource::IkPipeline).is_err() {
+                            let _ = self.c.stop(t);
+                        }
                         end = true;
                     } else if self.c.stream_setpoint(&q, Some(&[0.0; 6]), SetpointSource::IkPipeline, t).is_err() {
                         end = true;

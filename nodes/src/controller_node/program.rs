@@ -329,17 +329,45 @@ pub(crate) fn status(ctx: &Node) -> Option<ProgramStatusMsg> {
     Some(msg)
 }
 
-/// Publishes the program's status at `rate_hz` until the session closes.
+/// Publishes the program's status at `rate_hz` until the session closes, and each run's
+/// outcome once as an event (`program/done`, `program/aborted`, `program/stopped`).
 pub(crate) async fn publish(ctx: Arc<Node>, rate_hz: f64) {
     let key = keys::program(&ctx.robot);
     let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / rate_hz.clamp(1.0, 1000.0)));
+    let mut told: Option<u64> = None;
     loop {
         tick.tick().await;
         if let Some(m) = status(&ctx) {
+            if told != Some(m.id) {
+                if let Some((verb, ok, code, words)) = outcome(&m) {
+                    told = Some(m.id);
+                    ctx.event(verb, ok, code, Some(words)).await;
+                }
+            }
             let Ok(b) = encode(&m) else { continue };
             if ctx.session.put(&key, b).encoding(zenarm_client::ask::encoding::<ProgramStatusMsg>()).await.is_err() {
                 break;
             }
+        }
+    }
+}
+
+/// The event of a run that has ended: its verb, whether it went as asked, the stop's
+/// cause, and a report in words; `None` while it runs.
+fn outcome(m: &ProgramStatusMsg) -> Option<(&'static str, bool, Option<String>, String)> {
+    let at = format!("line {} (segment {}/{}) after {:.2} s", m.line, m.segment, m.segments, m.elapsed_s);
+    match m.state {
+        ProgramStateMsg::Running | ProgramStateMsg::Paused => None,
+        ProgramStateMsg::Done => Some((
+            "program/done",
+            true,
+            None,
+            format!("{}: done in {:.2} s, max path deviation {:.3} mm", m.name, m.elapsed_s, m.max_path_dev_mm),
+        )),
+        ProgramStateMsg::Aborted => Some(("program/aborted", true, None, format!("{}: aborted at {at}", m.name))),
+        ProgramStateMsg::Stopped => {
+            let cause = m.cause.clone().unwrap_or_else(|| "stop".into());
+            Some(("program/stopped", false, Some(cause.clone()), format!("{}: stopped at {at}: {cause}", m.name)))
         }
     }
 }

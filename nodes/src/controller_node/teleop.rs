@@ -84,7 +84,7 @@ pub(crate) async fn run(node: Arc<Node>) {
             }
             last = now;
         } else if now.saturating_sub(last) > idle {
-            node.fire(Cmd::Stop);
+            node.fire(Cmd::EndStream); // at rest on the held pose: standby, not a stop
             jog = None;
             continue;
         }

@@ -11,7 +11,9 @@ pub struct EventMsg {
     /// Version.
     #[serde(default = "v_default")]
     pub v: u32,
-    /// The command's verb (`power`, `move_linear`, …).
+    /// The command's verb (`power`, `move_linear`, `program`, `lease/acquire`, …), or the end
+    /// of a program run: `program/done`, `program/aborted`, `program/stopped` (code: the
+    /// stop's cause).
     pub verb: String,
     /// Accepted.
     pub ok: bool,
