@@ -198,8 +198,28 @@ impl Control {
 
     /// One twist (`teleop/twist`).
     pub async fn put_twist(&self, linear_m_s: [f64; 3], angular_rad_s: [f64; 3]) -> Result<(), Refusal> {
-        let m =
-            TwistMsg { v: VERSION, lease: self.inner.lease.clone(), seq: self.next_seq(), linear_m_s, angular_rad_s };
+        let m = TwistMsg {
+            v: VERSION,
+            lease: self.inner.lease.clone(),
+            seq: self.next_seq(),
+            linear_m_s,
+            angular_rad_s,
+            joints_rad_s: None,
+        };
+        self.publish(keys::teleop_twist(&self.inner.robot), &m).await
+    }
+
+    /// Publishes a joint jog on `teleop/twist`: the joints' velocities (rad/s). Publish at
+    /// 20 Hz or more while jogging; zeros (or silence) end the jog on the joints reached.
+    pub async fn put_joint_jog(&self, joints_rad_s: [f64; 6]) -> Result<(), Refusal> {
+        let m = TwistMsg {
+            v: VERSION,
+            lease: self.inner.lease.clone(),
+            seq: self.next_seq(),
+            linear_m_s: [0.0; 3],
+            angular_rad_s: [0.0; 3],
+            joints_rad_s: Some(joints_rad_s),
+        };
         self.publish(keys::teleop_twist(&self.inner.robot), &m).await
     }
 

@@ -29,6 +29,7 @@ async fn forged_twists(c: &zenoh::Session, lease: &str, lin: [f64; 3], ms: u64) 
             seq: (1 << 50) + seq,
             linear_m_s: lin,
             angular_rad_s: [0.0; 3],
+            joints_rad_s: None,
         };
         let b = encode(&m).unwrap();
         let tag = zenarm_wire::auth::Secret::from_bytes([5; 16]).sign("zenarm/rx60/teleop/twist", &b);
@@ -79,4 +80,52 @@ async fn twists_jog_the_arm_and_silence_or_the_enabling_device_stop_it() {
     tokio::time::sleep(Duration::from_millis(300)).await;
     let q2 = joints(&wait(&st, 1.0, |_| true).await);
     assert!(q1.iter().zip(&q2).all(|(a, b)| (a - b).abs() < 1e-4), "still after the stop");
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_joint_jog_moves_only_its_joint_and_ends_in_standby_without_a_stop() {
+    let (node, ep) = listening_session().await;
+    let _ctl = spawn_controller(&node, None);
+    let _kin = spawn_kin(&node);
+    let client = client_of(&ep).await;
+    let (st, _) = watch_state(&client).await;
+    wait_msg(&st, 5.0, |m| !m.safety.io_silent).await;
+    let ctl = acquire(&client, "jogger").await.unwrap();
+    let s0 = power_and_home(&ctl, &st).await;
+    let q0 = joints(&s0);
+    let stops0 = wait_msg(&st, 1.0, |_| true).await.stops.len();
+    // Joint 2 at 10 °/s for about 1 s, then zeros.
+    let v = 10f64.to_radians();
+    let t = std::time::Instant::now();
+    for _ in 0..50 {
+        ctl.put_joint_jog([0.0, v, 0.0, 0.0, 0.0, 0.0]).await.unwrap();
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let secs = t.elapsed().as_secs_f64();
+    for _ in 0..5 {
+        ctl.put_joint_jog([0.0; 6]).await.unwrap();
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let s = wait(&st, 2.0, |s| s["group"] == "standby").await;
+    let q = joints(&s);
+    let moved: Vec<f64> = q.iter().zip(&q0).map(|(a, b)| (a - b).to_degrees()).collect();
+    assert!((moved[1] - 10.0 * secs).abs() < 1.0, "joint 2 moved {:.2}° in {secs:.2} s", moved[1]);
+    for (k, m) in moved.iter().enumerate().filter(|(k, _)| *k != 1) {
+        assert!(m.abs() < 1e-3, "joint {} moved {m}°", k + 1);
+    }
+    // The jog ended on its pose: no stop logged, nothing latched.
+    let m = wait_msg(&st, 1.0, |_| true).await;
+    assert!(m.state.latched.is_none(), "{:?}", m.state.latched);
+    assert_eq!(m.stops.len(), stops0, "a released jog is not a stop: {:?}", m.stops);
+    // A joint jog with a Cartesian part is refused by the decoder (nothing moves).
+    let bad = TwistMsg {
+        v: VERSION,
+        lease: ctl.lease().into(),
+        seq: 1 << 40,
+        linear_m_s: [0.05, 0.0, 0.0],
+        angular_rad_s: [0.0; 3],
+        joints_rad_s: Some([0.1, 0.0, 0.0, 0.0, 0.0, 0.0]),
+    };
+    let e = zenarm_wire::codec::decode::<TwistMsg>(&encode(&bad).unwrap()).unwrap_err();
+    assert!(e.to_string().contains("no Cartesian part"), "{e}");
 }

@@ -68,6 +68,10 @@ pub const MAX_TWIST_M_S: f64 = 10.0;
 /// Largest twist of `teleop/twist`: angular (rad/s); the controller caps it lower.
 pub const MAX_TWIST_RAD_S: f64 = 10.0;
 
+/// Largest joint velocity of a joint jog on `teleop/twist` (rad/s per joint); the
+/// controller caps it lower (each joint's speed limit, the T1 TCP speed).
+pub const MAX_JOG_JOINT_RAD_S: f64 = 10.0;
+
 /// Most weights of an IK request (one per joint).
 pub const MAX_WEIGHT: f64 = 1e6;
 

@@ -240,6 +240,12 @@ impl Node {
         &self.stream
     }
 
+    /// A joint set-point into the client joint stream (the joint jog's), counted against
+    /// the halts as `stream/joints` set-points are; dropped when the stream is full.
+    pub fn joint_setpoint_in(&self, halts: u64, q: [f64; 6]) {
+        let _ = self.stream.try_send((halts, q));
+    }
+
     /// A sender of poses into the Cartesian stream (the jog loop's).
     pub fn pose_sender(&self) -> tokio::sync::mpsc::Sender<PoseIn> {
         self.pose_tx.clone()
@@ -594,6 +600,7 @@ impl Node {
             *g = Some(teleop::Twist {
                 linear: nalgebra::Vector3::from(m.linear_m_s),
                 angular: nalgebra::Vector3::from(m.angular_rad_s),
+                joints: m.joints_rad_s,
                 at_ns: a.at_ns,
             });
         }

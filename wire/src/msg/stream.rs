@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use super::{PoseMsg, message, v_default};
 use crate::auth::valid_lease_id;
 use crate::codec::{DecodeError, check_joints};
-use crate::limits::{MAX_TWIST_M_S, MAX_TWIST_RAD_S};
+use crate::limits::{MAX_JOG_JOINT_RAD_S, MAX_TWIST_M_S, MAX_TWIST_RAD_S};
 
 fn check_lease(l: &str) -> Result<(), DecodeError> {
     if valid_lease_id(l) { Ok(()) } else { Err(DecodeError::invalid("lease", "must be 16 lowercase hex digits")) }
@@ -54,9 +54,10 @@ fn check_pose_sp(m: &PoseSetpointMsg) -> Result<(), DecodeError> {
 }
 
 /// `teleop/twist`: a Cartesian velocity of the flange (base frame) from the control
-/// holder, for jogging and teleoperation (keyboard, 3-D mouse, gamepad, vision).
+/// holder, for jogging and teleoperation (keyboard, 3-D mouse, gamepad, vision) — or,
+/// with `joints_rad_s`, a joint jog (joint velocities; the Cartesian parts zero).
 /// Publish at 20 Hz or more while moving (a twist counts for 100 ms); a zero twist for
-/// 300 ms, or silence, ends the jog with a controlled stop.
+/// 300 ms, or silence, ends the jog on the pose it reached (standby, not a stop).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TwistMsg {
@@ -71,13 +72,19 @@ pub struct TwistMsg {
     pub linear_m_s: [f64; 3],
     /// Angular velocity (rad/s), base frame, about the flange (at most [`MAX_TWIST_RAD_S`]).
     pub angular_rad_s: [f64; 3],
+    /// A joint jog: the joints' velocities (rad/s, at most [`MAX_JOG_JOINT_RAD_S`] each),
+    /// with `linear_m_s` and `angular_rad_s` zero.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub joints_rad_s: Option<[f64; 6]>,
 }
 
 fn check_twist(m: &TwistMsg) -> Result<(), DecodeError> {
     check_lease(&m.lease)?;
+    let joints = m.joints_rad_s.unwrap_or_default();
     for (f, v, max, bound) in [
-        ("linear_m_s", m.linear_m_s, MAX_TWIST_M_S, "MAX_TWIST_M_S"),
-        ("angular_rad_s", m.angular_rad_s, MAX_TWIST_RAD_S, "MAX_TWIST_RAD_S"),
+        ("linear_m_s", &m.linear_m_s[..], MAX_TWIST_M_S, "MAX_TWIST_M_S"),
+        ("angular_rad_s", &m.angular_rad_s[..], MAX_TWIST_RAD_S, "MAX_TWIST_RAD_S"),
+        ("joints_rad_s", &joints[..], MAX_JOG_JOINT_RAD_S, "MAX_JOG_JOINT_RAD_S"),
     ] {
         if let Some(i) = v.iter().position(|x| !(x.is_finite() && x.abs() <= max)) {
             return Err(DecodeError::invalid(
@@ -85,6 +92,12 @@ fn check_twist(m: &TwistMsg) -> Result<(), DecodeError> {
                 format!("must be finite and within ±{max} ({bound})"),
             ));
         }
+    }
+    if m.joints_rad_s.is_some() && m.linear_m_s.iter().chain(&m.angular_rad_s).any(|x| *x != 0.0) {
+        return Err(DecodeError::invalid(
+            "joints_rad_s",
+            "a joint jog has no Cartesian part: linear_m_s and angular_rad_s must be zero",
+        ));
     }
     Ok(())
 }
