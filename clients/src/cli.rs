@@ -173,6 +173,9 @@ pub(crate) enum Command {
         /// names (repeat; `name` or `name:port`): requests naming other hosts are refused.
         #[arg(long = "pendant-host")]
         pendant_hosts: Vec<String>,
+        /// The directory of the pendant's program view (its `.ngc` files).
+        #[arg(long, default_value = pendant::DEFAULT_PROGRAMS_DIR)]
+        pendant_programs: std::path::PathBuf,
         /// Once up, run the thesis's circle test through zenoh as a client (remote IK),
         /// print its radius error, and keep serving.
         #[arg(long)]
@@ -187,6 +190,9 @@ pub(crate) enum Command {
         /// A host name the pendant may be reached by (repeat), as for `up`.
         #[arg(long = "pendant-host")]
         pendant_hosts: Vec<String>,
+        /// The directory of the pendant's program view (its `.ngc` files).
+        #[arg(long, default_value = pendant::DEFAULT_PROGRAMS_DIR)]
+        pendant_programs: std::path::PathBuf,
         #[command(flatten)]
         at: ConnectArgs,
     },

@@ -122,7 +122,7 @@ fn run_cli() -> Result<()> {
         Command::Model { robot } => kin_cmd::model(&robot),
         Command::Robots => kin_cmd::robots(),
         Command::Sim { json } => sim::run(json),
-        Command::Up { node, demo, udp, no_bridge, pendant_addr, no_pendant, pendant_hosts } => {
+        Command::Up { node, demo, udp, no_bridge, pendant_addr, no_pendant, pendant_hosts, pendant_programs } => {
             // The legacy protocol has no authentication: not beside a secure zenoh
             // configuration unless asked for by address.
             let secure_default = node.zenoh_config.is_some() && udp.udp_listen.is_none();
@@ -145,10 +145,12 @@ fn run_cli() -> Result<()> {
                 (None, false) => Some(pendant::DEFAULT_ADDR.parse()?),
             };
             let bridge = (!no_bridge && !secure_default).then_some(udp);
-            serve::serve(node, true, demo, bridge, pendant_at.map(|a| (a, pendant_hosts)))
+            serve::serve(node, true, demo, bridge, pendant_at.map(|a| (a, pendant_hosts, pendant_programs)))
         }
         Command::Controller { node } => serve::serve(node, false, false, None, None),
-        Command::Pendant { pendant_addr, pendant_hosts, at } => serve::pendant(pendant_addr, pendant_hosts, at),
+        Command::Pendant { pendant_addr, pendant_hosts, pendant_programs, at } => {
+            serve::pendant(pendant_addr, pendant_hosts, pendant_programs, at)
+        }
         Command::SafetyIo { at } => serve::safety_io(at),
         Command::Netem { protocol, link } => netem_cmd::netem(protocol, &link),
         Command::Status { at, once, json } => robot_command(at, robot::Robot::Status { once, json }),

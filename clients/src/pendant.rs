@@ -24,9 +24,11 @@
 //! - `GET /` the page, `GET /pendant.js`, `GET /pendant.css`;
 //! - `GET /api/robots` the robots whose state has been seen;
 //! - `GET /api/view?robot=R` one [`View`], `GET /api/stream?robot=R` views as events;
-//! - `POST /api/cmd/{power|home|reset|mode|stop}?robot=R` with `{"on": bool}` (power) or
-//!   `{"mode": "t1"|"auto"}` (mode), `{}` otherwise;
-//! - `POST /api/jog?robot=R` with `{"linear_mm_s": [x, y, z], "angular_deg_s": [x, y, z]}`;
+//! - `POST /api/cmd/{power|home|reset|mode|stop|pause|resume|abort}?robot=R` with
+//!   `{"on": bool}` (power) or `{"mode": "t1"|"auto"}` (mode), `{}` otherwise;
+//! - `POST /api/jog?robot=R` with `{"linear_mm_s": [x, y, z], "angular_deg_s": [x, y, z],
+//!   "frame": "base"|"tool"}` or `{"joints_deg_s": [6 values]}` (a joint jog);
+//! - the program view and the enabling device: [`programs`];
 //! - `POST /api/release?robot=R` with `{}`: gives control back now;
 //! - `POST /api/estop?robot=R` with `{"pressed": bool}`;
 //! - `POST /api/io?robot=R` with any of `{"enabling": "released"|"enabled"|"panic",
@@ -41,6 +43,7 @@
 
 use std::collections::HashMap;
 use std::net::SocketAddr;
+use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -58,6 +61,9 @@ use zenarm_kinematics::rotation::rotation_to_rpy;
 use zenarm_wire::codec::decode;
 use zenarm_wire::keys;
 use zenarm_wire::msg::*;
+
+mod programs;
+pub use programs::DEFAULT_PROGRAMS_DIR;
 
 /// The pendant's address unless `--pendant-addr` says otherwise.
 pub const DEFAULT_ADDR: &str = "127.0.0.1:8080";
@@ -112,6 +118,22 @@ pub struct View {
     pub tcp_speed_mm_s: f64,
     /// The arm as a polyline (mm): the base, every link frame's origin, the TCP.
     pub links_mm: Vec<[f64; 3]>,
+    /// Each joint's axis (world, unit vectors) at these joints: the angular rows of the
+    /// geometric Jacobian (thesis eq. 3.20), so the page draws each joint's housing along it.
+    pub joint_axes: Vec<[f64; 3]>,
+    /// The flange's position (mm, world): where the tool begins.
+    pub flange_mm: [f64; 3],
+    /// Each link's radius for drawing it as a cylinder (mm), sized from the robot's reach.
+    pub link_radius_mm: f64,
+    /// Each joint's range (deg): `[min, max]`.
+    pub limits_deg: Vec<[f64; 2]>,
+    /// The arm's configuration in words (`shoulder front, elbow up, wrist not flipped`),
+    /// for arms whose structure names one.
+    pub configuration: Option<String>,
+    /// The controller's workspace cuboid (mm, base frame: min, max), when one is defined.
+    pub workspace_mm: Option<[[f64; 3]; 2]>,
+    /// The running (or last) program's status, when one has run.
+    pub program: Option<ProgramStatusMsg>,
     /// The TCP's x, y and z axes as unit vectors (world), for the triad.
     pub tcp_axes: [[f64; 3]; 3],
     /// The safety state in plain words.
@@ -141,7 +163,13 @@ pub fn view_of(model: &RobotModel, robot: &str, msg: &StateMsg, age: Duration) -
     let mut tcp_mm = [f64::NAN; 3];
     let mut tcp_rpy_deg = [f64::NAN; 3];
     let mut tcp_axes = [[0.0; 3]; 3];
-    if let (Ok(frames), Ok(tcp)) = (model.link_frames(&q), model.fk_tcp(&q)) {
+    let mut flange_mm = [f64::NAN; 3];
+    let mut joint_axes = Vec::new();
+    if let Ok(j) = model.jacobian_geometric(&q) {
+        joint_axes = (0..j.ncols()).map(|k| [j[(3, k)], j[(4, k)], j[(5, k)]]).collect();
+    }
+    if let (Ok(frames), Ok(tcp), Ok(flange)) = (model.link_frames(&q), model.fk_tcp(&q), model.fk(&q)) {
+        flange_mm = [flange.translation.x * 1e3, flange.translation.y * 1e3, flange.translation.z * 1e3];
         let mm = |p: &nalgebra::Vector3<f64>| [p.x * 1e3, p.y * 1e3, p.z * 1e3];
         links_mm.push(mm(&model.base().translation.vector));
         links_mm.extend(frames.iter().map(|f| mm(&f.translation.vector)));
@@ -171,11 +199,55 @@ pub fn view_of(model: &RobotModel, robot: &str, msg: &StateMsg, age: Duration) -
         tcp_rpy_deg,
         tcp_speed_mm_s: st.tcp_speed_m_s * 1e3,
         links_mm,
+        joint_axes,
+        flange_mm,
+        link_radius_mm: link_radius_mm(model),
+        limits_deg: model.joints().iter().map(|j| [j.limits.min.to_degrees(), j.limits.max.to_degrees()]).collect(),
+        configuration: model.configuration(&q).ok().map(|c| configuration_words(&c)),
+        workspace_mm: None,
+        program: None,
         tcp_axes,
         safety: Safety { level: msg.safety.level.clone(), text: in_buttons(&msg.safety.text) },
         inputs: Some(st.inputs),
         ik_rtt_us: msg.pipeline.map(|p| p.ik_rtt_us),
     }
+}
+
+/// A link's drawing radius (mm): a twentieth of the arm's reach at zero (the sum of its
+/// link lengths), between 20 and 80 mm — an RX60 (0.67 m of links) gets 34 mm.
+fn link_radius_mm(model: &RobotModel) -> f64 {
+    let reach: f64 = model
+        .link_frames(&vec![0.0; model.dof()])
+        .map(|f| {
+            let mut prev = model.base().translation.vector;
+            f.iter()
+                .map(|p| {
+                    let d = (p.translation.vector - prev).norm();
+                    prev = p.translation.vector;
+                    d
+                })
+                .sum()
+        })
+        .unwrap_or(0.6);
+    (reach * 1e3 / 20.0).clamp(20.0, 80.0)
+}
+
+/// The configuration in an operator's words.
+fn configuration_words(c: &zenarm_kinematics::ik::Configuration) -> String {
+    use zenarm_kinematics::ik::{Elbow, Shoulder, Wrist};
+    let s = match c.shoulder {
+        Shoulder::Front => "front",
+        Shoulder::Back => "back",
+    };
+    let e = match c.elbow {
+        Elbow::Up => "up",
+        Elbow::Down => "down",
+    };
+    let w = match c.wrist {
+        Wrist::NoFlip => "not flipped",
+        Wrist::Flip => "flipped",
+    };
+    format!("shoulder {s}, elbow {e}, wrist {w}")
 }
 
 /// The pendant's control of one robot.
@@ -194,6 +266,14 @@ struct Inner {
     hosts: Vec<String>,
     /// One lease acquisition at a time per pendant.
     acquiring: tokio::sync::Mutex<()>,
+    /// Where the programs of the program view are.
+    programs: PathBuf,
+    /// The latest program status of each robot.
+    program_status: Mutex<HashMap<String, ProgramStatusMsg>>,
+    /// Held enabling devices: until when each lasts without a repeat.
+    enabling: Mutex<HashMap<String, Instant>>,
+    /// The controller's workspace cuboid (mm), drawn when given.
+    workspace: Option<[[f64; 3]; 2]>,
 }
 
 #[derive(Clone)]
@@ -203,6 +283,8 @@ struct App(Arc<Inner>);
 pub struct Pendant {
     listener: tokio::net::TcpListener,
     names: Vec<String>,
+    programs: PathBuf,
+    workspace: Option<[[f64; 3]; 2]>,
 }
 
 /// Binds the pendant's address; a clear error when it is taken.
@@ -210,7 +292,7 @@ pub async fn bind(addr: SocketAddr) -> Result<Pendant> {
     let listener = tokio::net::TcpListener::bind(addr).await.map_err(|e| {
         anyhow!("pendant: cannot listen on {addr}: {e} (choose another with --pendant-addr, e.g. 127.0.0.1:0, or --no-pendant)")
     })?;
-    Ok(Pendant { listener, names: Vec::new() })
+    Ok(Pendant { listener, names: Vec::new(), programs: PathBuf::from(DEFAULT_PROGRAMS_DIR), workspace: None })
 }
 
 /// The hosts a request to a pendant bound at `addr` may name: the address itself, and
@@ -248,6 +330,18 @@ impl Pendant {
         self
     }
 
+    /// The directory of the program view's programs (default [`DEFAULT_PROGRAMS_DIR`]).
+    pub fn programs_dir(mut self, dir: PathBuf) -> Self {
+        self.programs = dir;
+        self
+    }
+
+    /// The controller's workspace cuboid (mm, base frame), for the 3-D view.
+    pub fn workspace(mut self, cuboid: Option<([f64; 3], [f64; 3])>) -> Self {
+        self.workspace = cuboid.map(|(a, b)| [a, b]);
+        self
+    }
+
     /// Serves the pendant of `robot` (model `model`) on `session` until `shutdown`.
     pub async fn run(
         self,
@@ -265,6 +359,10 @@ impl Pendant {
             held: Mutex::new(HashMap::new()),
             hosts,
             acquiring: tokio::sync::Mutex::new(()),
+            programs: self.programs,
+            program_status: Mutex::new(HashMap::new()),
+            enabling: Mutex::new(HashMap::new()),
+            workspace: self.workspace,
         }));
         let sub =
             session.declare_subscriber(format!("{}/*/state", keys::ROOT)).await.map_err(|e| anyhow!("zenoh: {e}"))?;
@@ -280,8 +378,23 @@ impl Pendant {
                 }
             }
         });
+        let psub =
+            session.declare_subscriber(format!("{}/*/program", keys::ROOT)).await.map_err(|e| anyhow!("zenoh: {e}"))?;
+        let a = app.clone();
+        let program_states = tokio::spawn(async move {
+            while let Ok(s) = psub.recv_async().await {
+                let Some(name) = s.key_expr().as_str().split('/').nth(1).map(str::to_string) else { continue };
+                if let Ok(m) = decode::<ProgramStatusMsg>(&s.payload().to_bytes()) {
+                    if let Ok(mut l) = a.0.program_status.lock() {
+                        l.insert(name, m);
+                    }
+                }
+            }
+        });
         let a = app.clone();
         let keeper = tokio::spawn(async move { keep_leases(a).await });
+        let a = app.clone();
+        let deadman = tokio::spawn(async move { programs::enabling_deadman(a).await });
         let router = Router::new()
             .route("/", get(|| async { ([(header::CONTENT_TYPE, "text/html; charset=utf-8")], INDEX_HTML) }))
             .route(
@@ -297,11 +410,16 @@ impl Pendant {
             .route("/api/estop", post(estop))
             .route("/api/io", post(io))
             .route("/api/release", post(release))
+            .route("/api/programs", get(programs::list))
+            .route("/api/program", get(programs::load).post(programs::program))
+            .route("/api/enable", post(programs::enable))
             .layer(axum::middleware::from_fn_with_state(app.clone(), host_check))
             .with_state(app.clone());
         let served = axum::serve(self.listener, router).with_graceful_shutdown(shutdown).await;
         states.abort();
+        program_states.abort();
         keeper.abort();
+        deadman.abort();
         // Give control back on the way out.
         let held: Vec<Arc<Control>> = match app.0.held.lock() {
             Ok(mut h) => h.drain().map(|(_, h)| h.control).collect(),
@@ -335,7 +453,10 @@ impl App {
     fn view(&self, robot: &str) -> Option<View> {
         let l = self.0.latest.lock().ok()?;
         let (at, m) = l.get(robot)?;
-        Some(view_of(&self.0.model, robot, m, at.elapsed()))
+        let mut v = view_of(&self.0.model, robot, m, at.elapsed());
+        v.workspace_mm = self.0.workspace;
+        v.program = self.0.program_status.lock().ok().and_then(|p| p.get(robot).cloned());
+        Some(v)
     }
 
     fn state(&self, robot: &str) -> Option<StateMsg> {
@@ -484,8 +605,9 @@ fn body<T: serde::de::DeserializeOwned>(b: &[u8]) -> Result<T, Reply> {
     serde_json::from_slice(b).map_err(|e| Reply::bad(format!("malformed request: {e}")))
 }
 
-/// The largest request body the pendant reads (its requests are a few dozen bytes).
-const BODY_LIMIT: usize = 64 * 1024;
+/// The largest request body the pendant reads: a pasted program of the wire's largest
+/// size and its JSON escaping (the other requests are a few dozen bytes).
+const BODY_LIMIT: usize = 2 * zenarm_wire::limits::MAX_PROGRAM_BYTES + 4096;
 
 /// A pendant `POST`, taken apart and checked before any handler runs: JSON from the
 /// pendant's own origin ([`same_origin`]), the robot of `?robot=`, the body as `T`. What
@@ -516,7 +638,11 @@ async fn robots(State(app): State<App>) -> impl IntoResponse {
         names.push(app.0.robot.clone());
     }
     names.sort();
-    axum::Json(serde_json::json!({ "default": app.0.robot, "robots": names }))
+    axum::Json(serde_json::json!({
+        "default": app.0.robot,
+        "robots": names,
+        "enable_refresh_ms": programs::ENABLE_REFRESH_MS,
+    }))
 }
 
 async fn view(State(app): State<App>, Query(w): Query<Which>) -> Result<axum::Json<View>, Reply> {
@@ -576,10 +702,13 @@ async fn command(
         "home" => Command::Home,
         "reset" => Command::Reset,
         "stop" => Command::Stop,
+        "pause" => Command::Pause,
+        "resume" => Command::Resume,
+        "abort" => Command::Abort,
         other => {
             return Err(Reply {
                 status: StatusCode::NOT_FOUND,
-                message: format!("no command `{other}` (power, home, reset, mode, stop)"),
+                message: format!("no command `{other}` (power, home, reset, mode, stop, pause, resume, abort)"),
             });
         }
     };
@@ -632,17 +761,38 @@ struct JogBody {
     linear_mm_s: [f64; 3],
     #[serde(default)]
     angular_deg_s: [f64; 3],
+    /// `base` (default) or `tool`: the frame of the linear and angular parts.
+    frame: Option<String>,
+    /// A joint jog instead (deg/s per joint).
+    joints_deg_s: Option<[f64; 6]>,
 }
 
 async fn jog(State(app): State<App>, Post { robot, body: j }: Post<JogBody>) -> Result<Reply, Reply> {
-    let fine = |v: &[f64; 3], max: f64| v.iter().all(|x| x.is_finite() && x.abs() <= max);
-    if !fine(&j.linear_mm_s, JOG_MAX_MM_S) || !fine(&j.angular_deg_s, JOG_MAX_DEG_S) {
+    let fine = |v: &[f64], max: f64| v.iter().all(|x| x.is_finite() && x.abs() <= max);
+    let joints = j.joints_deg_s.unwrap_or_default();
+    if !fine(&j.linear_mm_s, JOG_MAX_MM_S) || !fine(&j.angular_deg_s, JOG_MAX_DEG_S) || !fine(&joints, JOG_MAX_DEG_S) {
         return Err(Reply::bad(format!(
-            "a jog is at most {JOG_MAX_MM_S} mm/s and {JOG_MAX_DEG_S} °/s per axis, finite"
+            "a jog is at most {JOG_MAX_MM_S} mm/s and {JOG_MAX_DEG_S} °/s per axis or joint, finite"
         )));
     }
-    let still = j.linear_mm_s.iter().chain(&j.angular_deg_s).all(|x| *x == 0.0);
+    let cartesian = j.linear_mm_s.iter().chain(&j.angular_deg_s).any(|x| *x != 0.0);
+    if j.joints_deg_s.is_some() && cartesian {
+        return Err(Reply::bad("a jog moves joints or the TCP, not both"));
+    }
+    let tool = match j.frame.as_deref() {
+        None | Some("base") => false,
+        Some("tool") => true,
+        Some(other) => return Err(Reply::bad(format!("the jog frame is `base` or `tool`, not `{other}`"))),
+    };
+    let still = !cartesian && joints.iter().all(|x| *x == 0.0);
     // A zero twist ends a jog: no lease is taken for it.
+    // In T1 a jog from the page needs the page's enabling device held (a deliberate act),
+    // whatever the cell's enabling input says.
+    let t1 = app.state(&robot).is_some_and(|m| m.state.mode == ModeMsg::T1);
+    let held = app.0.enabling.lock().is_ok_and(|m| m.get(&robot).is_some_and(|until| *until > Instant::now()));
+    if t1 && !still && !held {
+        return Err(Reply::refused("T1: hold the enabling device (the pendant's button, or Shift) while you jog"));
+    }
     let c = if still {
         match app.touch(&robot) {
             Some(c) => c,
@@ -651,7 +801,22 @@ async fn jog(State(app): State<App>, Post { robot, body: j }: Post<JogBody>) -> 
     } else {
         app.control(&robot).await?
     };
-    c.put_twist(j.linear_mm_s.map(|x| x * 1e-3), j.angular_deg_s.map(f64::to_radians)).await?;
+    if j.joints_deg_s.is_some() {
+        c.put_joint_jog(joints.map(f64::to_radians)).await?;
+        return Ok(Reply::ok("jog"));
+    }
+    let (mut lin, mut ang) = (j.linear_mm_s.map(|x| x * 1e-3), j.angular_deg_s.map(f64::to_radians));
+    if tool && cartesian {
+        // The tool frame's axes in the base frame: the TCP's orientation now.
+        let r = app
+            .state(&robot)
+            .and_then(|m| app.0.model.fk_tcp(&m.state.joints).ok())
+            .ok_or_else(|| Reply::silent("no state of the robot: the tool frame is not known"))?
+            .rotation;
+        let turn = |v: [f64; 3]| (r * nalgebra::Vector3::from(v)).into();
+        (lin, ang) = (turn(lin), turn(ang));
+    }
+    c.put_twist(lin, ang).await?;
     Ok(Reply::ok("jog"))
 }
 

@@ -16,7 +16,7 @@ pub(crate) fn serve(
     with_kinematics: bool,
     run_demo: bool,
     bridge: Option<UdpArgs>,
-    pendant_at: Option<(std::net::SocketAddr, Vec<String>)>,
+    pendant_at: Option<(std::net::SocketAddr, Vec<String>, std::path::PathBuf)>,
 ) -> Result<()> {
     use zenarm_nodes::kinematics_node::{self, SolverKind};
     use zenarm_nodes::net::{DEFAULT_LISTEN, NetConfig};
@@ -114,8 +114,13 @@ pub(crate) fn serve(
             }));
         }
         let mut pendant_url = None;
-        if let Some((addr, hosts)) = pendant_at {
-            let bound = pendant::bind(addr).await?.allow_hosts(hosts);
+        let cfg = zenarm_controller::sim::config_for(&preset, zenarm_controller::config::ControllerConfig::default());
+        if let Some((addr, hosts, programs)) = pendant_at {
+            let bound = pendant::bind(addr)
+                .await?
+                .allow_hosts(hosts)
+                .programs_dir(programs)
+                .workspace(cfg.workspace.map(|w| (w.min_mm, w.max_mm)));
             let at = bound.local_addr()?;
             pendant_url = Some(format!("http://{at}/"));
             if !at.ip().is_loopback() {
@@ -134,7 +139,7 @@ pub(crate) fn serve(
         let (s, mut crx) = (session.clone(), rx.clone());
         let opts = zenarm_nodes::controller_node::Options {
             robot: robot.clone(),
-            cfg: zenarm_controller::sim::config_for(&preset, zenarm_controller::config::ControllerConfig::default()),
+            cfg,
             state_rate_hz,
             realtime: !no_realtime,
             lookahead: (lookahead_ms.round() as usize).max(1),
@@ -279,10 +284,15 @@ pub(crate) fn safety_io(at: ConnectArgs) -> Result<()> {
 }
 
 /// `zenarm pendant` for a controller elsewhere.
-pub(crate) fn pendant(addr: std::net::SocketAddr, hosts: Vec<String>, at: ConnectArgs) -> Result<()> {
+pub(crate) fn pendant(
+    addr: std::net::SocketAddr,
+    hosts: Vec<String>,
+    programs: std::path::PathBuf,
+    at: ConnectArgs,
+) -> Result<()> {
     let robot = at.robot.clone();
     crate::with_session(at, move |s| async move {
-        let bound = pendant::bind(addr).await?.allow_hosts(hosts);
+        let bound = pendant::bind(addr).await?.allow_hosts(hosts).programs_dir(programs);
         println!("pendant: http://{}/ (Ctrl-C stops)", bound.local_addr()?);
         bound
             .run(s, &robot, presets::rx60(), async {

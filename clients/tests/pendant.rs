@@ -26,6 +26,7 @@ impl Up {
         let ep = format!("tcp/127.0.0.1:{port}");
         let mut child = Command::new(env!("CARGO_BIN_EXE_zenarm"))
             .args(["up", "--no-realtime", "--no-bridge", "--listen", &ep, "--pendant-addr", "127.0.0.1:0"])
+            .args(["--pendant-programs", concat!(env!("CARGO_MANIFEST_DIR"), "/../programs")])
             .stdout(Stdio::piped())
             .spawn()
             .expect("spawn zenarm up");

@@ -1,6 +1,7 @@
 // The zenarm pendant: draws the views the server streams (/api/stream, server-sent
 // events) and turns the buttons into POSTs (/api/cmd/<verb>, /api/jog, /api/estop,
-// /api/io). No libraries: the 3-D view is a perspective projection on a 2-D canvas.
+// /api/io, /api/enable, /api/program). No libraries: the 3-D view is a perspective
+// projection on a 2-D canvas, the arm's links and joints drawn as shaded cylinders.
 'use strict';
 
 const $ = (id) => document.getElementById(id);
@@ -10,7 +11,10 @@ let source = null;
 let view = null;
 let trail = []; // TCP positions (mm)
 let samples = []; // { t (s), q (deg) }: the joint plot's
-const state = { views: 0, drawnLinks: 0, lastReply: null, estopAt: null, estopShownMs: null };
+const state = {
+  views: 0, drawnLinks: 0, lastReply: null, estopAt: null, estopShownMs: null,
+  enabling: false, programLine: 0, programState: null, problems: [], enableRefreshMs: 150,
+};
 window.zenarmPendant = state; // for tests and the curious
 
 function withRobot(path) {
@@ -28,7 +32,7 @@ function connect() {
     try { v = JSON.parse(e.data); } catch { return; }
     onView(v);
   });
-  source.onerror = () => setLink(false, 'pendant server unreachable');
+  source.onerror = () => { setLink(false, 'pendant server unreachable'); enableRelease(); jogStop(); };
 }
 
 function setLink(on, text) {
@@ -64,6 +68,7 @@ function onView(v) {
   samples.push({ t, q: v.joints_deg });
   while (samples.length && samples[0].t < t - 10) samples.shift();
   readouts(v);
+  programView(v.program);
   drawArm();
   drawPlot();
 }
@@ -88,9 +93,15 @@ function readouts(v) {
   const s = $('safety');
   s.className = 'safety ' + v.safety.level;
   s.textContent = v.safety.text;
-  const rows = v.joints_deg.map((q, j) =>
-    `<tr><th>J${j + 1}</th><td>${fmt(q, 2)}</td><td>${fmt(v.velocities_deg_s[j], 2)}</td><td>${fmt(v.following_error_deg[j], 3)}</td></tr>`);
+  const rows = v.joints_deg.map((q, j) => {
+    const [lo, hi] = v.limits_deg[j] || [-180, 180];
+    const f = Math.max(0, Math.min(1, (q - lo) / (hi - lo)));
+    const near = Math.min(q - lo, hi - q) < 0.05 * (hi - lo);
+    const bar = `<div class="limit${near ? ' near' : ''}" data-joint="${j}" data-fraction="${f.toFixed(4)}" title="${fmt(lo, 1)}° … ${fmt(hi, 1)}°"><i style="left:${(f * 100).toFixed(2)}%"></i></div>`;
+    return `<tr><th>J${j + 1}</th><td>${fmt(q, 2)}</td><td>${bar}</td><td>${fmt(v.velocities_deg_s[j], 1)}</td><td>${fmt(v.following_error_deg[j], 3)}</td></tr>`;
+  });
   $('joints').innerHTML = rows.join('');
+  $('config').textContent = v.configuration || '–';
   $('tcp').textContent = v.tcp_mm.map((x) => fmt(x, 1)).join('  ');
   $('rpy').textContent = v.tcp_rpy_deg.map((x) => fmt(x, 1)).join('  ');
   $('speed').textContent = fmt(v.tcp_speed_mm_s, 1) + ' mm/s';
@@ -98,7 +109,7 @@ function readouts(v) {
   $('power-off').classList.toggle('active', !v.powered);
   $('mode-t1').classList.toggle('active', v.mode === 't1');
   $('mode-auto').classList.toggle('active', v.mode === 'auto');
-  if (document.activeElement !== $('io-enabling')) $('io-enabling').value = i.enabling || 'enabled';
+  $('enable-state').textContent = (state.enabling ? 'held here' : 'not held here') + ` — the controller sees it ${i.enabling || '?'}`;
   $('io-door').checked = !!i.door_closed;
   $('io-curtain').checked = !!i.light_curtain_clear;
   $('trail-len').textContent = trail.length;
@@ -132,6 +143,65 @@ function line(g, c, a, b, color, width) {
   g.stroke();
 }
 
+// A shaded solid: polygons (world mm) with a colour, drawn far to near (painter's order).
+const LIGHT = (() => { const l = [-0.4, -0.5, 0.77]; const n = Math.hypot(...l); return l.map((x) => x / n); })();
+const sub = (a, b) => [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+const add = (a, b) => [a[0] + b[0], a[1] + b[1], a[2] + b[2]];
+const mul = (a, k) => [a[0] * k, a[1] * k, a[2] * k];
+const dot = (a, b) => a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+const cross = (a, b) => [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+const unit = (a) => { const n = Math.hypot(...a); return n > 1e-12 ? mul(a, 1 / n) : [0, 0, 1]; };
+function shade(rgb, normal) {
+  const k = 0.38 + 0.62 * Math.max(0, dot(unit(normal), LIGHT));
+  return `rgb(${Math.round(rgb[0] * k)},${Math.round(rgb[1] * k)},${Math.round(rgb[2] * k)})`;
+}
+// A cylinder from a to b of radius r as side quads and two caps.
+function cylinder(polys, a, b, r, rgb, n = 14) {
+  const w = unit(sub(b, a));
+  const u = unit(cross(w, Math.abs(w[2]) < 0.9 ? [0, 0, 1] : [1, 0, 0]));
+  const v = cross(w, u);
+  const ring = (c) => Array.from({ length: n }, (_, k) => {
+    const t = (2 * Math.PI * k) / n;
+    return add(c, add(mul(u, r * Math.cos(t)), mul(v, r * Math.sin(t))));
+  });
+  const ra = ring(a), rb = ring(b);
+  for (let k = 0; k < n; k++) {
+    const k1 = (k + 1) % n;
+    const t = (2 * Math.PI * (k + 0.5)) / n;
+    polys.push({ pts: [ra[k], ra[k1], rb[k1], rb[k]], fill: shade(rgb, add(mul(u, Math.cos(t)), mul(v, Math.sin(t)))) });
+  }
+  polys.push({ pts: ra, fill: shade(rgb, mul(w, -1)) });
+  polys.push({ pts: rb, fill: shade(rgb, w) });
+}
+// An axis-aligned box between corners lo and hi.
+function box(polys, lo, hi, rgb) {
+  const P = (x, y, z) => [x ? hi[0] : lo[0], y ? hi[1] : lo[1], z ? hi[2] : lo[2]];
+  const faces = [
+    [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, -1]], [[0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1], [0, 0, 1]],
+    [[0, 0, 0], [1, 0, 0], [1, 0, 1], [0, 0, 1], [0, -1, 0]], [[0, 1, 0], [1, 1, 0], [1, 1, 1], [0, 1, 1], [0, 1, 0]],
+    [[0, 0, 0], [0, 1, 0], [0, 1, 1], [0, 0, 1], [-1, 0, 0]], [[1, 0, 0], [1, 1, 0], [1, 1, 1], [1, 0, 1], [1, 0, 0]],
+  ];
+  for (const f of faces) polys.push({ pts: f.slice(0, 4).map((c) => P(...c)), fill: shade(rgb, f[4]) });
+}
+function paint(g, c, polys) {
+  const pr = polys.map((p) => {
+    const q = p.pts.map((x) => project(x, c));
+    return { q, depth: q.reduce((s, x) => s + x[2], 0) / q.length, fill: p.fill };
+  });
+  pr.sort((a, b) => b.depth - a.depth);
+  for (const p of pr) {
+    g.fillStyle = p.fill;
+    g.beginPath();
+    p.q.forEach((x, i) => (i === 0 ? g.moveTo(x[0], x[1]) : g.lineTo(x[0], x[1])));
+    g.closePath();
+    g.fill();
+  }
+}
+
+const ARM_RGB = [0xf0, 0xb4, 0x29];
+const DIM_RGB = [0x7d, 0x6a, 0x3a];
+const JOINT_RGB = [0x9a, 0xa6, 0xb4];
+
 function drawArm() {
   const c = $('arm'), g = c.getContext('2d');
   g.fillStyle = '#0b0f14';
@@ -146,22 +216,41 @@ function drawArm() {
   line(g, c, [0, 0, 0], [0, 200, 0], '#50c050', 2);
   line(g, c, [0, 0, 0], [0, 0, 200], '#5080ff', 2);
   if (!view) return;
-  // The arm: the links as thick segments, joints as discs.
+  // The workspace cuboid, when the controller has one.
+  if (view.workspace_mm) {
+    const [lo, hi] = view.workspace_mm;
+    const P = (x, y, z) => [x ? hi[0] : lo[0], y ? hi[1] : lo[1], z ? hi[2] : lo[2]];
+    for (const [a, b] of [[[0, 0, 0], [1, 0, 0]], [[0, 1, 0], [1, 1, 0]], [[0, 0, 1], [1, 0, 1]], [[0, 1, 1], [1, 1, 1]],
+      [[0, 0, 0], [0, 1, 0]], [[1, 0, 0], [1, 1, 0]], [[0, 0, 1], [0, 1, 1]], [[1, 0, 1], [1, 1, 1]],
+      [[0, 0, 0], [0, 0, 1]], [[1, 0, 0], [1, 0, 1]], [[0, 1, 0], [0, 1, 1]], [[1, 1, 0], [1, 1, 1]]]) {
+      line(g, c, P(...a), P(...b), '#3fa7d6', 1.2);
+    }
+  }
+  // The arm: a pedestal box, each link a cylinder between its frames' origins, each joint
+  // a housing along its axis, the tool a thin cylinder from the flange to the TCP.
   const pts = view.links_mm;
-  const color = view.live ? '#f0b429' : '#7d6a3a';
+  const rgb = view.live ? ARM_RGB : DIM_RGB;
+  const r = view.link_radius_mm || 35;
+  const polys = [];
+  const b0 = pts[0];
+  box(polys, [b0[0] - 2.2 * r, b0[1] - 2.2 * r, Math.min(0, b0[2])], [b0[0] + 2.2 * r, b0[1] + 2.2 * r, b0[2] + 0.8 * r], JOINT_RGB);
   let drawn = 0;
-  for (let i = 0; i + 1 < pts.length; i++) {
-    line(g, c, pts[i], pts[i + 1], '#000000', 15);
-    line(g, c, pts[i], pts[i + 1], color, 11);
+  const last = pts.length - 1; // the TCP
+  for (let i = 0; i + 1 < last; i++) {
+    if (Math.hypot(...sub(pts[i + 1], pts[i])) > 1) cylinder(polys, pts[i], pts[i + 1], r * (i < 3 ? 1 : 0.75), rgb);
     drawn += 1;
   }
-  for (const p of pts) {
-    const q = project(p, c);
-    g.fillStyle = '#e8edf2';
-    g.beginPath();
-    g.arc(q[0], q[1], 4.5, 0, 2 * Math.PI);
-    g.fill();
+  (view.joint_axes || []).forEach((w, k) => {
+    const p = pts[Math.min(k, last - 1)];
+    const h = 1.2 * r * (k < 3 ? 1 : 0.8);
+    cylinder(polys, sub(p, mul(w, h)), add(p, mul(w, h)), r * (k < 3 ? 1.2 : 0.9), JOINT_RGB);
+  });
+  const f = view.flange_mm;
+  if (f && f.every(Number.isFinite) && Math.hypot(...sub(pts[last], f)) > 1) {
+    cylinder(polys, f, pts[last], 0.35 * r, [0xd0, 0xd6, 0xde], 10);
   }
+  drawn += 1; // the last link to the TCP (the flange and tool)
+  paint(g, c, polys);
   // The TCP trail, over the arm.
   if (trail.length > 1) {
     g.strokeStyle = '#ff4fd8';
@@ -173,7 +262,7 @@ function drawArm() {
     });
     g.stroke();
   }
-  // The TCP triad, 80 mm.
+  // The tool frame at the TCP: x, y, z, 80 mm.
   const t = view.tcp_mm;
   if (t.every(Number.isFinite)) {
     ['#ff5050', '#50e050', '#5a8cff'].forEach((col, k) => {
@@ -242,10 +331,10 @@ function drawPlot() {
 
 // ---- commands --------------------------------------------------------------------
 
-function say(reply) {
+function say(reply, kind) {
   state.lastReply = reply;
   const m = $('message');
-  m.className = 'message ' + (reply.ok ? 'ok' : 'err');
+  m.className = 'message ' + (kind || (reply.ok ? 'ok' : 'err'));
   m.textContent = reply.message;
 }
 
@@ -265,26 +354,53 @@ async function post(path, body, quiet) {
   return reply;
 }
 
+// A move the operator did not just command asks first (an in-page dialog).
+function confirmMove(text) {
+  return new Promise((resolve) => {
+    const d = $('confirm');
+    $('confirm-text').textContent = text;
+    const done = (yes) => { d.close(); $('confirm-yes').onclick = null; $('confirm-no').onclick = null; resolve(yes); };
+    $('confirm-yes').onclick = () => done(true);
+    $('confirm-no').onclick = () => done(false);
+    d.oncancel = () => done(false);
+    d.showModal();
+  });
+}
+
+async function home() {
+  if (view && view.homed) {
+    const yes = await confirmMove('The arm is already homed. Home drives every axis to its reference position now — move the arm?');
+    if (!yes) { say({ ok: true, message: 'home: not moved' }); return; }
+  }
+  post('/api/cmd/home');
+}
+
 function setupButtons() {
   const on = (id, f) => $(id).addEventListener('click', f);
   on('power-on', () => post('/api/cmd/power', { on: true }));
   on('power-off', () => post('/api/cmd/power', { on: false }));
-  on('home', () => post('/api/cmd/home'));
+  on('home', home);
   on('reset', () => post('/api/cmd/reset'));
   on('mode-t1', () => post('/api/cmd/mode', { mode: 't1' }));
   on('mode-auto', () => post('/api/cmd/mode', { mode: 'auto' }));
   on('stop', () => post('/api/cmd/stop'));
   on('release', () => post('/api/release'));
-  // The emergency stop acts on press, not on release of the mouse button.
-  const estop = () => { state.estopAt = performance.now(); post('/api/estop', { pressed: true }); };
+  // The emergency stop acts on press, not on release of the mouse button; its answer is
+  // shown as the stop it is, not as a success.
+  const estop = async () => {
+    state.estopAt = performance.now();
+    jogStop();
+    const r = await post('/api/estop', { pressed: true }, true);
+    say(r, 'stop');
+  };
   $('estop').addEventListener('pointerdown', estop);
   $('estop').addEventListener('keydown', (e) => { if (e.key === ' ' || e.key === 'Enter') estop(); });
   on('estop-release', () => post('/api/estop', { pressed: false }));
   on('trail-clear', () => { trail = []; drawArm(); });
-  $('io-enabling').addEventListener('change', (e) => post('/api/io', { enabling: e.target.value }));
   $('io-door').addEventListener('change', (e) => post('/api/io', { door_closed: e.target.checked }));
   $('io-curtain').addEventListener('change', (e) => post('/api/io', { light_curtain_clear: e.target.checked }));
   $('robot').addEventListener('change', (e) => {
+    enableRelease();
     robot = e.target.value;
     const u = new URL(location.href);
     u.searchParams.set('robot', robot);
@@ -294,26 +410,68 @@ function setupButtons() {
   });
 }
 
-// Jogging: while a jog button is held, a twist every 50 ms (the controller stops the jog
-// 100 ms after the last one); on release, a zero twist.
+// ---- the enabling device: a deliberate hold ---------------------------------------
+// Held while the button is pressed (or Shift is down); repeated so that the server lets
+// go when the page stops (closed, frozen, disconnected); released on pointer up, on
+// leaving the window and on a lost connection.
+let enableTimer = null;
+function enableHold() {
+  if (enableTimer !== null) return;
+  state.enabling = true;
+  $('enable').classList.add('held');
+  $('enable').textContent = 'ENABLED — keep holding';
+  const send = () => post('/api/enable', { held: true }, true);
+  send();
+  enableTimer = setInterval(send, state.enableRefreshMs);
+}
+function enableRelease() {
+  if (enableTimer === null) return;
+  clearInterval(enableTimer);
+  enableTimer = null;
+  state.enabling = false;
+  $('enable').classList.remove('held');
+  $('enable').textContent = 'hold to enable';
+  post('/api/enable', { held: false }, true);
+}
+function setupEnable() {
+  const b = $('enable');
+  b.addEventListener('pointerdown', (e) => { b.setPointerCapture(e.pointerId); enableHold(); });
+  for (const ev of ['pointerup', 'pointercancel', 'lostpointercapture']) b.addEventListener(ev, enableRelease);
+  document.addEventListener('keydown', (e) => { if (e.key === 'Shift' && !e.repeat) enableHold(); });
+  document.addEventListener('keyup', (e) => { if (e.key === 'Shift') enableRelease(); });
+  window.addEventListener('blur', enableRelease);
+  document.addEventListener('visibilitychange', () => { if (document.hidden) enableRelease(); });
+}
+
+// ---- jogging ----------------------------------------------------------------------
+// While a jog button is held, a jog every 50 ms (the controller ends the jog 100 ms after
+// the last one); on release, zeros. The override scales 250 mm/s, 45 °/s (Cartesian) and
+// 45 °/s (joints).
 let jogTimer = null;
 let jogBusy = false;
-function twist(axis) {
-  const mm = Number($('jog-speed').value);
-  const deg = Math.min(45, mm / 5);
+const override = () => Number($('jog-override').value) / 100;
+function frame() { return document.querySelector('input[name=jog-frame]:checked').value; }
+function jogBody(spec) {
+  const k = override();
+  if (spec.joint !== undefined) {
+    const q = [0, 0, 0, 0, 0, 0];
+    q[spec.joint] = spec.sign * 45 * k;
+    return { joints_deg_s: q };
+  }
   const lin = [0, 0, 0], ang = [0, 0, 0];
-  const sign = axis.endsWith('+') ? 1 : -1;
-  const k = { x: 0, y: 1, z: 2 }[axis.replace(/^r/, '')[0]];
-  if (axis.startsWith('r')) ang[k] = sign * deg; else lin[k] = sign * mm;
-  return { linear_mm_s: lin, angular_deg_s: ang };
+  const axis = spec.axis;
+  const i = { x: 0, y: 1, z: 2 }[axis.replace(/^r/, '')[0]];
+  if (axis.startsWith('r')) ang[i] = spec.sign * 45 * k; else lin[i] = spec.sign * 250 * k;
+  return { linear_mm_s: lin, angular_deg_s: ang, frame: frame() };
 }
-function jogStart(axis, button) {
+function jogStart(spec, button) {
   jogStop();
   button.classList.add('active');
+  const body = jogBody(spec);
   const send = async () => {
     if (jogBusy) return;
     jogBusy = true;
-    const r = await post('/api/jog', twist(axis), true);
+    const r = await post('/api/jog', body, true);
     jogBusy = false;
     if (!r.ok) jogStop();
   };
@@ -324,16 +482,133 @@ function jogStop() {
   if (jogTimer === null) return;
   clearInterval(jogTimer);
   jogTimer = null;
-  document.querySelectorAll('[data-jog]').forEach((b) => b.classList.remove('active'));
+  document.querySelectorAll('[data-jog], [data-jjog]').forEach((b) => b.classList.remove('active'));
   post('/api/jog', { linear_mm_s: [0, 0, 0], angular_deg_s: [0, 0, 0] }, true);
 }
+function speedText() {
+  const k = override();
+  $('jog-override-text').textContent = `${Math.round(k * 100)} %`;
+  $('jog-speed-text').textContent = frame() === 'joints'
+    ? `${(45 * k).toFixed(1)} °/s per joint`
+    : `${(250 * k).toFixed(0)} mm/s · ${(45 * k).toFixed(1)} °/s (${frame()} frame)`;
+}
 function setupJog() {
-  document.querySelectorAll('[data-jog]').forEach((b) => {
-    b.addEventListener('pointerdown', (e) => { b.setPointerCapture(e.pointerId); jogStart(b.dataset.jog, b); });
+  const hold = (b, spec) => {
+    b.addEventListener('pointerdown', (e) => { b.setPointerCapture(e.pointerId); jogStart(spec, b); });
     for (const ev of ['pointerup', 'pointercancel', 'lostpointercapture']) b.addEventListener(ev, jogStop);
+  };
+  document.querySelectorAll('[data-jog]').forEach((b) => {
+    const a = b.dataset.jog;
+    hold(b, { axis: a.slice(0, -1), sign: a.endsWith('+') ? 1 : -1 });
   });
+  document.querySelectorAll('[data-jjog]').forEach((b) => {
+    const a = b.dataset.jjog;
+    hold(b, { joint: Number(a.slice(0, -1)), sign: a.endsWith('+') ? 1 : -1 });
+  });
+  document.querySelectorAll('input[name=jog-frame]').forEach((r) => r.addEventListener('change', () => {
+    jogStop();
+    $('jog-joints').hidden = frame() !== 'joints';
+    $('jog-cart').hidden = frame() === 'joints';
+    speedText();
+  }));
+  $('jog-override').addEventListener('input', speedText);
+  speedText();
   window.addEventListener('blur', jogStop);
   document.addEventListener('visibilitychange', () => { if (document.hidden) jogStop(); });
+}
+
+// ---- the program view ---------------------------------------------------------------
+let lines = [];
+let runId = null;
+function listing(text) {
+  lines = text.split('\n');
+  $('prog-lines').innerHTML = lines.map((l, i) => `<li data-line="${i + 1}"></li>`).join('');
+  [...$('prog-lines').children].forEach((li, i) => { li.textContent = lines[i] || ' '; });
+  markLine(0);
+}
+function markLine(n) {
+  const ol = $('prog-lines');
+  const old = ol.querySelector('li.current');
+  if (old) old.classList.remove('current');
+  const li = ol.querySelector(`li[data-line="${n}"]`);
+  if (li) {
+    li.classList.add('current');
+    li.scrollIntoView({ block: 'nearest' });
+  }
+}
+function showProblems(problems) {
+  state.problems = problems || [];
+  const ul = $('prog-problems');
+  ul.innerHTML = '';
+  $('prog-lines').querySelectorAll('li.problem').forEach((li) => li.classList.remove('problem'));
+  for (const p of state.problems) {
+    const li = document.createElement('li');
+    li.dataset.line = p.line;
+    li.textContent = `line ${p.line}, column ${p.col}: ${p.kind}: ${p.message}` +
+      (p.knock_on_of ? ` (may only follow from line ${p.knock_on_of})` : '');
+    if (p.knock_on_of) li.className = 'knock';
+    li.addEventListener('click', () => markLine(p.line));
+    ul.appendChild(li);
+    const row = $('prog-lines').querySelector(`li[data-line="${p.line}"]`);
+    if (row) row.classList.add('problem');
+  }
+}
+async function programs() {
+  try {
+    const r = await (await fetch('/api/programs')).json();
+    $('prog-dir').textContent = r.dir + '/';
+    $('prog-list').innerHTML = r.programs.length
+      ? r.programs.map((n) => `<option value="${n}">${n}</option>`).join('')
+      : '<option value="">(none here: paste one)</option>';
+  } catch { /* the stream's error says it */ }
+}
+async function loadProgram() {
+  const name = $('prog-list').value;
+  if (!name) return;
+  const r = await fetch('/api/program?name=' + encodeURIComponent(name));
+  const j = await r.json();
+  if (!r.ok) { say({ ok: false, message: j.message }); return; }
+  $('prog-text').value = j.text;
+  $('prog-name').value = j.name;
+  listing(j.text);
+  showProblems([]);
+  $('prog-status').textContent = `${j.name}: loaded (${lines.length} lines)`;
+}
+async function sendProgram(checkOnly) {
+  const text = $('prog-text').value;
+  listing(text);
+  const name = $('prog-name').value.trim() || 'pasted.ngc';
+  const r = await post('/api/program', { name, text, check_only: checkOnly }, true);
+  showProblems(r.problems);
+  const st = $('prog-status');
+  st.className = 'message ' + (r.ok ? 'ok' : 'err');
+  st.textContent = r.ok
+    ? (checkOnly ? `${name}: the check passed — ${r.segments} segments, ${fmt(r.length_mm, 1)} mm, ${fmt(r.duration_s, 2)} s` : r.message)
+    : `${name}: ${r.problems && r.problems.length ? r.problems.length + ' problem(s); nothing moved' : r.message}`;
+  if (r.ok && !checkOnly) runId = r.id;
+}
+function programView(p) {
+  if (!p) return;
+  const mine = runId === null || p.id === runId;
+  if (!mine) return;
+  state.programState = p.state;
+  $('prog-progress').value = p.total_s > 0 ? p.elapsed_s / p.total_s : 0;
+  if (runId !== null) {
+    const st = $('prog-status');
+    st.className = 'message' + (p.state === 'stopped' ? ' err' : '');
+    st.textContent = `${p.name}: ${p.state} — line ${p.line}, segment ${p.segment}/${p.segments}, ${fmt(p.elapsed_s, 1)} of ${fmt(p.total_s, 1)} s, path deviation ${fmt(p.max_path_dev_mm, 3)} mm` +
+      (p.cause ? ` (${p.cause})` : '');
+    if (p.line !== state.programLine) { state.programLine = p.line; markLine(p.line); }
+  }
+}
+function setupProgram() {
+  $('prog-load').addEventListener('click', loadProgram);
+  $('prog-check').addEventListener('click', () => sendProgram(true));
+  $('prog-run').addEventListener('click', () => sendProgram(false));
+  $('prog-pause').addEventListener('click', () => post('/api/cmd/pause'));
+  $('prog-resume').addEventListener('click', () => post('/api/cmd/resume'));
+  $('prog-abort').addEventListener('click', () => post('/api/cmd/abort'));
+  $('prog-text').addEventListener('change', () => listing($('prog-text').value));
 }
 
 // The robots seen (a replay shows as "replay").
@@ -341,6 +616,7 @@ async function robots() {
   try {
     const r = await (await fetch('/api/robots')).json();
     if (!robot) robot = r.default;
+    if (r.enable_refresh_ms) state.enableRefreshMs = r.enable_refresh_ms;
     const sel = $('robot');
     const names = r.robots.includes(robot) ? r.robots : r.robots.concat([robot]);
     if (sel.options.length !== names.length || [...sel.options].some((o, i) => o.value !== names[i])) {
@@ -352,8 +628,11 @@ async function robots() {
 
 setupCamera();
 setupButtons();
+setupEnable();
 setupJog();
+setupProgram();
 drawArm();
 drawPlot();
+programs();
 robots().then(connect);
 setInterval(robots, 2000);
