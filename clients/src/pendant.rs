@@ -1,7 +1,11 @@
 //! The browser pendant (docs/pendant.md): a web page served by `zenarm up` on
-//! `http://127.0.0.1:8080` — a 3-D view of the arm from the live joint states with the TCP
-//! trail, joint and TCP readouts, a plot of the joint angles, the safety state in plain
-//! words, and buttons for power, home, reset, mode, stop, emergency stop and jogging.
+//! `http://127.0.0.1:8080` — the emergency stop and the safety state in plain words always
+//! on screen, a 3-D view of the arm (links as cylinders sized from the model, the tool
+//! frame, the TCP trail, the workspace cuboid), joint readouts with their range bars and the
+//! configuration in words, a plot of the joint angles, buttons for power, home (asking on a
+//! homed arm), reset, mode and stop, joint and Cartesian jogging (base or tool frame, speed
+//! override) under an enabling device held on purpose, and a program view (load, check,
+//! run, pause, resume, abort, the current line).
 //!
 //! The page and its script are embedded in the binary (no build step, no CDN). The server
 //! is a zenoh client of the controller like any other: it subscribes to
@@ -605,19 +609,22 @@ fn body<T: serde::de::DeserializeOwned>(b: &[u8]) -> Result<T, Reply> {
     serde_json::from_slice(b).map_err(|e| Reply::bad(format!("malformed request: {e}")))
 }
 
-/// The largest request body the pendant reads: a pasted program of the wire's largest
-/// size and its JSON escaping (the other requests are a few dozen bytes).
-const BODY_LIMIT: usize = 2 * zenarm_wire::limits::MAX_PROGRAM_BYTES + 4096;
+/// The largest request body the pendant reads (its requests are a few dozen bytes).
+const BODY_LIMIT: usize = 64 * 1024;
+
+/// The largest body of `POST /api/program`: a pasted program of the wire's largest size,
+/// twice for its JSON escaping.
+const PROGRAM_BODY_LIMIT: usize = 2 * zenarm_wire::limits::MAX_PROGRAM_BYTES + 4096;
 
 /// A pendant `POST`, taken apart and checked before any handler runs: JSON from the
 /// pendant's own origin ([`same_origin`]), the robot of `?robot=`, the body as `T`. What
 /// fails is the [`Reply`] the page shows.
-struct Post<T> {
+struct Post<T, const LIMIT: usize = BODY_LIMIT> {
     robot: String,
     body: T,
 }
 
-impl<T: serde::de::DeserializeOwned> FromRequest<App> for Post<T> {
+impl<T: serde::de::DeserializeOwned, const LIMIT: usize> FromRequest<App> for Post<T, LIMIT> {
     type Rejection = Reply;
 
     async fn from_request(req: Request, app: &App) -> Result<Self, Reply> {
@@ -625,9 +632,9 @@ impl<T: serde::de::DeserializeOwned> FromRequest<App> for Post<T> {
         same_origin(&parts.headers, &app.0.hosts)?;
         let Query(w) = Query::<Which>::try_from_uri(&parts.uri).map_err(|e| Reply::bad(format!("query: {e}")))?;
         let robot = app.robot(&w)?;
-        let bytes = axum::body::to_bytes(b, BODY_LIMIT)
+        let bytes = axum::body::to_bytes(b, LIMIT)
             .await
-            .map_err(|e| Reply::bad(format!("the request body (at most {BODY_LIMIT} bytes): {e}")))?;
+            .map_err(|e| Reply::bad(format!("the request body (at most {LIMIT} bytes): {e}")))?;
         Ok(Post { robot, body: body(&bytes)? })
     }
 }

@@ -161,6 +161,19 @@ fn the_pendant_api_refuses_bad_requests_and_changes_nothing() {
         ("/api/cmd/power?robot=ghost", r#"{"on": true}"#, 504, "no controller answered"),
         ("/api/release?robot=rx60&as=admin", "{}", 400, "unknown field `as`"),
         ("/api/release", r#"{"force": true}"#, 400, "unknown field `force`"),
+        // Joint jogs, frames, the enabling device, programs.
+        ("/api/jog", r#"{"joints_deg_s": [1e9, 0, 0, 0, 0, 0]}"#, 400, "at most 250 mm/s and 45 °/s"),
+        ("/api/jog", r#"{"joints_deg_s": [1, 0, 0, 0, 0]}"#, 400, "malformed request"),
+        ("/api/jog", r#"{"joints_deg_s": [5, 0, 0, 0, 0, 0], "linear_mm_s": [5, 0, 0]}"#, 400, "not both"),
+        ("/api/jog", r#"{"linear_mm_s": [5, 0, 0], "frame": "world"}"#, 400, "`base` or `tool`"),
+        // T1 without the page's enabling device held: refused, nothing moves.
+        ("/api/jog", r#"{"joints_deg_s": [5, 0, 0, 0, 0, 0]}"#, 409, "hold the enabling device"),
+        ("/api/jog", r#"{"linear_mm_s": [5, 0, 0], "frame": "tool"}"#, 409, "hold the enabling device"),
+        ("/api/enable", r#"{"held": 1}"#, 400, "malformed request"),
+        ("/api/enable", r#"{"held": true, "for_ms": 1e9}"#, 400, "unknown field `for_ms`"),
+        ("/api/program", r#"{"name": "a.ngc"}"#, 400, "missing field `text`"),
+        ("/api/program", r#"{"name": "", "text": "G90"}"#, 400, "1 to 64 bytes"),
+        ("/api/cmd/pause", "{}", 409, "no path is running"),
     ];
     for (path, body, status, words) in cases {
         let (st, r) = up.post(path, body);
@@ -168,6 +181,27 @@ fn the_pendant_api_refuses_bad_requests_and_changes_nothing() {
         assert_eq!(r["ok"], false);
         assert!(r["message"].as_str().expect("message").contains(words), "{path} {body}: {r}");
     }
+    // Programs: only plain `.ngc` names of the directory are read.
+    for (name, status) in [("..%2FCargo.toml", 400), ("..%2Fprograms%2Ffour-problems.ngc", 400), ("missing.ngc", 404)] {
+        assert_eq!(up.get(&format!("/api/program?name={name}")).0, status, "{name}");
+    }
+    let (st, list) = up.get("/api/programs");
+    assert_eq!(st, 200);
+    assert!(list.contains("four-problems.ngc") && list.contains("thesis-examples.ngc"), "{list}");
+    let (st, p) = up.get("/api/program?name=four-problems.ngc");
+    assert!(st == 200 && p.contains("WS_MAIN_DEF"), "{p}");
+    // A check through the page: every problem with its line, nothing moves.
+    let text = serde_json::to_string(
+        &std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../programs/four-problems.ngc"))
+            .expect("program"),
+    )
+    .expect("json");
+    let (st, r) =
+        up.post("/api/program", &format!(r#"{{"name": "four-problems.ngc", "text": {text}, "check_only": true}}"#));
+    assert_eq!(st, 409, "{r}");
+    let lines: Vec<u64> =
+        r["problems"].as_array().expect("problems").iter().filter_map(|p| p["line"].as_u64()).collect();
+    assert_eq!(lines, [5, 6, 8, 11], "{r}");
     // DNS rebinding (issue): a page whose own name resolves to 127.0.0.1, so that its Host and
     // its Origin agree, reaches nothing — neither AUTO nor releasing the e-stop, nor a view.
     let evil = format!("evil.example:{}", up.http.port());
@@ -225,6 +259,34 @@ fn the_pendant_api_refuses_bad_requests_and_changes_nothing() {
     assert_eq!(st, 200, "{r}");
     let o = up.z(&["mode", "t1"]);
     assert!(o.status.success(), "{}", stderr(&o));
+
+    // The enabling device held by a page that then goes silent (closed, frozen, cut off)
+    // is let go by the server within ENABLE_HOLD (600 ms), as a hand would.
+    let enabling = || up.view("rx60")["inputs"]["enabling"].as_str().unwrap_or_default().to_string();
+    let (st, r) = up.post("/api/enable", r#"{"held": true}"#);
+    assert_eq!(st, 200, "{r}");
+    std::thread::sleep(Duration::from_millis(200));
+    assert_eq!(enabling(), "enabled");
+    let held_at = Instant::now();
+    let end = held_at + Duration::from_secs(3);
+    while enabling() != "released" {
+        assert!(Instant::now() < end, "the silent page's enabling device is never released");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let after = held_at.elapsed();
+    assert!(
+        after >= Duration::from_millis(300),
+        "released after {after:?}: the hold lasts 600 ms after the last repeat"
+    );
+    // Repeated, it stays held.
+    for _ in 0..8 {
+        assert_eq!(up.post("/api/enable", r#"{"held": true}"#).0, 200);
+        std::thread::sleep(Duration::from_millis(150));
+    }
+    assert_eq!(enabling(), "enabled", "repeated every 150 ms, the device stays held");
+    assert_eq!(up.post("/api/enable", r#"{"held": false}"#).0, 200);
+    std::thread::sleep(Duration::from_millis(200));
+    assert_eq!(enabling(), "released");
 }
 
 /// `zenarm replay` into a running `zenarm up`: the pendant shows the recording as robot
@@ -278,9 +340,11 @@ fn a_replay_shows_in_the_pendant() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// The page in a real headless Chromium: it loads and draws the arm, Power on and Home
-/// change the state, a held jog button jogs, the e-stop stops a moving robot, a screenshot
-/// is not blank.
+/// The page in a real headless Chromium (`pendant_browser.py` says each check): the e-stop
+/// and banner on screen at 390, 820 and 1280 px, power and home (asking on a homed arm),
+/// joint and Cartesian jogs with the enabling device held (touch, Shift) and its release
+/// stopping a jog, a program loaded, checked, run, paused and resumed, the e-stop stopping
+/// a moving robot, screenshots not blank.
 #[test]
 fn the_pendant_works_in_a_real_browser() {
     for tool in ["/usr/bin/chromium", "/usr/bin/chromedriver"] {
@@ -302,6 +366,13 @@ fn the_pendant_works_in_a_real_browser() {
     let png = std::fs::read(&shot).expect("the screenshot");
     assert!(png.starts_with(b"\x89PNG") && png.len() > 20_000, "{} bytes", png.len());
     let _ = std::fs::remove_file(&shot);
+    // The screenshots at each width and the documentation's, saved beside it.
+    let stem = shot.with_extension("");
+    for suffix in ["390", "390-scrolled", "820", "820-scrolled", "1280", "1280-scrolled", "desktop", "phone"] {
+        let p = std::path::PathBuf::from(format!("{}-{suffix}.png", stem.display()));
+        assert!(p.exists(), "{} was saved", p.display());
+        let _ = std::fs::remove_file(p);
+    }
 }
 
 /// `zenarm pendant` serves the pendant of a controller running elsewhere; an address in

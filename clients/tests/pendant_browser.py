@@ -65,6 +65,14 @@ def view(driver):
     return json.loads(out.stdout)["state"]
 
 
+def click(driver, id_):
+    """Clicks a button by id, scrolled to the middle of the window first (not under the
+    sticky top bar)."""
+    el = driver.find_element(By.ID, id_)
+    driver.execute_script("arguments[0].scrollIntoView({block: 'center'})", el)
+    el.click()
+
+
 def view_msg():
     """The whole state message (state, stops, safety), from the command line."""
     out = subprocess.run([ZENARM, "status", "--json", "--connect", ENDPOINT], capture_output=True, text=True, timeout=20)
@@ -210,9 +218,9 @@ def run(driver):
     # Power and home from the page.
     if text(driver, "group") != "disabled":
         fail(f"a fresh controller should be disabled, the page says {text(driver, 'group')!r}")
-    driver.find_element(By.ID, "power-on").click()
+    click(driver, "power-on")
     wait_for("standby after Power on", lambda: text(driver, "group") == "standby" and text(driver, "power") == "on")
-    driver.find_element(By.ID, "home").click()
+    click(driver, "home")
     wait_for("homed", lambda: text(driver, "homed") == "yes" and text(driver, "group") == "standby", 30)
     if not view(driver)["homed"]:
         fail("the controller is not homed after Home")
@@ -227,9 +235,9 @@ def run(driver):
 
     # Home again on a homed arm: the page asks first; Cancel moves nothing.
     q_before = view(driver)["joints"]
-    driver.find_element(By.ID, "home").click()
+    click(driver, "home")
     wait_for("the confirmation", lambda: driver.execute_script("return document.getElementById('confirm').open"), 3)
-    driver.find_element(By.ID, "confirm-no").click()
+    click(driver, "confirm-no")
     time.sleep(0.8)
     if text(driver, "message") != "home: not moved" or view(driver)["joints"] != q_before:
         fail(f"Cancel should move nothing: {text(driver, 'message')!r}")
@@ -276,14 +284,14 @@ def run(driver):
     # in AUTO, where the enabling device does not count.
     ActionChains(driver).key_down(Keys.SHIFT).perform()
     wait_for("Shift held as the enabling device", lambda: view(driver)["inputs"]["enabling"] == "enabled", 3)
-    driver.find_element(By.ID, "reset").click()
+    click(driver, "reset")
     wait_for("the reset", lambda: view(driver)["latched"] is None, 5)
-    driver.find_element(By.ID, "mode-auto").click()
+    click(driver, "mode-auto")
     wait_for("AUTO", lambda: text(driver, "mode") == "AUTO", 5)
     ActionChains(driver).key_up(Keys.SHIFT).perform()
     wait_for("Shift let go", lambda: view(driver)["inputs"]["enabling"] == "released", 3)
     if text(driver, "group") == "disabled":
-        driver.find_element(By.ID, "power-on").click()
+        click(driver, "power-on")
         wait_for("standby", lambda: text(driver, "group") == "standby", 5)
     print(f"Shift held: reset and AUTO; let go: {text(driver, 'safety')!r}")
 
@@ -308,9 +316,9 @@ def run(driver):
     if "four-problems.ngc" not in options:
         fail(f"programs/ is listed: {options}")
     driver.execute_script("document.getElementById('prog-list').value = 'four-problems.ngc'")
-    driver.find_element(By.ID, "prog-load").click()
+    click(driver, "prog-load")
     wait_for("the program loaded", lambda: "loaded" in text(driver, "prog-status"), 5)
-    driver.find_element(By.ID, "prog-check").click()
+    click(driver, "prog-check")
     problems = wait_for("the check's problems", lambda: driver.execute_script("return window.zenarmPendant.problems.length ? window.zenarmPendant.problems : null"), 20)
     lines = [p["line"] for p in problems]
     kinds = [p["kind"] for p in problems]
@@ -330,10 +338,10 @@ def run(driver):
     name = driver.find_element(By.ID, "prog-name")
     name.clear()
     name.send_keys("square.ngc")
-    driver.find_element(By.ID, "prog-run").click()
+    click(driver, "prog-run")
     wait_for("the run", lambda: driver.execute_script("return window.zenarmPendant.programState") == "running", 20)
     line_a = wait_for("the current line past the joint move", lambda: (lambda l: l if l >= 4 else None)(driver.execute_script("return window.zenarmPendant.programLine")), 20)
-    driver.find_element(By.ID, "prog-pause").click()
+    click(driver, "prog-pause")
     wait_for("paused", lambda: driver.execute_script("return window.zenarmPendant.programState") == "paused", 5,
              lambda: f"message {text(driver, 'message')!r}, status {text(driver, 'prog-status')!r}")
     held = driver.execute_script("return window.zenarmPendant.programLine")
@@ -341,14 +349,28 @@ def run(driver):
     time.sleep(1.0)
     if driver.execute_script("return window.zenarmPendant.programLine") != held or highlighted != held:
         fail(f"paused: the line stays (and is highlighted): {held}, highlighted {highlighted}")
-    driver.find_element(By.ID, "prog-resume").click()
+    click(driver, "prog-resume")
     wait_for("running again", lambda: driver.execute_script("return window.zenarmPendant.programState") == "running", 5)
     later = wait_for("the line to advance after resuming", lambda: (lambda l: l if l > held else None)(driver.execute_script("return window.zenarmPendant.programLine")), 15)
     wait_for("done", lambda: driver.execute_script("return window.zenarmPendant.programState") == "done", 30)
     print(f"program: ran, line {line_a} → paused on line {held} (highlighted) → resumed → line {later} → {text(driver, 'prog-status')!r}")
 
+    # The documentation's screenshots (docs/pendant.md): a desktop and a phone, with the
+    # program listing and its last run. Saved beside SCREENSHOT; copied into the directory
+    # ZENARM_PENDANT_SHOTS names, when it is set (how docs/ is refreshed).
+    for label, (w, h) in (("desktop", (1280, 1000)), ("phone", (390, 844))):
+        driver.set_window_size(w, h)
+        driver.execute_script("window.scrollTo(0, 0)")
+        time.sleep(0.6)
+        path = shot_path(label)
+        driver.save_screenshot(path)
+        dest = os.environ.get("ZENARM_PENDANT_SHOTS")
+        if dest:
+            Image.open(path).save(os.path.join(dest, f"pendant-{label}.png"), optimize=True)
+    driver.set_window_size(1280, 1000)
+
     # Hand control over, let the command line move the robot, stop it from the page.
-    driver.find_element(By.ID, "release").click()
+    click(driver, "release")
     wait_for("control released", lambda: text(driver, "holder") == "nobody", 5)
     move = subprocess.Popen(
         [ZENARM, "move-j", "60", "-20", "100", "0", "30", "0", "--speed", "0.1", "--connect", ENDPOINT],
@@ -364,7 +386,7 @@ def run(driver):
         if speed < 1e-3:
             fail(f"the robot should be moving (joint speeds {moving['velocities']})")
         t_click = time.monotonic()
-        driver.find_element(By.ID, "estop").click()
+        click(driver, "estop")
         wait_for("the page to show the stop", lambda: "stop" in driver.find_element(By.ID, "safety").get_attribute("class"), 5)
         t_shown = time.monotonic()
         wait_for("the stop", lambda: text(driver, "group") not in ("moving", "stopping"), 5)
@@ -408,9 +430,9 @@ def run(driver):
         fail("the screenshot looks blank")
 
     # Release the e-stop and reset from the page.
-    driver.find_element(By.ID, "estop-release").click()
+    click(driver, "estop-release")
     wait_for("the e-stop released", lambda: "press Reset" in text(driver, "safety"), 5)
-    driver.find_element(By.ID, "reset").click()
+    click(driver, "reset")
     # The e-stop (stop category 1) switched the drives off: after the reset they are off.
     wait_for("the reset", lambda: text(driver, "safety") == "Safe: drives off. Press Power on.", 5)
     if view(driver)["latched"] is not None:

@@ -22,7 +22,7 @@ use zenarm_wire::keys;
 use zenarm_wire::limits::{MAX_NAME_BYTES, MAX_PROGRAM_BYTES};
 use zenarm_wire::msg::*;
 
-use super::{App, Post, Reply};
+use super::{App, PROGRAM_BODY_LIMIT, Post, Reply};
 
 /// The programs directory unless `--pendant-programs` says otherwise.
 pub const DEFAULT_PROGRAMS_DIR: &str = "programs";
@@ -128,7 +128,10 @@ struct ProgramAnswer {
 }
 
 /// `POST /api/program`.
-pub(super) async fn program(State(app): State<App>, Post { robot, body: p }: Post<ProgramBody>) -> Response {
+pub(super) async fn program(
+    State(app): State<App>,
+    Post { robot, body: p }: Post<ProgramBody, PROGRAM_BODY_LIMIT>,
+) -> Response {
     match run_or_check(&app, &robot, p).await {
         Ok((status, a)) => (status, axum::Json(a)).into_response(),
         Err(r) => r.into_response(),
