@@ -207,7 +207,7 @@ pub fn view_of(model: &RobotModel, robot: &str, msg: &StateMsg, age: Duration) -
         flange_mm,
         link_radius_mm: link_radius_mm(model),
         limits_deg: model.joints().iter().map(|j| [j.limits.min.to_degrees(), j.limits.max.to_degrees()]).collect(),
-        configuration: model.configuration(&q).ok().map(|c| configuration_words(&c)),
+        configuration: model.configuration(&q).ok().map(|c| c.words()),
         workspace_mm: None,
         program: None,
         tcp_axes,
@@ -234,24 +234,6 @@ fn link_radius_mm(model: &RobotModel) -> f64 {
         })
         .unwrap_or(0.6);
     (reach * 1e3 / 20.0).clamp(20.0, 80.0)
-}
-
-/// The configuration in an operator's words.
-fn configuration_words(c: &zenarm_kinematics::ik::Configuration) -> String {
-    use zenarm_kinematics::ik::{Elbow, Shoulder, Wrist};
-    let s = match c.shoulder {
-        Shoulder::Front => "front",
-        Shoulder::Back => "back",
-    };
-    let e = match c.elbow {
-        Elbow::Up => "up",
-        Elbow::Down => "down",
-    };
-    let w = match c.wrist {
-        Wrist::NoFlip => "not flipped",
-        Wrist::Flip => "flipped",
-    };
-    format!("shoulder {s}, elbow {e}, wrist {w}")
 }
 
 /// The pendant's control of one robot.

@@ -190,7 +190,7 @@ impl Writer {
         let newest = m.stops.iter().map(|e| e.time_ns).max().unwrap_or(0);
         let Some(seen) = self.stops_seen else {
             self.stops_seen = Some(newest);
-            return Ok(());
+            return self.stops_before(&m);
         };
         for e in m.stops.iter().filter(|e| e.time_ns > seen) {
             let ev = StopEvent { time_ns: e.time_ns, cause: e.cause.cause.clone(), detail: e.cause.clone() };
@@ -198,6 +198,20 @@ impl Writer {
         }
         self.stops_seen = Some(seen.max(newest));
         Ok(())
+    }
+
+    /// The controller's stop history before the recording began, once, as one metadata
+    /// record (`zenarm.stops_before_recording`: `count`, and each stop, oldest first, as
+    /// `stop-<k>` → `<time_ns> ns: <cause>: <words>`) — not as messages of the `stops` channel, which
+    /// carries only the stops that happen while it records.
+    fn stops_before(&mut self, m: &zenarm_wire::msg::StateMsg) -> Result<()> {
+        let mut metadata = BTreeMap::new();
+        metadata.insert("count".to_string(), m.stops.len().to_string());
+        for (k, e) in m.stops.iter().enumerate() {
+            metadata.insert(format!("stop-{k:02}"), format!("{} ns: {}: {}", e.time_ns, e.cause.cause, e.cause.words));
+        }
+        let record = mcap::records::Metadata { name: "zenarm.stops_before_recording".into(), metadata };
+        self.w.write_metadata(&record).map_err(|e| anyhow!("mcap: {e}"))
     }
 
     fn finish(mut self) -> Result<BTreeMap<String, u64>> {

@@ -1136,6 +1136,11 @@ fn a_recording_after_earlier_stops_holds_only_its_own_and_every_message_matches_
         0,
         "5 earlier stops, none in these 10 s: {v}"
     );
+    // The history is one metadata record instead.
+    let before = &v["metadata"]["zenarm.stops_before_recording"];
+    let n: usize = before["count"].as_str().and_then(|c| c.parse().ok()).expect("a count");
+    assert!(n >= 5, "{before}");
+    assert_eq!(before.as_object().map_or(0, |o| o.len()), n + 1, "each earlier stop once: {before}");
     let span = (v["last_ns"].as_f64().unwrap_or(0.0) - v["first_ns"].as_f64().unwrap_or(0.0)) * 1e-9;
     assert!(span > 9.0, "a 10 s recording spans {span:.1} s");
     let verbs: Vec<&str> = v["verbs"].as_array().expect("verbs").iter().filter_map(|x| x.as_str()).collect();

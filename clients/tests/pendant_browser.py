@@ -11,7 +11,7 @@ asks first (Cancel moves nothing); with the enabling device held (one finger, to
 held joint-jog button (another finger) moves only that joint, and without it a T1 jog is
 refused; lifting the enabling finger stops a running jog with its cause; with Shift held
 as the enabling device, Reset clears that stop and AUTO is chosen; X+ jogs the TCP along
-+x in the base frame; a program is loaded from programs/, checked (its four
++x in the base frame, Z+ along the tool's own z in the tool frame; a program is loaded from programs/, checked (its four
 problems listed with their lines), and a pasted one run, paused and resumed from the page
 with the current line advancing; while a joint move started from the command line runs,
 "EMERGENCY STOP" stops the robot and the page says which input stopped it, in the stop's
@@ -71,6 +71,19 @@ def click(driver, id_):
     el = driver.find_element(By.ID, id_)
     driver.execute_script("arguments[0].scrollIntoView({block: 'center'})", el)
     el.click()
+
+
+def hold_jog(driver, selector, secs):
+    """Holds a jog button for `secs` with the mouse; the TCP (m) before and after."""
+    before = view(driver)["tcp_m"]
+    button = driver.find_element(By.CSS_SELECTOR, selector)
+    ActionChains(driver).click_and_hold(button).perform()
+    wait_for(f"the jog {selector} to move the robot", lambda: text(driver, "group") == "moving", 5)
+    time.sleep(secs)
+    ActionChains(driver).release(button).perform()
+    wait_for(f"the jog {selector} to end", lambda: text(driver, "group") == "standby", 5)
+    time.sleep(0.3)
+    return before, view(driver)["tcp_m"]
 
 
 def view_msg():
@@ -145,7 +158,8 @@ def estop_on_screen(driver, width):
         img = Image.open(path).convert("RGB")
         left, top, right, bottom = (int(round(x)) for x in r["estop"])
         box = img.crop((left + 2, top + 2, right - 2, bottom - 2))
-        px = list(box.getdata())
+        raw = box.tobytes()
+        px = [tuple(raw[i:i + 3]) for i in range(0, len(raw), 3)]
         red = sum(1 for (a, b, c) in px if a > 150 and b < 60 and c < 60) / max(1, len(px))
         if red < 0.4:
             fail(f"at {width} px ({scroll}): only {red:.0%} of the e-stop's box is its red in the screenshot {path}")
@@ -297,19 +311,23 @@ def run(driver):
 
     # Cartesian jog in the base frame (AUTO): X+ for 1 s at 20 % of 250 mm/s.
     driver.find_element(By.CSS_SELECTOR, "input[name=jog-frame][value=base]").click()
-    before = view(driver)["tcp_m"]
-    button = driver.find_element(By.CSS_SELECTOR, "[data-jog='x+']")
-    ActionChains(driver).click_and_hold(button).perform()
-    wait_for("the jog to move the robot", lambda: text(driver, "group") == "moving", 5)
-    time.sleep(1.0)
-    ActionChains(driver).release(button).perform()
-    wait_for("the jog to end", lambda: text(driver, "group") == "standby", 5)
-    time.sleep(0.3)
-    after = view(driver)["tcp_m"]
+    before, after = hold_jog(driver, "[data-jog='x+']", 1.0)
     dx, dy, dz = ((a - b) * 1e3 for a, b in zip(after, before))
     print(f"jog x+ (base frame, 50 mm/s): dx {dx:.1f} mm, dy {dy:.2f} mm, dz {dz:.2f} mm")
     if not (20.0 < dx < 120.0) or abs(dy) > 1.0 or abs(dz) > 1.0:
         fail(f"jogging x+ for 1 s at 50 mm/s moved the flange by ({dx:.1f}, {dy:.2f}, {dz:.2f}) mm")
+
+    # Cartesian jog in the tool frame: Z+ moves the TCP along the tool's own z axis.
+    click(driver, "trail-clear")
+    driver.find_element(By.CSS_SELECTOR, "input[name=jog-frame][value=tool]").click()
+    z_tool = driver.execute_script("return window.zenarmPendant.tcpAxes[2]")
+    before, after = hold_jog(driver, "[data-jog='z+']", 0.6)
+    d = [(a - b) * 1e3 for a, b in zip(after, before)]
+    along = sum(x * z for x, z in zip(d, z_tool))
+    across = sum((x - along * z) ** 2 for x, z in zip(d, z_tool)) ** 0.5
+    print(f"jog z+ (tool frame): {along:.1f} mm along the tool's z {[round(z, 3) for z in z_tool]}, {across:.2f} mm across it")
+    if not (10.0 < along < 80.0) or across > 1.0:
+        fail(f"jogging the tool's z+ moved the TCP {along:.1f} mm along it and {across:.2f} mm across")
 
     # The program view: load the example with four problems, check it.
     options = driver.execute_script("return [...document.getElementById('prog-list').options].map(o => o.value)")

@@ -496,3 +496,30 @@ fn after_a_stop_the_reference_is_where_the_arm_stopped() {
         r.cycle();
     }
 }
+
+/// A stream that ends where it was sent ends in standby on its last set-point, with no stop
+/// logged (a finished path or a released jog is not a stop); only the stream's own source
+/// may finish it, and nothing else can be finished.
+#[test]
+fn a_finished_stream_ends_in_standby_on_its_last_setpoint_without_a_stop() {
+    let mut r = Rig::new(cfg());
+    r.ready(Mode::Auto);
+    assert!(r.c.finish_stream(SetpointSource::Client).is_err(), "nothing streams yet");
+    let mut q = r.snap().joints;
+    for _ in 0..100 {
+        q[1] += 0.0002;
+        r.c.stream_setpoint(&q, None, SetpointSource::Client, r.t).unwrap();
+        r.cycle();
+    }
+    assert_eq!(r.snap().group, GroupState::Moving);
+    assert!(r.c.finish_stream(SetpointSource::IkPipeline).is_err(), "another source's stream");
+    r.c.finish_stream(SetpointSource::Client).unwrap();
+    assert_eq!(r.snap().group, GroupState::Standby);
+    r.run_ms(500.0); // long past both watchdogs
+    let s = r.snap();
+    assert_eq!(s.group, GroupState::Standby);
+    assert!(r.c.stop_log().next().is_none(), "no stop logged: {:?}", r.c.stop_log().collect::<Vec<_>>());
+    assert!(s.latched.is_none());
+    // Held on the last set-point (the interpolation settled the last micro-metres).
+    assert!((s.joints[1] - q[1]).abs() < 1e-4, "{} vs {}", s.joints[1], q[1]);
+}

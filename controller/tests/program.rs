@@ -367,11 +367,11 @@ fn an_empty_program_has_nothing_to_run() {
         assert_eq!(p[0].kind, ProblemKind::Empty, "{text:?}");
         assert!(p[0].message.contains("nothing to run"), "{}", p[0]);
     }
-    // A program whose only line did not parse: the syntax error, and the emptiness marked
-    // as following from it.
+    // A program whose only line did not parse: the syntax error, and after it the emptiness
+    // marked as following from it (a knock-on problem comes after the others of its line).
     let p = problems("G01 X400 R5\n");
     let got: Vec<(ProblemKind, Option<usize>)> = p.iter().map(|x| (x.kind, x.knock_on_of)).collect();
-    assert_eq!(got, [(ProblemKind::Empty, Some(1)), (ProblemKind::Syntax, None)], "{p:#?}");
+    assert_eq!(got, [(ProblemKind::Syntax, None), (ProblemKind::Empty, Some(1))], "{p:#?}");
 }
 
 #[test]

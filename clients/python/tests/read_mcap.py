@@ -2,7 +2,7 @@
 each channel's message count and schema name, the time span, whether every message
 decodes as JSON, the verbs of the `events` channel, and — validated with the `jsonschema`
 package against the channel's own JSON schema — how many messages of each channel do not
-match it and which fields each schema names. Used by `clients/tests/cli.rs`; by hand:
+match it and which fields each schema names, and the file's metadata records. Used by `clients/tests/cli.rs`; by hand:
 python3 read_mcap.py FILE"""
 
 import json
@@ -51,9 +51,11 @@ def main(path):
                 invalid[topic] = invalid.get(topic, 0) + 1
                 first_error.setdefault(topic, errors[0].message)
         summary = reader.get_summary()
+        metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
     print(json.dumps({"channels": channels, "schemas": schemas, "first_ns": first, "last_ns": last,
                       "not_json": bad, "has_summary": summary is not None, "invalid": invalid,
-                      "first_error": first_error, "schema_fields": schema_fields, "verbs": verbs}))
+                      "first_error": first_error, "schema_fields": schema_fields, "verbs": verbs,
+                      "metadata": metadata}))
 
 
 if __name__ == "__main__":

@@ -51,6 +51,7 @@ function onView(v) {
     return;
   }
   view = v;
+  state.tcpAxes = v.tcp_axes;
   setLink(true, `live: ${v.robot}`);
   // How long the page took to show a stop after its own e-stop was pressed (ms).
   if (state.estopAt !== null && (v.safety.level === 'stopping' || v.safety.level === 'stopped')) {

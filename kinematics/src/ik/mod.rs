@@ -110,20 +110,45 @@ pub struct Configuration {
     pub wrist: Wrist,
 }
 
+impl Configuration {
+    /// The names of its three parts: shoulder (`front`, `back`), elbow (`up`, `down`),
+    /// wrist (`noflip`, `flip`).
+    pub fn names(&self) -> [&'static str; 3] {
+        [
+            match self.shoulder {
+                Shoulder::Front => "front",
+                Shoulder::Back => "back",
+            },
+            match self.elbow {
+                Elbow::Up => "up",
+                Elbow::Down => "down",
+            },
+            match self.wrist {
+                Wrist::NoFlip => "noflip",
+                Wrist::Flip => "flip",
+            },
+        ]
+    }
+
+    /// In an operator's words: `shoulder front, elbow up, wrist not flipped`.
+    ///
+    /// # Example
+    /// ```
+    /// use zenarm_kinematics::ik::{Configuration, Elbow, Shoulder, Wrist};
+    /// let c = Configuration { shoulder: Shoulder::Back, elbow: Elbow::Down, wrist: Wrist::Flip };
+    /// assert_eq!(c.words(), "shoulder back, elbow down, wrist flipped");
+    /// assert_eq!(c.to_string(), "back/down/flip");
+    /// ```
+    pub fn words(&self) -> String {
+        let [s, e, _] = self.names();
+        let w = if self.wrist == Wrist::Flip { "flipped" } else { "not flipped" };
+        format!("shoulder {s}, elbow {e}, wrist {w}")
+    }
+}
+
 impl std::fmt::Display for Configuration {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let s = match self.shoulder {
-            Shoulder::Front => "front",
-            Shoulder::Back => "back",
-        };
-        let e = match self.elbow {
-            Elbow::Up => "up",
-            Elbow::Down => "down",
-        };
-        let w = match self.wrist {
-            Wrist::NoFlip => "noflip",
-            Wrist::Flip => "flip",
-        };
+        let [s, e, w] = self.names();
         write!(f, "{s}/{e}/{w}")
     }
 }

@@ -367,7 +367,7 @@ pub fn check(text: &str, ctx: &Context, ik: &mut dyn PathIk) -> Result<Plan, Vec
         (Ok(_), false) => Err(syntax),
         (Err(mut problems), _) => {
             problems.extend(syntax);
-            problems.sort_by_key(|p| (p.line, p.col));
+            problems.sort_by_key(|p| (p.line, p.knock_on_of.is_some(), p.col));
             Err(problems)
         }
     }
@@ -484,7 +484,7 @@ fn plan_after(program: &Program, skipped: &[usize], ctx: &Context, ik: &mut dyn 
         });
     }
     if !problems.is_empty() {
-        problems.sort_by_key(|p| (p.line, p.col));
+        problems.sort_by_key(|p| (p.line, p.knock_on_of.is_some(), p.col));
         return Err(problems);
     }
     Ok(Plan { dt: lim.dt, samples, segments, notes, end_joints: st.q })
