@@ -73,6 +73,17 @@ impl NetConfig {
         Ok(c)
     }
 
+    /// The same configuration in zenoh's **router** mode: the hub of a deployment that
+    /// carries every client's traffic (`zenarm router`, docs/deploy.md). A configuration
+    /// file is taken as it is (its `mode` included), with the message limit as above.
+    pub fn to_zenoh_router(&self) -> Result<zenoh::Config, NetError> {
+        let mut c = self.to_zenoh()?;
+        if self.config_file.is_none() {
+            c.insert_json5("mode", "\"router\"").map_err(|e| NetError(format!("mode: {e}")))?;
+        }
+        Ok(c)
+    }
+
     /// Opens a zenoh session with this configuration.
     pub async fn open(&self) -> Result<zenoh::Session, NetError> {
         let c = self.to_zenoh()?;

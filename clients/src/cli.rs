@@ -206,6 +206,9 @@ pub(crate) enum Command {
         /// Print the state message as JSON (once).
         #[arg(long)]
         json: bool,
+        /// Every robot on the network (each controller's state heard within 0.6 s), once.
+        #[arg(long, conflicts_with = "once")]
+        all: bool,
     },
     /// Power the drives on or off.
     Power {
@@ -383,6 +386,10 @@ pub(crate) enum Command {
         /// Robot name in the key expressions (default: the --robot preset's name).
         #[arg(long)]
         name: Option<String>,
+        /// This replica's instance name among the nodes of its solver (default
+        /// `p<pid>-<random>`): its own key and liveliness token (docs/network.md, replicas).
+        #[arg(long)]
+        instance: Option<String>,
         /// zenoh endpoints to listen on (default tcp/127.0.0.1:7447; loopback only).
         #[arg(long)]
         listen: Vec<String>,
@@ -391,6 +398,39 @@ pub(crate) enum Command {
         connect: Vec<String>,
         /// A zenoh configuration file instead of --listen/--connect.
         #[arg(long)]
+        zenoh_config: Option<PathBuf>,
+    },
+    /// Run a cell of several robots in simulation on loopback: a zenoh router, and for each
+    /// robot a controller and a kinematics node, each its own process and a client of the
+    /// router (docs/deploy.md). `--demo` draws every robot's circle at once and prints the
+    /// cell's figures (until Ctrl-C without it).
+    Cell {
+        /// The router's endpoint (loopback by default).
+        #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+        listen: String,
+        /// A robot of the cell as name=preset (repeat; default rx60-a=rx60, rx60-b=rx60,
+        /// puma-c=puma560).
+        #[arg(long = "robot", value_parser = crate::cell::member)]
+        robots: Vec<crate::cell::Member>,
+        /// Every robot's circle at the same time, the figures, and the end.
+        #[arg(long)]
+        demo: bool,
+        /// The figures as JSON.
+        #[arg(long, requires = "demo")]
+        json: bool,
+        /// The controllers' loops at normal priority (see `zenarm controller --no-realtime`).
+        #[arg(long)]
+        no_realtime: bool,
+    },
+    /// Run a zenoh router (zenoh's own router mode, in this process): every node and
+    /// client of a deployment connects to it as a zenoh client and it carries their
+    /// traffic (docs/deploy.md). Multicast scouting off; loopback unless told (until Ctrl-C).
+    Router {
+        /// zenoh endpoints to listen on (default tcp/127.0.0.1:7447).
+        #[arg(long)]
+        listen: Vec<String>,
+        /// A zenoh configuration file instead of --listen (e.g. config/router/router.json5).
+        #[arg(long, conflicts_with = "listen")]
         zenoh_config: Option<PathBuf>,
     },
     /// Run the controller on the simulated RX60 in real time through the thesis's circle test.

@@ -5,6 +5,7 @@
 //! |---|---|
 //! | [`cli`] | every command, its flags and their enumerations (clap) |
 //! | [`kin_cmd`] | `fk`, `workspace`, `ik`, `model`, `robots`: the kinematics library, no network |
+//! | [`cell`] | `cell`: several robots through one router, with their figures |
 //! | [`serve`] | `up`, `controller`, `kinematics`, `safety-io`, `bridge udp`, `pendant`, the demos' entry points |
 //! | [`robot`] | `status`, `power`, `home`, `mode`, `reset`, `estop`, `move-j`, `move-l`, `stop` |
 //! | [`jog`] | `jog`: twists from an axis or the keyboard |
@@ -33,6 +34,7 @@ macro_rules! print {
     };
 }
 
+mod cell;
 mod cli;
 mod demo;
 mod jog;
@@ -122,6 +124,15 @@ fn run_cli() -> Result<()> {
         Command::Model { robot } => kin_cmd::model(&robot),
         Command::Robots => kin_cmd::robots(),
         Command::Sim { json } => sim::run(json),
+        Command::Router { listen, zenoh_config } => serve::router(listen, zenoh_config),
+        Command::Cell { listen, robots, demo, json, no_realtime } => {
+            let robots = if robots.is_empty() {
+                cell::DEFAULT_ROBOTS.iter().map(|r| cell::member(r)).collect::<Result<Vec<_>>>()?
+            } else {
+                robots
+            };
+            cell::run(&listen, &robots, demo, json, no_realtime)
+        }
         Command::Up { node, demo, udp, no_bridge, pendant_addr, no_pendant, pendant_hosts, pendant_programs } => {
             // The legacy protocol has no authentication: not beside a secure zenoh
             // configuration unless asked for by address.
@@ -153,7 +164,10 @@ fn run_cli() -> Result<()> {
         }
         Command::SafetyIo { at } => serve::safety_io(at),
         Command::Netem { protocol, link } => netem_cmd::netem(protocol, &link),
-        Command::Status { at, once, json } => robot_command(at, robot::Robot::Status { once, json }),
+        Command::Status { at, json, all: true, .. } => {
+            with_session(at, move |s| async move { robot::status_all(&s, json).await })
+        }
+        Command::Status { at, once, json, all: false } => robot_command(at, robot::Robot::Status { once, json }),
         Command::Power { state, at } => robot_command(at, robot::Robot::Power(state == OnOff::On)),
         Command::Home { at } => robot_command(at, robot::Robot::Home),
         Command::Mode { mode, at } => robot_command(at, robot::Robot::Mode(mode.msg())),
@@ -192,8 +206,8 @@ fn run_cli() -> Result<()> {
         Command::Demo { which: DemoCommand::Circle { at, json } } => serve::demo_circle(at, json),
         Command::Demo { which: DemoCommand::LegacyCircle { udp, at, json } } => serve::legacy_circle(udp, at, json),
         Command::Bridge { which: BridgeCommand::Udp { udp, at } } => serve::bridge_udp(&udp, at),
-        Command::Kinematics { robot, solver, name, listen, connect, zenoh_config } => {
-            serve::kinematics_node(&robot, solver, name, listen, connect, zenoh_config)
+        Command::Kinematics { robot, solver, name, instance, listen, connect, zenoh_config } => {
+            serve::kinematics_node(&robot, solver, name, instance, listen, connect, zenoh_config)
         }
     }
 }

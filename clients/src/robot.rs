@@ -84,6 +84,42 @@ fn describe(m: &StateMsg) -> String {
     )
 }
 
+/// How long `status --all` listens for the robots' state (it is published at 50 Hz).
+const ALL_LISTEN: Duration = Duration::from_millis(600);
+
+/// `zenarm status --all`: one line per robot whose controller publishes its state on the
+/// network reached by `s` (every `zenarm/*/state` heard within [`ALL_LISTEN`]), with its
+/// holder and its kinematics replicas; as a JSON object by robot with `json`.
+pub async fn status_all(s: &zenoh::Session, json: bool) -> Result<()> {
+    let seen = std::sync::Arc::new(std::sync::Mutex::new(std::collections::BTreeMap::<String, StateMsg>::new()));
+    let w = seen.clone();
+    let _sub = s
+        .declare_subscriber(keys::state("*"))
+        .callback(move |m| {
+            let robot = m.key_expr().as_str().split('/').nth(1).unwrap_or_default().to_string();
+            if let (Ok(x), Ok(mut w)) = (zenarm_wire::codec::decode::<StateMsg>(&m.payload().to_bytes()), w.lock()) {
+                w.insert(robot, x);
+            }
+        })
+        .await
+        .map_err(|e| anyhow!("zenoh: {e}"))?;
+    tokio::time::sleep(ALL_LISTEN).await;
+    let seen = seen.lock().map_err(|_| anyhow!("state lock"))?.clone();
+    if json {
+        println!("{}", serde_json::to_string(&seen)?);
+        return Ok(());
+    }
+    if seen.is_empty() {
+        bail!("no controller's state heard within {} ms (is a controller running there?)", ALL_LISTEN.as_millis());
+    }
+    for (robot, m) in &seen {
+        let holder = m.holder.clone().unwrap_or_else(|| "nobody".into());
+        let replicas = m.pipeline.map_or(0, |p| p.replicas);
+        println!("zenarm/{robot}: controlled by {holder}, {replicas} kinematics replica(s)\n  {}", describe(m));
+    }
+    Ok(())
+}
+
 /// The group state's name, as on the wire.
 pub(crate) fn group_name(g: GroupStateMsg) -> &'static str {
     match g {

@@ -307,11 +307,16 @@ pub(crate) fn kinematics_node(
     robot: &RobotArgs,
     solver: SolverArg,
     name: Option<String>,
+    instance: Option<String>,
     listen: Vec<String>,
     connect: Vec<String>,
     zenoh_config: Option<PathBuf>,
 ) -> Result<()> {
     use zenarm_nodes::kinematics_node::{self, SolverKind};
+    let instance = instance.unwrap_or_else(kinematics_node::default_instance);
+    if !zenarm_wire::keys::valid_name(&instance) {
+        bail!("instance name `{instance}` is not a key-expression chunk: use letters, digits, - and _");
+    }
     use zenarm_nodes::net::{DEFAULT_LISTEN, NetConfig};
     let model = robot.load()?;
     let key_name = name.unwrap_or_else(|| robot.robot.to_ascii_lowercase());
@@ -334,11 +339,31 @@ pub(crate) fn kinematics_node(
                 "kinematics node `{name}`{family} for {key_name}: listening on {listen:?}, connecting to {connect:?}"
             ),
         }
+        println!("  replica `{instance}` (zenarm/{key_name}/alive/kin-{name}/{instance})");
         println!("  ask zenarm/{key_name}/kin/{name}/ik (or kin/*/ik for every solver); Ctrl-C stops");
-        kinematics_node::run(session, &key_name, solver, async {
+        kinematics_node::run_as(session, &key_name, solver, &instance, async {
             let _ = tokio::signal::ctrl_c().await;
         })
         .await?;
+        Ok(())
+    })
+}
+
+/// `zenarm router`: a zenoh router, until Ctrl-C.
+pub(crate) fn router(listen: Vec<String>, zenoh_config: Option<PathBuf>) -> Result<()> {
+    use zenarm_nodes::net::{DEFAULT_LISTEN, NetConfig};
+    let listen = if listen.is_empty() && zenoh_config.is_none() { vec![DEFAULT_LISTEN.to_string()] } else { listen };
+    let net = NetConfig { listen: listen.clone(), connect: vec![], config_file: zenoh_config.clone() };
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    rt.block_on(async move {
+        let session = zenoh::open(net.to_zenoh_router()?).await.map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+        match &zenoh_config {
+            Some(p) => println!("zenoh router {}, config {}", session.zid(), p.display()),
+            None => println!("zenoh router {} listening on {listen:?} (multicast scouting off)", session.zid()),
+        }
+        println!("  connect nodes and clients to it as zenoh clients (config/router/client.json5); Ctrl-C stops");
+        let _ = tokio::signal::ctrl_c().await;
+        session.close().await.map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
         Ok(())
     })
 }

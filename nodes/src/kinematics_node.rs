@@ -257,21 +257,49 @@ impl Work {
     }
 }
 
-/// Runs a kinematics node on `session` until `shutdown` resolves.
+/// An instance name of this process: `p<pid>-<4 random hex digits>` (unique among the
+/// replicas of a solver unless one is given).
+pub fn default_instance() -> String {
+    let mut b = [0u8; 2];
+    let r = getrandom::fill(&mut b).map(|()| u16::from_le_bytes(b)).unwrap_or(0);
+    format!("p{}-{r:04x}", std::process::id())
+}
+
+/// Runs a kinematics node on `session` until `shutdown` resolves, as the replica
+/// [`default_instance`].
 pub async fn run(
     session: Session,
     robot: &str,
     solver: Arc<dyn IkSolver>,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<(), NodeError> {
+    run_as(session, robot, solver, &default_instance(), shutdown).await
+}
+
+/// Runs a kinematics node as the replica `instance` of its solver: the solver's shared
+/// services (`kin/<solver>/{fk,ik,ik_batch}`, which zenoh routes to one of the replicas),
+/// its own batch service (`kin/<solver>/ik_batch/<instance>`, where the controller's
+/// pipeline sends a batch to the replica it chose) and its liveliness token
+/// (`alive/kin-<solver>/<instance>`), until `shutdown` resolves.
+pub async fn run_as(
+    session: Session,
+    robot: &str,
+    solver: Arc<dyn IkSolver>,
+    instance: &str,
+    shutdown: impl std::future::Future<Output = ()>,
+) -> Result<(), NodeError> {
     if !keys::valid_name(robot) {
         return Err(NodeError::Name(robot.into()));
+    }
+    if !keys::valid_name(instance) {
+        return Err(NodeError::Name(instance.into()));
     }
     let name = solver.name();
     let fk = session.declare_queryable(keys::kin(robot, name, KinService::Fk)).await?;
     let ik = session.declare_queryable(keys::kin(robot, name, KinService::Ik)).await?;
     let batch = session.declare_queryable(keys::kin(robot, name, KinService::IkBatch)).await?;
-    let _token = session.liveliness().declare_token(keys::alive(robot, &format!("kin-{name}"))).await?;
+    let own = session.declare_queryable(keys::kin_replica(robot, name, instance)).await?;
+    let _token = session.liveliness().declare_token(keys::kin_alive(robot, name, instance)).await?;
     let work = Arc::new(Work { pending: AtomicUsize::new(0), workers: tokio::sync::Semaphore::new(workers()) });
     tokio::pin!(shutdown);
     loop {
@@ -300,6 +328,11 @@ pub async fn run(
                 work.take(q, move || handle_ik(s.as_ref(), &bytes));
             }
             q = batch.recv_async() => {
+                let Ok(q) = q else { break };
+                let (s, bytes) = (solver.clone(), payload(&q));
+                work.take(q, move || handle_ik_batch(s.as_ref(), &bytes));
+            }
+            q = own.recv_async() => {
                 let Ok(q) = q else { break };
                 let (s, bytes) = (solver.clone(), payload(&q));
                 work.take(q, move || handle_ik_batch(s.as_ref(), &bytes));

@@ -147,7 +147,43 @@ pub fn alive(robot: &str, node: &str) -> String {
     format!("{ROOT}/{robot}/alive/{node}")
 }
 
-/// `zenarm/<robot>/alive/*`: every node's liveliness token.
+/// `zenarm/<robot>/alive/**`: every node's liveliness token (a kinematics replica's has
+/// two chunks, `kin-<solver>/<instance>`).
 pub fn alive_all(robot: &str) -> String {
-    format!("{ROOT}/{robot}/alive/*")
+    format!("{ROOT}/{robot}/alive/**")
+}
+
+/// `zenarm/<robot>/kin/<solver>/ik_batch/<instance>`: one replica's own batch IK, so that a
+/// request can be sent to a replica chosen by name (and to another when it does not answer).
+///
+/// # Example
+/// ```
+/// use zenarm_wire::keys::kin_replica;
+/// assert_eq!(kin_replica("rx60", "analytic", "a"), "zenarm/rx60/kin/analytic/ik_batch/a");
+/// ```
+pub fn kin_replica(robot: &str, solver: &str, instance: &str) -> String {
+    format!("{}/{instance}", kin(robot, solver, KinService::IkBatch))
+}
+
+/// `zenarm/<robot>/alive/kin-<solver>/<instance>`: a kinematics replica's liveliness token.
+pub fn kin_alive(robot: &str, solver: &str, instance: &str) -> String {
+    alive(robot, &format!("kin-{solver}/{instance}"))
+}
+
+/// The solver and instance of a kinematics replica's liveliness token.
+///
+/// # Example
+/// ```
+/// use zenarm_wire::keys::replica_of;
+/// assert_eq!(replica_of("zenarm/rx60/alive/kin-analytic/a"), Some(("analytic", "a")));
+/// assert_eq!(replica_of("zenarm/rx60/alive/controller"), None);
+/// ```
+pub fn replica_of(key: &str) -> Option<(&str, &str)> {
+    let mut it = key.split('/');
+    match (it.next(), it.next(), it.next(), it.next(), it.next(), it.next()) {
+        (Some(ROOT), Some(_), Some("alive"), Some(kin), Some(instance), None) => {
+            kin.strip_prefix("kin-").filter(|s| !s.is_empty()).map(|s| (s, instance))
+        }
+        _ => None,
+    }
 }

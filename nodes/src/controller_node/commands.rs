@@ -25,7 +25,7 @@ use zenoh::sample::Sample;
 use super::control_loop::{Cmd, Pipe, Request};
 use super::inbox::{Arrived, Counters};
 use super::lease::{Channel, Lease, Refuse};
-use super::pipeline::{Producer, batch_request, batch_within, start_path};
+use super::pipeline::{Producer, batch_request, start_path};
 use super::shared::{Shared, now_ns};
 use super::verify::Verifier;
 use super::{SolverName, linear, program, publish, teleop};
@@ -47,6 +47,7 @@ pub const CONTROL_ANSWER: Duration = Duration::from_secs(1);
 /// What [`Node::new`] is made of.
 pub(crate) struct Parts {
     pub model: RobotModel,
+    pub replicas: Arc<super::replicas::Replicas>,
     pub session: Session,
     pub robot: String,
     pub cfg: ControllerConfig,
@@ -60,6 +61,8 @@ pub(crate) struct Parts {
 
 /// Everything the node's tasks share.
 pub(crate) struct Node {
+    /// The kinematics replicas the pipeline asks (and fails over between).
+    pub replicas: Arc<super::replicas::Replicas>,
     pub session: Session,
     pub robot: String,
     pub cfg: ControllerConfig,
@@ -204,6 +207,7 @@ impl Node {
         let dt = p.cfg.period_ns as f64 * 1e-9;
         let deadline = p.shared.lease_deadline.clone();
         Ok(Arc::new(Self {
+            replicas: p.replicas,
             events_key: keys::events(&p.robot),
             session: p.session,
             robot: p.robot,
@@ -264,6 +268,7 @@ impl Node {
     /// A producer for the pipeline on the selected solver's batch key.
     pub fn producer(&self, key: &str) -> Producer {
         Producer {
+            replicas: self.replicas.clone(),
             session: self.session.clone(),
             key: key.to_string(),
             shared: self.shared.clone(),
@@ -320,6 +325,10 @@ impl Node {
         let pipeline = PipelineStats {
             ik_rtt_us: self.shared.ik_rtt_us.load(Ordering::Relaxed),
             rejected: self.shared.rejected.load(Ordering::Relaxed),
+            failovers: self.replicas.failovers.load(Ordering::Relaxed) as u64,
+            failover_max_us: self.replicas.failover_max_us.load(Ordering::Relaxed),
+            last_failover_us: self.replicas.last_failover_us.load(Ordering::Relaxed),
+            replicas: self.replicas.of(&self.solver_name()).len() as u64,
             ..pipeline
         };
         let mut m = publish::state_msg(&s, &stops, pipeline, holder);
@@ -526,7 +535,7 @@ impl Node {
         let end = batch_request(vec![PoseMsg::from_pose(&line.at(line.steps))], snap.joints);
         let producer = self.producer(&key);
         let asked = Instant::now();
-        let reply = batch_within(&self.session, &key, &end, producer.timeout()).await;
+        let reply = self.replicas.ask(&self.session, &key, &end, producer.timeout()).await;
         let rtt0 = asked.elapsed();
         let Some(reply) = reply else {
             return CommandReply::err(ReplyCode::Refused, format!("no kinematics node `{solver}` answered"));

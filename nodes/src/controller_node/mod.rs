@@ -39,6 +39,7 @@ mod pipeline;
 mod pose_stream;
 mod program;
 mod publish;
+mod replicas;
 mod shared;
 mod teleop;
 pub mod verify;
@@ -174,8 +175,10 @@ pub async fn run_with(
         Some(m) => Some(m.liveliness().declare_token(keys::alive(&robot, "controller")).await?),
         None => None,
     };
+    let replicas = replicas::Replicas::watch(&session, &robot).await?;
     let node = commands::Node::new(commands::Parts {
         model,
+        replicas,
         session: session.clone(),
         robot: robot.clone(),
         cfg,

@@ -2,7 +2,10 @@
 //! is solved on the selected kinematics node in chained batches *ahead* of the control loop
 //! and handed to it through a bounded buffer — the look-ahead. The loop never waits: if the
 //! node stops answering the buffer runs dry and the core's IK-pipeline watchdog makes a
-//! controlled stop on the path. Every solution is checked ([`super::verify`]) before it
+//! controlled stop on the path. Each batch is asked through the live replicas of the
+//! solver ([`super::replicas`]): a replica that does not answer within the hedge delay, or
+//! loses its token, has its batch sent to the next one, so the look-ahead absorbs a node's
+//! death and only the loss of every replica stops the robot. Every solution is checked ([`super::verify`]) before it
 //! joins the buffer.
 
 use std::sync::atomic::Ordering;
@@ -48,6 +51,8 @@ pub(crate) trait PathSource: Send + Sync {
 
 /// What a path's producer needs.
 pub(crate) struct Producer {
+    /// The replicas each batch is asked through (failing over between them).
+    pub replicas: Arc<super::replicas::Replicas>,
     pub session: Session,
     pub key: String,
     pub shared: Arc<Shared>,
@@ -138,9 +143,9 @@ async fn produce(p: Producer, id: u64, targets: Arc<dyn PathSource>, seed0: [f64
             })
             .collect();
         let req = batch_request(poses, seed);
-        let (session, key) = (p.session.clone(), p.key.clone());
+        let (session, key, replicas) = (p.session.clone(), p.key.clone(), p.replicas.clone());
         let sent = Instant::now();
-        tokio::spawn(async move { (batch_within(&session, &key, &req, timeout).await, req.poses, sent.elapsed()) })
+        tokio::spawn(async move { (replicas.ask(&session, &key, &req, timeout).await, req.poses, sent.elapsed()) })
     };
     let debug = std::env::var_os("ZENARM_DEBUG_PIPELINE").is_some(); // once per motion
     // A batch covers half the look-ahead, or two of the slowest recent round trips if that

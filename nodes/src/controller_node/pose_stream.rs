@@ -22,7 +22,7 @@ use zenarm_wire::msg::*;
 
 use super::commands::{Node, PoseIn};
 use super::control_loop::Cmd;
-use super::pipeline::{BATCH, batch_request, batch_within};
+use super::pipeline::{BATCH, batch_request};
 
 /// Runs the Cartesian stream until its queue closes.
 pub(crate) async fn run(node: Arc<Node>, mut rx: tokio::sync::mpsc::Receiver<PoseIn>) {
@@ -65,11 +65,14 @@ pub(crate) async fn run(node: Arc<Node>, mut rx: tokio::sync::mpsc::Receiver<Pos
             }
             _ => timeout,
         };
-        let Some(reply) = batch_within(&node.session, &key, &req, wait).await else {
+        let asked = Instant::now();
+        let Some(reply) = node.replicas.ask(&node.session, &key, &req, wait).await else {
             stop(StopCause::IkPipelineWatchdog);
             (last, delivered) = (None, None);
             continue;
         };
+        // The stream's round trips are the IK timing of the state as well.
+        node.shared.ik_rtt_us.store(asked.elapsed().as_micros() as u64, std::sync::atomic::Ordering::Relaxed);
         if reply.results.len() > batch.len() {
             stop(StopCause::RejectedSolution { check: zenarm_controller::safety::SolutionCheck::Shape });
             (last, delivered) = (None, None);

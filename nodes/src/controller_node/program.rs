@@ -20,7 +20,7 @@ use zenarm_wire::msg::*;
 use zenoh::Session;
 
 use super::commands::Node;
-use super::pipeline::{PathPoint, PathSource, batch_request, batch_within, start_path};
+use super::pipeline::{PathPoint, PathSource, batch_request, start_path};
 
 /// The program being run (or the last one), for its status.
 pub(crate) struct Running {
@@ -37,6 +37,7 @@ pub(crate) struct Running {
 
 /// The IK of the planner's check, asked of a kinematics node (from a blocking thread).
 struct RemoteIk {
+    replicas: Arc<super::replicas::Replicas>,
     session: Session,
     key: String,
     handle: tokio::runtime::Handle,
@@ -54,7 +55,7 @@ impl PathIk for RemoteIk {
             let t = Instant::now();
             let reply = self
                 .handle
-                .block_on(batch_within(&self.session, &self.key, &req, Duration::from_secs(5)))
+                .block_on(self.replicas.ask(&self.session, &self.key, &req, Duration::from_secs(5)))
                 .ok_or_else(|| format!("no kinematics node answered on {}", self.key))?;
             self.last_rtt = t.elapsed();
             // A partial reply (the node's time per batch ran out) goes on from where it ended.
@@ -164,6 +165,7 @@ pub(crate) async fn check_and_start(ctx: &Node, req: &ProgramRequest, id: u64) -
     let solver = ctx.solver_name();
     let key = keys::kin(&ctx.robot, &solver, keys::KinService::IkBatch);
     let mut ik = RemoteIk {
+        replicas: ctx.replicas.clone(),
         session: ctx.session.clone(),
         key: key.clone(),
         handle: tokio::runtime::Handle::current(),

@@ -271,6 +271,20 @@ pub struct PipelineStats {
     /// joint limits, joint-speed step) since start.
     #[serde(default)]
     pub rejected: u64,
+    /// Batches answered by another kinematics replica than the first one asked (the first
+    /// froze, died or failed) since start.
+    #[serde(default)]
+    pub failovers: u64,
+    /// The longest time from a failed-over batch's first send to the answer used (µs):
+    /// an upper bound of a node's death to the first batch answered by another.
+    #[serde(default)]
+    pub failover_max_us: u64,
+    /// The same for the latest failed-over batch (µs).
+    #[serde(default)]
+    pub last_failover_us: u64,
+    /// Live kinematics replicas of the selected solver.
+    #[serde(default)]
+    pub replicas: u64,
 }
 
 message!(StateMsg, crate::limits::MAX_REQUEST_BYTES, check_state);

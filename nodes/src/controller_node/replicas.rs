@@ -1,0 +1,255 @@
+//! The kinematics replicas the remote-IK pipeline may ask (issue 18): several kinematics
+//! nodes of one solver, each with its instance name and its liveliness token
+//! (`alive/kin-<solver>/<instance>`), seen here through a liveliness subscriber.
+//!
+//! A batch goes to one live replica (round robin over them, so the load is spread batch
+//! by batch). When it is not answered within the **hedge delay** — three of the slowest of
+//! the last eight round trips plus 5 ms, at least 10 ms and at most a third of the
+//! request's budget — or its replica's token disappears, the same batch goes to the next
+//! live replica as well, and the first answer wins; a frozen node (`kill -STOP`, a hung
+//! process, a cable pulled without a FIN) so costs one hedge delay instead of the robot's
+//! motion. Requests are idempotent (a chained batch from the same seed), so a late
+//! duplicate answer is dropped. Only when no replica answers within the budget (the
+//! look-ahead) does the caller see `None` and the robot make its controlled stop.
+//! Without any replica token (nodes older than replicas) the solver's shared key is asked,
+//! as before.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use futures_util::StreamExt;
+use futures_util::stream::FuturesUnordered;
+use zenarm_wire::codec::{decode, encode};
+use zenarm_wire::keys;
+use zenarm_wire::msg::{IkBatchReply, IkBatchRequest};
+use zenoh::Session;
+use zenoh::sample::SampleKind;
+
+/// The shortest hedge delay: below it a healthy replica's scheduling jitter would make
+/// every batch a duplicate.
+pub const MIN_HEDGE: Duration = Duration::from_millis(10);
+
+/// Round trips remembered for the hedge delay.
+const RTTS: usize = 8;
+
+/// The live replicas of each solver, and the recent round trips.
+pub(crate) struct Replicas {
+    robot: String,
+    live: Mutex<BTreeMap<String, BTreeSet<String>>>,
+    changed: tokio::sync::watch::Sender<u64>,
+    next: AtomicUsize,
+    rtts: Mutex<([Duration; RTTS], usize)>,
+    /// Batches answered by a replica other than the first one asked (failovers).
+    pub failovers: AtomicUsize,
+    /// The longest first-send-to-answer of a failed-over batch (µs).
+    pub failover_max_us: AtomicU64,
+    /// The same for the latest failed-over batch (µs).
+    pub last_failover_us: AtomicU64,
+}
+
+impl Replicas {
+    /// Watches the replicas of `robot` on `session` (the tokens already there and those
+    /// that come and go).
+    pub async fn watch(session: &Session, robot: &str) -> Result<Arc<Self>, zenoh::Error> {
+        let (changed, _) = tokio::sync::watch::channel(0);
+        let me = Arc::new(Self {
+            robot: robot.to_string(),
+            live: Mutex::new(BTreeMap::new()),
+            changed,
+            next: AtomicUsize::new(0),
+            rtts: Mutex::new(([Duration::from_millis(5); RTTS], 0)),
+            failovers: AtomicUsize::new(0),
+            failover_max_us: AtomicU64::new(0),
+            last_failover_us: AtomicU64::new(0),
+        });
+        let sub = session.liveliness().declare_subscriber(keys::alive_all(robot)).history(true).await?;
+        let weak = Arc::downgrade(&me);
+        tokio::spawn(async move {
+            while let Ok(s) = sub.recv_async().await {
+                let Some(me) = weak.upgrade() else { break };
+                let Some((solver, instance)) = keys::replica_of(s.key_expr().as_str()) else { continue };
+                if let Ok(mut l) = me.live.lock() {
+                    let set = l.entry(solver.to_string()).or_default();
+                    match s.kind() {
+                        SampleKind::Put => set.insert(instance.to_string()),
+                        SampleKind::Delete => set.remove(instance),
+                    };
+                }
+                me.changed.send_modify(|n| *n += 1);
+            }
+        });
+        Ok(me)
+    }
+
+    /// The live replicas of `solver`, by name.
+    pub fn of(&self, solver: &str) -> Vec<String> {
+        self.live
+            .lock()
+            .map(|l| l.get(solver).map(|s| s.iter().cloned().collect()).unwrap_or_default())
+            .unwrap_or_default()
+    }
+
+    fn is_live(&self, solver: &str, instance: &str) -> bool {
+        self.live.lock().is_ok_and(|l| l.get(solver).is_some_and(|s| s.contains(instance)))
+    }
+
+    /// The hedge delay for a request of `budget` (see the module's words).
+    pub fn hedge(&self, budget: Duration) -> Duration {
+        let slowest = self.rtts.lock().map(|r| r.0.iter().max().copied().unwrap_or_default()).unwrap_or_default();
+        (slowest * 3 + Duration::from_millis(5)).max(MIN_HEDGE).min(budget / 3)
+    }
+
+    fn note_rtt(&self, rtt: Duration) {
+        if let Ok(mut r) = self.rtts.lock() {
+            let k = r.1 % RTTS;
+            r.0[k] = rtt;
+            r.1 += 1;
+        }
+    }
+
+    /// Asks the batch IK at `key` (`zenarm/<robot>/kin/<solver>/ik_batch`) through the live
+    /// replicas of its solver within `budget`: the first answer, or `None`.
+    pub async fn ask(
+        &self,
+        session: &Session,
+        key: &str,
+        req: &IkBatchRequest,
+        budget: Duration,
+    ) -> Option<IkBatchReply> {
+        let solver = keys::solver_of(key)?.to_string();
+        let mut order = self.of(&solver);
+        if order.is_empty() {
+            return super::pipeline::batch_within(session, key, req, budget).await;
+        }
+        let n = order.len();
+        order.rotate_left(self.next.fetch_add(1, Ordering::Relaxed) % n);
+        let payload = encode(req).ok()?;
+        let start = Instant::now();
+        let until = start + budget;
+        let hedge = self.hedge(budget);
+        let mut changed = self.changed.subscribe();
+        let mut pending = FuturesUnordered::new();
+        let mut asked: Vec<String> = Vec::new();
+        let launch = |instance: &str, pending: &mut FuturesUnordered<_>| {
+            let (session, key, payload) =
+                (session.clone(), keys::kin_replica(&self.robot, &solver, instance), payload.clone());
+            let left = until.saturating_duration_since(Instant::now());
+            let who = instance.to_string();
+            pending.push(async move {
+                let replies = session.get(&key).payload(payload).timeout(left).await.ok();
+                let reply = match replies {
+                    Some(r) => tokio::time::timeout(left, r.recv_async()).await.ok().and_then(|r| r.ok()),
+                    None => None,
+                };
+                let decoded = reply.and_then(|r| decode::<IkBatchReply>(&r.result().ok()?.payload().to_bytes()).ok());
+                (who, decoded)
+            });
+        };
+        launch(&order[0], &mut pending);
+        asked.push(order[0].clone());
+        // Every live replica asked: nothing to hedge to until a new one appears.
+        let mut exhausted = false;
+        loop {
+            let next_at = if exhausted { until } else { (start + hedge * asked.len() as u32).min(until) };
+            tokio::select! {
+                Some((who, r)) = pending.next() => {
+                    if let Some(r) = r {
+                        let took = start.elapsed();
+                        if who == asked[0] {
+                            // Only a first replica's answer is a round trip; a failed-over
+                            // batch's includes the wait for the one that did not answer.
+                            self.note_rtt(took);
+                        } else {
+                            self.failovers.fetch_add(1, Ordering::Relaxed);
+                            let us = took.as_micros() as u64;
+                            self.failover_max_us.fetch_max(us, Ordering::Relaxed);
+                            self.last_failover_us.store(us, Ordering::Relaxed);
+                        }
+                        return Some(r);
+                    }
+                    // That replica could not answer (gone, refused): the next one now.
+                    // With none left, wait within the budget for one to appear.
+                    exhausted = !self.ask_next(&order, &mut asked, &solver, &mut pending, &launch);
+                }
+                _ = tokio::time::sleep_until(next_at.into()) => {
+                    if Instant::now() >= until {
+                        return None;
+                    }
+                    exhausted = !self.ask_next(&order, &mut asked, &solver, &mut pending, &launch);
+                }
+                Ok(()) = changed.changed() => {
+                    // A replica came or went. One that appeared is asked when the batch has
+                    // nobody left to wait for (every replica asked is gone or has failed);
+                    // otherwise it is in the order for the next hedge.
+                    order = self.of(&solver);
+                    let waiting = asked.iter().any(|a| self.is_live(&solver, a)) && !pending.is_empty();
+                    if !waiting || exhausted {
+                        exhausted = !self.ask_next(&order, &mut asked, &solver, &mut pending, &launch);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Sends the batch to the first live replica of `order` not asked yet; `false` when none.
+    fn ask_next<F, P>(
+        &self,
+        order: &[String],
+        asked: &mut Vec<String>,
+        solver: &str,
+        pending: &mut FuturesUnordered<P>,
+        launch: &F,
+    ) -> bool
+    where
+        F: Fn(&str, &mut FuturesUnordered<P>),
+    {
+        let Some(next) = order.iter().find(|r| !asked.contains(r) && self.is_live(solver, r)) else { return false };
+        launch(next, pending);
+        asked.push(next.clone());
+        true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn replicas() -> Replicas {
+        let (changed, _) = tokio::sync::watch::channel(0);
+        Replicas {
+            robot: "rx60".into(),
+            live: Mutex::new(BTreeMap::new()),
+            changed,
+            next: AtomicUsize::new(0),
+            rtts: Mutex::new(([Duration::from_millis(5); RTTS], 0)),
+            failovers: AtomicUsize::new(0),
+            failover_max_us: AtomicU64::new(0),
+            last_failover_us: AtomicU64::new(0),
+        }
+    }
+
+    #[test]
+    fn the_hedge_delay_follows_the_slowest_recent_round_trip_within_its_bounds() {
+        let r = replicas();
+        let budget = Duration::from_millis(200);
+        // Five 5 ms round trips: 3 × 5 + 5 = 20 ms.
+        assert_eq!(r.hedge(budget), Duration::from_millis(20));
+        // Fast round trips: never below MIN_HEDGE.
+        for _ in 0..RTTS {
+            r.note_rtt(Duration::from_micros(200));
+        }
+        assert_eq!(r.hedge(budget), MIN_HEDGE);
+        // One slow round trip among the last eight sizes it; a third of the budget caps it.
+        r.note_rtt(Duration::from_millis(15));
+        assert_eq!(r.hedge(budget), Duration::from_millis(50));
+        r.note_rtt(Duration::from_millis(100));
+        assert_eq!(r.hedge(budget), budget / 3);
+        // Eight fast ones later the slow one is forgotten.
+        for _ in 0..RTTS {
+            r.note_rtt(Duration::from_millis(1));
+        }
+        assert_eq!(r.hedge(budget), MIN_HEDGE);
+    }
+}
