@@ -162,9 +162,22 @@ pub fn run(listen: &str, members: &[Member], demo: bool, json: bool, no_realtime
     let router = kids.spawn("the router".into(), &["router".into(), "--listen".into(), listen.into()])?;
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     let result = rt.block_on(async {
-        let session = zenoh::open(zenoh::Config::from_file(&cfg).map_err(|e| anyhow!("{e}"))?)
-            .await
-            .map_err(|e| anyhow!("zenoh (is {listen} free?): {e}"))?;
+        // The router takes a moment to listen: connect within COME_UP.
+        let until = Instant::now() + COME_UP;
+        let session = loop {
+            match zenoh::open(zenoh::Config::from_file(&cfg).map_err(|e| anyhow!("{e}"))?).await {
+                Ok(s) => break s,
+                Err(e) => {
+                    if let Some(ended) = kids.ended() {
+                        bail!("{ended} (is {listen} free?)");
+                    }
+                    if Instant::now() > until {
+                        bail!("no router on {listen} within {} s: {e}", COME_UP.as_secs());
+                    }
+                    tokio::time::sleep(Duration::from_millis(100)).await;
+                }
+            }
+        };
         for m in members {
             let z = ["--zenoh-config".to_string(), cfg_arg.clone()];
             let mut c: Vec<String> = ["controller", "--robot", &m.preset, "--name", &m.name].map(String::from).to_vec();
@@ -217,7 +230,7 @@ pub fn run(listen: &str, members: &[Member], demo: bool, json: bool, no_realtime
         }
         if !demo {
             println!("  `zenarm status --all --zenoh-config {cfg_arg}` lists them; Ctrl-C stops the cell");
-            let _ = tokio::signal::ctrl_c().await;
+            ended().await?;
             return Ok(());
         }
         let figures = circles(&session, members, &seen, router).await?;
@@ -235,6 +248,16 @@ pub fn run(listen: &str, members: &[Member], demo: bool, json: bool, no_realtime
     drop(kids);
     let _ = std::fs::remove_dir_all(&dir);
     result
+}
+
+/// Until Ctrl-C or SIGTERM (either ends every process of the cell).
+async fn ended() -> Result<()> {
+    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
+    tokio::select! {
+        _ = tokio::signal::ctrl_c() => {}
+        _ = term.recv() => {}
+    }
+    Ok(())
 }
 
 type Seen = Arc<Mutex<BTreeMap<String, StateMsg>>>;

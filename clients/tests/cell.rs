@@ -9,7 +9,24 @@ mod common;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{Killed, stderr, stdout};
+use common::{stderr, stdout};
+
+/// `zenarm cell` ended as an operator ends it (SIGTERM: its processes with it).
+struct Cell(Option<std::process::Child>);
+
+impl Drop for Cell {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.0.take() {
+            let _ = Command::new("kill").args(["-TERM", &c.id().to_string()]).status();
+            let end = Instant::now() + Duration::from_secs(10);
+            while Instant::now() < end && c.try_wait().ok().flatten().is_none() {
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
 
 fn zenarm(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_zenarm")).args(args).output().expect("zenarm runs")
@@ -34,13 +51,13 @@ fn free_ep() -> String {
 fn status_all_lists_every_robot_of_a_cell_with_its_replica() {
     let _turn = common::one_controller_at_a_time();
     let ep = free_ep();
-    let _cell = Killed(
+    let cell = Cell(Some(
         Command::new(env!("CARGO_BIN_EXE_zenarm"))
             .args(["cell", "--no-realtime", "--listen", &ep])
             .stdout(Stdio::null())
             .spawn()
             .expect("zenarm cell"),
-    );
+    ));
     let cfg = client_config(&ep, "status");
     let end = Instant::now() + Duration::from_secs(30);
     loop {
@@ -60,6 +77,10 @@ fn status_all_lists_every_robot_of_a_cell_with_its_replica() {
                     assert!(t.contains(r), "{r} missing from {t}");
                 }
                 assert!(t.contains("1 kinematics replica"), "{t}");
+                // SIGTERM ends the cell and every process of it.
+                drop(cell);
+                let o = zenarm(&["status", "--all", "--zenoh-config", &cfg]);
+                assert!(!o.status.success(), "a robot is still there: {}", stdout(&o));
                 return;
             }
         }
