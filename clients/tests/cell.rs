@@ -47,6 +47,46 @@ fn free_ep() -> String {
     format!("tcp/127.0.0.1:{}", zenarm_nodes::net::free_loopback_port().expect("port"))
 }
 
+/// One HTTP GET on loopback: status and body.
+fn get(at: std::net::SocketAddr, path: &str) -> Option<(u16, String)> {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect_timeout(&at, Duration::from_secs(2)).ok()?;
+    s.set_read_timeout(Some(Duration::from_secs(5))).ok()?;
+    s.write_all(format!("GET {path} HTTP/1.1\r\nHost: {at}\r\nConnection: close\r\n\r\n").as_bytes()).ok()?;
+    let mut r = String::new();
+    s.read_to_string(&mut r).ok()?;
+    let status = r.split(' ').nth(1).and_then(|c| c.parse().ok())?;
+    Some((status, r.split_once("\r\n\r\n").map(|(_, b)| b.to_string()).unwrap_or_default()))
+}
+
+/// A pendant on the cell's router offers every robot in its menu and draws the Puma.
+fn pendant_menu_lists_the_cell(cfg: &str) {
+    let port = zenarm_nodes::net::free_loopback_port().expect("port");
+    let at: std::net::SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
+    let _pendant = common::Killed(
+        Command::new(env!("CARGO_BIN_EXE_zenarm"))
+            .args(["pendant", "--pendant-addr", &at.to_string(), "--robot", "rx60-a", "--zenoh-config", cfg])
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("zenarm pendant"),
+    );
+    let end = Instant::now() + Duration::from_secs(15);
+    loop {
+        if let Some((200, b)) = get(at, "/api/robots") {
+            let v: serde_json::Value = serde_json::from_str(&b).expect("JSON");
+            if v["robots"] == serde_json::json!(["puma-c", "rx60-a", "rx60-b"]) {
+                break;
+            }
+        }
+        assert!(Instant::now() < end, "the pendant's menu never listed the cell: {:?}", get(at, "/api/robots"));
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    let (st, b) = get(at, "/api/view?robot=puma-c").expect("view");
+    assert_eq!(st, 200, "{b}");
+    let v: serde_json::Value = serde_json::from_str(&b).expect("a view");
+    assert_eq!(v["live"], true, "{v}");
+}
+
 #[test]
 fn status_all_lists_every_robot_of_a_cell_with_its_replica() {
     let _turn = common::one_controller_at_a_time();
@@ -77,6 +117,7 @@ fn status_all_lists_every_robot_of_a_cell_with_its_replica() {
                     assert!(t.contains(r), "{r} missing from {t}");
                 }
                 assert!(t.contains("1 kinematics replica"), "{t}");
+                pendant_menu_lists_the_cell(&cfg);
                 // SIGTERM ends the cell and every process of it.
                 drop(cell);
                 let o = zenarm(&["status", "--all", "--zenoh-config", &cfg]);
@@ -116,4 +157,74 @@ fn three_robots_draw_their_circles_at_the_same_time_through_one_router() {
     // Both circles of the RX60s are the same (same preset, same circle), the Puma's its own.
     assert_eq!(robots[0]["preset"], "rx60");
     assert_eq!(robots[2]["preset"], "puma560");
+}
+
+/// The Python `mcap` reader's view of a recording (`clients/python/tests/read_mcap.py`).
+fn read_mcap(path: &std::path::Path) -> serde_json::Value {
+    let o = common::python("clients/python/tests/read_mcap.py", &[path.to_str().expect("path")]);
+    assert!(o.status.success(), "the mcap reader failed: {}", stderr(&o));
+    serde_json::from_str(stdout(&o).trim()).expect("JSON from read_mcap.py")
+}
+
+/// Through the router a recorder sees what other clients publish: the safety inputs of a
+/// separate safety I/O process and a jog client's twists, besides the controller's state.
+#[test]
+fn a_recorder_on_the_router_sees_every_clients_publications() {
+    let _turn = common::one_controller_at_a_time();
+    let ep = free_ep();
+    let cfg = client_config(&ep, "record");
+    let spawn = |args: &[&str]| {
+        common::Killed(
+            Command::new(env!("CARGO_BIN_EXE_zenarm"))
+                .args(args)
+                .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+                .stdout(Stdio::null())
+                .spawn()
+                .expect("spawn"),
+        )
+    };
+    let _router = spawn(&["router", "--listen", &ep]);
+    std::thread::sleep(Duration::from_millis(300));
+    let _controller = spawn(&["controller", "--no-realtime", "--no-sim-safety-io", "--zenoh-config", &cfg]);
+    let _safety = spawn(&["safety-io", "--zenoh-config", &cfg]);
+    let _kin = spawn(&["kinematics", "--solver", "analytic", "--zenoh-config", &cfg]);
+    let z = |args: &[&str]| {
+        let mut a = args.to_vec();
+        a.extend(["--zenoh-config", &cfg]);
+        common::zenarm(&a)
+    };
+    let end = Instant::now() + Duration::from_secs(20);
+    while !z(&["power", "on"]).status.success() {
+        assert!(Instant::now() < end, "the controller never took power on");
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    let o = z(&["home"]);
+    assert!(o.status.success(), "home: {}", stderr(&o));
+    let dir = std::env::temp_dir().join(format!("zenarm-cell-rec-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let file = dir.join("router.mcap");
+    let rec = {
+        let (file, cfg) = (file.display().to_string(), cfg.clone());
+        std::thread::spawn(move || common::zenarm(&["record", &file, "--seconds", "4", "--zenoh-config", &cfg]))
+    };
+    std::thread::sleep(Duration::from_millis(1000));
+    let o = z(&["jog", "y+", "--speed-mm-s", "20", "--seconds", "1"]);
+    assert!(o.status.success(), "jog: {}", stderr(&o));
+    let o = rec.join().expect("record");
+    assert!(o.status.success(), "record: {}", stderr(&o));
+    let v = read_mcap(&file);
+    let count = |suffix: &str| {
+        v["channels"]
+            .as_object()
+            .expect("channels")
+            .iter()
+            .filter(|(k, _)| k.ends_with(suffix))
+            .map(|(_, n)| n.as_u64().unwrap_or(0))
+            .sum::<u64>()
+    };
+    eprintln!("recorded through the router: {}", v["channels"]);
+    assert!(count("/state") > 50, "the controller's state: {}", v["channels"]);
+    assert!(count("io/safety") > 50, "the safety I/O process's inputs (every 20 ms): {}", v["channels"]);
+    assert!(count("teleop/twist") > 5, "the jog client's twists: {}", v["channels"]);
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -343,10 +343,10 @@ struct Kill {
     failover_ms: f64,
 }
 
-/// `kills` kills of replicas (alternately frozen and killed), 1.5 s apart, while lines run
+/// `kills` kills of replicas (the `i`th frozen if `frozen(i)`, else killed), 1.5 s apart, while lines run
 /// back and forth; a fresh replica replaces each. Every line must complete with no starved
 /// cycle; returns each kill's failovers.
-async fn failovers(kills: usize) -> (Vec<Kill>, u64, f64) {
+async fn failovers(kills: usize, frozen: fn(usize) -> bool) -> (Vec<Kill>, u64, f64) {
     let net = Net::direct();
     let _controller = net.controller();
     std::thread::sleep(Duration::from_millis(500));
@@ -375,7 +375,7 @@ async fn failovers(kills: usize) -> (Vec<Kill>, u64, f64) {
         // Kills 1.5 s apart while the line (6 s) runs.
         while line_start.elapsed() < Duration::from_millis(4800) && out.len() < kills {
             let (_, victim) = live.pop_front().expect("a replica");
-            let frozen = out.len() % 2 == 0;
+            let frozen = frozen(out.len());
             let seen = rec.0.lock().unwrap().len();
             signal(&victim, if frozen { "-STOP" } else { "-KILL" });
             dead.push(victim);
@@ -415,7 +415,7 @@ fn report(kills: &[Kill], starved: u64, max_ms: f64) {
         let fo: u64 = kills.iter().filter(|k| k.frozen == frozen).map(|k| k.failovers).sum();
         let p50 = v.get(v.len() / 2).copied().unwrap_or_default();
         eprintln!(
-            "failover report | {what} | {} kills | {fo} batches failed over | death → answer by another p50 {p50:.1} ms, max {:.1} ms |",
+            "failover report | {what} | {} kills | {fo} batches failed over | first send → another's answer, per kill: p50 {p50:.1} ms, max {:.1} ms |",
             v.len(),
             v.last().copied().unwrap_or_default()
         );
@@ -426,7 +426,7 @@ fn report(kills: &[Kill], starved: u64, max_ms: f64) {
 #[tokio::test(flavor = "multi_thread")]
 async fn four_kills_on_running_lines_lose_no_set_point() {
     let _turn = common::one_controller_at_a_time();
-    let (kills, starved, max_ms) = failovers(4).await;
+    let (kills, starved, max_ms) = failovers(4, |i| i % 2 == 0).await;
     report(&kills, starved, max_ms);
     assert_eq!(starved, 0, "set-points lost");
     // A frozen replica's batch is answered by another within the look-ahead (200 ms).
@@ -434,13 +434,23 @@ async fn four_kills_on_running_lines_lose_no_set_point() {
     assert!(kills.iter().any(|k| k.frozen && k.failovers > 0), "a frozen replica's batches failed over: {kills:?}");
 }
 
-/// The failover table of docs/network.md (20 kills): run with
-/// `cargo test --release -p zenarm --test replicas -- --ignored --nocapture`.
+/// The failover table of docs/network.md: 20 replicas frozen, one every 1.5 s. Run with
+/// `cargo test -p zenarm --test replicas -- --ignored --nocapture`.
 #[tokio::test(flavor = "multi_thread")]
 #[ignore = "report (about a minute): the failover table of docs/network.md"]
-async fn failover_table_of_twenty_kills() {
+async fn failover_table_twenty_frozen() {
     let _turn = common::one_controller_at_a_time();
-    let (kills, starved, max_ms) = failovers(20).await;
+    let (kills, starved, max_ms) = failovers(20, |_| true).await;
+    report(&kills, starved, max_ms);
+    assert_eq!(starved, 0, "set-points lost");
+}
+
+/// The same with 20 replicas killed (`kill -9`).
+#[tokio::test(flavor = "multi_thread")]
+#[ignore = "report (about a minute): the failover table of docs/network.md"]
+async fn failover_table_twenty_killed() {
+    let _turn = common::one_controller_at_a_time();
+    let (kills, starved, max_ms) = failovers(20, |_| false).await;
     report(&kills, starved, max_ms);
     assert_eq!(starved, 0, "set-points lost");
 }

@@ -8,7 +8,8 @@
 //! request's budget — or its replica's token disappears, the same batch goes to the next
 //! live replica as well, and the first answer wins; a frozen node (`kill -STOP`, a hung
 //! process, a cable pulled without a FIN) so costs one hedge delay instead of the robot's
-//! motion. Requests are idempotent (a chained batch from the same seed), so a late
+//! motion; the replica that let it go unanswered is then suspect for `SUSPECT_FOR` (2 s),
+//! asked only after the others. Requests are idempotent (a chained batch from the same seed), so a late
 //! duplicate answer is dropped. Only when no replica answers within the budget (the
 //! look-ahead) does the caller see `None` and the robot make its controlled stop.
 //! Without any replica token (nodes older than replicas) the solver's shared key is asked,
@@ -34,6 +35,12 @@ pub const MIN_HEDGE: Duration = Duration::from_millis(10);
 /// Round trips remembered for the hedge delay.
 const RTTS: usize = 8;
 
+/// How long a replica that let a batch go unanswered (another answered it first) is
+/// **suspect**: asked only after the others, so that a frozen node — whose token lives on
+/// until zenoh's lease on its link runs out, 10 s by default — costs one hedge delay every
+/// this long instead of one in every few batches. Its next first answer clears it.
+pub const SUSPECT_FOR: Duration = Duration::from_secs(2);
+
 /// The live replicas of each solver, and the recent round trips.
 pub(crate) struct Replicas {
     robot: String,
@@ -41,6 +48,8 @@ pub(crate) struct Replicas {
     changed: tokio::sync::watch::Sender<u64>,
     next: AtomicUsize,
     rtts: Mutex<([Duration; RTTS], usize)>,
+    /// Replicas suspected since (see [`SUSPECT_FOR`]).
+    suspect: Mutex<BTreeMap<String, Instant>>,
     /// Batches answered by a replica other than the first one asked (failovers).
     pub failovers: AtomicUsize,
     /// The longest first-send-to-answer of a failed-over batch (µs).
@@ -60,6 +69,7 @@ impl Replicas {
             changed,
             next: AtomicUsize::new(0),
             rtts: Mutex::new(([Duration::from_millis(5); RTTS], 0)),
+            suspect: Mutex::new(BTreeMap::new()),
             failovers: AtomicUsize::new(0),
             failover_max_us: AtomicU64::new(0),
             last_failover_us: AtomicU64::new(0),
@@ -101,6 +111,28 @@ impl Replicas {
         (slowest * 3 + Duration::from_millis(5)).max(MIN_HEDGE).min(budget / 3)
     }
 
+    /// `order` with the replicas suspected within [`SUSPECT_FOR`] of `now` moved to its
+    /// end (in their order), the others as they were.
+    fn trusted_first(&self, order: Vec<String>, now: Instant) -> Vec<String> {
+        let Ok(mut sus) = self.suspect.lock() else { return order };
+        sus.retain(|_, t| now.duration_since(*t) < SUSPECT_FOR);
+        let (bad, mut good): (Vec<String>, Vec<String>) = order.into_iter().partition(|r| sus.contains_key(r));
+        good.extend(bad);
+        good
+    }
+
+    fn suspect(&self, who: &str, now: Instant) {
+        if let Ok(mut s) = self.suspect.lock() {
+            s.insert(who.to_string(), now);
+        }
+    }
+
+    fn trust(&self, who: &str) {
+        if let Ok(mut s) = self.suspect.lock() {
+            s.remove(who);
+        }
+    }
+
     fn note_rtt(&self, rtt: Duration) {
         if let Ok(mut r) = self.rtts.lock() {
             let k = r.1 % RTTS;
@@ -125,8 +157,9 @@ impl Replicas {
         }
         let n = order.len();
         order.rotate_left(self.next.fetch_add(1, Ordering::Relaxed) % n);
-        let payload = encode(req).ok()?;
         let start = Instant::now();
+        order = self.trusted_first(order, start);
+        let payload = encode(req).ok()?;
         let until = start + budget;
         let hedge = self.hedge(budget);
         let mut changed = self.changed.subscribe();
@@ -138,7 +171,15 @@ impl Replicas {
             let left = until.saturating_duration_since(Instant::now());
             let who = instance.to_string();
             pending.push(async move {
-                let replies = session.get(&key).payload(payload).timeout(left).await.ok();
+                // Dropped, not queued, when the link to a frozen replica is congested: the
+                // hedge re-sends it elsewhere.
+                let replies = session
+                    .get(&key)
+                    .payload(payload)
+                    .congestion_control(zenoh::qos::CongestionControl::Drop)
+                    .timeout(left)
+                    .await
+                    .ok();
                 let reply = match replies {
                     Some(r) => tokio::time::timeout(left, r.recv_async()).await.ok().and_then(|r| r.ok()),
                     None => None,
@@ -157,6 +198,11 @@ impl Replicas {
                 Some((who, r)) = pending.next() => {
                     if let Some(r) = r {
                         let took = start.elapsed();
+                        self.trust(&who);
+                        // Those asked before it that have not answered are suspect.
+                        for a in asked.iter().take_while(|a| a.as_str() != who.as_str()) {
+                            self.suspect(a, Instant::now());
+                        }
                         if who == asked[0] {
                             // Only a first replica's answer is a round trip; a failed-over
                             // batch's includes the wait for the one that did not answer.
@@ -224,6 +270,7 @@ mod tests {
             changed,
             next: AtomicUsize::new(0),
             rtts: Mutex::new(([Duration::from_millis(5); RTTS], 0)),
+            suspect: Mutex::new(BTreeMap::new()),
             failovers: AtomicUsize::new(0),
             failover_max_us: AtomicU64::new(0),
             last_failover_us: AtomicU64::new(0),
