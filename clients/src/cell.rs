@@ -138,9 +138,22 @@ fn quantile(sorted: &[u64], p: f64) -> u64 {
     sorted[i.min(sorted.len() - 1)]
 }
 
-/// Runs the cell: `listen` is the router's endpoint; `demo` runs the circles and returns
-/// (else it serves until Ctrl-C).
-pub fn run(listen: &str, members: &[Member], demo: bool, json: bool, no_realtime: bool) -> Result<()> {
+/// How a cell runs.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Options {
+    /// Every robot's circle, the figures, and the end (else: until Ctrl-C or SIGTERM).
+    pub demo: bool,
+    /// The figures as JSON.
+    pub json: bool,
+    /// The controllers' loops at normal priority.
+    pub no_realtime: bool,
+    /// One kinematics process for every robot instead of one each.
+    pub shared_kinematics: bool,
+}
+
+/// Runs the cell: `listen` is the router's endpoint.
+pub fn run(listen: &str, members: &[Member], o: Options) -> Result<()> {
+    let Options { demo, json, no_realtime, shared_kinematics } = o;
     if members.is_empty() || members.len() > MAX_CELL_ROBOTS {
         bail!("a cell has 1 to {MAX_CELL_ROBOTS} robots (MAX_CELL_ROBOTS), not {}", members.len());
     }
@@ -186,12 +199,27 @@ pub fn run(listen: &str, members: &[Member], demo: bool, json: bool, no_realtime
                 c.push("--no-realtime".into());
             }
             kids.spawn(format!("the controller of {}", m.name), &c)?;
+            if shared_kinematics {
+                continue;
+            }
             let mut k: Vec<String> = ["kinematics", "--robot", &m.preset, "--name", &m.name, "--solver", "analytic"]
                 .map(String::from)
                 .to_vec();
             k.extend(["--instance".into(), "k1".into()]);
             k.extend(z);
             kids.spawn(format!("the kinematics node of {}", m.name), &k)?;
+        }
+        if let (true, Some((first, rest))) = (shared_kinematics, members.split_first()) {
+            // One node loads every model: the first robot's, and the others' with --also.
+            let mut k: Vec<String> =
+                ["kinematics", "--robot", &first.preset, "--name", &first.name, "--solver", "analytic"]
+                    .map(String::from)
+                    .to_vec();
+            for m in rest {
+                k.extend(["--also".into(), format!("{}={}", m.name, m.preset)]);
+            }
+            k.extend(["--instance".into(), "shared".into(), "--zenoh-config".into(), cfg_arg.clone()]);
+            kids.spawn("the kinematics node of the cell".into(), &k)?;
         }
         let (seen, _sub) = watch_states(&session).await?;
         let until = Instant::now() + COME_UP;
@@ -200,17 +228,12 @@ pub fn run(listen: &str, members: &[Member], demo: bool, json: bool, no_realtime
                 bail!("{e}");
             }
             let up = seen.lock().map_err(|_| anyhow!("lock"))?.clone();
-            let ready =
-                members.iter().all(|m| up.get(&m.name).is_some_and(|s| s.pipeline.is_some_and(|p| p.replicas > 0)));
-            if ready {
+            let served = |m: &&Member| up.get(&m.name).is_some_and(|s| s.pipeline.is_some_and(|p| p.replicas > 0));
+            let missing: Vec<&str> = members.iter().filter(|m| !served(m)).map(|m| m.name.as_str()).collect();
+            if missing.is_empty() {
                 break;
             }
             if Instant::now() > until {
-                let missing: Vec<&str> = members
-                    .iter()
-                    .filter(|m| !up.get(&m.name).is_some_and(|s| s.pipeline.is_some_and(|p| p.replicas > 0)))
-                    .map(|m| m.name.as_str())
-                    .collect();
                 bail!(
                     "the cell did not come up within {} s: {missing:?} without state or kinematics",
                     COME_UP.as_secs()
@@ -387,6 +410,6 @@ mod tests {
     #[test]
     fn this_process_has_used_some_cpu() {
         let t = cpu_s(std::process::id()).unwrap();
-        assert!(t >= 0.0 && t < 1e6);
+        assert!((0.0..1e6).contains(&t));
     }
 }

@@ -390,6 +390,10 @@ pub(crate) enum Command {
         /// `p<pid>-<random>`): its own key and liveliness token (docs/network.md, replicas).
         #[arg(long)]
         instance: Option<String>,
+        /// More robots this node serves, as name=preset (repeat): a node may load several
+        /// models, each under its own key space (`zenarm/<name>/kin/…`).
+        #[arg(long = "also", value_parser = crate::cell::member)]
+        also: Vec<crate::cell::Member>,
         /// zenoh endpoints to listen on (default tcp/127.0.0.1:7447; loopback only).
         #[arg(long)]
         listen: Vec<String>,
@@ -421,6 +425,10 @@ pub(crate) enum Command {
         /// The controllers' loops at normal priority (see `zenarm controller --no-realtime`).
         #[arg(long)]
         no_realtime: bool,
+        /// One kinematics process serves every robot (it loads every model) instead of one
+        /// per robot.
+        #[arg(long)]
+        shared_kinematics: bool,
     },
     /// Run a zenoh router (zenoh's own router mode, in this process): every node and
     /// client of a deployment connects to it as a zenoh client and it carries their

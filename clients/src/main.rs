@@ -125,13 +125,13 @@ fn run_cli() -> Result<()> {
         Command::Robots => kin_cmd::robots(),
         Command::Sim { json } => sim::run(json),
         Command::Router { listen, zenoh_config } => serve::router(listen, zenoh_config),
-        Command::Cell { listen, robots, demo, json, no_realtime } => {
+        Command::Cell { listen, robots, demo, json, no_realtime, shared_kinematics } => {
             let robots = if robots.is_empty() {
                 cell::DEFAULT_ROBOTS.iter().map(|r| cell::member(r)).collect::<Result<Vec<_>>>()?
             } else {
                 robots
             };
-            cell::run(&listen, &robots, demo, json, no_realtime)
+            cell::run(&listen, &robots, cell::Options { demo, json, no_realtime, shared_kinematics })
         }
         Command::Up { node, demo, udp, no_bridge, pendant_addr, no_pendant, pendant_hosts, pendant_programs } => {
             // The legacy protocol has no authentication: not beside a secure zenoh
@@ -206,8 +206,8 @@ fn run_cli() -> Result<()> {
         Command::Demo { which: DemoCommand::Circle { at, json } } => serve::demo_circle(at, json),
         Command::Demo { which: DemoCommand::LegacyCircle { udp, at, json } } => serve::legacy_circle(udp, at, json),
         Command::Bridge { which: BridgeCommand::Udp { udp, at } } => serve::bridge_udp(&udp, at),
-        Command::Kinematics { robot, solver, name, instance, listen, connect, zenoh_config } => {
-            serve::kinematics_node(&robot, solver, name, instance, listen, connect, zenoh_config)
+        Command::Kinematics { robot, solver, name, instance, also, listen, connect, zenoh_config } => {
+            serve::kinematics_node(&robot, solver, name, instance, &also, listen, connect, zenoh_config)
         }
     }
 }

@@ -308,6 +308,7 @@ pub(crate) fn kinematics_node(
     solver: SolverArg,
     name: Option<String>,
     instance: Option<String>,
+    also: &[crate::cell::Member],
     listen: Vec<String>,
     connect: Vec<String>,
     zenoh_config: Option<PathBuf>,
@@ -324,6 +325,17 @@ pub(crate) fn kinematics_node(
         bail!("robot name `{key_name}` is not a key-expression chunk: use letters, digits, - and _ (set --name)");
     }
     let kind = SolverKind::parse(solver.name()).context("unknown solver")?;
+    // The other robots this node serves, each with its own solver on its own model.
+    let mut more = Vec::new();
+    for m in also {
+        if m.name == key_name || more.iter().any(|(n, _)| *n == m.name) {
+            bail!("robot `{}` is served twice by this node", m.name);
+        }
+        let model = presets::by_name(&m.preset).with_context(|| format!("unknown robot `{}`", m.preset))?;
+        let s =
+            kind.build(model).with_context(|| format!("the {} solver for {} ({})", solver.name(), m.name, m.preset))?;
+        more.push((m.name.clone(), s));
+    }
     let solver = kind.build(model)?;
     // Which closed-form family the arm was found to be (the build says why, if none).
     let family = solver.closed_form_family().map(|f| format!(" (closed form: {f})")).unwrap_or_default();
@@ -341,10 +353,31 @@ pub(crate) fn kinematics_node(
         }
         println!("  replica `{instance}` (zenarm/{key_name}/alive/kin-{name}/{instance})");
         println!("  ask zenarm/{key_name}/kin/{name}/ik (or kin/*/ik for every solver); Ctrl-C stops");
-        kinematics_node::run_as(session, &key_name, solver, &instance, async {
-            let _ = tokio::signal::ctrl_c().await;
-        })
-        .await?;
+        for (robot, _) in &more {
+            println!("  also serving zenarm/{robot}/kin/{name}/… (replica `{instance}`)");
+        }
+        // Every robot's services on the one session, until Ctrl-C ends them all.
+        let (stop, stopped) = tokio::sync::watch::channel(false);
+        let mut all = vec![(key_name.clone(), solver)];
+        all.extend(more);
+        let runs = all.into_iter().map(|(robot, solver)| {
+            let (session, instance, mut stopped) = (session.clone(), instance.clone(), stopped.clone());
+            async move {
+                kinematics_node::run_as(session, &robot, solver, &instance, async move {
+                    let _ = stopped.changed().await;
+                })
+                .await
+            }
+        });
+        let all = futures_util::future::try_join_all(runs);
+        tokio::pin!(all);
+        tokio::select! {
+            r = &mut all => { r?; }
+            _ = tokio::signal::ctrl_c() => {
+                let _ = stop.send(true);
+                all.await?;
+            }
+        }
         Ok(())
     })
 }

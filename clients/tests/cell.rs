@@ -87,13 +87,15 @@ fn pendant_menu_lists_the_cell(cfg: &str) {
     assert_eq!(v["live"], true, "{v}");
 }
 
+/// With `--shared-kinematics` one kinematics process loads the three models (`--also`) and
+/// serves each robot under its own key space.
 #[test]
 fn status_all_lists_every_robot_of_a_cell_with_its_replica() {
     let _turn = common::one_controller_at_a_time();
     let ep = free_ep();
     let cell = Cell(Some(
         Command::new(env!("CARGO_BIN_EXE_zenarm"))
-            .args(["cell", "--no-realtime", "--listen", &ep])
+            .args(["cell", "--no-realtime", "--shared-kinematics", "--listen", &ep])
             .stdout(Stdio::null())
             .spawn()
             .expect("zenarm cell"),

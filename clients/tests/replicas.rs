@@ -321,16 +321,21 @@ async fn replicas_hold(net: Net) {
     assert!(last.state.velocities.iter().all(|v| v.abs() < 1e-6), "at rest after the stop");
 }
 
-#[tokio::test(flavor = "multi_thread")]
-async fn lines_go_on_through_a_frozen_a_killed_and_an_added_replica_and_stop_when_none_is_left() {
-    let _turn = common::one_controller_at_a_time();
-    replicas_hold(Net::direct()).await;
+/// Runs `f` on a multi-threaded runtime of its own.
+fn block_on<F: std::future::Future>(f: F) -> F::Output {
+    tokio::runtime::Builder::new_multi_thread().enable_all().build().expect("runtime").block_on(f)
 }
 
-#[tokio::test(flavor = "multi_thread")]
-async fn the_same_through_a_zenoh_router_with_every_node_its_client() {
+#[test]
+fn lines_go_on_through_a_frozen_a_killed_and_an_added_replica_and_stop_when_none_is_left() {
     let _turn = common::one_controller_at_a_time();
-    replicas_hold(Net::router()).await;
+    block_on(replicas_hold(Net::direct()));
+}
+
+#[test]
+fn the_same_through_a_zenoh_router_with_every_node_its_client() {
+    let _turn = common::one_controller_at_a_time();
+    block_on(replicas_hold(Net::router()));
 }
 
 /// One kill of the failover runs.
@@ -423,10 +428,10 @@ fn report(kills: &[Kill], starved: u64, max_ms: f64) {
     eprintln!("failover report: starved cycles {starved} (set-points lost), longest failed-over batch {max_ms:.1} ms");
 }
 
-#[tokio::test(flavor = "multi_thread")]
-async fn four_kills_on_running_lines_lose_no_set_point() {
+#[test]
+fn four_kills_on_running_lines_lose_no_set_point() {
     let _turn = common::one_controller_at_a_time();
-    let (kills, starved, max_ms) = failovers(4, |i| i % 2 == 0).await;
+    let (kills, starved, max_ms) = block_on(failovers(4, |i| i % 2 == 0));
     report(&kills, starved, max_ms);
     assert_eq!(starved, 0, "set-points lost");
     // A frozen replica's batch is answered by another within the look-ahead (200 ms).
@@ -436,21 +441,21 @@ async fn four_kills_on_running_lines_lose_no_set_point() {
 
 /// The failover table of docs/network.md: 20 replicas frozen, one every 1.5 s. Run with
 /// `cargo test -p zenarm --test replicas -- --ignored --nocapture`.
-#[tokio::test(flavor = "multi_thread")]
+#[test]
 #[ignore = "report (about a minute): the failover table of docs/network.md"]
-async fn failover_table_twenty_frozen() {
+fn failover_table_twenty_frozen() {
     let _turn = common::one_controller_at_a_time();
-    let (kills, starved, max_ms) = failovers(20, |_| true).await;
+    let (kills, starved, max_ms) = block_on(failovers(20, |_| true));
     report(&kills, starved, max_ms);
     assert_eq!(starved, 0, "set-points lost");
 }
 
 /// The same with 20 replicas killed (`kill -9`).
-#[tokio::test(flavor = "multi_thread")]
+#[test]
 #[ignore = "report (about a minute): the failover table of docs/network.md"]
-async fn failover_table_twenty_killed() {
+fn failover_table_twenty_killed() {
     let _turn = common::one_controller_at_a_time();
-    let (kills, starved, max_ms) = failovers(20, |_| false).await;
+    let (kills, starved, max_ms) = block_on(failovers(20, |_| false));
     report(&kills, starved, max_ms);
     assert_eq!(starved, 0, "set-points lost");
 }
