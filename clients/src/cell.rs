@@ -16,6 +16,7 @@ use zenarm_wire::keys;
 use zenarm_wire::msg::StateMsg;
 
 use crate::demo::{self, Circle, CircleResult};
+use crate::robot::{Seen, watch_states};
 
 /// The shipped client configuration (`config/router/client.json5`), pointed at the cell's
 /// router by replacing its default endpoint.
@@ -281,25 +282,6 @@ async fn ended() -> Result<()> {
         _ = term.recv() => {}
     }
     Ok(())
-}
-
-type Seen = Arc<Mutex<BTreeMap<String, StateMsg>>>;
-
-/// The latest state of every robot (while the subscriber lives).
-async fn watch_states(s: &zenoh::Session) -> Result<(Seen, zenoh::pubsub::Subscriber<()>)> {
-    let seen: Seen = Arc::new(Mutex::new(BTreeMap::new()));
-    let w = seen.clone();
-    let sub = s
-        .declare_subscriber(keys::state("*"))
-        .callback(move |m| {
-            let robot = m.key_expr().as_str().split('/').nth(1).unwrap_or_default().to_string();
-            if let (Ok(x), Ok(mut w)) = (zenarm_wire::codec::decode::<StateMsg>(&m.payload().to_bytes()), w.lock()) {
-                w.insert(robot, x);
-            }
-        })
-        .await
-        .map_err(|e| anyhow!("zenoh: {e}"))?;
-    Ok((seen, sub))
 }
 
 /// Every robot's circle at once, with the figures.

@@ -207,7 +207,8 @@ fn run_cli() -> Result<()> {
         Command::Demo { which: DemoCommand::LegacyCircle { udp, at, json } } => serve::legacy_circle(udp, at, json),
         Command::Bridge { which: BridgeCommand::Udp { udp, at } } => serve::bridge_udp(&udp, at),
         Command::Kinematics { robot, solver, name, instance, also, listen, connect, zenoh_config } => {
-            serve::kinematics_node(&robot, solver, name, instance, &also, listen, connect, zenoh_config)
+            let at = serve::Endpoints { listen, connect, zenoh_config };
+            serve::kinematics_node(&robot, solver, name, instance, &also, at)
         }
     }
 }

@@ -84,16 +84,15 @@ fn describe(m: &StateMsg) -> String {
     )
 }
 
-/// How long `status --all` listens for the robots' state (it is published at 50 Hz).
-const ALL_LISTEN: Duration = Duration::from_millis(600);
+/// The latest state of every robot, by name (`zenarm/<robot>/state`).
+pub(crate) type Seen = std::sync::Arc<std::sync::Mutex<std::collections::BTreeMap<String, StateMsg>>>;
 
-/// `zenarm status --all`: one line per robot whose controller publishes its state on the
-/// network reached by `s` (every `zenarm/*/state` heard within [`ALL_LISTEN`]), with its
-/// holder and its kinematics replicas; as a JSON object by robot with `json`.
-pub async fn status_all(s: &zenoh::Session, json: bool) -> Result<()> {
-    let seen = std::sync::Arc::new(std::sync::Mutex::new(std::collections::BTreeMap::<String, StateMsg>::new()));
+/// Keeps the latest state of every robot on the network reached by `s` in [`Seen`], while
+/// the subscriber lives.
+pub(crate) async fn watch_states(s: &zenoh::Session) -> Result<(Seen, zenoh::pubsub::Subscriber<()>)> {
+    let seen = Seen::default();
     let w = seen.clone();
-    let _sub = s
+    let sub = s
         .declare_subscriber(keys::state("*"))
         .callback(move |m| {
             let robot = m.key_expr().as_str().split('/').nth(1).unwrap_or_default().to_string();
@@ -103,6 +102,17 @@ pub async fn status_all(s: &zenoh::Session, json: bool) -> Result<()> {
         })
         .await
         .map_err(|e| anyhow!("zenoh: {e}"))?;
+    Ok((seen, sub))
+}
+
+/// How long `status --all` listens for the robots' state (it is published at 50 Hz).
+const ALL_LISTEN: Duration = Duration::from_millis(600);
+
+/// `zenarm status --all`: one line per robot whose controller publishes its state on the
+/// network reached by `s` (every `zenarm/*/state` heard within [`ALL_LISTEN`]), with its
+/// holder and its kinematics replicas; as a JSON object by robot with `json`.
+pub async fn status_all(s: &zenoh::Session, json: bool) -> Result<()> {
+    let (seen, _sub) = watch_states(s).await?;
     tokio::time::sleep(ALL_LISTEN).await;
     let seen = seen.lock().map_err(|_| anyhow!("state lock"))?.clone();
     if json {

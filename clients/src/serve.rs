@@ -302,6 +302,16 @@ pub(crate) fn pendant(
     })
 }
 
+/// Where a node listens and connects, from its flags.
+pub(crate) struct Endpoints {
+    /// `--listen`.
+    pub listen: Vec<String>,
+    /// `--connect`.
+    pub connect: Vec<String>,
+    /// `--zenoh-config`.
+    pub zenoh_config: Option<PathBuf>,
+}
+
 /// `zenarm kinematics`: a kinematics node.
 pub(crate) fn kinematics_node(
     robot: &RobotArgs,
@@ -309,10 +319,9 @@ pub(crate) fn kinematics_node(
     name: Option<String>,
     instance: Option<String>,
     also: &[crate::cell::Member],
-    listen: Vec<String>,
-    connect: Vec<String>,
-    zenoh_config: Option<PathBuf>,
+    at: Endpoints,
 ) -> Result<()> {
+    let Endpoints { listen, connect, zenoh_config } = at;
     use zenarm_nodes::kinematics_node::{self, SolverKind};
     let instance = instance.unwrap_or_else(kinematics_node::default_instance);
     if !zenarm_wire::keys::valid_name(&instance) {

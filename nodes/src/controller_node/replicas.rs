@@ -59,11 +59,10 @@ pub(crate) struct Replicas {
 }
 
 impl Replicas {
-    /// Watches the replicas of `robot` on `session` (the tokens already there and those
-    /// that come and go).
-    pub async fn watch(session: &Session, robot: &str) -> Result<Arc<Self>, zenoh::Error> {
+    /// None live yet, no round trip measured (5 ms assumed).
+    fn new(robot: &str) -> Self {
         let (changed, _) = tokio::sync::watch::channel(0);
-        let me = Arc::new(Self {
+        Self {
             robot: robot.to_string(),
             live: Mutex::new(BTreeMap::new()),
             changed,
@@ -73,7 +72,13 @@ impl Replicas {
             failovers: AtomicUsize::new(0),
             failover_max_us: AtomicU64::new(0),
             last_failover_us: AtomicU64::new(0),
-        });
+        }
+    }
+
+    /// Watches the replicas of `robot` on `session` (the tokens already there and those
+    /// that come and go).
+    pub async fn watch(session: &Session, robot: &str) -> Result<Arc<Self>, zenoh::Error> {
+        let me = Arc::new(Self::new(robot));
         let sub = session.liveliness().declare_subscriber(keys::alive_all(robot)).history(true).await?;
         let weak = Arc::downgrade(&me);
         tokio::spawn(async move {
@@ -263,18 +268,7 @@ mod tests {
     use super::*;
 
     fn replicas() -> Replicas {
-        let (changed, _) = tokio::sync::watch::channel(0);
-        Replicas {
-            robot: "rx60".into(),
-            live: Mutex::new(BTreeMap::new()),
-            changed,
-            next: AtomicUsize::new(0),
-            rtts: Mutex::new(([Duration::from_millis(5); RTTS], 0)),
-            suspect: Mutex::new(BTreeMap::new()),
-            failovers: AtomicUsize::new(0),
-            failover_max_us: AtomicU64::new(0),
-            last_failover_us: AtomicU64::new(0),
-        }
+        Replicas::new("rx60")
     }
 
     #[test]
