@@ -126,6 +126,10 @@ pub async fn status_all(s: &zenoh::Session, json: bool) -> Result<()> {
         let holder = m.holder.clone().unwrap_or_else(|| "nobody".into());
         let replicas = m.pipeline.map_or(0, |p| p.replicas);
         println!("zenarm/{robot}: controlled by {holder}, {replicas} kinematics replica(s)\n  {}", describe(m));
+        for r in &m.replicas {
+            let suspect = if r.suspect { " (suspect: let a batch go unanswered)" } else { "" };
+            println!("  kin-{}/{}: {} batches answered{suspect}", r.solver, r.instance, r.answered);
+        }
     }
     Ok(())
 }

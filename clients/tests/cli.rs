@@ -47,6 +47,8 @@ fn readme_commands_run() {
                     | &"recover"
                     | &"pendant"
                     | &"safety-io"
+                    | &"router"
+                    | &"cell"
             )
         ) || (args.first() == Some(&"run") && !args.contains(&"--offline"))
         {
@@ -56,7 +58,8 @@ fn readme_commands_run() {
             // `--offline`: `programs_are_checked_offline_and_run_against_up`; recordings:
             // `recordings_are_read_by_an_independent_reader_survive_sigkill_and_replay`; the pendant:
             // `clients/tests/pendant.rs`; the safety I/O:
-            // `a_safety_io_process_is_the_heartbeat_and_its_death_stops_the_robot`).
+            // `a_safety_io_process_is_the_heartbeat_and_its_death_stops_the_robot`; the router
+            // and the cell: `clients/tests/replicas.rs`, `clients/tests/cell.rs`).
             n += 1;
             continue;
         }

@@ -274,6 +274,14 @@ async fn replicas_hold(net: Net) {
     .await
     .expect("join");
     assert!(o.status.success(), "to the line's start: {}", String::from_utf8_lossy(&o.stderr));
+    // The load is spread: each batch of the approach went to one replica in turn.
+    let rec = states(&s).await;
+    let m = first(&rec).await;
+    let answered = |i: &str| m.replicas.iter().find(|r| r.instance == i).map_or(0, |r| r.answered);
+    let (na, nb) = (answered("a"), answered("b"));
+    eprintln!("load: replica a answered {na} batches, b {nb}");
+    assert!(na + nb >= 4 && na.abs_diff(nb) <= 2, "round robin over two replicas: a {na}, b {nb}");
+    drop(rec);
 
     // 1. Replica `a` frozen mid-line (a hung process; its socket stays open, its token too
     //    until zenoh's lease on the link runs out): its batches go to `b` after the hedge.

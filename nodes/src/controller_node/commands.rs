@@ -333,6 +333,7 @@ impl Node {
         };
         let mut m = publish::state_msg(&s, &stops, pipeline, holder);
         m.inbox = Some(self.counters.snapshot());
+        m.replicas = self.replicas.stats();
         Some(m)
     }
 

@@ -156,6 +156,7 @@ pub(crate) fn state_msg(
         stops: log.iter().map(|(t, c)| StopEntry { time_ns: *t, cause: stop(c) }).collect(),
         pipeline: Some(pipeline),
         inbox: None,
+        replicas: vec![],
     }
 }
 

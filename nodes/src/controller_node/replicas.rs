@@ -24,7 +24,7 @@ use futures_util::StreamExt;
 use futures_util::stream::FuturesUnordered;
 use zenarm_wire::codec::{decode, encode};
 use zenarm_wire::keys;
-use zenarm_wire::msg::{IkBatchReply, IkBatchRequest};
+use zenarm_wire::msg::{IkBatchReply, IkBatchRequest, MAX_REPLICAS_LISTED, ReplicaStat};
 use zenoh::Session;
 use zenoh::sample::SampleKind;
 
@@ -41,6 +41,11 @@ const RTTS: usize = 8;
 /// this long instead of one in every few batches. Its next first answer clears it.
 pub const SUSPECT_FOR: Duration = Duration::from_secs(2);
 
+/// A replica's name among every solver's: `<solver>/<instance>`.
+fn id(solver: &str, instance: &str) -> String {
+    format!("{solver}/{instance}")
+}
+
 /// The live replicas of each solver, and the recent round trips.
 pub(crate) struct Replicas {
     robot: String,
@@ -48,8 +53,10 @@ pub(crate) struct Replicas {
     changed: tokio::sync::watch::Sender<u64>,
     next: AtomicUsize,
     rtts: Mutex<([Duration; RTTS], usize)>,
-    /// Replicas suspected since (see [`SUSPECT_FOR`]).
+    /// Replicas (`<solver>/<instance>`) suspected since (see [`SUSPECT_FOR`]).
     suspect: Mutex<BTreeMap<String, Instant>>,
+    /// Batches each replica answered first, by (solver, instance).
+    answered: Mutex<BTreeMap<(String, String), u64>>,
     /// Batches answered by a replica other than the first one asked (failovers).
     pub failovers: AtomicUsize,
     /// The longest first-send-to-answer of a failed-over batch (µs).
@@ -69,6 +76,7 @@ impl Replicas {
             next: AtomicUsize::new(0),
             rtts: Mutex::new(([Duration::from_millis(5); RTTS], 0)),
             suspect: Mutex::new(BTreeMap::new()),
+            answered: Mutex::new(BTreeMap::new()),
             failovers: AtomicUsize::new(0),
             failover_max_us: AtomicU64::new(0),
             last_failover_us: AtomicU64::new(0),
@@ -116,25 +124,45 @@ impl Replicas {
         (slowest * 3 + Duration::from_millis(5)).max(MIN_HEDGE).min(budget / 3)
     }
 
+    /// The live replicas of every solver with the batches each answered (the first
+    /// [`MAX_REPLICAS_LISTED`]).
+    pub fn stats(&self) -> Vec<ReplicaStat> {
+        let live = self.live.lock().map(|l| l.clone()).unwrap_or_default();
+        let answered = self.answered.lock().map(|a| a.clone()).unwrap_or_default();
+        let now = Instant::now();
+        let suspect = self.suspect.lock().map(|s| s.clone()).unwrap_or_default();
+        live.iter()
+            .flat_map(|(solver, set)| set.iter().map(move |i| (solver, i)))
+            .take(MAX_REPLICAS_LISTED)
+            .map(|(solver, i)| ReplicaStat {
+                solver: solver.clone(),
+                instance: i.clone(),
+                answered: answered.get(&(solver.clone(), i.clone())).copied().unwrap_or(0),
+                suspect: suspect.get(&id(solver, i)).is_some_and(|t| now.duration_since(*t) < SUSPECT_FOR),
+            })
+            .collect()
+    }
+
     /// `order` with the replicas suspected within [`SUSPECT_FOR`] of `now` moved to its
     /// end (in their order), the others as they were.
-    fn trusted_first(&self, order: Vec<String>, now: Instant) -> Vec<String> {
+    fn trusted_first(&self, solver: &str, order: Vec<String>, now: Instant) -> Vec<String> {
         let Ok(mut sus) = self.suspect.lock() else { return order };
         sus.retain(|_, t| now.duration_since(*t) < SUSPECT_FOR);
-        let (bad, mut good): (Vec<String>, Vec<String>) = order.into_iter().partition(|r| sus.contains_key(r));
+        let (bad, mut good): (Vec<String>, Vec<String>) =
+            order.into_iter().partition(|r| sus.contains_key(&id(solver, r)));
         good.extend(bad);
         good
     }
 
-    fn suspect(&self, who: &str, now: Instant) {
+    fn suspect(&self, solver: &str, who: &str, now: Instant) {
         if let Ok(mut s) = self.suspect.lock() {
-            s.insert(who.to_string(), now);
+            s.insert(id(solver, who), now);
         }
     }
 
-    fn trust(&self, who: &str) {
+    fn trust(&self, solver: &str, who: &str) {
         if let Ok(mut s) = self.suspect.lock() {
-            s.remove(who);
+            s.remove(&id(solver, who));
         }
     }
 
@@ -163,7 +191,7 @@ impl Replicas {
         let n = order.len();
         order.rotate_left(self.next.fetch_add(1, Ordering::Relaxed) % n);
         let start = Instant::now();
-        order = self.trusted_first(order, start);
+        order = self.trusted_first(&solver, order, start);
         let payload = encode(req).ok()?;
         let until = start + budget;
         let hedge = self.hedge(budget);
@@ -203,10 +231,13 @@ impl Replicas {
                 Some((who, r)) = pending.next() => {
                     if let Some(r) = r {
                         let took = start.elapsed();
-                        self.trust(&who);
+                        self.trust(&solver, &who);
+                        if let Ok(mut a) = self.answered.lock() {
+                            *a.entry((solver.clone(), who.clone())).or_default() += 1;
+                        }
                         // Those asked before it that have not answered are suspect.
                         for a in asked.iter().take_while(|a| a.as_str() != who.as_str()) {
-                            self.suspect(a, Instant::now());
+                            self.suspect(&solver, a, Instant::now());
                         }
                         if who == asked[0] {
                             // Only a first replica's answer is a round trip; a failed-over
@@ -265,6 +296,8 @@ impl Replicas {
 
 #[cfg(test)]
 mod tests {
+    #![allow(clippy::unwrap_used)]
+
     use super::*;
 
     fn replicas() -> Replicas {
@@ -292,5 +325,36 @@ mod tests {
             r.note_rtt(Duration::from_millis(1));
         }
         assert_eq!(r.hedge(budget), MIN_HEDGE);
+    }
+
+    #[test]
+    fn a_suspect_replica_is_asked_last_until_it_answers_or_its_suspicion_lapses() {
+        let r = replicas();
+        let t = Instant::now();
+        let order = || vec!["a".to_string(), "b".to_string(), "c".to_string()];
+        assert_eq!(r.trusted_first("analytic", order(), t), order());
+        r.suspect("analytic", "a", t);
+        assert_eq!(r.trusted_first("analytic", order(), t), ["b", "c", "a"]);
+        assert_eq!(r.trusted_first("analytic", order(), t + SUSPECT_FOR / 2), ["b", "c", "a"]);
+        // Lapsed: asked in its turn again (a probe; frozen still, it is suspected anew).
+        assert_eq!(r.trusted_first("analytic", order(), t + SUSPECT_FOR), order());
+        r.suspect("analytic", "b", t);
+        r.trust("analytic", "b");
+        assert_eq!(r.trusted_first("analytic", order(), t), order());
+        // A suspect of one solver is not one of another of the same instance name.
+        r.suspect("jacobian", "a", t);
+        assert_eq!(r.trusted_first("analytic", order(), t), order());
+    }
+
+    #[test]
+    fn the_stats_list_the_live_replicas_with_their_answers_and_suspicion() {
+        let r = replicas();
+        r.live.lock().unwrap().entry("analytic".into()).or_default().extend(["a".to_string(), "b".to_string()]);
+        r.answered.lock().unwrap().insert(("analytic".into(), "a".into()), 7);
+        r.suspect("analytic", "b", Instant::now());
+        let s = r.stats();
+        assert_eq!(s.len(), 2);
+        assert_eq!((s[0].instance.as_str(), s[0].answered, s[0].suspect), ("a", 7, false));
+        assert_eq!((s[1].instance.as_str(), s[1].answered, s[1].suspect), ("b", 0, true));
     }
 }

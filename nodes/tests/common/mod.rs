@@ -265,5 +265,6 @@ pub fn ready_state(q: [f64; 6]) -> StateMsg {
         stops: vec![],
         pipeline: None,
         inbox: None,
+        replicas: vec![],
     }
 }

@@ -206,6 +206,27 @@ pub struct StateMsg {
     /// What the controller node dropped or refused of what it was sent.
     #[serde(default)]
     pub inbox: Option<InboxStats>,
+    /// The live kinematics replicas the controller asks, with the batches each answered
+    /// (at most [`MAX_REPLICAS_LISTED`]).
+    #[serde(default)]
+    pub replicas: Vec<ReplicaStat>,
+}
+
+/// At most this many kinematics replicas are listed in a state message.
+pub const MAX_REPLICAS_LISTED: usize = 32;
+
+/// One live kinematics replica, as the controller sees it.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ReplicaStat {
+    /// Its solver.
+    pub solver: String,
+    /// Its instance name.
+    pub instance: String,
+    /// Batches it answered first (the answers the controller used) since start.
+    pub answered: u64,
+    /// It let a batch go unanswered within the last 2 s and is asked after the others.
+    pub suspect: bool,
 }
 
 /// What the controller node dropped or refused since start: publications are never
@@ -229,6 +250,16 @@ fn check_state(m: &StateMsg) -> Result<(), DecodeError> {
     if let Some(h) = &m.holder {
         if h.len() > MAX_NAME_BYTES {
             return Err(DecodeError::too_large("holder", h.len(), MAX_NAME_BYTES, "MAX_NAME_BYTES"));
+        }
+    }
+    if m.replicas.len() > MAX_REPLICAS_LISTED {
+        return Err(DecodeError::too_large("replicas", m.replicas.len(), MAX_REPLICAS_LISTED, "MAX_REPLICAS_LISTED"));
+    }
+    for r in &m.replicas {
+        for (what, name) in [("replicas.solver", &r.solver), ("replicas.instance", &r.instance)] {
+            if name.len() > MAX_NAME_BYTES {
+                return Err(DecodeError::too_large(what, name.len(), MAX_NAME_BYTES, "MAX_NAME_BYTES"));
+            }
         }
     }
     Ok(())
