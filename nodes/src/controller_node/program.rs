@@ -277,7 +277,10 @@ pub(crate) fn status(ctx: &Node) -> Option<ProgramStatusMsg> {
         if run.flange[i].is_some() {
             if let Ok(f) = ctx.model.fk(&snap.joints) {
                 let x = f.translation.vector;
-                let lo = sg.first.saturating_sub(1).max(i.saturating_sub(200));
+                // Back into the previous segment too: at a junction the flange, a few cycles
+                // behind the set-points, is still on the segment before (on the path, not
+                // off it).
+                let lo = i.saturating_sub(200);
                 let hi = (sg.first + sg.len).min(n).min(i + 50);
                 let mut best = f64::INFINITY;
                 for k in lo..hi.saturating_sub(1) {
