@@ -26,6 +26,7 @@ use zenarm_wire::codec::{decode, encode};
 use zenarm_wire::keys;
 use zenarm_wire::msg::{IkBatchReply, IkBatchRequest, MAX_REPLICAS_LISTED, ReplicaStat};
 use zenoh::Session;
+use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
 
 /// The shortest hedge delay: below it a healthy replica's scheduling jitter would make
@@ -198,18 +199,21 @@ impl Replicas {
         let mut changed = self.changed.subscribe();
         let mut pending = FuturesUnordered::new();
         let mut asked: Vec<String> = Vec::new();
+        let congestion = if n > 1 { CongestionControl::Drop } else { CongestionControl::Block };
         let launch = |instance: &str, pending: &mut FuturesUnordered<_>| {
             let (session, key, payload) =
                 (session.clone(), keys::kin_replica(&self.robot, &solver, instance), payload.clone());
             let left = until.saturating_duration_since(Instant::now());
             let who = instance.to_string();
             pending.push(async move {
-                // Dropped, not queued, when the link to a frozen replica is congested: the
-                // hedge re-sends it elsewhere.
+                // With another replica to hedge to, dropped rather than queued when the link
+                // to a frozen one is congested; the only replica's request waits in the queue
+                // as zenoh's requests do (Block), so a link that flaps within the look-ahead
+                // still delivers it.
                 let replies = session
                     .get(&key)
                     .payload(payload)
-                    .congestion_control(zenoh::qos::CongestionControl::Drop)
+                    .congestion_control(congestion)
                     .timeout(left)
                     .await
                     .ok();
