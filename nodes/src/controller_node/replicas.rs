@@ -210,13 +210,8 @@ impl Replicas {
                 // to a frozen one is congested; the only replica's request waits in the queue
                 // as zenoh's requests do (Block), so a link that flaps within the look-ahead
                 // still delivers it.
-                let replies = session
-                    .get(&key)
-                    .payload(payload)
-                    .congestion_control(congestion)
-                    .timeout(left)
-                    .await
-                    .ok();
+                let replies =
+                    session.get(&key).payload(payload).congestion_control(congestion).timeout(left).await.ok();
                 let reply = match replies {
                     Some(r) => tokio::time::timeout(left, r.recv_async()).await.ok().and_then(|r| r.ok()),
                     None => None,
