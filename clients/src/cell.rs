@@ -382,6 +382,16 @@ mod tests {
     }
 
     #[test]
+    fn a_cell_beyond_max_cell_robots_or_with_a_name_twice_is_refused_before_anything_starts() {
+        let many: Vec<Member> = (0..=MAX_CELL_ROBOTS).map(|i| member(&format!("r{i}=rx60")).unwrap()).collect();
+        let e = run("tcp/127.0.0.1:1", &many, Options::default()).unwrap_err().to_string();
+        assert!(e.contains("MAX_CELL_ROBOTS"), "{e}");
+        let twice = [member("a=rx60").unwrap(), member("a=puma560").unwrap()];
+        let e = run("tcp/127.0.0.1:1", &twice, Options::default()).unwrap_err().to_string();
+        assert!(e.contains("one name"), "{e}");
+    }
+
+    #[test]
     fn quantiles_of_sorted_samples() {
         let v: Vec<u64> = (1..=100).collect();
         assert_eq!(quantile(&v, 0.5), 51);

@@ -335,6 +335,13 @@ pub(crate) fn kinematics_node(
     }
     let kind = SolverKind::parse(solver.name()).context("unknown solver")?;
     // The other robots this node serves, each with its own solver on its own model.
+    if also.len() >= crate::cell::MAX_CELL_ROBOTS {
+        bail!(
+            "a node serves at most {} robots (MAX_CELL_ROBOTS), not {}",
+            crate::cell::MAX_CELL_ROBOTS,
+            also.len() + 1
+        );
+    }
     let mut more = Vec::new();
     for m in also {
         if m.name == key_name || more.iter().any(|(n, _)| *n == m.name) {

@@ -42,6 +42,31 @@ const RTTS: usize = 8;
 /// this long instead of one in every few batches. Its next first answer clears it.
 pub const SUSPECT_FOR: Duration = Duration::from_secs(2);
 
+/// At most this many replicas (of every solver together) are followed: a token is a
+/// declaration anyone on the network may make, and each followed replica is kept and may
+/// be asked.
+pub const MAX_REPLICAS: usize = 64;
+
+/// Follows a replica's token coming (`put`) or going; a new one beyond [`MAX_REPLICAS`] is
+/// ignored (`false`).
+fn note_token(live: &mut BTreeMap<String, BTreeSet<String>>, solver: &str, instance: &str, put: bool) -> bool {
+    if !put {
+        if let Some(set) = live.get_mut(solver) {
+            set.remove(instance);
+            if set.is_empty() {
+                live.remove(solver);
+            }
+        }
+        return true;
+    }
+    let known = live.get(solver).is_some_and(|s| s.contains(instance));
+    if !known && live.values().map(BTreeSet::len).sum::<usize>() >= MAX_REPLICAS {
+        return false;
+    }
+    live.entry(solver.to_string()).or_default().insert(instance.to_string());
+    true
+}
+
 /// A replica's name among every solver's: `<solver>/<instance>`.
 fn id(solver: &str, instance: &str) -> String {
     format!("{solver}/{instance}")
@@ -95,11 +120,7 @@ impl Replicas {
                 let Some(me) = weak.upgrade() else { break };
                 let Some((solver, instance)) = keys::replica_of(s.key_expr().as_str()) else { continue };
                 if let Ok(mut l) = me.live.lock() {
-                    let set = l.entry(solver.to_string()).or_default();
-                    match s.kind() {
-                        SampleKind::Put => set.insert(instance.to_string()),
-                        SampleKind::Delete => set.remove(instance),
-                    };
+                    note_token(&mut l, solver, instance, s.kind() == SampleKind::Put);
                 }
                 me.changed.send_modify(|n| *n += 1);
             }
@@ -355,5 +376,21 @@ mod tests {
         assert_eq!(s.len(), 2);
         assert_eq!((s[0].instance.as_str(), s[0].answered, s[0].suspect), ("a", 7, false));
         assert_eq!((s[1].instance.as_str(), s[1].answered, s[1].suspect), ("b", 0, true));
+    }
+
+    #[test]
+    fn at_most_max_replicas_tokens_are_followed_and_a_gone_one_frees_its_place() {
+        let mut live = BTreeMap::new();
+        for i in 0..MAX_REPLICAS {
+            assert!(note_token(&mut live, if i % 2 == 0 { "analytic" } else { "x" }, &format!("r{i}"), true));
+        }
+        // A flood of tokens beyond the bound is not followed, of any solver.
+        assert!(!note_token(&mut live, "analytic", "one-too-many", true));
+        assert!(!note_token(&mut live, "new-solver", "a", true));
+        assert_eq!(live.values().map(BTreeSet::len).sum::<usize>(), MAX_REPLICAS);
+        // A known one again is no new one; a gone one frees its place.
+        assert!(note_token(&mut live, "analytic", "r0", true));
+        assert!(note_token(&mut live, "analytic", "r0", false));
+        assert!(note_token(&mut live, "analytic", "one-too-many", true));
     }
 }
