@@ -152,6 +152,15 @@ pub(crate) enum Command {
     },
     /// List the built-in robots.
     Robots,
+    /// List the drives on a fieldbus: `zenarm drives ethercat:<interface>` discovers the
+    /// EtherCAT SubDevices (name, identity, state) without configuring them.
+    Drives {
+        /// `ethercat:<interface>` (raw sockets need root or CAP_NET_RAW).
+        spec: zenarm_ethercat::DriveSpec,
+        /// Print JSON lines.
+        #[arg(long)]
+        json: bool,
+    },
     /// Run the whole system in one process: the controller node (simulated RX60) and the
     /// kinematics nodes (analytic and jacobian), listening on loopback (until Ctrl-C).
     Up {
@@ -614,6 +623,10 @@ pub(crate) struct ControllerArgs {
     /// own session: everything published to it too.
     #[arg(long)]
     pub record: Option<PathBuf>,
+    /// The drives: `sim` (the simulated servos, default) or `ethercat:<interface>[,csv]`,
+    /// CiA 402 drives on an EtherCAT bus in CSP (or CSV) mode (docs/ethercat.md).
+    #[arg(long, default_value = "sim")]
+    pub drives: zenarm_ethercat::DriveSpec,
 }
 
 #[derive(Args)]

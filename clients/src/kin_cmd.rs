@@ -289,3 +289,34 @@ pub(crate) fn robots() -> Result<()> {
     }
     Ok(())
 }
+
+/// `zenarm drives ethercat:<interface>`: the SubDevices on the bus.
+pub(crate) fn drives(spec: &zenarm_ethercat::DriveSpec, json: bool) -> Result<()> {
+    let zenarm_ethercat::DriveSpec::Ethercat { interface, .. } = spec else {
+        println!("simulated drives: nothing to discover (use ethercat:<interface>)");
+        return Ok(());
+    };
+    let found = zenarm_ethercat::scan(interface).map_err(|e| anyhow::anyhow!("{e}"))?;
+    if found.is_empty() {
+        anyhow::bail!("no EtherCAT SubDevice answers on {interface} (check the cable and the interface)");
+    }
+    for (k, s) in found.iter().enumerate() {
+        let (vendor, product, revision, serial) = s.identity;
+        if json {
+            let v = serde_json::json!({
+                "position": k + 1, "address": s.address, "name": s.name, "vendor_id": vendor,
+                "product_code": product, "revision": revision, "serial": serial, "state": s.state,
+            });
+            println!("{v}");
+        } else {
+            println!(
+                "{:2} {:#06x} {:32} vendor {vendor:#010x} product {product:#010x} rev {revision} serial {serial} {}",
+                k + 1,
+                s.address,
+                s.name,
+                s.state
+            );
+        }
+    }
+    Ok(())
+}

@@ -123,6 +123,7 @@ fn run_cli() -> Result<()> {
         }
         Command::Model { robot } => kin_cmd::model(&robot),
         Command::Robots => kin_cmd::robots(),
+        Command::Drives { spec, json } => kin_cmd::drives(&spec, json),
         Command::Sim { json } => sim::run(json),
         Command::Router { listen, zenoh_config } => serve::router(listen, zenoh_config),
         Command::Cell { listen, robots, demo, json, no_realtime, shared_kinematics } => {

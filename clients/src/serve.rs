@@ -32,6 +32,7 @@ pub(crate) fn serve(
         lookahead_ms,
         no_realtime,
         record: record_to,
+        drives,
     } = args;
     let Some(model) = presets::by_name(&preset) else {
         bail!("unknown robot `{preset}`: choose one of {} (see `zenarm robots`)", presets::ALL.join(", "));
@@ -146,6 +147,7 @@ pub(crate) fn serve(
             mirror,
             model: model.clone(),
             start,
+            drives: drives.clone(),
         };
         tasks.push(tokio::spawn(async move {
             zenarm_nodes::controller_node::run_with(s, opts, async move {
@@ -162,11 +164,15 @@ pub(crate) fn serve(
                 .await
             })
         });
+        let on = match &drives {
+            zenarm_ethercat::DriveSpec::Sim => "simulated".to_string(),
+            zenarm_ethercat::DriveSpec::Ethercat { interface, mode } => format!("EtherCAT ({mode:?} on {interface})"),
+        };
         if with_kinematics {
-            println!("zenarm up: simulated {} — controller node and kinematics nodes (analytic, jacobian)", model.name());
+            println!("zenarm up: {on} {} — controller node and kinematics nodes (analytic, jacobian)", model.name());
         } else {
             println!(
-                "zenarm controller: simulated {} — start kinematics nodes with `zenarm kinematics --robot {preset}`",
+                "zenarm controller: {on} {} — start kinematics nodes with `zenarm kinematics --robot {preset}`",
                 model.name()
             );
         }

@@ -455,9 +455,11 @@ impl<D: Drive> Controller<D> {
         }
         for (k, d) in self.drives.drives.iter_mut().enumerate() {
             if !d.acknowledge() {
+                let s = d.status();
                 return Err(CommandError::CauseActive(StopCause::DriveFault {
                     joint: k + 1,
-                    fault: d.status().fault.unwrap_or(crate::drive::DriveFault::Drive),
+                    fault: s.fault.unwrap_or(crate::drive::DriveFault::Drive),
+                    code: s.code,
                 }));
             }
         }
@@ -569,9 +571,10 @@ impl<D: Drive> Controller<D> {
     /// Supervision: the first cause found this cycle, if any.
     fn supervise(&self, now_ns: u64) -> Option<StopCause> {
         for (k, d) in self.drives.drives.iter().enumerate() {
-            if let Some(fault) = d.status().fault {
+            let s = d.status();
+            if let Some(fault) = s.fault {
                 if self.power_cmd || self.group != GroupState::Disabled {
-                    return Some(StopCause::DriveFault { joint: k + 1, fault });
+                    return Some(StopCause::DriveFault { joint: k + 1, fault, code: s.code });
                 }
             }
         }
@@ -728,9 +731,7 @@ impl<D: Drive> Controller<D> {
         let dt = self.cfg.period_ns as f64 * 1e-9;
         self.now_ns = now_ns;
         // 1. Read drives.
-        for d in self.drives.drives.iter_mut() {
-            d.exchange(dt);
-        }
+        D::exchange_set(&mut self.drives.drives, dt);
         if self.homed {
             match self.read_joints() {
                 Some(q) => {

@@ -34,6 +34,48 @@ pub enum DriveFault {
     Encoder,
     /// The brake does not grip.
     Brake,
+    /// Fieldbus: process-data frames lost in a row beyond the bound (code: how many).
+    FramesLost,
+    /// Fieldbus: the drive no longer answers (dropped from the bus).
+    Missing,
+    /// Fieldbus: the drive's bus interface left its operational state (code: the AL
+    /// status code, e.g. 0x001B sync manager watchdog).
+    LeftOp,
+    /// Fieldbus: the working counter does not match (code: the one received).
+    WorkingCounter,
+}
+
+impl DriveFault {
+    /// The fault in words.
+    pub fn describe(self) -> &'static str {
+        match self {
+            DriveFault::Drive => "drive fault",
+            DriveFault::Encoder => "encoder fault",
+            DriveFault::Brake => "brake fault",
+            DriveFault::FramesLost => "process-data frames lost",
+            DriveFault::Missing => "no longer on the fieldbus",
+            DriveFault::LeftOp => "left the fieldbus's operational state",
+            DriveFault::WorkingCounter => "fieldbus working counter mismatch",
+        }
+    }
+
+    /// The fault's name on the wire (`drive`, `frames-lost`).
+    pub fn name(self) -> &'static str {
+        match self {
+            DriveFault::Drive => "drive",
+            DriveFault::Encoder => "encoder",
+            DriveFault::Brake => "brake",
+            DriveFault::FramesLost => "frames-lost",
+            DriveFault::Missing => "missing",
+            DriveFault::LeftOp => "left-op",
+            DriveFault::WorkingCounter => "working-counter",
+        }
+    }
+
+    /// Whether the fault is the fieldbus's rather than one drive's.
+    pub fn bus_wide(self) -> bool {
+        matches!(self, DriveFault::FramesLost | DriveFault::WorkingCounter)
+    }
 }
 
 /// What a drive reports each cycle.
@@ -47,6 +89,9 @@ pub struct DriveStatus {
     pub fault: Option<DriveFault>,
     /// Motor encoder position in increments (`None` when the encoder has failed).
     pub encoder: Option<i64>,
+    /// The code of the active fault: a CiA 402 error code (0x603F), an AL status code, a
+    /// count of lost frames; 0 when there is none or the drive gives none.
+    pub code: u16,
 }
 
 /// One servo axis behind a fieldbus.
@@ -63,6 +108,17 @@ pub trait Drive {
     fn acknowledge(&mut self) -> bool;
     /// Motor angle (rad) at the homing reference mark, when the drive is on it.
     fn reference_angle(&self) -> Option<f64>;
+    /// One fieldbus cycle for all the drives of a set: a bus that carries every drive's
+    /// process data in one frame (EtherCAT) exchanges them together here; by default each
+    /// drive exchanges on its own.
+    fn exchange_set(drives: &mut [Self], dt_s: f64)
+    where
+        Self: Sized,
+    {
+        for d in drives {
+            d.exchange(dt_s);
+        }
+    }
 }
 
 /// The simulated servo: first-order velocity loop, brake, power stage, encoder, faults.
@@ -151,7 +207,7 @@ impl Drive for SimDrive {
         } else {
             Some((self.pos / TAU * self.increments).floor() as i64 + self.encoder_offset)
         };
-        DriveStatus { powered: self.powered, brake: self.brake, fault, encoder }
+        DriveStatus { powered: self.powered, brake: self.brake, fault, encoder, code: 0 }
     }
 
     fn exchange(&mut self, dt: f64) {

@@ -102,6 +102,9 @@ pub enum StopCause {
         joint: usize,
         /// Which fault.
         fault: crate::drive::DriveFault,
+        /// Its code (CiA 402 error code, AL status code, frames lost; 0: none given).
+        #[serde(default)]
+        code: u16,
     },
     /// The control lease of the client driving the robot lapsed (no heartbeat).
     LeaseExpired,
@@ -197,7 +200,9 @@ impl StopCause {
             Workspace => "TCP left the workspace".into(),
             TcpSpeed => "TCP too fast for the mode".into(),
             FollowingError { joint } => format!("joint {joint} does not follow"),
-            DriveFault { joint, fault } => format!("drive {joint}: {fault:?} fault"),
+            DriveFault { fault, code, .. } if fault.bus_wide() => format!("fieldbus: {} ({code})", fault.describe()),
+            DriveFault { joint, fault, code: 0 } => format!("drive {joint}: {}", fault.describe()),
+            DriveFault { joint, fault, code } => format!("drive {joint}: {} (code {code:#06x})", fault.describe()),
             LeaseExpired => "control lease expired".into(),
             Unreachable => "a streamed pose has no IK solution".into(),
             RejectedSolution { check } => match check {

@@ -363,7 +363,7 @@ fn drive_fault_is_a_category_0_stop() {
     r.cycle();
     let s = r.snap();
     assert!(s.powered.iter().all(|p| !p), "all drives off at once");
-    assert_eq!(s.latched, Some(StopCause::DriveFault { joint: 3, fault: DriveFault::Drive }));
+    assert_eq!(s.latched, Some(StopCause::DriveFault { joint: 3, fault: DriveFault::Drive, code: 0 }));
     // No reset while the drive still reports its fault.
     r.run_ms(500.0);
     assert!(r.c.reset(r.t).is_err());

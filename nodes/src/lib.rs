@@ -31,6 +31,9 @@ pub enum NodeError {
     /// The robot model does not fit the solver.
     #[error("model: {0}")]
     Model(String),
+    /// The drives could not be brought up (an EtherCAT bus: interface, discovery, OP).
+    #[error("drives: {0}")]
+    Drives(String),
 }
 
 impl From<zenarm_client::net::NetError> for NodeError {

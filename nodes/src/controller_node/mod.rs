@@ -91,6 +91,8 @@ pub struct Options {
     pub model: RobotModel,
     /// Where the simulated arm stands at start-up and homes to (rad).
     pub start: [f64; 6],
+    /// The drives: simulated (default) or EtherCAT CiA 402 drives on an interface.
+    pub drives: zenarm_ethercat::DriveSpec,
 }
 
 impl Options {
@@ -106,6 +108,7 @@ impl Options {
             mirror: None,
             model: zenarm_kinematics::model::presets::rx60(),
             start: sim::START_JOINTS,
+            drives: zenarm_ethercat::DriveSpec::Sim,
         }
     }
 }
@@ -132,7 +135,7 @@ pub async fn run_with(
     opts: Options,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<(), NodeError> {
-    let Options { robot, cfg, state_rate_hz, realtime, lookahead, mirror, model, start } = opts;
+    let Options { robot, cfg, state_rate_hz, realtime, lookahead, mirror, model, start, drives } = opts;
     if !(1..=60_000).contains(&lookahead) {
         return Err(NodeError::Model(format!("lookahead must be 1..=60000 cycles, got {lookahead}")));
     }
@@ -147,27 +150,17 @@ pub async fn run_with(
     // Each carries the halt count at its arrival (see `Shared::halts`).
     let (stream_tx, stream_rx) = mpsc::sync_channel::<(u64, [f64; 6])>(64);
     let period = cfg.period_ns;
-    let core = sim::arm(model.clone(), cfg.clone(), start).map_err(|e| NodeError::Model(e.to_string()))?;
-    let sh = shared.clone();
-    let control = std::thread::Builder::new()
-        .name("zenarm-control".into())
-        .spawn(move || {
-            // Real-time scheduling for a production loop; tests run several nodes side by side
-            // and leave it off so that no FIFO thread can starve the network tasks.
-            let spin = if realtime {
-                eprintln!("controller: {}", setup_realtime(80).describe());
-                300_000
-            } else {
-                50_000
-            };
-            let mut lp = ControlLoop::new(core, sh.clone(), rx, pipe_rx, stream_rx);
-            let mut t0 = None;
-            run_fixed_rate(period, u64::MAX, spin, &sh.stop, |deadline| {
-                let t = deadline - *t0.get_or_insert(deadline) + period;
-                lp.cycle(t, deadline);
-            });
-        })
-        .map_err(|e| NodeError::Zenoh(format!("control thread: {e}")))?;
+    let channels = (shared.clone(), rx, pipe_rx, stream_rx);
+    let control = match drives {
+        zenarm_ethercat::DriveSpec::Sim => {
+            let core = sim::arm(model.clone(), cfg.clone(), start).map_err(|e| NodeError::Model(e.to_string()))?;
+            spawn_control(core, channels, period, realtime)?
+        }
+        zenarm_ethercat::DriveSpec::Ethercat { interface, mode } => {
+            let core = ethercat_core(&model, &cfg, start, &interface, mode)?;
+            spawn_control(core, channels, period, realtime)?
+        }
+    };
 
     let inbox = inbox::Inbox::declare(&session, &robot, shared.clone()).await?;
     let _token = session.liveliness().declare_token(keys::alive(&robot, "controller")).await?;
@@ -233,6 +226,67 @@ pub async fn run_with(
     shared.stop.store(true, Ordering::Relaxed);
     let _ = tokio::task::spawn_blocking(move || control.join()).await;
     Ok(())
+}
+
+type Channels = (
+    Arc<Shared>,
+    mpsc::Receiver<control_loop::Request>,
+    mpsc::Receiver<control_loop::Pipe>,
+    mpsc::Receiver<(u64, [f64; 6])>,
+);
+
+/// Starts the fixed-rate control thread around `core`.
+fn spawn_control<D: zenarm_controller::drive::Drive + Send + 'static>(
+    core: zenarm_controller::controller::Controller<D>,
+    (sh, rx, pipe_rx, stream_rx): Channels,
+    period: u64,
+    realtime: bool,
+) -> Result<std::thread::JoinHandle<()>, NodeError> {
+    std::thread::Builder::new()
+        .name("zenarm-control".into())
+        .spawn(move || {
+            // Real-time scheduling for a production loop; tests run several nodes side by side
+            // and leave it off so that no FIFO thread can starve the network tasks.
+            let spin = if realtime {
+                eprintln!("controller: {}", setup_realtime(80).describe());
+                300_000
+            } else {
+                50_000
+            };
+            let mut lp = ControlLoop::new(core, sh.clone(), rx, pipe_rx, stream_rx);
+            let mut t0 = None;
+            run_fixed_rate(period, u64::MAX, spin, &sh.stop, |deadline| {
+                let t = deadline - *t0.get_or_insert(deadline) + period;
+                lp.cycle(t, deadline);
+            });
+        })
+        .map_err(|e| NodeError::Zenoh(format!("control thread: {e}")))
+}
+
+/// A controller core on EtherCAT CiA 402 drives: the bus brought to OP on `interface`,
+/// the configuration's gears, encoder resolution and 5→6 coupling; the arm stands at
+/// `start`, its homing reference.
+pub fn ethercat_core(
+    model: &RobotModel,
+    cfg: &ControllerConfig,
+    start: [f64; 6],
+    interface: &str,
+    mode: zenarm_ethercat::Mode,
+) -> Result<zenarm_controller::controller::Controller<zenarm_ethercat::EcAxis>, NodeError> {
+    let opts = zenarm_ethercat::Options {
+        interface: interface.into(),
+        mode,
+        period_ns: cfg.period_ns,
+        axes: 6,
+        increments: cfg.drive.encoder_increments,
+    };
+    let master = zenarm_ethercat::Master::open(opts).map_err(|e| NodeError::Drives(e.to_string()))?;
+    let axes: [zenarm_ethercat::EcAxis; 6] = zenarm_ethercat::EcAxis::axes(master, cfg.drive.encoder_increments)
+        .try_into()
+        .map_err(|_| NodeError::Drives("the bus did not give six axes".into()))?;
+    let set = zenarm_controller::drive::DriveSet::new(axes, &cfg.drive);
+    zenarm_controller::controller::Controller::new(model.clone(), cfg.clone(), set, start)
+        .map_err(|e| NodeError::Model(e.to_string()))
 }
 
 /// The solver the controller asks (`select_solver`).

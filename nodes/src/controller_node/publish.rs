@@ -85,21 +85,20 @@ pub(crate) fn stop(c: &StopCause) -> StopMsg {
     use zenarm_controller::safety::StopCategory;
     let (joint, fault, check) = match c {
         StopCause::SoftLimit { joint } | StopCause::FollowingError { joint } => (Some(*joint), None, None),
-        StopCause::DriveFault { joint, fault } => {
-            let f = match fault {
-                zenarm_controller::drive::DriveFault::Drive => "drive",
-                zenarm_controller::drive::DriveFault::Encoder => "encoder",
-                zenarm_controller::drive::DriveFault::Brake => "brake",
-            };
-            (Some(*joint), Some(f.to_string()), None)
-        }
+        StopCause::DriveFault { fault, .. } if fault.bus_wide() => (None, Some(fault.name().to_string()), None),
+        StopCause::DriveFault { joint, fault, .. } => (Some(*joint), Some(fault.name().to_string()), None),
         StopCause::RejectedSolution { check } => (None, None, Some(check.name().to_string())),
         _ => (None, None, None),
+    };
+    let code = match c {
+        StopCause::DriveFault { code, .. } if *code != 0 => Some(*code),
+        _ => None,
     };
     StopMsg {
         cause: c.name().to_string(),
         joint,
         fault,
+        code,
         check,
         category: match c.category() {
             StopCategory::Cat0 => 0,

@@ -100,9 +100,14 @@ pub struct StopMsg {
     /// The joint (from 1) of `soft-limit`, `following-error`, `drive-fault`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub joint: Option<usize>,
-    /// The fault of `drive-fault` (`drive`, `encoder`, `brake`).
+    /// The fault of `drive-fault` (`drive`, `encoder`, `brake`; on a fieldbus
+    /// `frames-lost`, `missing`, `left-op`, `working-counter`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fault: Option<String>,
+    /// The fault's code, where the drive or bus gives one: a CiA 402 error code (0x603F),
+    /// an EtherCAT AL status code, the number of frames lost.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub code: Option<u16>,
     /// The failed check of `rejected-solution` (`pose`, `joint-limit`, `joint-step`, `shape`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub check: Option<String>,

@@ -1,0 +1,104 @@
+//! EtherCAT CiA 402 servo drives behind zenarm's [`Drive`] trait.
+//!
+//! The MainDevice is [`ethercrab`]'s; this crate brings the drives up (discovery, PDO
+//! mapping over CoE SDOs, distributed clocks with SYNC0 at the control period, INIT →
+//! PRE-OP → SAFE-OP → OP), runs one process-data cycle per control cycle, drives each
+//! axis's CiA 402 state machine from the controller's power and velocity commands, and
+//! turns every bus or drive failure into a drive fault the safety supervisor stops on
+//! (`docs/ethercat.md`, the fault table).
+//!
+//! # Process data (per drive, after the PDO mapping written in PRE-OP)
+//! | RxPDO 0x1600 (outputs) | TxPDO 0x1A00 (inputs) |
+//! |---|---|
+//! | 0x6040 controlword u16 | 0x6041 statusword u16 |
+//! | 0x6060 modes of operation i8 | 0x6061 modes display i8 |
+//! | 0x607A target position i32 | 0x6064 position actual i32 |
+//! | 0x60FF target velocity i32 | 0x606C velocity actual i32 |
+//! | | 0x603F error code u16 |
+//! | | 0x60FD digital inputs u32 |
+//!
+//! # Math
+//! The controller commands a motor velocity φ̇ (rad/s). In CSP the target position in
+//! increments integrates it: p⁎ₖ₊₁ = p⁎ₖ + φ̇·T·N/2π (T the cycle, N increments per motor
+//! turn), starting from the actual position when the drive enables; in CSV the target
+//! velocity is φ̇·N/2π increments/s. The 32-bit position actual value is unwrapped into a
+//! 64-bit count: nₖ = nₖ₋₁ + (pₖ − pₖ₋₁ mod 2³²) read as a signed difference.
+
+mod axis;
+mod link;
+mod master;
+
+pub use axis::EcAxis;
+pub use master::{BusFault, CycleStats, MAX_LOST_FRAMES, Master, Mode, Options, SubDeviceInfo, scan};
+
+/// Errors bringing the bus up.
+#[derive(Debug, thiserror::Error)]
+pub enum EthercatError {
+    /// The network interface could not be opened.
+    #[error("EtherCAT interface {interface}: {reason}")]
+    Interface {
+        /// The interface.
+        interface: String,
+        /// Why.
+        reason: String,
+    },
+    /// The MainDevice failed (discovery, a state transition, a mailbox transfer).
+    #[error("EtherCAT: {0}")]
+    Bus(String),
+    /// The bus does not hold what the robot needs.
+    #[error("EtherCAT: {0}")]
+    Config(String),
+}
+
+/// The `--drives` argument: `sim` (the default) or `ethercat:<interface>[,csv]`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum DriveSpec {
+    /// Simulated drives.
+    Sim,
+    /// EtherCAT drives on this interface, in this mode.
+    Ethercat {
+        /// The network interface (e.g. `enp3s0`; `ip link` lists them).
+        interface: String,
+        /// CSP (default) or CSV.
+        mode: Mode,
+    },
+}
+
+impl std::str::FromStr for DriveSpec {
+    type Err = String;
+
+    /// Parses `sim` or `ethercat:<interface>[,csp|,csv]`.
+    ///
+    /// # Example
+    /// ```
+    /// use zenarm_ethercat::{DriveSpec, Mode};
+    /// assert_eq!("sim".parse::<DriveSpec>(), Ok(DriveSpec::Sim));
+    /// assert_eq!(
+    ///     "ethercat:veth0,csv".parse::<DriveSpec>(),
+    ///     Ok(DriveSpec::Ethercat { interface: "veth0".into(), mode: Mode::Csv })
+    /// );
+    /// assert!("ethercat:".parse::<DriveSpec>().is_err());
+    /// assert!("canopen:can0".parse::<DriveSpec>().is_err());
+    /// ```
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s == "sim" {
+            return Ok(Self::Sim);
+        }
+        let Some(rest) = s.strip_prefix("ethercat:") else {
+            return Err(format!("drives `{s}`: expected `sim` or `ethercat:<interface>[,csv]`"));
+        };
+        let (interface, mode) = match rest.split_once(',') {
+            Some((i, "csp")) => (i, Mode::Csp),
+            Some((i, "csv")) => (i, Mode::Csv),
+            Some((_, m)) => return Err(format!("drives `{s}`: mode `{m}` is not csp or csv")),
+            None => (rest, Mode::Csp),
+        };
+        let valid = !interface.is_empty()
+            && interface.len() < 16
+            && interface.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.' | '@'));
+        if !valid {
+            return Err(format!("drives `{s}`: `{interface}` is not a network interface name"));
+        }
+        Ok(Self::Ethercat { interface: interface.into(), mode })
+    }
+}

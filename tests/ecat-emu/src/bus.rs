@@ -1,0 +1,180 @@
+//! A line of emulated SubDevices and the EtherCAT frame as it passes through them
+//! (ETG.1000.4 §5: datagrams, addressing modes, working counter).
+
+use crate::esc::{Esc, Event};
+
+/// The EtherCAT EtherType.
+pub const ETHERTYPE: u16 = 0x88A4;
+
+/// Datagram commands (ETG.1000.4 table "EtherCAT command types").
+mod cmd {
+    pub const NOP: u8 = 0;
+    pub const APRD: u8 = 1;
+    pub const APWR: u8 = 2;
+    pub const APRW: u8 = 3;
+    pub const FPRD: u8 = 4;
+    pub const FPWR: u8 = 5;
+    pub const FPRW: u8 = 6;
+    pub const BRD: u8 = 7;
+    pub const BWR: u8 = 8;
+    pub const BRW: u8 = 9;
+    pub const LRD: u8 = 10;
+    pub const LWR: u8 = 11;
+    pub const LRW: u8 = 12;
+    pub const ARMW: u8 = 13;
+    pub const FRMW: u8 = 14;
+}
+
+/// Why a frame was not answered.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum FrameError {
+    /// Not an EtherCAT frame (other EtherType or too short).
+    NotEtherCat,
+    /// A datagram's header or length runs past the frame.
+    Truncated,
+}
+
+/// The SubDevices on the line, in bus order.
+pub struct Bus {
+    /// The SubDevices (the first is the one next to the MainDevice).
+    pub escs: Vec<Esc>,
+}
+
+impl Bus {
+    /// A bus of these SubDevices.
+    pub fn new(escs: Vec<Esc>) -> Self {
+        Self { escs }
+    }
+
+    /// Processes one Ethernet frame in place (as the SubDevices would on its way out and
+    /// back) at emulator time `t` (ns); the answer goes back to the MainDevice.
+    pub fn process(&mut self, frame: &mut [u8], t: u64) -> Result<(), FrameError> {
+        if frame.len() < 16 || u16::from_be_bytes([frame[12], frame[13]]) != ETHERTYPE {
+            return Err(FrameError::NotEtherCat);
+        }
+        let header = u16::from_le_bytes([frame[14], frame[15]]);
+        if header >> 12 != 1 {
+            return Err(FrameError::NotEtherCat);
+        }
+        let payload_len = usize::from(header & 0x07FF);
+        let end = (16 + payload_len).min(frame.len());
+        for e in &mut self.escs {
+            e.advance(t);
+        }
+        let mut at = 16;
+        loop {
+            if at + 10 > end {
+                return Err(FrameError::Truncated);
+            }
+            let len = usize::from(u16::from_le_bytes([frame[at + 6], frame[at + 7]]) & 0x07FF);
+            let more = frame[at + 7] & 0x80 != 0;
+            if at + 10 + len + 2 > end {
+                return Err(FrameError::Truncated);
+            }
+            self.datagram(&mut frame[at..at + 10 + len + 2], t);
+            at += 10 + len + 2;
+            if !more {
+                break;
+            }
+        }
+        // The first SubDevice marks the frame as having passed (source address bit 1).
+        frame[6] |= 0x02;
+        Ok(())
+    }
+
+    fn datagram(&mut self, d: &mut [u8], t: u64) {
+        let command = d[0];
+        let n = d.len() - 12;
+        let count = self.escs.len();
+        let mut wkc = u16::from_le_bytes([d[10 + n], d[11 + n]]);
+        for (pos, e) in self.escs.iter_mut().enumerate() {
+            if !e.present {
+                continue;
+            }
+            let adp = u16::from_le_bytes([d[2], d[3]]);
+            let ado = u16::from_le_bytes([d[4], d[5]]);
+            let (data, _) = d[10..].split_at_mut(n);
+            let bump = |d2: &mut [u8]| d2[2..4].copy_from_slice(&adp.wrapping_add(1).to_le_bytes());
+            match command {
+                cmd::APRD | cmd::APWR | cmd::APRW | cmd::ARMW => {
+                    let me = adp == 0;
+                    let rmw_write = command == cmd::ARMW && !me;
+                    let c = if command == cmd::ARMW { if me { cmd::APRD } else { cmd::APWR } } else { command };
+                    if me || rmw_write {
+                        wkc = wkc.wrapping_add(Self::access(e, c, ado, data, t, pos, count, false));
+                    }
+                    bump(d);
+                }
+                cmd::FPRD | cmd::FPWR | cmd::FPRW | cmd::FRMW => {
+                    let me = adp == e.station_address();
+                    let c = if command == cmd::FRMW { if me { cmd::FPRD } else { cmd::FPWR } } else { command };
+                    if me || command == cmd::FRMW {
+                        wkc = wkc.wrapping_add(Self::access(e, c, ado, data, t, pos, count, false));
+                    }
+                }
+                cmd::BRD | cmd::BWR | cmd::BRW => {
+                    wkc = wkc.wrapping_add(Self::access(e, command, ado, data, t, pos, count, true));
+                    bump(d);
+                }
+                cmd::LRD | cmd::LWR | cmd::LRW => {
+                    let log = u32::from_le_bytes([d[2], d[3], d[4], d[5]]);
+                    let (data, _) = d[10..].split_at_mut(n);
+                    let (mut read, mut wrote) = (false, false);
+                    for (off, phys, len, r, w) in e.fmmu_hits(log, n) {
+                        if r && command != cmd::LWR {
+                            let mut buf = vec![0u8; len];
+                            e.read(phys as u16, &mut buf, t);
+                            data[off..off + len].copy_from_slice(&buf);
+                            read = true;
+                        }
+                        if w && command != cmd::LRD {
+                            let bytes = data[off..off + len].to_vec();
+                            e.write(phys as u16, &bytes, t, pos, count);
+                            wrote = true;
+                        }
+                    }
+                    wkc = wkc.wrapping_add(u16::from(read) + 2 * u16::from(wrote));
+                }
+                cmd::NOP => {}
+                _ => {}
+            }
+        }
+        d[10 + n..12 + n].copy_from_slice(&wkc.to_le_bytes());
+    }
+
+    /// A physical read, write or both on one SubDevice; returns the working counter it adds.
+    #[allow(clippy::too_many_arguments)]
+    fn access(e: &mut Esc, c: u8, ado: u16, data: &mut [u8], t: u64, pos: usize, count: usize, broadcast: bool) -> u16 {
+        let reads = matches!(c, cmd::APRD | cmd::FPRD | cmd::BRD | cmd::APRW | cmd::FPRW | cmd::BRW);
+        let writes = matches!(c, cmd::APWR | cmd::FPWR | cmd::BWR | cmd::APRW | cmd::FPRW | cmd::BRW);
+        let written = data.to_vec();
+        if reads {
+            let mut buf = vec![0u8; data.len()];
+            e.read(ado, &mut buf, t);
+            if broadcast {
+                // A broadcast read returns the OR of every SubDevice's data.
+                for (d, b) in data.iter_mut().zip(buf) {
+                    *d |= b;
+                }
+            } else {
+                data.copy_from_slice(&buf);
+            }
+        }
+        if writes {
+            e.write(ado, &written, t, pos, count);
+        }
+        match (reads, writes) {
+            (true, true) => 3,
+            _ => 1,
+        }
+    }
+
+    /// The events of every SubDevice since the last call, with their bus positions.
+    pub fn take_events(&mut self) -> Vec<(usize, Event)> {
+        let mut v = Vec::new();
+        for (i, e) in self.escs.iter_mut().enumerate() {
+            v.extend(e.take_events().into_iter().map(|x| (i, x)));
+        }
+        v
+    }
+}

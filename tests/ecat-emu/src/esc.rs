@@ -1,0 +1,539 @@
+//! One emulated EtherCAT SubDevice: the EtherCAT SubDevice Controller's (ESC) register
+//! and process memory (ETG.1000.4 / the ESC datasheets' register map), its SII EEPROM,
+//! the AL state machine, sync managers, FMMUs, the CoE mailbox and the distributed clock,
+//! with a [`Cia402`] drive as its application.
+
+use crate::cia402::Cia402;
+use crate::coe::{self, Dictionary};
+
+/// Size of the ESC address space (registers below 0x1000, process RAM above).
+pub const MEMORY: usize = 0x1_0000;
+/// Mailbox out (MainDevice → SubDevice), SM0.
+pub const MBX_OUT: u16 = 0x1000;
+/// Mailbox in (SubDevice → MainDevice), SM1.
+pub const MBX_IN: u16 = 0x1080;
+/// Mailbox size (bytes) of both mailboxes.
+pub const MBX_LEN: u16 = 128;
+/// Process data outputs, SM2.
+pub const PD_OUT: u16 = 0x1100;
+/// Process data inputs, SM3.
+pub const PD_IN: u16 = 0x1180;
+/// The sync manager watchdog: without process data written for this long, a SubDevice in
+/// OP falls back to SAFE-OP with AL status code 0x001B (the ESC default, 100 ms).
+pub const SM_WATCHDOG_NS: u64 = 100_000_000;
+/// Time a frame takes through one SubDevice and its cable (ns), for the DC port times.
+pub const HOP_NS: u64 = 500;
+
+/// AL status code: invalid requested state change.
+pub const AL_INVALID_STATE_CHANGE: u16 = 0x0011;
+/// AL status code: bootstrap not supported.
+pub const AL_BOOTSTRAP: u16 = 0x0013;
+/// AL status code: invalid mailbox configuration.
+pub const AL_INVALID_MAILBOX: u16 = 0x0016;
+/// AL status code: sync manager watchdog.
+pub const AL_SM_WATCHDOG: u16 = 0x001B;
+/// AL status code: invalid output configuration.
+pub const AL_INVALID_OUTPUTS: u16 = 0x001D;
+/// AL status code: invalid input configuration.
+pub const AL_INVALID_INPUTS: u16 = 0x001E;
+
+const INIT: u8 = 1;
+const PREOP: u8 = 2;
+const SAFEOP: u8 = 4;
+const OP: u8 = 8;
+
+/// What changed in a SubDevice, for the emulator's event log.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Event {
+    /// The AL state changed (new state, status code).
+    Al(u8, u16),
+    /// The drive's controlword stopped asking for operation enabled (the power cut as the
+    /// frames carry it).
+    PowerCut,
+    /// The controlword asks for operation enabled.
+    PowerOn,
+}
+
+/// One emulated SubDevice.
+pub struct Esc {
+    mem: Vec<u8>,
+    eeprom: Vec<u8>,
+    /// The CiA 402 drive behind the ESC.
+    pub drive: Cia402,
+    /// Its object dictionary.
+    pub dict: Dictionary,
+    /// Offset of this SubDevice's local clock from the emulator's (ns).
+    clock_offset: u64,
+    /// Whether it is on the bus (a dropped SubDevice neither answers nor counts).
+    pub present: bool,
+    last_step_ns: Option<u64>,
+    step_rest_ns: u64,
+    last_pd_write_ns: u64,
+    was_enabled: bool,
+    /// Events since the last [`Esc::take_events`].
+    events: Vec<Event>,
+}
+
+fn put_u16(m: &mut [u8], at: usize, v: u16) {
+    m[at..at + 2].copy_from_slice(&v.to_le_bytes());
+}
+
+fn put_u32(m: &mut [u8], at: usize, v: u32) {
+    m[at..at + 4].copy_from_slice(&v.to_le_bytes());
+}
+
+fn get_u16(m: &[u8], at: usize) -> u16 {
+    u16::from_le_bytes([m[at], m[at + 1]])
+}
+
+fn get_u32(m: &[u8], at: usize) -> u32 {
+    u32::from_le_bytes([m[at], m[at + 1], m[at + 2], m[at + 3]])
+}
+
+/// The SII EEPROM image (ETG.2010): identity, mailbox, and the strings, general, FMMU and
+/// sync manager categories.
+pub fn sii_image(serial: u32) -> Vec<u8> {
+    let mut e = vec![0u8; 0x80];
+    put_u32(&mut e, 0x08 * 2, coe::VENDOR_ID);
+    put_u32(&mut e, 0x0A * 2, coe::PRODUCT_CODE);
+    put_u32(&mut e, 0x0C * 2, coe::REVISION);
+    put_u32(&mut e, 0x0E * 2, serial);
+    put_u16(&mut e, 0x18 * 2, MBX_OUT);
+    put_u16(&mut e, 0x19 * 2, MBX_LEN);
+    put_u16(&mut e, 0x1A * 2, MBX_IN);
+    put_u16(&mut e, 0x1B * 2, MBX_LEN);
+    put_u16(&mut e, 0x1C * 2, 0x0004); // CoE
+    put_u16(&mut e, 0x3E * 2, 0x0001); // 2 KiB
+    put_u16(&mut e, 0x3F * 2, 0x0001);
+    let category = |e: &mut Vec<u8>, kind: u16, mut data: Vec<u8>| {
+        if data.len() % 2 == 1 {
+            data.push(0);
+        }
+        e.extend_from_slice(&kind.to_le_bytes());
+        e.extend_from_slice(&((data.len() / 2) as u16).to_le_bytes());
+        e.extend_from_slice(&data);
+    };
+    // Strings (10): 1 = the device name, 2 = the group.
+    let mut s = vec![2u8];
+    for t in [coe::DEVICE_NAME, "Drives"] {
+        s.push(t.len() as u8);
+        s.extend_from_slice(t.as_bytes());
+    }
+    category(&mut e, 10, s);
+    // General (30): group 2, image 0, order 1, name 1; CoE: SDO, SDO info, PDO assign and
+    // configuration (no complete access); one CiA 402 channel.
+    let mut g = vec![0u8; 32];
+    g[0] = 2;
+    g[2] = 1;
+    g[3] = 1;
+    g[5] = 0x0F;
+    g[9] = 1;
+    category(&mut e, 30, g);
+    // FMMU usage (40): outputs, inputs, sync manager status.
+    category(&mut e, 40, vec![0x01, 0x02, 0x03, 0x00]);
+    // Sync managers (41): start, length, control, status, enable, type.
+    let mut sm = Vec::new();
+    for (start, len, control, kind) in [(MBX_OUT, MBX_LEN, 0x26u8, 1u8), (MBX_IN, MBX_LEN, 0x22, 2), (PD_OUT, 0, 0x64, 3), (PD_IN, 0, 0x20, 4)] {
+        sm.extend_from_slice(&start.to_le_bytes());
+        sm.extend_from_slice(&len.to_le_bytes());
+        sm.extend_from_slice(&[control, 0, 0x01, kind]);
+    }
+    category(&mut e, 41, sm);
+    e.extend_from_slice(&0xFFFFu16.to_le_bytes());
+    e.resize(2048, 0xFF);
+    e
+}
+
+impl Esc {
+    /// SubDevice number `position` (from 0) of a line of `count`, with `drive` behind it.
+    pub fn new(position: usize, count: usize, drive: Cia402, increments: u32) -> Self {
+        let serial = position as u32 + 1;
+        let mut mem = vec![0u8; MEMORY];
+        mem[0x0000] = 0xE0; // type (emulated ESC)
+        mem[0x0001] = 1; // revision
+        put_u16(&mut mem, 0x0002, 1); // build
+        mem[0x0004] = 8; // FMMUs
+        mem[0x0005] = 8; // sync managers
+        mem[0x0006] = 8; // process RAM (KiB)
+        mem[0x0007] = 0x0F; // ports 0 and 1: MII
+        put_u16(&mut mem, 0x0008, 0x010C); // DC, 64-bit DC, enhanced DC sync
+        let last = position + 1 == count;
+        // DL status: PDI operational, watchdog reloaded, link on port 0 (and port 1 unless
+        // the line ends here), communication on the linked ports, port 1 looped when open.
+        let mut dl: u16 = 0x0003 | 0x0010 | 0x0200;
+        if !last {
+            dl |= 0x0020 | 0x0800;
+        } else {
+            dl |= 0x0400;
+        }
+        put_u16(&mut mem, 0x0110, dl);
+        mem[0x0130] = INIT;
+        mem[0x0502] = 0x40; // SII: 8-byte reads
+        put_u16(&mut mem, 0x0400, 2498); // watchdog divider (100 µs)
+        put_u16(&mut mem, 0x0420, 1000); // SM watchdog (100 ms)
+        Self {
+            mem,
+            eeprom: sii_image(serial),
+            drive,
+            dict: Dictionary::new(serial, increments),
+            clock_offset: 1_000_000_007 * (position as u64 + 1),
+            present: true,
+            last_step_ns: None,
+            step_rest_ns: 0,
+            last_pd_write_ns: 0,
+            was_enabled: false,
+            events: Vec::new(),
+        }
+    }
+
+    /// The AL state (1 INIT, 2 PRE-OP, 4 SAFE-OP, 8 OP) and whether its error bit is set.
+    pub fn al_state(&self) -> (u8, bool) {
+        (self.mem[0x0130] & 0x0F, self.mem[0x0130] & 0x10 != 0)
+    }
+
+    /// The AL status code.
+    pub fn al_code(&self) -> u16 {
+        get_u16(&self.mem, 0x0134)
+    }
+
+    /// The configured station address.
+    pub fn station_address(&self) -> u16 {
+        get_u16(&self.mem, 0x0010)
+    }
+
+    /// The events since the last call.
+    pub fn take_events(&mut self) -> Vec<Event> {
+        std::mem::take(&mut self.events)
+    }
+
+    fn set_al(&mut self, state: u8, error: Option<u16>) {
+        let before = (self.mem[0x0130], self.al_code());
+        match error {
+            Some(code) => {
+                self.mem[0x0130] = state | 0x10;
+                put_u16(&mut self.mem, 0x0134, code);
+            }
+            None => {
+                self.mem[0x0130] = state | (self.mem[0x0130] & 0x10);
+            }
+        }
+        if (self.mem[0x0130], self.al_code()) != before {
+            self.events.push(Event::Al(self.mem[0x0130], self.al_code()));
+        }
+    }
+
+    /// A sync manager's (start, length, enabled).
+    fn sm(&self, n: usize) -> (u16, u16, bool) {
+        let b = 0x0800 + 8 * n;
+        (get_u16(&self.mem, b), get_u16(&self.mem, b + 2), self.mem[b + 6] & 0x01 != 0)
+    }
+
+    fn mailbox_ok(&self) -> bool {
+        let (s0, l0, e0) = self.sm(0);
+        let (s1, l1, e1) = self.sm(1);
+        e0 && e1 && s0 == MBX_OUT && s1 == MBX_IN && l0 == MBX_LEN && l1 == MBX_LEN
+    }
+
+    /// The AL control register was written.
+    fn al_control(&mut self, v: u8) {
+        let (cur, err) = self.al_state();
+        let req = v & 0x0F;
+        let ack = v & 0x10 != 0;
+        if ack {
+            self.mem[0x0130] &= !0x10;
+            put_u16(&mut self.mem, 0x0134, 0);
+        } else if err && req > cur {
+            return; // an error must be acknowledged before going up
+        }
+        let next = match (cur, req) {
+            (_, INIT) => Ok(INIT),
+            (c, r) if r == c => Ok(c),
+            (_, 3) => Err(AL_BOOTSTRAP),
+            (INIT, PREOP) if self.mailbox_ok() => Ok(PREOP),
+            (INIT, PREOP) => Err(AL_INVALID_MAILBOX),
+            (PREOP, SAFEOP) => {
+                let (_, l2, _) = self.sm(2);
+                let (_, l3, _) = self.sm(3);
+                if usize::from(l2) != self.dict.rx_len() {
+                    Err(AL_INVALID_OUTPUTS)
+                } else if usize::from(l3) != self.dict.tx_len() {
+                    Err(AL_INVALID_INPUTS)
+                } else {
+                    Ok(SAFEOP)
+                }
+            }
+            (SAFEOP, OP) => Ok(OP),
+            (SAFEOP | OP, PREOP) => Ok(PREOP),
+            (OP, SAFEOP) => Ok(SAFEOP),
+            _ => Err(AL_INVALID_STATE_CHANGE),
+        };
+        match next {
+            Ok(s) => {
+                if s == OP {
+                    self.last_pd_write_ns = self.last_step_ns.unwrap_or(0);
+                }
+                self.set_al(s, None)
+            }
+            Err(code) => self.set_al(cur, Some(code)),
+        }
+    }
+
+    /// Local clock (ns) at emulator time `t`.
+    fn local(&self, t: u64) -> u64 {
+        t.wrapping_add(self.clock_offset)
+    }
+
+    fn system_time(&self, t: u64) -> u64 {
+        self.local(t).wrapping_add(get_u32(&self.mem, 0x0920) as u64 | (u64::from(get_u32(&self.mem, 0x0924)) << 32))
+    }
+
+    /// Whether byte `a` may be written by the MainDevice.
+    fn writable(a: usize) -> bool {
+        match a {
+            0x0000..=0x000F | 0x0110..=0x0111 | 0x0130..=0x013F | 0x0900..=0x090F | 0x0918..=0x091F | 0x092C..=0x092F => {
+                false
+            }
+            0x0800..=0x087F => !matches!((a - 0x0800) % 8, 5 | 7),
+            _ => a < MEMORY,
+        }
+    }
+
+    /// A read of `len` bytes at `addr` by a datagram arriving at emulator time `t`
+    /// (`pos`: this SubDevice's place on the line, `count` SubDevices in all).
+    pub fn read(&mut self, addr: u16, out: &mut [u8], t: u64) {
+        let a = usize::from(addr);
+        let end = a + out.len();
+        let overlaps = |s: usize, n: usize| a < s + n && s < end;
+        if overlaps(0x0910, 8) {
+            let st = self.system_time(t);
+            self.mem[0x0910..0x0918].copy_from_slice(&st.to_le_bytes());
+        }
+        let (s3, l3, e3) = self.sm(3);
+        if e3 && overlaps(usize::from(s3), usize::from(l3)) {
+            self.fill_inputs(usize::from(s3));
+        }
+        for (i, b) in out.iter_mut().enumerate() {
+            *b = self.mem.get(a + i).copied().unwrap_or(0);
+        }
+        // Reading the last byte of the mailbox in empties it.
+        let (s1, l1, e1) = self.sm(1);
+        if e1 && l1 > 0 && overlaps(usize::from(s1) + usize::from(l1) - 1, 1) {
+            self.mem[0x080D] &= !0x08;
+        }
+    }
+
+    /// A write of `data` at `addr` arriving at emulator time `t` (pos/count as in `read`).
+    pub fn write(&mut self, addr: u16, data: &[u8], t: u64, pos: usize, count: usize) {
+        let a = usize::from(addr);
+        let end = a + data.len();
+        for (i, b) in data.iter().enumerate() {
+            if Self::writable(a + i) {
+                self.mem[a + i] = *b;
+            }
+        }
+        let overlaps = |s: usize, n: usize| a < s + n && s < end;
+        if overlaps(0x0120, 1) {
+            self.al_control(self.mem[0x0120]);
+        }
+        if overlaps(0x0502, 2) {
+            self.sii_command();
+        }
+        if overlaps(0x0900, 4) {
+            // Latch the receive times: port 0 on the way out, port 1 on the way back.
+            let t0 = self.local(t + pos as u64 * HOP_NS);
+            let back = 2 * (count - 1 - pos) as u64 * HOP_NS;
+            put_u32(&mut self.mem, 0x0900, t0 as u32);
+            put_u32(&mut self.mem, 0x0904, if pos + 1 < count { (t0 + back) as u32 } else { 0 });
+            self.mem[0x0918..0x0920].copy_from_slice(&t0.to_le_bytes());
+        }
+        if overlaps(0x0910, 8) && data.len() >= 4 {
+            // A reference time written (drift compensation): record the difference in the
+            // sign-and-magnitude register 0x092C.
+            let mut b = [0u8; 8];
+            let n = data.len().min(8);
+            b[..n].copy_from_slice(&data[..n]);
+            let written = u64::from_le_bytes(b);
+            let own = self.system_time(t);
+            let d = own as i64 - written as i64 - i64::from(get_u32(&self.mem, 0x0928));
+            let v = if d < 0 { (d.unsigned_abs().min(0x7FFF_FFFF) as u32) | 0x8000_0000 } else { d.min(0x7FFF_FFFF) as u32 };
+            put_u32(&mut self.mem, 0x092C, v);
+        }
+        let (s0, l0, e0) = self.sm(0);
+        if e0 && l0 > 0 && overlaps(usize::from(s0) + usize::from(l0) - 1, 1) {
+            self.mailbox(usize::from(s0), usize::from(l0));
+        }
+        let (s2, l2, e2) = self.sm(2);
+        if e2 && l2 > 0 && overlaps(usize::from(s2), usize::from(l2)) {
+            self.last_pd_write_ns = t;
+            if self.al_state().0 == OP {
+                self.take_outputs(usize::from(s2));
+            }
+        }
+    }
+
+    fn sii_command(&mut self) {
+        let cmd = self.mem[0x0503] & 0x07;
+        let word = get_u32(&self.mem, 0x0504) as usize;
+        match cmd {
+            0x01 => {
+                for i in 0..8 {
+                    self.mem[0x0508 + i] = self.eeprom.get(word * 2 + i).copied().unwrap_or(0xFF);
+                }
+            }
+            0x02 => {
+                if word * 2 + 1 < self.eeprom.len() {
+                    self.eeprom[word * 2] = self.mem[0x0508];
+                    self.eeprom[word * 2 + 1] = self.mem[0x0509];
+                }
+            }
+            _ => {}
+        }
+        // Done at once: command bits and busy clear, errors stay clear.
+        self.mem[0x0503] = 0;
+    }
+
+    /// The MainDevice filled the mailbox out: answer into the mailbox in.
+    fn mailbox(&mut self, start: usize, len: usize) {
+        let req = self.mem[start..start + len].to_vec();
+        let n = usize::from(get_u16(&req, 0)).min(len - 6);
+        let kind = req[5] & 0x0F;
+        let counter = req[5] & 0x70;
+        if kind != 0x03 {
+            return; // only CoE
+        }
+        let preop = self.al_state().0 == PREOP;
+        let payload = coe::serve(&mut self.dict, &mut self.drive, &req[6..6 + n], preop);
+        let (s1, l1, _) = self.sm(1);
+        let (s1, l1) = (usize::from(s1), usize::from(l1));
+        let mut resp = vec![0u8; l1];
+        let m = payload.len().min(l1 - 6);
+        put_u16(&mut resp, 0, m as u16);
+        resp[5] = 0x03 | counter;
+        resp[6..6 + m].copy_from_slice(&payload[..m]);
+        self.mem[s1..s1 + l1].copy_from_slice(&resp);
+        self.mem[0x080D] |= 0x08; // SM1: mailbox full
+    }
+
+    /// The mapped objects, in order, with their bit sizes.
+    fn mapped(map: &[u32]) -> impl Iterator<Item = (u16, u8, usize)> + '_ {
+        map.iter().map(|e| ((e >> 16) as u16, (e >> 8) as u8, (e & 0xFF) as usize / 8))
+    }
+
+    fn fill_inputs(&mut self, at: usize) {
+        let mut off = at;
+        for (index, sub, n) in Self::mapped(&self.dict.tx_map).collect::<Vec<_>>() {
+            if let Ok(bytes) = coe::read(&self.dict, &self.drive, index, sub) {
+                let k = n.min(bytes.len());
+                self.mem[off..off + k].copy_from_slice(&bytes[..k]);
+            }
+            off += n;
+        }
+    }
+
+    fn take_outputs(&mut self, at: usize) {
+        let mut off = at;
+        for (index, sub, n) in Self::mapped(&self.dict.rx_map).collect::<Vec<_>>() {
+            let bytes = self.mem[off..off + n].to_vec();
+            let _ = coe::write(&mut self.dict, &mut self.drive, index, sub, &bytes, false);
+            off += n;
+        }
+        let enabled = self.drive.controlword & 0x8F == 0x0F;
+        if enabled != self.was_enabled {
+            self.events.push(if enabled { Event::PowerOn } else { Event::PowerCut });
+            self.was_enabled = enabled;
+        }
+    }
+
+    /// Runs the drive up to emulator time `t`: in steps of its SYNC0 period when the
+    /// distributed clock's SYNC0 is active, else of 1 ms; supervises the SM watchdog.
+    pub fn advance(&mut self, t: u64) {
+        let sync0 = self.mem[0x0981] & 0x03 == 0x03;
+        let cycle = if sync0 { u64::from(get_u32(&self.mem, 0x09A0)).clamp(50_000, 100_000_000) } else { 1_000_000 };
+        let Some(last) = self.last_step_ns else {
+            self.last_step_ns = Some(t);
+            return;
+        };
+        let mut elapsed = t.saturating_sub(last) + self.step_rest_ns;
+        let op = self.al_state().0 == OP && self.present;
+        let mut steps = 0;
+        while elapsed >= cycle && steps < 1000 {
+            self.drive.step(cycle as f64 * 1e-9, op);
+            elapsed -= cycle;
+            steps += 1;
+        }
+        self.step_rest_ns = if steps == 1000 { 0 } else { elapsed };
+        self.last_step_ns = Some(t);
+        if self.al_state().0 == OP && t.saturating_sub(self.last_pd_write_ns) > SM_WATCHDOG_NS {
+            self.set_al(SAFEOP, Some(AL_SM_WATCHDOG));
+        }
+    }
+
+    /// The FMMUs' view of a logical datagram: for each enabled FMMU overlapping
+    /// `[log, log + len)`, the (offset in the datagram, physical address, bytes, read, write).
+    pub fn fmmu_hits(&self, log: u32, len: usize) -> Vec<(usize, usize, usize, bool, bool)> {
+        let mut v = Vec::new();
+        for n in 0..8 {
+            let b = 0x0600 + 16 * n;
+            if self.mem[b + 12] & 0x01 == 0 {
+                continue;
+            }
+            let start = get_u32(&self.mem, b);
+            let flen = u32::from(get_u16(&self.mem, b + 4));
+            let phys = usize::from(get_u16(&self.mem, b + 8));
+            let kind = self.mem[b + 11];
+            let lo = start.max(log);
+            let hi = (start + flen).min(log + len as u32);
+            if lo < hi {
+                v.push(((lo - log) as usize, phys + (lo - start) as usize, (hi - lo) as usize, kind & 0x01 != 0, kind & 0x02 != 0));
+            }
+        }
+        v
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use zenarm_controller::config::DriveConfig;
+
+    fn esc() -> Esc {
+        Esc::new(0, 1, Cia402::new(&DriveConfig::default(), 0.0, 0), 16384)
+    }
+
+    #[test]
+    fn the_sii_image_reads_back_through_the_registers() {
+        let mut e = esc();
+        // Word 0x08: the vendor ID.
+        e.write(0x0502, &[0x00, 0x01, 0x08, 0x00, 0x00, 0x00], 0, 0, 1);
+        let mut b = [0u8; 8];
+        e.read(0x0508, &mut b, 0);
+        assert_eq!(u32::from_le_bytes([b[0], b[1], b[2], b[3]]), coe::VENDOR_ID);
+        let mut c = [0u8; 2];
+        e.read(0x0502, &mut c, 0);
+        assert_eq!(c[1] & 0x80, 0, "not busy");
+    }
+
+    #[test]
+    fn preop_needs_the_mailbox_sync_managers_and_errors_latch_until_acknowledged() {
+        let mut e = esc();
+        e.write(0x0120, &[PREOP], 0, 0, 1);
+        assert_eq!(e.al_state(), (INIT, true));
+        assert_eq!(e.al_code(), AL_INVALID_MAILBOX);
+        for (n, (start, ctl)) in [(MBX_OUT, 0x26u8), (MBX_IN, 0x22)].into_iter().enumerate() {
+            let mut sm = [0u8; 8];
+            sm[..2].copy_from_slice(&start.to_le_bytes());
+            sm[2..4].copy_from_slice(&MBX_LEN.to_le_bytes());
+            sm[4] = ctl;
+            sm[6] = 1;
+            e.write(0x0800 + 8 * n as u16, &sm, 0, 0, 1);
+        }
+        e.write(0x0120, &[PREOP], 0, 0, 1);
+        assert_eq!(e.al_state(), (INIT, true), "the error is not acknowledged");
+        e.write(0x0120, &[PREOP | 0x10], 0, 0, 1);
+        assert_eq!(e.al_state(), (PREOP, false));
+        e.write(0x0120, &[OP], 0, 0, 1);
+        assert_eq!(e.al_state(), (PREOP, true));
+        assert_eq!(e.al_code(), AL_INVALID_STATE_CHANGE);
+    }
+}
