@@ -13,6 +13,11 @@ use pnet_datalink::{Channel, Config};
 
 use crate::EthercatError;
 
+/// How long an answer whose frame is not yet marked sent is offered again (the sender
+/// marks it right after the write returns; a late answer to a timed-out frame is dropped
+/// after this, so a backlog of them drains at once).
+const ANSWER_WAIT: Duration = Duration::from_micros(50);
+
 /// Counters of the link.
 #[derive(Debug, Default)]
 pub(crate) struct LinkCounters {
@@ -99,16 +104,24 @@ impl Link {
             .name("ethercat-rx".into())
             .spawn(move || {
                 while !s.load(Ordering::Relaxed) {
-                    match wire_rx.next() {
-                        Ok(frame) => match rx.receive_frame(frame) {
+                    let Ok(frame) = wire_rx.next() else { continue };
+                    // An answer that passed the SubDevices (bit 1 of the source address set)
+                    // can come back before the sender has marked its frame sent: try again
+                    // for up to ANSWER_WAIT before counting it as late.
+                    let answer = frame.len() > 14 && frame[12..14] == [0x88, 0xA4] && frame[6] & 0x02 != 0;
+                    let t0 = std::time::Instant::now();
+                    loop {
+                        match rx.receive_frame(frame) {
                             Ok(ethercrab::ReceiveAction::Processed) => {
                                 c.received.fetch_add(1, Ordering::Relaxed);
+                                break;
                             }
+                            _ if answer && t0.elapsed() < ANSWER_WAIT => std::thread::yield_now(),
                             _ => {
                                 c.dropped.fetch_add(1, Ordering::Relaxed);
+                                break;
                             }
-                        },
-                        Err(_) => continue,
+                        }
                     }
                 }
             })

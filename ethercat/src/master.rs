@@ -20,14 +20,14 @@ pub const MAX_PDI: usize = 512;
 const MAX_FRAMES: usize = 16;
 const MAX_PDU_DATA: usize = PduStorage::element_size(1100);
 
-/// A frame not answered within this time is sent again, [`PDU_RETRIES`] times.
-pub const PDU_TIMEOUT: Duration = Duration::from_millis(2);
-/// Resends of a frame that timed out; after them its cycle is lost.
-pub const PDU_RETRIES: usize = 2;
-/// Cycles in a row whose frame may be lost (with its resends) before the bus is declared
-/// down: one or two lost cycles are bridged (the drives interpolate); the third stops the
-/// robot.
+/// A frame not answered within this time is lost (never resent: a resent buffer that a
+/// late answer has already filled would come back with its working counter counted twice).
+pub const PDU_TIMEOUT: Duration = Duration::from_millis(5);
+/// Cycles in a row whose frame may be lost before the bus is declared down: one or two
+/// lost cycles are bridged (the drives interpolate); the third stops the robot.
 pub const MAX_LOST_FRAMES: u32 = 3;
+/// Lost cycles reported on standard error (the first ones; the count goes on in the stats).
+const MAX_LOGGED_LOSSES: u64 = 20;
 /// Attempts at bringing the bus up (a PDU lost during start-up fails an attempt).
 pub const INIT_ATTEMPTS: u32 = 3;
 /// How long the drives have to reach OP.
@@ -257,7 +257,7 @@ impl Master {
             mailbox_response: Duration::from_millis(500),
             ..Timeouts::default()
         };
-        let cfg = MainDeviceConfig { dc_static_sync_iterations: 1000, retry_behaviour: RetryBehaviour::Count(PDU_RETRIES) };
+        let cfg = MainDeviceConfig { dc_static_sync_iterations: 1000, retry_behaviour: RetryBehaviour::None };
         let md: &'static MainDevice<'static> = Box::leak(Box::new(MainDevice::new(pdu_loop, timeouts, cfg)));
         let period = Duration::from_nanos(opts.period_ns);
         async_io::block_on(async {
@@ -335,7 +335,14 @@ impl Master {
                 }
             }
             let group = group
-                .configure_dc_sync(md, DcConfiguration { start_delay: Duration::from_millis(50), sync0_period: period, sync0_shift: period / 2 })
+                .configure_dc_sync(
+                    md,
+                    DcConfiguration {
+                        start_delay: Duration::from_millis(50),
+                        sync0_period: period,
+                        sync0_shift: period / 2,
+                    },
+                )
                 .await
                 .map_err(bus_err("distributed clocks"))?;
             let group = group.into_safe_op(md).await.map_err(bus_err("SAFE-OP"))?;
@@ -447,7 +454,10 @@ impl Master {
                     a.valid = true;
                 }
             }
-            Err(_) => {
+            Err(e) => {
+                if self.stats.lost < MAX_LOGGED_LOSSES {
+                    eprintln!("ethercat: cycle {} lost ({e}; {} in a row)", self.stats.cycles, self.lost_in_row + 1);
+                }
                 self.stats.lost += 1;
                 self.lost_in_row += 1;
                 if self.lost_in_row >= MAX_LOST_FRAMES && self.fault.is_none() {

@@ -143,7 +143,7 @@ pub fn read(d: &Dictionary, drive: &Cia402, index: u16, sub: u8) -> Result<Vec<u
                 0 => Ok(vec![5]),
                 1 => Ok(le(u64::from(d.sync_type[k]), 16)),
                 2 => Ok(le(u64::from(d.cycle_ns[k]), 32)),
-                4 => Ok(le(0x0005, 16)), // free run and DC SYNC0 supported
+                4 => Ok(le(0x0005, 16)),  // free run and DC SYNC0 supported
                 5 => Ok(le(125_000, 32)), // minimum cycle time (ns)
                 _ => Err(ABORT_NO_SUBINDEX),
             }
@@ -178,7 +178,13 @@ fn value(data: &[u8], bytes: usize) -> Result<u64, u32> {
     Ok(u64::from_le_bytes(b))
 }
 
-fn write_list<T: Copy>(v: &mut Vec<T>, sub: u8, data: &[u8], width: usize, conv: impl Fn(u64) -> Result<T, u32>) -> Result<(), u32> {
+fn write_list<T: Copy>(
+    v: &mut Vec<T>,
+    sub: u8,
+    data: &[u8],
+    width: usize,
+    conv: impl Fn(u64) -> Result<T, u32>,
+) -> Result<(), u32> {
     if sub == 0 {
         let n = usize::from(*data.first().ok_or(ABORT_LENGTH)?);
         if data.len() != 1 {

@@ -133,7 +133,9 @@ pub fn sii_image(serial: u32) -> Vec<u8> {
     category(&mut e, 40, vec![0x01, 0x02, 0x03, 0x00]);
     // Sync managers (41): start, length, control, status, enable, type.
     let mut sm = Vec::new();
-    for (start, len, control, kind) in [(MBX_OUT, MBX_LEN, 0x26u8, 1u8), (MBX_IN, MBX_LEN, 0x22, 2), (PD_OUT, 0, 0x64, 3), (PD_IN, 0, 0x20, 4)] {
+    for (start, len, control, kind) in
+        [(MBX_OUT, MBX_LEN, 0x26u8, 1u8), (MBX_IN, MBX_LEN, 0x22, 2), (PD_OUT, 0, 0x64, 3), (PD_IN, 0, 0x20, 4)]
+    {
         sm.extend_from_slice(&start.to_le_bytes());
         sm.extend_from_slice(&len.to_le_bytes());
         sm.extend_from_slice(&[control, 0, 0x01, kind]);
@@ -290,9 +292,12 @@ impl Esc {
     /// Whether byte `a` may be written by the MainDevice.
     fn writable(a: usize) -> bool {
         match a {
-            0x0000..=0x000F | 0x0110..=0x0111 | 0x0130..=0x013F | 0x0900..=0x090F | 0x0918..=0x091F | 0x092C..=0x092F => {
-                false
-            }
+            0x0000..=0x000F
+            | 0x0110..=0x0111
+            | 0x0130..=0x013F
+            | 0x0900..=0x090F
+            | 0x0918..=0x091F
+            | 0x092C..=0x092F => false,
             0x0800..=0x087F => !matches!((a - 0x0800) % 8, 5 | 7),
             _ => a < MEMORY,
         }
@@ -355,7 +360,11 @@ impl Esc {
             let written = u64::from_le_bytes(b);
             let own = self.system_time(t);
             let d = own as i64 - written as i64 - i64::from(get_u32(&self.mem, 0x0928));
-            let v = if d < 0 { (d.unsigned_abs().min(0x7FFF_FFFF) as u32) | 0x8000_0000 } else { d.min(0x7FFF_FFFF) as u32 };
+            let v = if d < 0 {
+                (d.unsigned_abs().min(0x7FFF_FFFF) as u32) | 0x8000_0000
+            } else {
+                d.min(0x7FFF_FFFF) as u32
+            };
             put_u32(&mut self.mem, 0x092C, v);
         }
         let (s0, l0, e0) = self.sm(0);
@@ -484,7 +493,13 @@ impl Esc {
             let lo = start.max(log);
             let hi = (start + flen).min(log + len as u32);
             if lo < hi {
-                v.push(((lo - log) as usize, phys + (lo - start) as usize, (hi - lo) as usize, kind & 0x01 != 0, kind & 0x02 != 0));
+                v.push((
+                    (lo - log) as usize,
+                    phys + (lo - start) as usize,
+                    (hi - lo) as usize,
+                    kind & 0x01 != 0,
+                    kind & 0x02 != 0,
+                ));
             }
         }
         v

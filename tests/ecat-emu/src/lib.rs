@@ -16,6 +16,7 @@
 
 pub mod bus;
 pub mod cia402;
+pub mod cli;
 pub mod coe;
 pub mod esc;
 pub mod link;

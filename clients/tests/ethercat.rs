@@ -1,0 +1,293 @@
+//! EtherCAT drives end to end: six emulated CiA 402 drives (`zenarm-ecat-emu`) in one
+//! network namespace, `zenarm up --drives ethercat:<veth>` in another, joined by a veth
+//! pair the test creates and removes (no IP address anywhere: EtherCAT frames only).
+//! Discovery, the state machine to OP, the thesis circle against the simulated drives'
+//! figure of the same run, the e-stop's power cut timed from the frames, and the named
+//! stops of an injected drive fault, a dropped SubDevice and a burst of lost frames, each
+//! followed by reset and power-on. Needs root and `ip`; without them it says why it skipped.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // test code
+
+use std::io::{BufRead, BufReader, Write};
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+/// Entry point of the emulator when this test binary is run inside the drives' namespace
+/// (by the test below; it does nothing when run on its own).
+#[test]
+#[ignore = "helper: the emulated drives, started by the EtherCAT test inside its namespace"]
+fn ethercat_emulator_helper() {
+    let Ok(iface) = std::env::var("ZENARM_ECAT_EMU_INTERFACE") else { return };
+    if let Err(e) = zenarm_ecat_emu::cli::run(vec!["--interface".into(), iface]) {
+        eprintln!("emulator: {e}");
+        std::process::exit(1);
+    }
+    std::process::exit(0);
+}
+
+fn ip(args: &[&str]) -> bool {
+    Command::new("ip").args(args).stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok_and(|s| s.success())
+}
+
+struct Setup {
+    names: [String; 2],
+    children: Vec<Child>,
+}
+
+impl Drop for Setup {
+    fn drop(&mut self) {
+        for c in &mut self.children {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+        for n in &self.names {
+            ip(&["netns", "del", n]);
+        }
+    }
+}
+
+fn zenarm(ns: &str, args: &[&str]) -> Command {
+    let mut c = Command::new("ip");
+    c.args(["netns", "exec", ns, env!("CARGO_BIN_EXE_zenarm")]).args(args);
+    c
+}
+
+fn unix_ns() -> u128 {
+    SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_nanos()
+}
+
+/// The emulator's output lines and its command input.
+struct Emulator {
+    lines: Arc<Mutex<Vec<String>>>,
+    stdin: ChildStdin,
+}
+
+impl Emulator {
+    fn send(&mut self, cmd: &str) {
+        writeln!(self.stdin, "{cmd}").unwrap();
+        self.stdin.flush().unwrap();
+        self.wait_for(&format!("ok {cmd}"), 5.0);
+    }
+
+    fn wait_for(&self, what: &str, secs: f64) -> String {
+        let t = Instant::now();
+        loop {
+            // `contains`: the first line shares its start with the test harness's own words.
+            if let Some(l) = self.lines.lock().unwrap().iter().find(|l| l.contains(what)) {
+                return l.clone();
+            }
+            assert!(t.elapsed().as_secs_f64() < secs, "no `{what}` from the emulator within {secs} s");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    fn count(&self) -> usize {
+        self.lines.lock().unwrap().len()
+    }
+
+    fn since(&self, n: usize) -> Vec<String> {
+        self.lines.lock().unwrap()[n..].to_vec()
+    }
+}
+
+fn run(c: &mut Command) -> String {
+    let o = c.output().expect("zenarm");
+    assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn radius(o: &std::process::Output) -> f64 {
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8_lossy(&o.stdout);
+    let line = out.lines().find(|l| l.contains("radius_error_max_mm")).unwrap_or_else(|| panic!("{out}"));
+    let v: serde_json::Value = serde_json::from_str(line).unwrap();
+    v["radius_error_max_mm"].as_f64().unwrap()
+}
+
+/// Waits until the controller's state (JSON) contains `what`.
+fn state_has(ns: &str, ep: &str, what: &str, secs: f64) -> String {
+    let t = Instant::now();
+    loop {
+        let o = zenarm(ns, &["status", "--json", "--connect", ep]).output().expect("status");
+        let s = String::from_utf8_lossy(&o.stdout).into_owned();
+        if s.contains(what) {
+            return s;
+        }
+        assert!(t.elapsed().as_secs_f64() < secs, "the state never showed `{what}`: {s}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+#[test]
+fn six_emulated_cia402_drives_on_a_veth_link() {
+    let uid = Command::new("id").arg("-u").output().map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string()).ok();
+    if uid.as_deref() != Some("0") {
+        eprintln!("skipped: network namespaces and raw sockets need root (uid {uid:?})");
+        return;
+    }
+    if !ip(&["-V"]) {
+        eprintln!("skipped: `ip` (iproute2) is not installed");
+        return;
+    }
+    let id = std::process::id() % 10_000;
+    let (m, s) = (format!("zarm-ecm-{id}"), format!("zarm-ecs-{id}"));
+    let (vm, vs) = (format!("em{id}"), format!("es{id}"));
+    let mut setup = Setup { names: [m.clone(), s.clone()], children: Vec::new() };
+    let steps: Vec<Vec<&str>> = vec![
+        vec!["netns", "add", &m],
+        vec!["netns", "add", &s],
+        vec!["link", "add", &vm, "netns", &m, "type", "veth", "peer", "name", &vs, "netns", &s],
+        vec!["-n", &m, "link", "set", "lo", "up"],
+        vec!["-n", &m, "link", "set", &vm, "up"],
+        vec!["-n", &s, "link", "set", &vs, "up"],
+    ];
+    for st in &steps {
+        if !ip(st) {
+            eprintln!("skipped: `ip {}` failed (no namespace support here)", st.join(" "));
+            return;
+        }
+    }
+    // No IPv6 on the link: only EtherCAT frames cross it.
+    for (ns, dev) in [(&m, &vm), (&s, &vs)] {
+        let _ = Command::new("ip")
+            .args(["netns", "exec", ns, "sysctl", "-qw", &format!("net.ipv6.conf.{dev}.disable_ipv6=1")])
+            .status();
+    }
+    // The drives: this test binary again, as the emulator, in the drives' namespace.
+    let exe = std::env::current_exe().unwrap();
+    let mut emu = Command::new("ip")
+        .args(["netns", "exec", &s])
+        .arg(&exe)
+        .args(["ethercat_emulator_helper", "--exact", "--ignored", "--nocapture", "--test-threads", "1"])
+        .env("ZENARM_ECAT_EMU_INTERFACE", &vs)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("emulator");
+    let lines = Arc::new(Mutex::new(Vec::new()));
+    let (l, out) = (lines.clone(), emu.stdout.take().unwrap());
+    std::thread::spawn(move || {
+        for line in BufReader::new(out).lines().map_while(Result::ok) {
+            l.lock().unwrap().push(line);
+        }
+    });
+    let mut drives = Emulator { lines, stdin: emu.stdin.take().unwrap() };
+    setup.children.push(emu);
+    drives.wait_for("ready 6", 10.0);
+
+    // Discovery: six SubDevices with the emulated drive's identity.
+    let spec = format!("ethercat:{vm}");
+    let found = run(&mut zenarm(&m, &["drives", &spec, "--json"]));
+    let found: Vec<serde_json::Value> = found.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(found.len(), 6, "{found:?}");
+    for (k, d) in found.iter().enumerate() {
+        assert_eq!(d["position"], k + 1);
+        assert_eq!(d["address"], 0x1000 + k);
+        assert_eq!(d["vendor_id"], 0x0ECA);
+        assert_eq!(d["product_code"], 0x0402);
+        assert_eq!(d["serial"], k + 1);
+        assert_eq!(d["name"], "zenarm emulated CiA 402 drive");
+    }
+
+    // The controller on the EtherCAT drives: every SubDevice reaches OP.
+    let ep = "tcp/127.0.0.1:7447";
+    let mark = drives.count();
+    setup.children.push(
+        zenarm(&m, &["up", "--drives", &spec, "--no-realtime", "--no-pendant", "--no-bridge", "--listen", ep])
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("zenarm up"),
+    );
+    for n in 1..=6 {
+        drives.wait_for(&format!("al {n} 0x08 "), 20.0);
+    }
+    let path: Vec<String> = drives.since(mark).into_iter().filter(|l| l.starts_with("al 1 ")).collect();
+    let states: Vec<&str> = path.iter().map(|l| l.split(' ').nth(2).unwrap()).collect();
+    // The scan left them in PRE-OP: the bring-up resets them to INIT first.
+    assert_eq!(states, ["0x01", "0x02", "0x04", "0x08"], "INIT → PRE-OP → SAFE-OP → OP: {path:?}");
+    state_has(&m, ep, "\"group\":\"disabled\"", 20.0);
+
+    // The thesis circle on the EtherCAT drives, against the simulated drives in this run.
+    let sim_ep = "tcp/127.0.0.1:7450";
+    let mut sim = zenarm(&m, &["up", "--no-realtime", "--no-pendant", "--no-bridge", "--listen", sim_ep])
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs(2));
+    let sim_err = radius(&zenarm(&m, &["demo", "circle", "--json", "--connect", sim_ep]).output().unwrap());
+    let _ = sim.kill();
+    let _ = sim.wait();
+    let ec_err = radius(&zenarm(&m, &["demo", "circle", "--json", "--connect", ep]).output().unwrap());
+    eprintln!("circle radius error max: EtherCAT {ec_err:.4} mm, simulated drives {sim_err:.4} mm");
+    assert!(ec_err <= sim_err + 0.05, "EtherCAT {ec_err} mm against simulated {sim_err} mm + 0.05");
+
+    // E-stop on the move: every drive's power cut (its controlword leaving "enable
+    // operation" in the frames) within 300 ms of the press.
+    let moving = zenarm(&m, &["demo", "circle", "--json", "--connect", ep])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs(5));
+    let mark = drives.count();
+    let pressed = unix_ns();
+    run(&mut zenarm(&m, &["estop", "--connect", ep]));
+    for n in 1..=6 {
+        let t = Instant::now();
+        while !drives.since(mark).iter().any(|l| l.starts_with(&format!("power-cut {n} "))) {
+            assert!(t.elapsed() < Duration::from_secs(2), "drive {n} kept its power after the e-stop");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+    let cut = drives
+        .since(mark)
+        .iter()
+        .filter(|l| l.starts_with("power-cut "))
+        .map(|l| l.rsplit(' ').next().unwrap().parse::<u128>().unwrap())
+        .max()
+        .unwrap();
+    let ms = (cut - pressed) as f64 * 1e-6;
+    eprintln!("e-stop → power cut on all six drives: {ms:.1} ms (from before the estop command started)");
+    assert!(ms <= 300.0, "power cut {ms} ms after the e-stop");
+    let _ = moving.wait_with_output();
+    run(&mut zenarm(&m, &["estop", "--release", "--connect", ep]));
+    run(&mut zenarm(&m, &["reset", "--connect", ep]));
+
+    // Each failure gives its named stop; reset and power-on work again after it.
+    let cases: [(&str, &str, &str, &str); 3] = [
+        ("fault 3 7500", "clear 3", "drive 3: drive fault (code 0x7500)", "\"fault\":\"drive\""),
+        ("drop 6", "restore 6", "drive 6: no longer on the fieldbus", "\"fault\":\"missing\""),
+        ("lose 10", "", "fieldbus: process-data frames lost", "\"fault\":\"frames-lost\""),
+    ];
+    for (inject, undo, words, fault) in cases {
+        run(&mut zenarm(&m, &["power", "on", "--connect", ep]));
+        state_has(&m, ep, "\"group\":\"standby\"", 10.0);
+        drives.send(inject);
+        let st = state_has(&m, ep, words, 5.0);
+        assert!(st.contains(fault), "{st}");
+        assert!(st.contains("\"category\":0"), "a drive fault is a stop of category 0: {st}");
+        if !undo.is_empty() {
+            drives.send(undo);
+        }
+        // The reset clears the stop once the cause is gone (a restored SubDevice first comes
+        // back from SAFE-OP with its watchdog error acknowledged).
+        let t = Instant::now();
+        loop {
+            let o = zenarm(&m, &["reset", "--connect", ep]).output().unwrap();
+            if o.status.success() {
+                break;
+            }
+            assert!(
+                t.elapsed() < Duration::from_secs(10),
+                "reset after `{inject}`: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+            std::thread::sleep(Duration::from_millis(300));
+        }
+        run(&mut zenarm(&m, &["power", "on", "--connect", ep]));
+        state_has(&m, ep, "\"group\":\"standby\"", 10.0);
+        run(&mut zenarm(&m, &["power", "off", "--connect", ep]));
+        state_has(&m, ep, "\"group\":\"disabled\"", 10.0);
+    }
+}
