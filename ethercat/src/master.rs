@@ -576,3 +576,65 @@ pub fn scan(interface: &str) -> Result<Vec<SubDeviceInfo>, EthercatError> {
         Ok(v)
     })
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use zenarm_controller::config::DriveConfig;
+    use zenarm_ecat_emu::cia402::{Cia402, State};
+
+    /// The MainDevice's side of the state machine against the emulated drive's: one cycle
+    /// of controlword out, statusword back.
+    fn cycle(a: &mut AxisData, d: &mut Cia402) {
+        d.controlword = a.controlword();
+        d.step(1e-3, true);
+        a.statusword = d.statusword();
+    }
+
+    #[test]
+    fn the_controlword_sequence_enables_disables_and_resets_a_cia402_drive() {
+        let mut d = Cia402::new(&DriveConfig::default(), 0.0, 0);
+        let mut a = AxisData::default();
+        d.step(1e-3, true);
+        a.statusword = d.statusword();
+        a.power = true;
+        for _ in 0..200 {
+            cycle(&mut a, &mut d);
+        }
+        assert_eq!(d.state(), State::OperationEnabled);
+        assert!(a.enabled(), "statusword {:#06x}", a.statusword);
+        a.power = false;
+        cycle(&mut a, &mut d);
+        assert_eq!(d.state(), State::ReadyToSwitchOn, "power off: shutdown, not a fault");
+        assert!(!a.enabled());
+        // A fault holds; the reset edge clears it once the cause is gone, then power again.
+        d.inject = Some(0x2310);
+        a.power = true;
+        cycle(&mut a, &mut d);
+        assert!(a.faulted());
+        d.inject = None;
+        for _ in 0..3 {
+            cycle(&mut a, &mut d);
+        }
+        assert!(a.faulted(), "no reset asked: the fault stays");
+        a.reset = true;
+        for _ in 0..4 {
+            cycle(&mut a, &mut d);
+        }
+        assert!(!a.faulted(), "statusword {:#06x}", a.statusword);
+        for _ in 0..200 {
+            cycle(&mut a, &mut d);
+        }
+        assert!(a.enabled());
+    }
+
+    #[test]
+    fn bus_faults_name_their_drive_and_code() {
+        assert_eq!(BusFault::LeftOp { drive: 2, code: 0x1B }.drive(), Some(2));
+        assert_eq!(BusFault::LeftOp { drive: 2, code: 0x1B }.code(), 0x1B);
+        assert_eq!(BusFault::FramesLost { count: 3 }.drive(), None);
+        assert_eq!(BusFault::FramesLost { count: 70_000 }.code(), u16::MAX);
+        assert_eq!(BusFault::Missing { drive: 6 }.drive(), Some(6));
+    }
+}

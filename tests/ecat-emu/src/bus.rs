@@ -178,3 +178,67 @@ impl Bus {
         v
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use zenarm_controller::config::DriveConfig;
+
+    /// An EtherCAT frame with one datagram.
+    fn frame(command: u8, adp: u16, ado: u16, data: &[u8]) -> Vec<u8> {
+        let mut f = vec![0xFF; 6];
+        f.extend_from_slice(&[0x10; 6]);
+        f.extend_from_slice(&ETHERTYPE.to_be_bytes());
+        let len = 10 + data.len() + 2;
+        f.extend_from_slice(&((len as u16) | 0x1000).to_le_bytes());
+        f.extend_from_slice(&[command, 0x01]);
+        f.extend_from_slice(&adp.to_le_bytes());
+        f.extend_from_slice(&ado.to_le_bytes());
+        f.extend_from_slice(&(data.len() as u16).to_le_bytes());
+        f.extend_from_slice(&[0, 0]);
+        f.extend_from_slice(data);
+        f.extend_from_slice(&[0, 0]);
+        f
+    }
+
+    fn wkc(f: &[u8]) -> u16 {
+        u16::from_le_bytes([f[f.len() - 2], f[f.len() - 1]])
+    }
+
+    #[test]
+    fn addressing_and_the_working_counter_follow_the_datagram_rules() {
+        let mut bus = crate::drives(3, &DriveConfig::default(), &[0.0; 3]);
+        // A broadcast read counts every SubDevice.
+        let mut f = frame(cmd::BRD, 0, 0x0000, &[0]);
+        bus.process(&mut f, 0).unwrap();
+        assert_eq!(wkc(&f), 3);
+        assert_eq!(f[6] & 0x02, 0x02, "the source address marks a frame that passed");
+        // Auto-increment write of the station address to the second SubDevice (position 1
+        // is addressed as 0xFFFF, i.e. -1).
+        let mut f = frame(cmd::APWR, 0xFFFF, 0x0010, &0x1001u16.to_le_bytes());
+        bus.process(&mut f, 0).unwrap();
+        assert_eq!(wkc(&f), 1);
+        assert_eq!(bus.escs[1].station_address(), 0x1001);
+        assert_eq!(bus.escs[0].station_address(), 0);
+        // A configured-address read finds it, a wrong address finds nobody.
+        let mut f = frame(cmd::FPRD, 0x1001, 0x0130, &[0, 0]);
+        bus.process(&mut f, 0).unwrap();
+        assert_eq!((wkc(&f), f[26]), (1, 0x01), "one answer: AL status INIT");
+        let mut f = frame(cmd::FPRD, 0x2000, 0x0130, &[0, 0]);
+        bus.process(&mut f, 0).unwrap();
+        assert_eq!(wkc(&f), 0);
+        // A dropped SubDevice neither answers nor counts.
+        bus.escs[2].present = false;
+        let mut f = frame(cmd::BRD, 0, 0x0000, &[0]);
+        bus.process(&mut f, 0).unwrap();
+        assert_eq!(wkc(&f), 2);
+        // Not EtherCAT, or cut short: no answer.
+        let mut f = frame(cmd::BRD, 0, 0, &[0]);
+        f[12] = 0x08;
+        assert_eq!(bus.process(&mut f, 0), Err(FrameError::NotEtherCat));
+        let mut f = frame(cmd::BRD, 0, 0, &[0; 8]);
+        f.truncate(20);
+        assert!(bus.process(&mut f, 0).is_err());
+    }
+}

@@ -389,11 +389,9 @@ impl Esc {
                     self.mem[0x0508 + i] = self.eeprom.get(word * 2 + i).copied().unwrap_or(0xFF);
                 }
             }
-            0x02 => {
-                if word * 2 + 1 < self.eeprom.len() {
-                    self.eeprom[word * 2] = self.mem[0x0508];
-                    self.eeprom[word * 2 + 1] = self.mem[0x0509];
-                }
+            0x02 if word * 2 + 1 < self.eeprom.len() => {
+                self.eeprom[word * 2] = self.mem[0x0508];
+                self.eeprom[word * 2 + 1] = self.mem[0x0509];
             }
             _ => {}
         }

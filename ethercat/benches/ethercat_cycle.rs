@@ -1,0 +1,182 @@
+//! The EtherCAT cycle at 1 kHz with six emulated CiA 402 SubDevices on a veth pair, beside
+//! the simulated-drive loop, in one run: wake-up jitter, the cycle's compute time (the
+//! controller step and, on EtherCAT, the frame's round trip), the round trip alone, and the
+//! process's CPU time per cycle (all its threads: control, sender, receiver).
+//!
+//! `cargo bench -p zenarm-ethercat --bench ethercat_cycle` (root: it creates two network
+//! namespaces and the veth pair, runs the emulator in one and the loops in the other,
+//! removes them). `ZENARM_ECAT_BENCH_SECONDS` sets each run's length (default 20).
+//!
+//! Not criterion: what is measured is each cycle against a fixed grid of deadlines and the
+//! tail of the distribution, not the mean of back-to-back iterations.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // bench code
+
+use std::process::{Command, Stdio};
+use std::sync::atomic::AtomicBool;
+
+use zenarm_controller::config::ControllerConfig;
+use zenarm_controller::drive::{Drive, DriveSet};
+use zenarm_controller::group::GroupState;
+use zenarm_controller::rt::{LoopStats, run_fixed_rate};
+use zenarm_controller::safety::SafetyInputs;
+use zenarm_controller::sim;
+use zenarm_kinematics::model::presets;
+
+const PERIOD_NS: u64 = 1_000_000;
+const SPIN_NS: u64 = 400_000;
+
+fn ip(args: &[&str]) -> bool {
+    Command::new("ip").args(args).stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok_and(|s| s.success())
+}
+
+/// CPU time (ns) of every thread of this process so far.
+fn cpu_ns() -> u64 {
+    let mut sum = 0;
+    if let Ok(dir) = std::fs::read_dir("/proc/self/task") {
+        for t in dir.flatten() {
+            if let Ok(s) = std::fs::read_to_string(t.path().join("schedstat")) {
+                sum += s.split_whitespace().next().and_then(|x| x.parse::<u64>().ok()).unwrap_or(0);
+            }
+        }
+    }
+    sum
+}
+
+/// Powers the controller on, homes it and lets it hold, then runs the 1 kHz loop.
+fn run<D: Drive>(c: &mut zenarm_controller::controller::Controller<D>, seconds: u64) -> (LoopStats, f64) {
+    let mut t = 0;
+    let step = |c: &mut zenarm_controller::controller::Controller<D>, t: &mut u64| {
+        *t += PERIOD_NS;
+        c.set_safety_inputs(SafetyInputs::all_clear(), *t);
+        c.step(*t);
+    };
+    c.set_safety_inputs(SafetyInputs::all_clear(), t);
+    c.power(true, t).unwrap();
+    let mut homed = false;
+    for _ in 0..3000 {
+        step(c, &mut t);
+        std::thread::sleep(std::time::Duration::from_micros(900));
+        if c.group_state() == GroupState::Standby && !homed {
+            c.home(t).unwrap();
+            homed = true;
+        }
+    }
+    assert!(homed && c.group_state() == GroupState::Standby, "not ready: {:?}", c.group_state());
+    let stop = AtomicBool::new(false);
+    let cpu0 = cpu_ns();
+    let stats = run_fixed_rate(PERIOD_NS, seconds * 1000, SPIN_NS, &stop, |_| step(c, &mut t));
+    let cpu = (cpu_ns() - cpu0) as f64 / stats.cycles as f64 * 1e-3;
+    assert_eq!(c.group_state(), GroupState::Standby, "the loop stopped: {:?}", c.stop_log().last());
+    (stats, cpu)
+}
+
+fn row(name: &str, s: &LoopStats, cpu_us: f64) -> String {
+    format!(
+        "| {name} | {} | {} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {:.1} |",
+        s.cycles,
+        s.overruns,
+        s.lateness.percentile_us(50.0),
+        s.lateness.percentile_us(99.0),
+        s.lateness.max_ns() as f64 * 1e-3,
+        s.compute.percentile_us(50.0),
+        s.compute.percentile_us(99.0),
+        s.compute.max_ns() as f64 * 1e-3,
+        cpu_us
+    )
+}
+
+/// The loops, inside the MainDevice's namespace.
+fn master(interface: &str, seconds: u64) {
+    let cfg = ControllerConfig::default();
+    let mut simc = sim::rx60(cfg.clone(), sim::START_JOINTS).unwrap();
+    let (sim_stats, sim_cpu) = run(&mut simc, seconds);
+    let opts = zenarm_ethercat::Options {
+        interface: interface.into(),
+        mode: zenarm_ethercat::Mode::Csp,
+        period_ns: PERIOD_NS,
+        axes: 6,
+        increments: cfg.drive.encoder_increments,
+    };
+    let m = zenarm_ethercat::Master::open(opts).unwrap();
+    let axes = zenarm_ethercat::EcAxis::axes(m, cfg.drive.encoder_increments);
+    let bus = axes[0].bus();
+    let axes: [zenarm_ethercat::EcAxis; 6] = axes.try_into().ok().unwrap();
+    let mut ec = zenarm_controller::controller::Controller::new(
+        presets::rx60(),
+        cfg.clone(),
+        DriveSet::new(axes, &cfg.drive),
+        sim::START_JOINTS,
+    )
+    .unwrap();
+    let n0 = bus.lock().unwrap().stats().round_trips_us.len();
+    let (ec_stats, ec_cpu) = run(&mut ec, seconds);
+    let b = bus.lock().unwrap();
+    let mut rt: Vec<f64> = b.stats().round_trips_us.clone();
+    let _ = n0;
+    rt.sort_by(|a, b| a.total_cmp(b));
+    let q = |p: f64| rt[((rt.len() - 1) as f64 * p) as usize];
+    println!("| loop | cycles | overruns | jitter p50 µs | p99 | max | compute p50 µs | p99 | max | CPU µs/cycle |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("{}", row("simulated drives", &sim_stats, sim_cpu));
+    println!("{}", row("EtherCAT, 6 emulated SubDevices", &ec_stats, ec_cpu));
+    println!();
+    println!(
+        "EtherCAT frame round trip (last {} cycles): p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; cycles lost {} of {}; EtherCAT/simulated compute p50 ratio {:.0}",
+        rt.len(),
+        q(0.5),
+        q(0.99),
+        q(1.0),
+        b.stats().lost,
+        b.stats().cycles,
+        ec_stats.compute.percentile_us(50.0) / sim_stats.compute.percentile_us(50.0).max(1.0)
+    );
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if let Some(i) = args.iter().position(|a| a == "--emulator") {
+        zenarm_ecat_emu::cli::run(vec!["--interface".into(), args[i + 1].clone()]).unwrap();
+        return;
+    }
+    let seconds = std::env::var("ZENARM_ECAT_BENCH_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(20u64);
+    if let Some(i) = args.iter().position(|a| a == "--master") {
+        master(&args[i + 1], seconds);
+        return;
+    }
+    if args.iter().any(|a| a == "--test" || a == "--list") {
+        return; // `cargo test --benches`: nothing to test here
+    }
+    let uid = Command::new("id").arg("-u").output().map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string());
+    if uid.ok().as_deref() != Some("0") || !ip(&["-V"]) {
+        eprintln!("skipped: the EtherCAT bench needs root and `ip` (network namespaces, raw sockets)");
+        return;
+    }
+    let id = std::process::id() % 10_000;
+    let (m, s, vm, vs) = (format!("zarm-bm-{id}"), format!("zarm-bs-{id}"), format!("bm{id}"), format!("bs{id}"));
+    for st in [
+        vec!["netns", "add", &m],
+        vec!["netns", "add", &s],
+        vec!["link", "add", &vm, "netns", &m, "type", "veth", "peer", "name", &vs, "netns", &s],
+        vec!["-n", &m, "link", "set", &vm, "up"],
+        vec!["-n", &s, "link", "set", &vs, "up"],
+    ] {
+        assert!(ip(&st), "ip {}", st.join(" "));
+    }
+    let exe = std::env::current_exe().unwrap();
+    let mut emu = Command::new("ip")
+        .args(["netns", "exec", &s])
+        .arg(&exe)
+        .args(["--emulator", &vs])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let status = Command::new("ip").args(["netns", "exec", &m]).arg(&exe).args(["--master", &vm]).status();
+    let _ = emu.kill();
+    let _ = emu.wait();
+    ip(&["netns", "del", &m]);
+    ip(&["netns", "del", &s]);
+    assert!(status.is_ok_and(|s| s.success()), "the bench's loops failed");
+}
