@@ -5,7 +5,8 @@
 //!
 //! `cargo bench -p zenarm-ethercat --bench ethercat_cycle` (root: it creates two network
 //! namespaces and the veth pair, runs the emulator in one and the loops in the other,
-//! removes them). `ZENARM_ECAT_BENCH_SECONDS` sets each run's length (default 20).
+//! removes them). `ZENARM_ECAT_BENCH_SECONDS` sets each run's length (default 20);
+//! `ZENARM_ECAT_BENCH_RT=1` runs the loop thread with SCHED_FIFO.
 //!
 //! Not criterion: what is measured is each cycle against a fixed grid of deadlines and the
 //! tail of the distribution, not the mean of back-to-back iterations.
@@ -76,11 +77,11 @@ fn row(name: &str, s: &LoopStats, cpu_us: f64) -> String {
         "| {name} | {} | {} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {:.1} |",
         s.cycles,
         s.overruns,
-        s.lateness.percentile_us(50.0),
-        s.lateness.percentile_us(99.0),
+        s.lateness.percentile_us(0.5),
+        s.lateness.percentile_us(0.99),
         s.lateness.max_ns() as f64 * 1e-3,
-        s.compute.percentile_us(50.0),
-        s.compute.percentile_us(99.0),
+        s.compute.percentile_us(0.5),
+        s.compute.percentile_us(0.99),
         s.compute.max_ns() as f64 * 1e-3,
         cpu_us
     )
@@ -88,6 +89,11 @@ fn row(name: &str, s: &LoopStats, cpu_us: f64) -> String {
 
 /// The loops, inside the MainDevice's namespace.
 fn master(interface: &str, seconds: u64) {
+    // ZENARM_ECAT_BENCH_RT=1: the loop thread with SCHED_FIFO and locked memory, as the
+    // 1 kHz loop bench (the link's threads and the emulator stay at normal priority).
+    if std::env::var_os("ZENARM_ECAT_BENCH_RT").is_some() {
+        eprintln!("{}", zenarm_controller::rt::setup_realtime(80).describe());
+    }
     let cfg = ControllerConfig::default();
     let mut simc = sim::rx60(cfg.clone(), sim::START_JOINTS).unwrap();
     let (sim_stats, sim_cpu) = run(&mut simc, seconds);
@@ -129,7 +135,7 @@ fn master(interface: &str, seconds: u64) {
         q(1.0),
         b.stats().lost,
         b.stats().cycles,
-        ec_stats.compute.percentile_us(50.0) / sim_stats.compute.percentile_us(50.0).max(1.0)
+        ec_stats.compute.percentile_us(0.5) / sim_stats.compute.percentile_us(0.5).max(1.0)
     );
 }
 
