@@ -119,6 +119,26 @@ fn state_has(ns: &str, ep: &str, what: &str, secs: f64) -> String {
     }
 }
 
+/// The offset from the controller's clock to Unix time (ns), taken low: a state message
+/// was published between the start and the end of a `status --json`, so the start minus
+/// its time is at most the true offset (events converted with it come out early, and a
+/// delay measured from them long). Of five tries, the one with the shortest window.
+fn controller_clock(ns: &str, ep: &str) -> (i128, u128) {
+    let mut best: Option<(i128, u128)> = None;
+    for _ in 0..5 {
+        let t0 = unix_ns();
+        let o = zenarm(ns, &["status", "--json", "--connect", ep]).output().unwrap();
+        let t1 = unix_ns();
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let t = i128::from(v["state"]["time_ns"].as_u64().unwrap());
+        let w = t1 - t0;
+        if best.is_none_or(|(_, bw)| w < bw) {
+            best = Some((t0 as i128 - t, w));
+        }
+    }
+    best.unwrap()
+}
+
 #[test]
 fn six_emulated_cia402_drives_on_a_veth_link() {
     let uid = Command::new("id").arg("-u").output().map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string()).ok();
@@ -231,8 +251,19 @@ fn six_emulated_cia402_drives_on_a_veth_link() {
         .unwrap();
     std::thread::sleep(Duration::from_secs(5));
     let mark = drives.count();
-    let pressed = unix_ns();
+    let (offset, window) = controller_clock(&m, ep);
     run(&mut zenarm(&m, &["estop", "--connect", ep]));
+    // When the controller began the stop, on its clock, from its stop log.
+    let st: serde_json::Value = serde_json::from_str(&state_has(&m, ep, "emergency-stop", 5.0)).unwrap();
+    let began = st["stops"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .rev()
+        .find(|e| e["cause"]["cause"] == "emergency-stop")
+        .map(|e| e["time_ns"].as_u64().unwrap())
+        .unwrap();
+    let pressed = (i128::from(began) + offset) as u128;
     for n in 1..=6 {
         let t = Instant::now();
         while !drives.since(mark).iter().any(|l| l.starts_with(&format!("power-cut {n} "))) {
@@ -247,18 +278,22 @@ fn six_emulated_cia402_drives_on_a_veth_link() {
         .map(|l| l.rsplit(' ').next().unwrap().parse::<u128>().unwrap())
         .max()
         .unwrap();
-    let ms = (cut - pressed) as f64 * 1e-6;
-    eprintln!("e-stop → power cut on all six drives: {ms:.1} ms (from before the estop command started)");
+    let ms = cut.saturating_sub(pressed) as f64 * 1e-6;
+    eprintln!(
+        "e-stop → power cut on all six drives: {ms:.1} ms after the controller took the e-stop (an upper bound: the clocks are matched within {:.1} ms)",
+        window as f64 * 1e-6
+    );
     assert!(ms <= 300.0, "power cut {ms} ms after the e-stop");
     let _ = moving.wait_with_output();
     run(&mut zenarm(&m, &["estop", "--release", "--connect", ep]));
     run(&mut zenarm(&m, &["reset", "--connect", ep]));
 
     // Each failure gives its named stop; reset and power-on work again after it.
-    let cases: [(&str, &str, &str, &str); 3] = [
+    let cases: [(&str, &str, &str, &str); 4] = [
         ("fault 3 7500", "clear 3", "drive 3: drive fault (code 0x7500)", "\"fault\":\"drive\""),
+        ("safeop 2 1a", "", "drive 2: left the fieldbus's operational state (code 0x001a)", "\"fault\":\"left-op\""),
         ("drop 6", "restore 6", "drive 6: no longer on the fieldbus", "\"fault\":\"missing\""),
-        ("lose 10", "", "fieldbus: process-data frames lost", "\"fault\":\"frames-lost\""),
+        ("lose 30", "", "fieldbus: process-data frames lost", "\"fault\":\"frames-lost\""),
     ];
     for (inject, undo, words, fault) in cases {
         run(&mut zenarm(&m, &["power", "on", "--connect", ep]));

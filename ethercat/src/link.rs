@@ -6,7 +6,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::task::{Wake, Waker};
 use std::thread::Thread;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use ethercrab::{PduRx, PduTx};
 use pnet_datalink::{Channel, Config};
@@ -14,9 +14,13 @@ use pnet_datalink::{Channel, Config};
 use crate::EthercatError;
 
 /// How long an answer whose frame is not yet marked sent is offered again (the sender
-/// marks it right after the write returns; a late answer to a timed-out frame is dropped
-/// after this, so a backlog of them drains at once).
-const ANSWER_WAIT: Duration = Duration::from_micros(50);
+/// marks it right after its write returns, unless it is preempted in between); an answer
+/// to a frame that timed out is dropped after this.
+const ANSWER_WAIT: Duration = crate::master::PDU_TIMEOUT;
+/// Answers held for another offer at most (one per frame in flight).
+const MAX_PENDING: usize = 16;
+/// How long the receiver waits for a frame before offering the held answers again.
+const RECEIVE_WAKE: Duration = Duration::from_micros(500);
 
 /// Counters of the link.
 #[derive(Debug, Default)]
@@ -65,7 +69,7 @@ impl Link {
             .into_iter()
             .find(|i| i.name == interface)
             .ok_or_else(|| err("no such interface (`ip link` lists them)".into()))?;
-        let cfg = Config { read_timeout: Some(Duration::from_millis(20)), ..Config::default() };
+        let cfg = Config { read_timeout: Some(RECEIVE_WAKE), ..Config::default() };
         let (mut wire_tx, mut wire_rx) = match pnet_datalink::channel(&iface, cfg) {
             Ok(Channel::Ethernet(t, r)) => (t, r),
             Ok(_) => return Err(err("not an Ethernet interface".into())),
@@ -103,24 +107,32 @@ impl Link {
         std::thread::Builder::new()
             .name("ethercat-rx".into())
             .spawn(move || {
+                // Answers whose frame was not yet marked sent (the sender was preempted
+                // between its write and the mark): offered again at every wake-up until
+                // ANSWER_WAIT has passed, without holding up the answers behind them.
+                let mut pending: Vec<(Instant, Vec<u8>)> = Vec::new();
                 while !s.load(Ordering::Relaxed) {
+                    pending.retain(|(t, f)| match rx.receive_frame(f) {
+                        Ok(ethercrab::ReceiveAction::Processed) => {
+                            c.received.fetch_add(1, Ordering::Relaxed);
+                            false
+                        }
+                        _ if t.elapsed() < ANSWER_WAIT => true,
+                        _ => {
+                            c.dropped.fetch_add(1, Ordering::Relaxed);
+                            false
+                        }
+                    });
                     let Ok(frame) = wire_rx.next() else { continue };
-                    // An answer that passed the SubDevices (bit 1 of the source address set)
-                    // can come back before the sender has marked its frame sent: try again
-                    // for up to ANSWER_WAIT before counting it as late.
+                    // An answer passed the SubDevices: bit 1 of its source address is set.
                     let answer = frame.len() > 14 && frame[12..14] == [0x88, 0xA4] && frame[6] & 0x02 != 0;
-                    let t0 = std::time::Instant::now();
-                    loop {
-                        match rx.receive_frame(frame) {
-                            Ok(ethercrab::ReceiveAction::Processed) => {
-                                c.received.fetch_add(1, Ordering::Relaxed);
-                                break;
-                            }
-                            _ if answer && t0.elapsed() < ANSWER_WAIT => std::thread::yield_now(),
-                            _ => {
-                                c.dropped.fetch_add(1, Ordering::Relaxed);
-                                break;
-                            }
+                    match rx.receive_frame(frame) {
+                        Ok(ethercrab::ReceiveAction::Processed) => {
+                            c.received.fetch_add(1, Ordering::Relaxed);
+                        }
+                        _ if answer && pending.len() < MAX_PENDING => pending.push((Instant::now(), frame.to_vec())),
+                        _ => {
+                            c.dropped.fetch_add(1, Ordering::Relaxed);
                         }
                     }
                 }

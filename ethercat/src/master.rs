@@ -23,9 +23,10 @@ const MAX_PDU_DATA: usize = PduStorage::element_size(1100);
 /// A frame not answered within this time is lost (never resent: a resent buffer that a
 /// late answer has already filled would come back with its working counter counted twice).
 pub const PDU_TIMEOUT: Duration = Duration::from_millis(5);
-/// Cycles in a row whose frame may be lost before the bus is declared down: one or two
-/// lost cycles are bridged (the drives interpolate); the third stops the robot.
-pub const MAX_LOST_FRAMES: u32 = 3;
+/// Cycles in a row whose frame may be lost before the bus is declared down: up to nine
+/// are bridged (the drives hold their last target), the tenth stops the robot — at most
+/// 10 × [`PDU_TIMEOUT`] = 50 ms blind, inside the drives' own 100 ms sync manager watchdog.
+pub const MAX_LOST_FRAMES: u32 = 10;
 /// Lost cycles reported on standard error (the first ones; the count goes on in the stats).
 const MAX_LOGGED_LOSSES: u64 = 20;
 /// Attempts at bringing the bus up (a PDU lost during start-up fails an attempt).

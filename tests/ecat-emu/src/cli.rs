@@ -3,7 +3,8 @@
 //! namespace; never a real plant network).
 //!
 //! Commands on standard input, one per line (drives numbered from 1):
-//! `fault <n> <code>` (a CiA 402 error code, hex), `clear <n>`, `drop <n>`, `restore <n>`,
+//! `fault <n> <code>` (a CiA 402 error code, hex), `clear <n>`, `safeop <n> <code>` (fall
+//! back to SAFE-OP with an AL status code, hex), `drop <n>`, `restore <n>`,
 //! `lose <frames>`, `quit`. Events on standard output, one per line, times in Unix ns:
 //! `ready <drives>`, `al <n> <status> <code> <t>`, `power-cut <n> <t>`, `power-on <n> <t>`,
 //! `ok <command>` / `error <words>`.
@@ -90,6 +91,15 @@ pub fn run(args: Vec<String>) -> Result<(), String> {
                     bus.escs[n].drive.inject = None;
                     Ok(())
                 }
+                (Some("safeop"), Some(n)) => {
+                    match w.get(2).and_then(|c| u16::from_str_radix(c.trim_start_matches("0x"), 16).ok()) {
+                        Some(code) => {
+                            bus.escs[n].fall_to_safeop(code);
+                            Ok(())
+                        }
+                        None => Err("safeop <n> <hex AL status code>"),
+                    }
+                }
                 (Some("drop"), Some(n)) => {
                     bus.escs[n].present = false;
                     Ok(())
@@ -105,7 +115,9 @@ pub fn run(args: Vec<String>) -> Result<(), String> {
                     }
                     _ => Err("lose <frames> (at most 100000)"),
                 },
-                _ => Err("commands: fault <n> <code>, clear <n>, drop <n>, restore <n>, lose <frames>, quit"),
+                _ => Err(
+                    "commands: fault <n> <code>, clear <n>, safeop <n> <code>, drop <n>, restore <n>, lose <frames>, quit",
+                ),
             };
             say(match reply {
                 Ok(()) => format!("ok {line}"),

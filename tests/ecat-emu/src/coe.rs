@@ -310,7 +310,7 @@ pub fn serve(d: &mut Dictionary, drive: &mut Cia402, req: &[u8], preop: bool) ->
                 return abort(index, sub, ABORT_COMMAND);
             }
             let n = if cmd & 0x01 != 0 { 4 - usize::from((cmd >> 2) & 0x03) } else { 4 };
-            match write(d, drive, index, sub, &req[6..6 + n], preop) {
+            match write(d, drive, index, sub, &req[6..(6 + n).min(req.len())], preop) {
                 Ok(()) => {
                     let mut r = vec![0x00, 0x30, 0x60];
                     r.extend_from_slice(&index.to_le_bytes());

@@ -203,6 +203,14 @@ impl Esc {
         get_u16(&self.mem, 0x0010)
     }
 
+    /// Falls back to SAFE-OP with AL status `code` (as a SubDevice does on a local error,
+    /// e.g. 0x001A synchronisation error).
+    pub fn fall_to_safeop(&mut self, code: u16) {
+        if self.al_state().0 == OP {
+            self.set_al(SAFEOP, Some(code));
+        }
+    }
+
     /// The events since the last call.
     pub fn take_events(&mut self) -> Vec<Event> {
         std::mem::take(&mut self.events)
@@ -401,6 +409,10 @@ impl Esc {
 
     /// The MainDevice filled the mailbox out: answer into the mailbox in.
     fn mailbox(&mut self, start: usize, len: usize) {
+        // A mailbox too small for its header, or past the memory, is not served.
+        if !(16..=usize::from(MBX_LEN)).contains(&len) || start + len > MEMORY {
+            return;
+        }
         let req = self.mem[start..start + len].to_vec();
         let n = usize::from(get_u16(&req, 0)).min(len - 6);
         let kind = req[5] & 0x0F;
@@ -412,6 +424,9 @@ impl Esc {
         let payload = coe::serve(&mut self.dict, &mut self.drive, &req[6..6 + n], preop);
         let (s1, l1, _) = self.sm(1);
         let (s1, l1) = (usize::from(s1), usize::from(l1));
+        if !(16..=usize::from(MBX_LEN)).contains(&l1) || s1 + l1 > MEMORY {
+            return;
+        }
         let mut resp = vec![0u8; l1];
         let m = payload.len().min(l1 - 6);
         put_u16(&mut resp, 0, m as u16);
@@ -429,9 +444,11 @@ impl Esc {
     fn fill_inputs(&mut self, at: usize) {
         let mut off = at;
         for (index, sub, n) in Self::mapped(&self.dict.tx_map).collect::<Vec<_>>() {
-            if let Ok(bytes) = coe::read(&self.dict, &self.drive, index, sub) {
+            if let (Ok(bytes), Some(dst)) =
+                (coe::read(&self.dict, &self.drive, index, sub), self.mem.get_mut(off..off + n))
+            {
                 let k = n.min(bytes.len());
-                self.mem[off..off + k].copy_from_slice(&bytes[..k]);
+                dst[..k].copy_from_slice(&bytes[..k]);
             }
             off += n;
         }
@@ -440,7 +457,7 @@ impl Esc {
     fn take_outputs(&mut self, at: usize) {
         let mut off = at;
         for (index, sub, n) in Self::mapped(&self.dict.rx_map).collect::<Vec<_>>() {
-            let bytes = self.mem[off..off + n].to_vec();
+            let Some(bytes) = self.mem.get(off..off + n).map(<[u8]>::to_vec) else { break };
             let _ = coe::write(&mut self.dict, &mut self.drive, index, sub, &bytes, false);
             off += n;
         }
@@ -489,7 +506,7 @@ impl Esc {
             let phys = usize::from(get_u16(&self.mem, b + 8));
             let kind = self.mem[b + 11];
             let lo = start.max(log);
-            let hi = (start + flen).min(log + len as u32);
+            let hi = start.saturating_add(flen).min(log.saturating_add(len as u32));
             if lo < hi {
                 v.push((
                     (lo - log) as usize,
