@@ -278,6 +278,28 @@ mod tests {
     }
 
     #[test]
+    fn in_csv_the_drive_runs_at_its_target_velocity() {
+        let mut d = Cia402::new(&DriveConfig::default(), 0.0, 0);
+        d.mode = MODE_CSV;
+        d.step(1e-3, true);
+        enable(&mut d);
+        assert_eq!(d.statusword() & 0x6F, 0x27);
+        // 16384 increments/s: one motor turn per second.
+        d.target_velocity = 16384;
+        for _ in 0..100 {
+            d.step(1e-3, true);
+        }
+        let v = d.velocity_actual();
+        assert!((v - 16384).abs() < 50, "velocity actual {v}");
+        let p0 = d.position_actual();
+        for _ in 0..500 {
+            d.step(1e-3, true);
+        }
+        let moved = d.position_actual() - p0;
+        assert!((moved - 8192).abs() < 100, "half a turn in 0.5 s: {moved}");
+    }
+
+    #[test]
     fn leaving_op_disables_the_drive() {
         let mut d = Cia402::new(&DriveConfig::default(), 0.0, 0);
         d.target_position = d.position_actual();
