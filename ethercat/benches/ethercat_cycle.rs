@@ -6,7 +6,9 @@
 //! `cargo bench -p zenarm-ethercat --bench ethercat_cycle` (root: it creates two network
 //! namespaces and the veth pair, runs the emulator in one and the loops in the other,
 //! removes them). `ZENARM_ECAT_BENCH_SECONDS` sets each run's length (default 20);
-//! `ZENARM_ECAT_BENCH_RT=1` runs the loop thread with SCHED_FIFO.
+//! `ZENARM_ECAT_BENCH_RT=1` runs the loop thread with SCHED_FIFO (80) and the link's
+//! threads above it (81), as `zenarm up --drives ethercat:…` does without `--no-realtime`,
+//! and the emulator — standing in for the SubDevices' hardware — above those (82).
 //!
 //! Not criterion: what is measured is each cycle against a fixed grid of deadlines and the
 //! tail of the distribution, not the mean of back-to-back iterations.
@@ -91,7 +93,8 @@ fn row(name: &str, s: &LoopStats, cpu_us: f64) -> String {
 fn master(interface: &str, seconds: u64) {
     // ZENARM_ECAT_BENCH_RT=1: the loop thread with SCHED_FIFO and locked memory, as the
     // 1 kHz loop bench (the link's threads and the emulator stay at normal priority).
-    if std::env::var_os("ZENARM_ECAT_BENCH_RT").is_some() {
+    let rt = std::env::var_os("ZENARM_ECAT_BENCH_RT").is_some();
+    if rt {
         eprintln!("{}", zenarm_controller::rt::setup_realtime(80).describe());
     }
     let cfg = ControllerConfig::default();
@@ -103,6 +106,7 @@ fn master(interface: &str, seconds: u64) {
         period_ns: PERIOD_NS,
         axes: 6,
         increments: cfg.drive.encoder_increments,
+        link_priority: rt.then_some(zenarm_ethercat::LINK_PRIORITY),
     };
     let m = zenarm_ethercat::Master::open(opts).unwrap();
     let axes = zenarm_ethercat::EcAxis::axes(m, cfg.drive.encoder_increments);
@@ -142,6 +146,11 @@ fn master(interface: &str, seconds: u64) {
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if let Some(i) = args.iter().position(|a| a == "--emulator") {
+        // The emulator stands in for SubDevice hardware, which never waits for a CPU: under
+        // ZENARM_ECAT_BENCH_RT it runs above everything else.
+        if std::env::var_os("ZENARM_ECAT_BENCH_RT").is_some() {
+            eprintln!("emulator: {}", zenarm_controller::rt::setup_realtime(82).describe());
+        }
         zenarm_ecat_emu::cli::run(vec!["--interface".into(), args[i + 1].clone()]).unwrap();
         return;
     }

@@ -49,6 +49,14 @@ impl Wake for Unpark {
     }
 }
 
+/// SCHED_FIFO for the calling link thread; says so when refused.
+fn realtime(which: &str, priority: i32) {
+    let r = zenarm_controller::rt::setup_realtime(priority);
+    if r.fifo.is_err() {
+        eprintln!("ethercat {which}: {}", r.describe());
+    }
+}
+
 /// The two threads; they end when `stop` is set (and the handle dropped).
 pub(crate) struct Link {
     stop: Arc<AtomicBool>,
@@ -63,7 +71,12 @@ impl Drop for Link {
 
 impl Link {
     /// Opens `interface` and starts the threads for this PDU loop.
-    pub fn start(interface: &str, mut tx: PduTx<'static>, mut rx: PduRx<'static>) -> Result<Self, EthercatError> {
+    pub fn start(
+        interface: &str,
+        mut tx: PduTx<'static>,
+        mut rx: PduRx<'static>,
+        priority: Option<i32>,
+    ) -> Result<Self, EthercatError> {
         let err = |reason: String| EthercatError::Interface { interface: interface.into(), reason };
         let iface = pnet_datalink::interfaces()
             .into_iter()
@@ -82,6 +95,9 @@ impl Link {
         std::thread::Builder::new()
             .name("ethercat-tx".into())
             .spawn(move || {
+                if let Some(p) = priority {
+                    realtime("sender", p);
+                }
                 let unpark = Arc::new(Unpark(Mutex::new(Some(std::thread::current()))));
                 let waker = Waker::from(unpark);
                 tx.replace_waker(&waker);
@@ -107,6 +123,9 @@ impl Link {
         std::thread::Builder::new()
             .name("ethercat-rx".into())
             .spawn(move || {
+                if let Some(p) = priority {
+                    realtime("receiver", p);
+                }
                 // Answers whose frame was not yet marked sent (the sender was preempted
                 // between its write and the mark): offered again at every wake-up until
                 // ANSWER_WAIT has passed, without holding up the answers behind them.

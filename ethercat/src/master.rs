@@ -77,7 +77,14 @@ pub struct Options {
     /// Encoder increments per motor turn the robot configuration says; a drive reporting
     /// another resolution (0x608F:1) is refused.
     pub increments: u32,
+    /// SCHED_FIFO priority of the link's sender and receiver threads (`None`: normal). Set
+    /// it above the control loop's when that loop is real-time: a spinning real-time loop
+    /// would otherwise keep the threads that carry its frames off the CPU.
+    pub link_priority: Option<i32>,
 }
+
+/// The link threads' priority above a real-time control loop at 80.
+pub const LINK_PRIORITY: i32 = 81;
 
 /// A bus or drive failure, named after the drive (from 1) and its code.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -250,7 +257,7 @@ impl Master {
         // Each attempt has its own PDU storage for the process's lifetime (a few KiB).
         let storage: &'static PduStorage<MAX_FRAMES, MAX_PDU_DATA> = Box::leak(Box::new(PduStorage::new()));
         let (tx, rx, pdu_loop) = storage.try_split().map_err(|_| EthercatError::Bus("PDU storage".into()))?;
-        let link = Link::start(&opts.interface, tx, rx)?;
+        let link = Link::start(&opts.interface, tx, rx, opts.link_priority)?;
         let timeouts = Timeouts {
             pdu: PDU_TIMEOUT,
             state_transition: OP_TIMEOUT,
@@ -551,7 +558,7 @@ impl Master {
 pub fn scan(interface: &str) -> Result<Vec<SubDeviceInfo>, EthercatError> {
     let storage: &'static PduStorage<MAX_FRAMES, MAX_PDU_DATA> = Box::leak(Box::new(PduStorage::new()));
     let (tx, rx, pdu_loop) = storage.try_split().map_err(|_| EthercatError::Bus("PDU storage".into()))?;
-    let _link = Link::start(interface, tx, rx)?;
+    let _link = Link::start(interface, tx, rx, None)?;
     let timeouts = Timeouts { pdu: Duration::from_millis(20), ..Timeouts::default() };
     let cfg = MainDeviceConfig { dc_static_sync_iterations: 100, retry_behaviour: RetryBehaviour::Count(3) };
     let md: &'static MainDevice<'static> = Box::leak(Box::new(MainDevice::new(pdu_loop, timeouts, cfg)));

@@ -157,7 +157,7 @@ pub async fn run_with(
             spawn_control(core, channels, period, realtime)?
         }
         zenarm_ethercat::DriveSpec::Ethercat { interface, mode } => {
-            let core = ethercat_core(&model, &cfg, start, &interface, mode)?;
+            let core = ethercat_core(&model, &cfg, start, &interface, mode, realtime)?;
             spawn_control(core, channels, period, realtime)?
         }
     };
@@ -265,13 +265,15 @@ fn spawn_control<D: zenarm_controller::drive::Drive + Send + 'static>(
 
 /// A controller core on EtherCAT CiA 402 drives: the bus brought to OP on `interface`,
 /// the configuration's gears, encoder resolution and 5→6 coupling; the arm stands at
-/// `start`, its homing reference.
+/// `start`, its homing reference. `realtime`: the link's threads get SCHED_FIFO above the
+/// control thread's.
 pub fn ethercat_core(
     model: &RobotModel,
     cfg: &ControllerConfig,
     start: [f64; 6],
     interface: &str,
     mode: zenarm_ethercat::Mode,
+    realtime: bool,
 ) -> Result<zenarm_controller::controller::Controller<zenarm_ethercat::EcAxis>, NodeError> {
     let opts = zenarm_ethercat::Options {
         interface: interface.into(),
@@ -279,6 +281,7 @@ pub fn ethercat_core(
         period_ns: cfg.period_ns,
         axes: 6,
         increments: cfg.drive.encoder_increments,
+        link_priority: realtime.then_some(zenarm_ethercat::LINK_PRIORITY),
     };
     let master = zenarm_ethercat::Master::open(opts).map_err(|e| NodeError::Drives(e.to_string()))?;
     let axes: [zenarm_ethercat::EcAxis; 6] = zenarm_ethercat::EcAxis::axes(master, cfg.drive.encoder_increments)
