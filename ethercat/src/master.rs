@@ -23,9 +23,11 @@ const MAX_PDU_DATA: usize = PduStorage::element_size(1100);
 /// A frame not answered within this time is lost (never resent: a resent buffer that a
 /// late answer has already filled would come back with its working counter counted twice).
 pub const PDU_TIMEOUT: Duration = Duration::from_millis(5);
+/// Share of the control period a cycle waits for its frame before counting it lost.
+pub const CYCLE_WAIT: f64 = 0.8;
 /// Cycles in a row whose frame may be lost before the bus is declared down: up to nine
 /// are bridged (the drives hold their last target), the tenth stops the robot — at most
-/// 10 × [`PDU_TIMEOUT`] = 50 ms blind, inside the drives' own 100 ms sync manager watchdog.
+/// 10 periods (10 ms at 1 kHz) blind, inside the drives' own 100 ms sync manager watchdog.
 pub const MAX_LOST_FRAMES: u32 = 10;
 /// Lost cycles reported on standard error (the first ones; the count goes on in the stats).
 const MAX_LOGGED_LOSSES: u64 = 20;
@@ -427,7 +429,16 @@ impl Master {
             o[7..11].copy_from_slice(&v.to_le_bytes());
         }
         let t = Instant::now();
-        let r = async_io::block_on(self.group.tx_rx_dc(self.md));
+        // The cycle waits for its frame at most CYCLE_WAIT of the period: a lost frame
+        // costs the control loop that, not a PDU timeout of several periods (which held the
+        // robot's set-points still for 5 ms: 0.13 mm on the thesis circle).
+        let wait = Duration::from_nanos((self.opts.period_ns as f64 * CYCLE_WAIT) as u64).min(PDU_TIMEOUT);
+        let r =
+            async_io::block_on(futures_lite::future::or(async { Some(self.group.tx_rx_dc(self.md).await) }, async {
+                async_io::Timer::after(wait).await;
+                None
+            }));
+        let r = r.unwrap_or(Err(ethercrab::error::Error::Timeout(ethercrab::error::TimeoutError::Pdu)));
         let rt = t.elapsed().as_secs_f64() * 1e6;
         self.stats.cycles += 1;
         self.stats.last_round_trip_us = rt;
