@@ -9,7 +9,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // test code
 
 use std::io::{BufRead, BufReader, Write};
-use std::process::{Child, ChildStdin, Command, Stdio};
+use std::process::{ChildStdin, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
@@ -26,32 +26,9 @@ fn ethercat_emulator_helper() {
     std::process::exit(0);
 }
 
-fn ip(args: &[&str]) -> bool {
-    Command::new("ip").args(args).stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok_and(|s| s.success())
-}
-
-struct Setup {
-    names: [String; 2],
-    children: Vec<Child>,
-}
-
-impl Drop for Setup {
-    fn drop(&mut self) {
-        for c in &mut self.children {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-        for n in &self.names {
-            ip(&["netns", "del", n]);
-        }
-    }
-}
-
-fn zenarm(ns: &str, args: &[&str]) -> Command {
-    let mut c = Command::new("ip");
-    c.args(["netns", "exec", ns, env!("CARGO_BIN_EXE_zenarm")]).args(args);
-    c
-}
+#[path = "common/netns.rs"]
+mod netns;
+use netns::{Pair, zenarm_in as zenarm};
 
 fn unix_ns() -> u128 {
     SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_nanos()
@@ -141,33 +118,15 @@ fn controller_clock(ns: &str, ep: &str) -> (i128, u128) {
 
 #[test]
 fn six_emulated_cia402_drives_on_a_veth_link() {
-    let uid = Command::new("id").arg("-u").output().map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string()).ok();
-    if uid.as_deref() != Some("0") {
-        eprintln!("skipped: network namespaces and raw sockets need root (uid {uid:?})");
-        return;
-    }
-    if !ip(&["-V"]) {
-        eprintln!("skipped: `ip` (iproute2) is not installed");
-        return;
-    }
-    let id = std::process::id() % 10_000;
-    let (m, s) = (format!("zarm-ecm-{id}"), format!("zarm-ecs-{id}"));
-    let (vm, vs) = (format!("em{id}"), format!("es{id}"));
-    let mut setup = Setup { names: [m.clone(), s.clone()], children: Vec::new() };
-    let steps: Vec<Vec<&str>> = vec![
-        vec!["netns", "add", &m],
-        vec!["netns", "add", &s],
-        vec!["link", "add", &vm, "netns", &m, "type", "veth", "peer", "name", &vs, "netns", &s],
-        vec!["-n", &m, "link", "set", "lo", "up"],
-        vec!["-n", &m, "link", "set", &vm, "up"],
-        vec!["-n", &s, "link", "set", &vs, "up"],
-    ];
-    for st in &steps {
-        if !ip(st) {
-            eprintln!("skipped: `ip {}` failed (no namespace support here)", st.join(" "));
+    let mut setup = match Pair::create(["ecm", "ecs"], ["em", "es"], None) {
+        Ok(p) => p,
+        Err(why) => {
+            eprintln!("skipped: {why} (the EtherCAT link is a veth pair between two namespaces)");
             return;
         }
-    }
+    };
+    let [m, s] = setup.names.clone();
+    let [vm, vs] = setup.links.clone();
     // No IPv6 on the link: only EtherCAT frames cross it.
     for (ns, dev) in [(&m, &vm), (&s, &vs)] {
         let _ = Command::new("ip")

@@ -6,85 +6,25 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // test code
 
-use std::process::{Child, Command, Stdio};
+use std::process::Stdio;
 use std::time::Duration;
 
-fn ip(args: &[&str]) -> bool {
-    Command::new("ip").args(args).stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok_and(|s| s.success())
-}
-
-/// Removes the namespaces (and with them the veth pair) and the processes.
-struct Hosts {
-    names: [String; 2],
-    children: Vec<Child>,
-}
-
-impl Drop for Hosts {
-    fn drop(&mut self) {
-        for c in &mut self.children {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-        for n in &self.names {
-            ip(&["netns", "del", n]);
-        }
-    }
-}
-
-fn in_ns(ns: &str, args: &[&str]) -> Command {
-    let mut c = Command::new("ip");
-    c.args(["netns", "exec", ns, env!("CARGO_BIN_EXE_zenarm")]).args(args);
-    c
-}
+#[path = "common/netns.rs"]
+mod netns;
+use netns::{Pair, zenarm_in as in_ns};
 
 #[test]
 fn controller_and_kinematics_node_on_two_hosts() {
-    let uid = Command::new("id").arg("-u").output().map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string()).ok();
-    if uid.as_deref() != Some("0") {
-        eprintln!("skipped: network namespaces need root (uid {uid:?})");
-        return;
-    }
-    if !ip(&["-V"]) {
-        eprintln!("skipped: `ip` (iproute2) is not installed");
-        return;
-    }
-    let id = std::process::id() % 10_000;
-    let (a, b) = (format!("zarm-ctl-{id}"), format!("zarm-kin-{id}"));
-    let (va, vb) = (format!("zc{id}"), format!("zk{id}"));
-    let mut hosts = Hosts { names: [a.clone(), b.clone()], children: Vec::new() };
-    let net = 200 + (id % 50);
+    let net = 200 + std::process::id() % 50;
     let (addr_a, addr_b) = (format!("10.{net}.77.1"), format!("10.{net}.77.2"));
-    let steps: Vec<Vec<String>> = vec![
-        vec!["netns".into(), "add".into(), a.clone()],
-        vec!["netns".into(), "add".into(), b.clone()],
-        vec![
-            "link".into(),
-            "add".into(),
-            va.clone(),
-            "netns".into(),
-            a.clone(),
-            "type".into(),
-            "veth".into(),
-            "peer".into(),
-            "name".into(),
-            vb.clone(),
-            "netns".into(),
-            b.clone(),
-        ],
-        vec!["-n".into(), a.clone(), "addr".into(), "add".into(), format!("{addr_a}/24"), "dev".into(), va.clone()],
-        vec!["-n".into(), b.clone(), "addr".into(), "add".into(), format!("{addr_b}/24"), "dev".into(), vb.clone()],
-        vec!["-n".into(), a.clone(), "link".into(), "set".into(), va.clone(), "up".into()],
-        vec!["-n".into(), b.clone(), "link".into(), "set".into(), vb.clone(), "up".into()],
-        vec!["-n".into(), a.clone(), "link".into(), "set".into(), "lo".into(), "up".into()],
-        vec!["-n".into(), b.clone(), "link".into(), "set".into(), "lo".into(), "up".into()],
-    ];
-    for s in &steps {
-        let args: Vec<&str> = s.iter().map(String::as_str).collect();
-        if !ip(&args) {
-            eprintln!("skipped: `ip {}` failed (no namespace support here)", args.join(" "));
+    let mut hosts = match Pair::create(["ctl", "kin"], ["zc", "zk"], Some([&addr_a, &addr_b])) {
+        Ok(p) => p,
+        Err(why) => {
+            eprintln!("skipped: {why}");
             return;
         }
-    }
+    };
+    let [a, b] = hosts.names.clone();
     let ctl_lan = format!("tcp/{addr_a}:7447");
     hosts.children.push(
         in_ns(&a, &["controller", "--no-realtime", "--listen", "tcp/127.0.0.1:7447", "--listen", &ctl_lan])

@@ -1,5 +1,9 @@
 //! The bus: bring-up to OP, one process-data cycle per control cycle, fault diagnosis and
 //! recovery.
+//!
+//! Over 500 lines: bring-up, the cycle, diagnosis and recovery share the group and the
+//! axes' process data; split apart, each would reach into the others' fields. A third of it
+//! is the unit tests against the emulated SubDevices.
 
 use std::f64::consts::TAU;
 use std::time::{Duration, Instant};

@@ -2,6 +2,10 @@
 //! and process memory (ETG.1000.4 / the ESC datasheets' register map), its SII EEPROM,
 //! the AL state machine, sync managers, FMMUs, the CoE mailbox and the distributed clock,
 //! with a [`Cia402`] drive as its application.
+//!
+//! Over 500 lines: one register map, read and written by every datagram, with the state
+//! machine, sync managers, FMMUs and mailbox that act on writes to it; the unit tests are
+//! beside it.
 
 use crate::cia402::Cia402;
 use crate::coe::{self, Dictionary};
