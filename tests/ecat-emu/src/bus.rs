@@ -241,4 +241,102 @@ mod tests {
         f.truncate(20);
         assert!(bus.process(&mut f, 0).is_err());
     }
+
+    /// Registers a hostile MainDevice aims at: station address, AL control and status, SII,
+    /// FMMUs, sync managers, DC times and offsets, SYNC0, the mailboxes, the process data,
+    /// and the top of the memory.
+    const TARGETS: [u16; 20] = [
+        0x0010, 0x0120, 0x0130, 0x0502, 0x0504, 0x0600, 0x060B, 0x0800, 0x0808, 0x0810, 0x0818, 0x0900, 0x0910, 0x0920,
+        0x0928, 0x0981, 0x09A0, 0x1000, 0x1100, 0xFFF0,
+    ];
+
+    /// Data a hostile MainDevice writes: all ones, all zeros, extremes of every width, noise.
+    fn hostile_data(r: &mut fastrand::Rng) -> Vec<u8> {
+        let n = match r.u8(0..4) {
+            0 => r.usize(0..4),
+            1 => 8,
+            2 => r.usize(0..300),
+            _ => 128,
+        };
+        match r.u8(0..4) {
+            0 => vec![0xFF; n],
+            1 => vec![0x00; n],
+            2 => (0..n).map(|i| if i % 2 == 0 { 0xFF } else { 0x7F }).collect(),
+            _ => (0..n).map(|_| r.u8(..)).collect(),
+        }
+    }
+
+    /// A frame of one to four datagrams with any command (unknown ones too), any address,
+    /// hostile data, and now and then a header whose length lies or a cut.
+    fn hostile_frame(r: &mut fastrand::Rng) -> Vec<u8> {
+        let mut f = vec![0xFF; 6];
+        f.extend_from_slice(&[0x10; 6]);
+        f.extend_from_slice(&ETHERTYPE.to_be_bytes());
+        f.extend_from_slice(&[0, 0]);
+        let k = r.usize(1..5);
+        for i in 0..k {
+            let data = hostile_data(r);
+            let adp = if r.bool() { r.u16(..) } else { [0, 0xFFFF, 0xFFFB, 0x1000, 0x1005][r.usize(0..5)] };
+            let ado = if r.u8(0..4) == 0 { r.u16(..) } else { TARGETS[r.usize(0..TARGETS.len())] };
+            f.extend_from_slice(&[r.u8(0..20), 0x01]);
+            f.extend_from_slice(&adp.to_le_bytes());
+            f.extend_from_slice(&ado.to_le_bytes());
+            let more = if i + 1 < k { 0x8000 } else { 0 };
+            let len = if r.u8(0..16) == 0 { r.u16(0..0x800) } else { data.len() as u16 };
+            f.extend_from_slice(&((len & 0x07FF) | more).to_le_bytes());
+            f.extend_from_slice(&[0, 0]);
+            f.extend_from_slice(&data);
+            f.extend_from_slice(&[0, 0]);
+        }
+        let payload = if r.u8(0..16) == 0 { r.u16(0..0x800) } else { (f.len() - 16) as u16 };
+        f[14..16].copy_from_slice(&((payload & 0x07FF) | 0x1000).to_le_bytes());
+        if r.u8(0..16) == 0 {
+            let cut = r.usize(0..f.len());
+            f.truncate(cut);
+        }
+        f
+    }
+
+    #[test]
+    fn hostile_frames_get_an_answer_or_a_typed_refusal_and_the_bus_goes_on() {
+        // 5 × 20 000 frames from seeded generators (the seed in the failure message), at
+        // emulator times that run on by up to 10 ms a frame, from zero and from near the
+        // top of the clock (where it wraps).
+        for seed in 1..=5u64 {
+            hostile_frames(seed, if seed % 2 == 0 { 0 } else { u64::MAX - 5_000_000_000 });
+        }
+    }
+
+    fn hostile_frames(seed: u64, start: u64) {
+        let mut r = fastrand::Rng::with_seed(seed);
+        let mut bus = crate::drives(6, &DriveConfig::default(), &[0.0; 6]);
+        let (mut answered, mut refused) = (0, 0);
+        let mut t = start;
+        for i in 0..20_000 {
+            let mut f = hostile_frame(&mut r);
+            let len = f.len();
+            t = t.wrapping_add(r.u64(0..10_000_000));
+            match bus.process(&mut f, t) {
+                Ok(()) => answered += 1,
+                Err(FrameError::NotEtherCat) => {
+                    assert!(len < 16, "frame {i} (seed {seed}): an EtherCAT frame refused as not EtherCAT");
+                    refused += 1;
+                }
+                Err(FrameError::Truncated) => refused += 1,
+            }
+            assert_eq!(f.len(), len, "frame {i} (seed {seed}): the answer has the frame's length");
+        }
+        assert!(answered > 10_000 && refused > 500, "seed {seed}: answered {answered}, refused {refused}");
+        // The line still answers well-formed frames: every SubDevice present counts in a
+        // broadcast read, and an unknown command is passed on without an answer.
+        for e in &mut bus.escs {
+            e.present = true;
+        }
+        let mut f = frame(cmd::BRD, 0, 0x0130, &[0, 0]);
+        bus.process(&mut f, t).unwrap();
+        assert_eq!(wkc(&f), 6);
+        let mut f = frame(19, 0, 0x0130, &[0, 0]);
+        bus.process(&mut f, t).unwrap();
+        assert_eq!(wkc(&f), 0);
+    }
 }

@@ -357,10 +357,10 @@ impl Esc {
         }
         if overlaps(0x0900, 4) {
             // Latch the receive times: port 0 on the way out, port 1 on the way back.
-            let t0 = self.local(t + pos as u64 * HOP_NS);
+            let t0 = self.local(t.wrapping_add(pos as u64 * HOP_NS));
             let back = 2 * (count - 1 - pos) as u64 * HOP_NS;
             put_u32(&mut self.mem, 0x0900, t0 as u32);
-            put_u32(&mut self.mem, 0x0904, if pos + 1 < count { (t0 + back) as u32 } else { 0 });
+            put_u32(&mut self.mem, 0x0904, if pos + 1 < count { t0.wrapping_add(back) as u32 } else { 0 });
             self.mem[0x0918..0x0920].copy_from_slice(&t0.to_le_bytes());
         }
         if overlaps(0x0910, 8) && data.len() >= 4 {
@@ -371,7 +371,9 @@ impl Esc {
             b[..n].copy_from_slice(&data[..n]);
             let written = u64::from_le_bytes(b);
             let own = self.system_time(t);
-            let d = own as i64 - written as i64 - i64::from(get_u32(&self.mem, 0x0928));
+            // The times are a 64-bit clock that wraps: their difference too (a MainDevice may
+            // write any time).
+            let d = (own.wrapping_sub(written) as i64).wrapping_sub(i64::from(get_u32(&self.mem, 0x0928)));
             let v = if d < 0 {
                 (d.unsigned_abs().min(0x7FFF_FFFF) as u32) | 0x8000_0000
             } else {
