@@ -84,6 +84,14 @@ fn describe(m: &StateMsg) -> String {
     )
 }
 
+/// The fieldbus's health in a line: cycles, lost ones, dropped frames, round trips.
+fn fieldbus_line(f: &zenarm_wire::msg::FieldbusStats) -> String {
+    format!(
+        "fieldbus: EtherCAT, {} SubDevices, {} cycles, {} lost (longest run {}), {} frames dropped, round trip {:.0} µs (longest {:.0} µs)",
+        f.subdevices, f.cycles, f.lost, f.longest_loss, f.frames_dropped, f.round_trip_us, f.max_round_trip_us
+    )
+}
+
 /// The latest state of every robot, by name (`zenarm/<robot>/state`).
 pub(crate) type Seen = std::sync::Arc<std::sync::Mutex<std::collections::BTreeMap<String, StateMsg>>>;
 
@@ -178,6 +186,9 @@ pub async fn run(s: &zenoh::Session, robot: &str, cmd: Robot) -> Result<()> {
             }
             let holder = first.holder.clone().unwrap_or_else(|| "nobody".into());
             println!("zenarm/{robot}: controlled by {holder}");
+            if let Some(f) = &first.fieldbus {
+                println!("{}", fieldbus_line(f));
+            }
             if once {
                 println!("{}", describe(&first));
                 return Ok(());

@@ -200,6 +200,15 @@ fn six_emulated_cia402_drives_on_a_veth_link() {
     let ec_err = radius(&zenarm(&m, &["demo", "circle", "--json", "--connect", ep]).output().unwrap());
     eprintln!("circle radius error max: EtherCAT {ec_err:.4} mm, simulated drives {sim_err:.4} mm");
     assert!(ec_err <= sim_err + 0.05, "EtherCAT {ec_err} mm against simulated {sim_err} mm + 0.05");
+    // The state tells the bus's health: six SubDevices, the cycles run, round trips.
+    let v: serde_json::Value = serde_json::from_str(&state_has(&m, ep, "\"fieldbus\"", 5.0)).unwrap();
+    let f = &v["fieldbus"];
+    assert_eq!((f["kind"].as_str(), f["subdevices"].as_u64()), (Some("ethercat"), Some(6)), "{f}");
+    assert!(f["cycles"].as_u64().unwrap() > 10_000 && f["round_trip_us"].as_f64().unwrap() > 0.0, "{f}");
+    assert!(f["longest_loss"].as_u64().unwrap() < 10, "no stop, so fewer than ten lost in a row: {f}");
+    let status = run(&mut zenarm(&m, &["status", "--once", "--connect", ep]));
+    assert!(status.contains("fieldbus: EtherCAT, 6 SubDevices"), "{status}");
+    eprintln!("{}", status.lines().find(|l| l.starts_with("fieldbus")).unwrap_or_default());
 
     // E-stop on the move: every drive's power cut (its controlword leaving "enable
     // operation" in the frames) within 300 ms of the press.
@@ -261,6 +270,12 @@ fn six_emulated_cia402_drives_on_a_veth_link() {
         let st = state_has(&m, ep, words, 5.0);
         assert!(st.contains(fault), "{st}");
         assert!(st.contains("\"category\":0"), "a drive fault is a stop of category 0: {st}");
+        if inject.starts_with("lose") {
+            // The state counts the lost cycles and their longest run (the stop's ten).
+            let v: serde_json::Value = serde_json::from_str(&st).unwrap();
+            let f = &v["fieldbus"];
+            assert!(f["lost"].as_u64().unwrap() >= 10 && f["longest_loss"].as_u64().unwrap() >= 10, "{f}");
+        }
         if !undo.is_empty() {
             drives.send(undo);
         }

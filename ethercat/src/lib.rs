@@ -29,7 +29,10 @@ mod link;
 mod master;
 
 pub use axis::EcAxis;
-pub use master::{BusFault, CycleStats, LINK_PRIORITY, MAX_LOST_FRAMES, Master, Mode, Options, SubDeviceInfo, scan};
+pub use master::{
+    BusFault, BusMonitor, BusReport, CycleStats, LINK_PRIORITY, MAX_LOST_FRAMES, Master, Mode, Options, SubDeviceInfo,
+    scan,
+};
 
 /// Errors bringing the bus up.
 #[derive(Debug, thiserror::Error)]

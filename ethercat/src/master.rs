@@ -6,6 +6,8 @@
 //! is the unit tests against the emulated SubDevices.
 
 use std::f64::consts::TAU;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use ethercrab::subdevice_group::{DcConfiguration, HasDc, Op};
@@ -33,8 +35,6 @@ pub const CYCLE_WAIT: f64 = 0.8;
 /// are bridged (the drives hold their last target), the tenth stops the robot — at most
 /// 10 periods (10 ms at 1 kHz) blind, inside the drives' own 100 ms sync manager watchdog.
 pub const MAX_LOST_FRAMES: u32 = 10;
-/// Lost cycles reported on standard error (the first ones; the count goes on in the stats).
-const MAX_LOGGED_LOSSES: u64 = 20;
 /// Attempts at bringing the bus up (a PDU lost during start-up fails an attempt).
 pub const INIT_ATTEMPTS: u32 = 3;
 /// How long the drives have to reach OP.
@@ -167,6 +167,55 @@ pub struct CycleStats {
     pub round_trips_us: Vec<f64>,
 }
 
+/// The bus's health as counters the control thread writes and anyone reads without a lock
+/// (the state publication: `fieldbus` in `docs/protocol.md`). The control thread never
+/// logs or waits for a reader.
+#[derive(Debug, Default)]
+pub struct BusMonitor {
+    cycles: AtomicU64,
+    lost: AtomicU64,
+    longest_loss: AtomicU64,
+    last_round_trip_ns: AtomicU64,
+    max_round_trip_ns: AtomicU64,
+    link: Arc<crate::link::LinkCounters>,
+    subdevices: AtomicU64,
+}
+
+/// What [`BusMonitor::report`] reads.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BusReport {
+    /// SubDevices in OP at start.
+    pub subdevices: u64,
+    /// Process-data cycles run.
+    pub cycles: u64,
+    /// Cycles whose frame was not answered within [`CYCLE_WAIT`] of the period.
+    pub lost: u64,
+    /// The longest run of lost cycles in a row ([`MAX_LOST_FRAMES`] stops the robot).
+    pub longest_loss: u64,
+    /// Frames the link dropped (late answers, foreign frames on the interface).
+    pub frames_dropped: u64,
+    /// Round trip of the last cycle's frame (µs).
+    pub round_trip_us: f64,
+    /// Longest round trip of an answered frame so far (µs).
+    pub max_round_trip_us: f64,
+}
+
+impl BusMonitor {
+    /// The counters now.
+    pub fn report(&self) -> BusReport {
+        let r = |a: &AtomicU64| a.load(Ordering::Relaxed);
+        BusReport {
+            subdevices: r(&self.subdevices),
+            cycles: r(&self.cycles),
+            lost: r(&self.lost),
+            longest_loss: r(&self.longest_loss),
+            frames_dropped: r(&self.link.dropped),
+            round_trip_us: r(&self.last_round_trip_ns) as f64 * 1e-3,
+            max_round_trip_us: r(&self.max_round_trip_ns) as f64 * 1e-3,
+        }
+    }
+}
+
 /// One drive's process data and master-side state.
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct AxisData {
@@ -238,6 +287,7 @@ pub struct Master {
     /// The latched bus fault, until [`Master::recover`] clears it.
     pub fault: Option<BusFault>,
     stats: CycleStats,
+    monitor: Arc<BusMonitor>,
     infos: Vec<SubDeviceInfo>,
 }
 
@@ -382,9 +432,15 @@ impl Master {
             for i in &mut infos {
                 i.state = "OP".into();
             }
+            let monitor = Arc::new(BusMonitor {
+                link: link.counters.clone(),
+                subdevices: AtomicU64::new(infos.len() as u64),
+                ..BusMonitor::default()
+            });
             Ok(Self {
                 md,
                 group,
+                monitor,
                 _link: link,
                 opts: opts.clone(),
                 axes: vec![AxisData::default(); opts.axes],
@@ -408,7 +464,12 @@ impl Master {
 
     /// Frames the link dropped (late replies, foreign frames).
     pub fn frames_dropped(&self) -> u64 {
-        self._link.counters.dropped.load(std::sync::atomic::Ordering::Relaxed)
+        self._link.counters.dropped.load(Ordering::Relaxed)
+    }
+
+    /// The bus's counters, for a reader on another thread (read without a lock).
+    pub fn monitor(&self) -> Arc<BusMonitor> {
+        self.monitor.clone()
     }
 
     /// One process-data cycle of `dt` seconds: outputs from the axes' commands, the frame,
@@ -450,9 +511,14 @@ impl Master {
             self.stats.round_trips_us.drain(..2048);
         }
         self.stats.round_trips_us.push(rt);
+        let m = &self.monitor;
+        m.cycles.store(self.stats.cycles, Ordering::Relaxed);
         match r {
             Ok(resp) => {
                 self.lost_in_row = 0;
+                let ns = (rt * 1e3) as u64;
+                m.last_round_trip_ns.store(ns, Ordering::Relaxed);
+                m.max_round_trip_ns.fetch_max(ns, Ordering::Relaxed);
                 let want = 3 * self.axes.len() as u16;
                 let all_op = resp.subdevice_states.len() == self.axes.len()
                     && resp.subdevice_states.iter().all(|s| *s == SubDeviceState::Op);
@@ -477,12 +543,11 @@ impl Master {
                     a.valid = true;
                 }
             }
-            Err(e) => {
-                if self.stats.lost < MAX_LOGGED_LOSSES {
-                    eprintln!("ethercat: cycle {} lost ({e}; {} in a row)", self.stats.cycles, self.lost_in_row + 1);
-                }
+            Err(_) => {
                 self.stats.lost += 1;
                 self.lost_in_row += 1;
+                m.lost.store(self.stats.lost, Ordering::Relaxed);
+                m.longest_loss.fetch_max(u64::from(self.lost_in_row), Ordering::Relaxed);
                 if self.lost_in_row >= MAX_LOST_FRAMES && self.fault.is_none() {
                     self.fault = Some(BusFault::FramesLost { count: self.lost_in_row });
                 }

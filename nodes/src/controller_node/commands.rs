@@ -334,6 +334,7 @@ impl Node {
         let mut m = publish::state_msg(&s, &stops, pipeline, holder);
         m.inbox = Some(self.counters.snapshot());
         m.replicas = self.replicas.stats();
+        m.fieldbus = self.shared.fieldbus.get().map(|b| publish::fieldbus(&b.report()));
         Some(m)
     }
 

@@ -157,7 +157,8 @@ pub async fn run_with(
             spawn_control(core, channels, period, realtime)?
         }
         zenarm_ethercat::DriveSpec::Ethercat { interface, mode } => {
-            let core = ethercat_core(&model, &cfg, start, &interface, mode, realtime)?;
+            let (core, monitor) = ethercat_core(&model, &cfg, start, &interface, mode, realtime)?;
+            let _ = shared.fieldbus.set(monitor);
             spawn_control(core, channels, period, realtime)?
         }
     };
@@ -189,6 +190,8 @@ pub async fn run_with(
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let state_key = keys::state(&robot);
     let mut rx = inbox.rx;
+    // Lost fieldbus cycles are logged here, at most once a second, never by the control thread.
+    let mut logged_lost = (0u64, std::time::Instant::now());
     tokio::pin!(shutdown);
     loop {
         // In order: stops, then the client streams, then commands — so that the set-points
@@ -207,6 +210,15 @@ pub async fn run_with(
             Some(q) = rx.commands.recv() => node.command(q).await,
             _ = tick.tick() => {
                 if let Some(m) = node.state_msg() {
+                    if let Some(f) = &m.fieldbus {
+                        if f.lost > logged_lost.0 && logged_lost.1.elapsed() >= Duration::from_secs(1) {
+                            eprintln!(
+                                "controller: {} of {} fieldbus cycles lost so far (longest run {}, {} frames dropped)",
+                                f.lost, f.cycles, f.longest_loss, f.frames_dropped
+                            );
+                            logged_lost = (f.lost, std::time::Instant::now());
+                        }
+                    }
                     if let Ok(bytes) = encode(&m) {
                         let enc = zenarm_client::ask::encoding::<StateMsg>();
                         if let Some(mirror) = &mirror {
@@ -266,7 +278,7 @@ fn spawn_control<D: zenarm_controller::drive::Drive + Send + 'static>(
 /// A controller core on EtherCAT CiA 402 drives: the bus brought to OP on `interface`,
 /// the configuration's gears, encoder resolution and 5→6 coupling; the arm stands at
 /// `start`, its homing reference. `realtime`: the link's threads get SCHED_FIFO above the
-/// control thread's.
+/// control thread's. With the core, the bus's counters (for the state's `fieldbus`).
 pub fn ethercat_core(
     model: &RobotModel,
     cfg: &ControllerConfig,
@@ -274,7 +286,10 @@ pub fn ethercat_core(
     interface: &str,
     mode: zenarm_ethercat::Mode,
     realtime: bool,
-) -> Result<zenarm_controller::controller::Controller<zenarm_ethercat::EcAxis>, NodeError> {
+) -> Result<
+    (zenarm_controller::controller::Controller<zenarm_ethercat::EcAxis>, Arc<zenarm_ethercat::BusMonitor>),
+    NodeError,
+> {
     let opts = zenarm_ethercat::Options {
         interface: interface.into(),
         mode,
@@ -284,12 +299,14 @@ pub fn ethercat_core(
         link_priority: realtime.then_some(zenarm_ethercat::LINK_PRIORITY),
     };
     let master = zenarm_ethercat::Master::open(opts).map_err(|e| NodeError::Drives(e.to_string()))?;
+    let monitor = master.monitor();
     let axes: [zenarm_ethercat::EcAxis; 6] = zenarm_ethercat::EcAxis::axes(master, cfg.drive.encoder_increments)
         .try_into()
         .map_err(|_| NodeError::Drives("the bus did not give six axes".into()))?;
     let set = zenarm_controller::drive::DriveSet::new(axes, &cfg.drive);
-    zenarm_controller::controller::Controller::new(model.clone(), cfg.clone(), set, start)
-        .map_err(|e| NodeError::Model(e.to_string()))
+    let core = zenarm_controller::controller::Controller::new(model.clone(), cfg.clone(), set, start)
+        .map_err(|e| NodeError::Model(e.to_string()))?;
+    Ok((core, monitor))
 }
 
 /// The solver the controller asks (`select_solver`).

@@ -109,6 +109,20 @@ pub(crate) fn stop(c: &StopCause) -> StopMsg {
     }
 }
 
+/// The fieldbus's counters on the wire.
+pub(crate) fn fieldbus(r: &zenarm_ethercat::BusReport) -> FieldbusStats {
+    FieldbusStats {
+        kind: FieldbusKind::Ethercat,
+        subdevices: r.subdevices,
+        cycles: r.cycles,
+        lost: r.lost,
+        longest_loss: r.longest_loss,
+        frames_dropped: r.frames_dropped,
+        round_trip_us: r.round_trip_us,
+        max_round_trip_us: r.max_round_trip_us,
+    }
+}
+
 /// The state message of a snapshot.
 pub(crate) fn state_msg(
     s: &Snapshot,
@@ -156,6 +170,7 @@ pub(crate) fn state_msg(
         pipeline: Some(pipeline),
         inbox: None,
         replicas: vec![],
+        fieldbus: None,
     }
 }
 

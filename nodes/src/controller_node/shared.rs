@@ -2,8 +2,8 @@
 //! inputs with their arrival, the lease deadline, and counters. The control thread only
 //! `try_lock`s and reads atomics: it never waits on the node.
 
-use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, OnceLock};
 
 use zenarm_controller::controller::Snapshot;
 use zenarm_controller::safety::{SafetyInputs, StopCause};
@@ -42,6 +42,8 @@ pub(crate) struct Shared {
     pub rejected: AtomicU64,
     /// The control lease's deadline, checked by the control thread every cycle.
     pub lease_deadline: Deadline,
+    /// The fieldbus's counters, when the drives are on one (read without a lock).
+    pub fieldbus: OnceLock<Arc<zenarm_ethercat::BusMonitor>>,
 }
 
 impl Shared {
@@ -57,6 +59,7 @@ impl Shared {
             ik_rtt_us: AtomicU64::new(0),
             rejected: AtomicU64::new(0),
             lease_deadline: Deadline::default(),
+            fieldbus: OnceLock::new(),
         }
     }
 

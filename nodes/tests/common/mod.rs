@@ -266,5 +266,6 @@ pub fn ready_state(q: [f64; 6]) -> StateMsg {
         pipeline: None,
         inbox: None,
         replicas: vec![],
+        fieldbus: None,
     }
 }

@@ -215,6 +215,41 @@ pub struct StateMsg {
     /// (at most [`MAX_REPLICAS_LISTED`]).
     #[serde(default)]
     pub replicas: Vec<ReplicaStat>,
+    /// The fieldbus's health, when the drives are on one (EtherCAT); absent on the
+    /// simulated drives.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fieldbus: Option<FieldbusStats>,
+}
+
+/// Counters of the fieldbus since the controller started (`--drives ethercat:…`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FieldbusStats {
+    /// The bus: `ethercat`.
+    pub kind: FieldbusKind,
+    /// SubDevices brought to OP at start.
+    pub subdevices: u64,
+    /// Process-data cycles run.
+    pub cycles: u64,
+    /// Cycles whose frame was not answered within 0.8 of the period (the drives kept
+    /// their last target); ten in a row stop the robot (`frames-lost`).
+    pub lost: u64,
+    /// The longest run of lost cycles in a row.
+    pub longest_loss: u64,
+    /// Frames dropped by the link (late answers, foreign frames on the interface).
+    pub frames_dropped: u64,
+    /// Round trip of the last cycle's frame (µs).
+    pub round_trip_us: f64,
+    /// Longest round trip of an answered frame (µs).
+    pub max_round_trip_us: f64,
+}
+
+/// The kind of fieldbus.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum FieldbusKind {
+    /// EtherCAT with CiA 402 drives.
+    Ethercat,
 }
 
 /// At most this many kinematics replicas are listed in a state message.
