@@ -270,6 +270,13 @@ fn six_emulated_cia402_drives_on_a_veth_link() {
         let st = state_has(&m, ep, words, 5.0);
         assert!(st.contains(fault), "{st}");
         assert!(st.contains("\"category\":0"), "a drive fault is a stop of category 0: {st}");
+        // While the cause persists it stays one stop (the drives keep reporting it).
+        std::thread::sleep(Duration::from_millis(1500));
+        let v: serde_json::Value = serde_json::from_str(&state_has(&m, ep, words, 5.0)).unwrap();
+        let same = |e: &&serde_json::Value| e["cause"]["words"].as_str().is_some_and(|w| w.contains(words));
+        let n = v["stops"].as_array().unwrap().iter().filter(same).count();
+        assert_eq!(n, 1, "`{inject}`: one stop while it lasts, not one per cycle: {}", v["stops"]);
+        assert_eq!(v["state"]["group"], "error-stop", "`{inject}`");
         if inject.starts_with("lose") {
             // The state counts the lost cycles and their longest run (the stop's ten).
             let v: serde_json::Value = serde_json::from_str(&st).unwrap();

@@ -117,6 +117,10 @@ pub struct Controller<D: Drive> {
     stop: Option<ActiveStop>,
     latched: Option<StopCause>,
     log: VecDeque<(u64, StopCause)>,
+    /// Each drive's fault already reported (its stop begun and logged), until the drive
+    /// reports no fault: a fault that persists is one stop, not a new one every cycle
+    /// after the last ended (which flooded the stop log in 250 cycles).
+    fault_seen: [Option<StopCause>; AXES],
     power_cmd: bool,
     homed: bool,
     reference_joints: [f64; AXES],
@@ -189,6 +193,7 @@ impl<D: Drive> Controller<D> {
             stop: None,
             latched: None,
             log: VecDeque::with_capacity(STOP_LOG_LEN),
+            fault_seen: [None; AXES],
             power_cmd: false,
             homed: false,
             reference_joints,
@@ -573,8 +578,9 @@ impl<D: Drive> Controller<D> {
         for (k, d) in self.drives.drives.iter().enumerate() {
             let s = d.status();
             if let Some(fault) = s.fault {
-                if self.power_cmd || self.group != GroupState::Disabled {
-                    return Some(StopCause::DriveFault { joint: k + 1, fault, code: s.code });
+                let cause = StopCause::DriveFault { joint: k + 1, fault, code: s.code };
+                if self.fault_seen[k] != Some(cause) && (self.power_cmd || self.group != GroupState::Disabled) {
+                    return Some(cause);
                 }
             }
         }
@@ -765,7 +771,21 @@ impl<D: Drive> Controller<D> {
             self.v = [0.0; AXES];
         }
         // 2. Supervise.
+        for (k, d) in self.drives.drives.iter().enumerate() {
+            if d.status().fault.is_none() {
+                self.fault_seen[k] = None;
+            }
+        }
         if let Some(c) = self.supervise(now_ns) {
+            if let StopCause::DriveFault { joint, fault, .. } = c {
+                // A bus-wide fault is reported by every drive: one stop for all of them.
+                for (k, d) in self.drives.drives.iter().enumerate() {
+                    let s = d.status();
+                    if k + 1 == joint || (fault.bus_wide() && s.fault == Some(fault)) {
+                        self.fault_seen[k] = Some(StopCause::DriveFault { joint: k + 1, fault, code: s.code });
+                    }
+                }
+            }
             self.begin_stop(c, now_ns);
         }
         // 3.–4. Reference and interpolation, or the stop ramp.

@@ -523,3 +523,35 @@ fn a_finished_stream_ends_in_standby_on_its_last_setpoint_without_a_stop() {
     // Held on the last set-point (the interpolation settled the last micro-metres).
     assert!((s.joints[1] - q[1]).abs() < 1e-4, "{} vs {}", s.joints[1], q[1]);
 }
+
+#[test]
+fn a_fault_that_persists_is_one_stop_not_one_per_cycle() {
+    let mut r = Rig::new(cfg());
+    r.ready(Mode::Auto);
+    let before = r.c.stop_log().count();
+    r.c.drives_mut().drives[2].inject[0] = true;
+    // Three seconds of a drive that keeps its fault: one stop, then error-stop throughout
+    // (the stop's end must not begin another for the same fault).
+    r.run_ms(200.0);
+    for _ in 0..2800 {
+        r.cycle();
+        assert_eq!(r.snap().group, GroupState::ErrorStop);
+    }
+    let log: Vec<_> = r.c.stop_log().skip(before).map(|(_, c)| *c).collect();
+    assert_eq!(log, [StopCause::DriveFault { joint: 3, fault: DriveFault::Drive, code: 0 }]);
+    // A second drive faulting meanwhile is its own stop, once.
+    r.c.drives_mut().drives[4].inject[0] = true;
+    r.run_ms(500.0);
+    assert_eq!(r.c.stop_log().skip(before).count(), 2);
+    // Cleared and reset, the same fault again is a new stop.
+    r.c.drives_mut().drives[2].inject[0] = false;
+    r.c.drives_mut().drives[4].inject[0] = false;
+    r.run_ms(10.0);
+    r.c.reset(r.t).unwrap();
+    r.c.power(true, r.t).unwrap();
+    r.run_until(1000.0, |s| s.group == GroupState::Standby);
+    r.c.drives_mut().drives[2].inject[0] = true;
+    r.run_ms(500.0);
+    assert_eq!(r.c.stop_log().skip(before).count(), 3);
+    assert_eq!(r.snap().group, GroupState::ErrorStop);
+}
