@@ -87,8 +87,15 @@ fn describe(m: &StateMsg) -> String {
 /// The fieldbus's health in a line: cycles, lost ones, dropped frames, round trips.
 fn fieldbus_line(f: &zenarm_wire::msg::FieldbusStats) -> String {
     format!(
-        "fieldbus: EtherCAT, {} SubDevices, {} cycles, {} lost (longest run {}), {} frames dropped, round trip {:.0} µs (longest {:.0} µs)",
-        f.subdevices, f.cycles, f.lost, f.longest_loss, f.frames_dropped, f.round_trip_us, f.max_round_trip_us
+        "fieldbus: EtherCAT, {} SubDevices, {} cycles, {} lost (longest run {}), {} frames dropped, round trip {:.0} µs (longest {:.0} µs), SYNC0 phase {:+.1} µs",
+        f.subdevices,
+        f.cycles,
+        f.lost,
+        f.longest_loss,
+        f.frames_dropped,
+        f.round_trip_us,
+        f.max_round_trip_us,
+        f.sync0_phase_us
     )
 }
 

@@ -13,13 +13,19 @@ use std::process::{ChildStdin, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+/// The emulated drives' clock error (ppm): 200 ppm drift the SYNC0 grid 0.2 µs a cycle
+/// against the controller's clock, a whole period in 5 s if the loop were not locked.
+const CLOCK_PPM: &str = "200";
+
 /// Entry point of the emulator when this test binary is run inside the drives' namespace
 /// (by the test below; it does nothing when run on its own).
 #[test]
 #[ignore = "helper: the emulated drives, started by the EtherCAT test inside its namespace"]
 fn ethercat_emulator_helper() {
     let Ok(iface) = std::env::var("ZENARM_ECAT_EMU_INTERFACE") else { return };
-    if let Err(e) = zenarm_ecat_emu::cli::run(vec!["--interface".into(), iface]) {
+    // The drives' clock 200 ppm fast, as a quartz may be: the loop must stay locked to SYNC0.
+    let args = vec!["--interface".into(), iface, "--clock-ppm".into(), CLOCK_PPM.into()];
+    if let Err(e) = zenarm_ecat_emu::cli::run(args) {
         eprintln!("emulator: {e}");
         std::process::exit(1);
     }
@@ -101,8 +107,13 @@ fn state_has(ns: &str, ep: &str, what: &str, secs: f64) -> String {
 /// its time is at most the true offset (events converted with it come out early, and a
 /// delay measured from them long). Of five tries, the one with the shortest window.
 fn controller_clock(ns: &str, ep: &str) -> (i128, u128) {
+    // The best of several queries: the offset is known within the query's time, which on a
+    // loaded machine can be half a second; up to 20 tries for one within 50 ms.
     let mut best: Option<(i128, u128)> = None;
-    for _ in 0..5 {
+    for _ in 0..20 {
+        if best.is_some_and(|(_, w)| w < 50_000_000) {
+            break;
+        }
         let t0 = unix_ns();
         let o = zenarm(ns, &["status", "--json", "--connect", ep]).output().unwrap();
         let t1 = unix_ns();
@@ -183,8 +194,10 @@ fn six_emulated_cia402_drives_on_a_veth_link() {
     }
     let path: Vec<String> = drives.since(mark).into_iter().filter(|l| l.starts_with("al 1 ")).collect();
     let states: Vec<&str> = path.iter().map(|l| l.split(' ').nth(2).unwrap()).collect();
-    // The scan left them in PRE-OP: the bring-up resets them to INIT first.
-    assert_eq!(states, ["0x01", "0x02", "0x04", "0x08"], "INIT → PRE-OP → SAFE-OP → OP: {path:?}");
+    // The scan left them in PRE-OP: the bring-up resets them to INIT first (and again if an
+    // attempt lost a frame: INIT_ATTEMPTS), then goes up.
+    let last_init = states.iter().rposition(|s| *s == "0x01").unwrap_or(0);
+    assert_eq!(states[last_init..], ["0x01", "0x02", "0x04", "0x08"], "INIT → PRE-OP → SAFE-OP → OP: {path:?}");
     state_has(&m, ep, "\"group\":\"disabled\"", 20.0);
 
     // The thesis circle on the EtherCAT drives, against the simulated drives in this run.
@@ -206,6 +219,18 @@ fn six_emulated_cia402_drives_on_a_veth_link() {
     assert_eq!((f["kind"].as_str(), f["subdevices"].as_u64()), (Some("ethercat"), Some(6)), "{f}");
     assert!(f["cycles"].as_u64().unwrap() > 10_000 && f["round_trip_us"].as_f64().unwrap() > 0.0, "{f}");
     assert!(f["longest_loss"].as_u64().unwrap() < 10, "no stop, so fewer than ten lost in a row: {f}");
+    // Phase-locked to SYNC0 against the drives' drifting clock: the frames stay half way
+    // between two pulses. Unlocked, 200 ppm would sweep the phase over 0.2 µs × 1 000 a second.
+    let mut phases: Vec<f64> = (0..9)
+        .map(|_| {
+            std::thread::sleep(Duration::from_millis(150));
+            let v: serde_json::Value = serde_json::from_str(&state_has(&m, ep, "\"fieldbus\"", 5.0)).unwrap();
+            v["fieldbus"]["sync0_phase_us"].as_f64().unwrap()
+        })
+        .collect();
+    eprintln!("SYNC0 phase error (averaged over ~16 cycles), 9 samples over ~3 s: {phases:.1?} µs");
+    phases.sort_by(|a, b| a.abs().total_cmp(&b.abs()));
+    assert!(phases[4].abs() < 50.0, "the loop is not locked to SYNC0 (median |error| {}): {phases:?}", phases[4]);
     let status = run(&mut zenarm(&m, &["status", "--once", "--connect", ep]));
     assert!(status.contains("fieldbus: EtherCAT, 6 SubDevices"), "{status}");
     eprintln!("{}", status.lines().find(|l| l.starts_with("fieldbus")).unwrap_or_default());

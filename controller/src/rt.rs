@@ -160,6 +160,26 @@ pub fn run_fixed_rate(
     stop: &AtomicBool,
     mut cycle: impl FnMut(u64),
 ) -> LoopStats {
+    run_fixed_rate_trimmed(period_ns, max_cycles, spin_ns, stop, |d| {
+        cycle(d);
+        0
+    })
+}
+
+/// The most one cycle may move the grid of [`run_fixed_rate_trimmed`]: a tenth of the period.
+pub const MAX_TRIM_FRACTION: f64 = 0.1;
+
+/// [`run_fixed_rate`] whose grid a cycle may move: `cycle` returns a trim (ns, at most
+/// [`MAX_TRIM_FRACTION`] of the period either way) added to the next deadline — a
+/// fieldbus's distributed clock phase-locks the loop with it.
+pub fn run_fixed_rate_trimmed(
+    period_ns: u64,
+    max_cycles: u64,
+    spin_ns: u64,
+    stop: &AtomicBool,
+    mut cycle: impl FnMut(u64) -> i64,
+) -> LoopStats {
+    let max_trim = (period_ns as f64 * MAX_TRIM_FRACTION) as i64;
     let mut stats =
         LoopStats { cycles: 0, overruns: 0, lateness: Histogram::new(20_000), compute: Histogram::new(20_000) };
     let mut deadline = monotonic_ns() + period_ns;
@@ -173,11 +193,11 @@ pub fn run_fixed_rate(
             now = monotonic_ns();
         }
         stats.lateness.record(now - deadline);
-        cycle(deadline);
+        let trim = cycle(deadline).clamp(-max_trim, max_trim);
         let end = monotonic_ns();
         stats.compute.record(end - now);
         stats.cycles += 1;
-        deadline += period_ns;
+        deadline = deadline.saturating_add_signed(trim) + period_ns;
         if end > deadline {
             stats.overruns += 1;
             // Skip to the next deadline still ahead: the grid stays fixed (no drift).

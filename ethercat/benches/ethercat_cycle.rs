@@ -21,7 +21,7 @@ use std::sync::atomic::AtomicBool;
 use zenarm_controller::config::ControllerConfig;
 use zenarm_controller::drive::{Drive, DriveSet};
 use zenarm_controller::group::GroupState;
-use zenarm_controller::rt::{LoopStats, run_fixed_rate};
+use zenarm_controller::rt::{LoopStats, run_fixed_rate_trimmed};
 use zenarm_controller::safety::SafetyInputs;
 use zenarm_controller::sim;
 use zenarm_kinematics::model::presets;
@@ -46,8 +46,15 @@ fn cpu_ns() -> u64 {
     sum
 }
 
-/// Powers the controller on, homes it and lets it hold, then runs the 1 kHz loop.
-fn run<D: Drive>(c: &mut zenarm_controller::controller::Controller<D>, seconds: u64) -> (LoopStats, f64) {
+/// Powers the controller on, homes it and lets it hold, then runs the 1 kHz loop — on a
+/// bus, phase-locked to its SYNC0 as the controller node runs it, with the phase error of
+/// every cycle (µs) in `phases`.
+fn run<D: Drive>(
+    c: &mut zenarm_controller::controller::Controller<D>,
+    seconds: u64,
+    lock: Option<&zenarm_ethercat::BusMonitor>,
+    phases: &mut Vec<f64>,
+) -> (LoopStats, f64) {
     let mut t = 0;
     let step = |c: &mut zenarm_controller::controller::Controller<D>, t: &mut u64| {
         *t += PERIOD_NS;
@@ -68,7 +75,14 @@ fn run<D: Drive>(c: &mut zenarm_controller::controller::Controller<D>, seconds: 
     assert!(homed && c.group_state() == GroupState::Standby, "not ready: {:?}", c.group_state());
     let stop = AtomicBool::new(false);
     let cpu0 = cpu_ns();
-    let stats = run_fixed_rate(PERIOD_NS, seconds * 1000, SPIN_NS, &stop, |_| step(c, &mut t));
+    phases.reserve(seconds as usize * 1000);
+    let stats = run_fixed_rate_trimmed(PERIOD_NS, seconds * 1000, SPIN_NS, &stop, |_| {
+        step(c, &mut t);
+        lock.map_or(0, |m| {
+            phases.push(m.report().sync0_phase_us);
+            m.take_trim()
+        })
+    });
     let cpu = (cpu_ns() - cpu0) as f64 / stats.cycles as f64 * 1e-3;
     assert_eq!(c.group_state(), GroupState::Standby, "the loop stopped: {:?}", c.stop_log().last());
     (stats, cpu)
@@ -89,6 +103,9 @@ fn row(name: &str, s: &LoopStats, cpu_us: f64) -> String {
     )
 }
 
+/// The emulated drives' clock error (ppm), as a bus's quartz against the PC's.
+const CLOCK_PPM: &str = "100";
+
 /// The loops, inside the MainDevice's namespace.
 fn master(interface: &str, seconds: u64) {
     // ZENARM_ECAT_BENCH_RT=1: the loop thread with SCHED_FIFO and locked memory, as the
@@ -99,7 +116,7 @@ fn master(interface: &str, seconds: u64) {
     }
     let cfg = ControllerConfig::default();
     let mut simc = sim::rx60(cfg.clone(), sim::START_JOINTS).unwrap();
-    let (sim_stats, sim_cpu) = run(&mut simc, seconds);
+    let (sim_stats, sim_cpu) = run(&mut simc, seconds, None, &mut Vec::new());
     let opts = zenarm_ethercat::Options {
         interface: interface.into(),
         mode: zenarm_ethercat::Mode::Csp,
@@ -109,6 +126,7 @@ fn master(interface: &str, seconds: u64) {
         link_priority: rt.then_some(zenarm_ethercat::LINK_PRIORITY),
     };
     let m = zenarm_ethercat::Master::open(opts).unwrap();
+    let monitor = m.monitor();
     let axes = zenarm_ethercat::EcAxis::axes(m, cfg.drive.encoder_increments);
     let bus = axes[0].bus();
     let axes: [zenarm_ethercat::EcAxis; 6] = axes.try_into().ok().unwrap();
@@ -120,7 +138,8 @@ fn master(interface: &str, seconds: u64) {
     )
     .unwrap();
     let n0 = bus.lock().unwrap().stats().round_trips_us.len();
-    let (ec_stats, ec_cpu) = run(&mut ec, seconds);
+    let mut phases = Vec::new();
+    let (ec_stats, ec_cpu) = run(&mut ec, seconds, Some(&monitor), &mut phases);
     let b = bus.lock().unwrap();
     let mut rt: Vec<f64> = b.stats().round_trips_us.clone();
     let _ = n0;
@@ -141,6 +160,18 @@ fn master(interface: &str, seconds: u64) {
         b.stats().cycles,
         ec_stats.compute.percentile_us(0.5) / sim_stats.compute.percentile_us(0.5).max(1.0)
     );
+    // The lock's error after its first second (the pull-in from wherever the first cycle fell).
+    let mut e: Vec<f64> = phases.iter().skip(1000).map(|p| p.abs()).collect();
+    e.sort_by(|a, b| a.total_cmp(b));
+    if !e.is_empty() {
+        let q = |p: f64| e[((e.len() - 1) as f64 * p) as usize];
+        println!(
+            "SYNC0 phase error (locked, averaged over ~16 cycles, after the first second; emulated drives' clock {CLOCK_PPM} ppm fast): |e| p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
+            q(0.5),
+            q(0.99),
+            q(1.0)
+        );
+    }
 }
 
 fn main() {
@@ -151,7 +182,8 @@ fn main() {
         if std::env::var_os("ZENARM_ECAT_BENCH_RT").is_some() {
             eprintln!("emulator: {}", zenarm_controller::rt::setup_realtime(82).describe());
         }
-        zenarm_ecat_emu::cli::run(vec!["--interface".into(), args[i + 1].clone()]).unwrap();
+        let args = vec!["--interface".into(), args[i + 1].clone(), "--clock-ppm".into(), CLOCK_PPM.into()];
+        zenarm_ecat_emu::cli::run(args).unwrap();
         return;
     }
     let seconds = std::env::var("ZENARM_ECAT_BENCH_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(20u64);

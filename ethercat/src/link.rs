@@ -19,8 +19,15 @@ use crate::EthercatError;
 const ANSWER_WAIT: Duration = crate::master::PDU_TIMEOUT;
 /// Answers held for another offer at most (one per frame in flight).
 const MAX_PENDING: usize = 16;
-/// How long the receiver waits for a frame before offering the held answers again.
-const RECEIVE_WAKE: Duration = Duration::from_micros(500);
+/// The receiver busy-polls: pnet polls the socket with a timeout in whole milliseconds,
+/// rounded down, so anything under 1 ms is a zero timeout — and a receiver asleep in a
+/// 1 ms poll, woken by its answer, missed the cycle's wait ten times in a row on the 2-core
+/// test VM (the robot stopped: frames lost), at normal and at real-time priority alike.
+/// Busy-polling costs the receiver a core (docs/performance.md); it yields between polls,
+/// so that other threads of its priority on its core run. At real-time priority it starves
+/// lower-priority threads of its core (the kernel's softirq thread among them): give it a
+/// core of its own (docs/ethercat.md).
+const RECEIVE_POLL: Duration = Duration::ZERO;
 
 /// Counters of the link.
 #[derive(Debug, Default)]
@@ -82,7 +89,7 @@ impl Link {
             .into_iter()
             .find(|i| i.name == interface)
             .ok_or_else(|| err("no such interface (`ip link` lists them)".into()))?;
-        let cfg = Config { read_timeout: Some(RECEIVE_WAKE), ..Config::default() };
+        let cfg = Config { read_timeout: Some(RECEIVE_POLL), ..Config::default() };
         let (mut wire_tx, mut wire_rx) = match pnet_datalink::channel(&iface, cfg) {
             Ok(Channel::Ethernet(t, r)) => (t, r),
             Ok(_) => return Err(err("not an Ethernet interface".into())),
@@ -127,7 +134,7 @@ impl Link {
                     realtime("receiver", p);
                 }
                 // Answers whose frame was not yet marked sent (the sender was preempted
-                // between its write and the mark): offered again at every wake-up until
+                // between its write and the mark): offered again at every poll until
                 // ANSWER_WAIT has passed, without holding up the answers behind them.
                 let mut pending: Vec<(Instant, Vec<u8>)> = Vec::new();
                 while !s.load(Ordering::Relaxed) {
@@ -142,7 +149,10 @@ impl Link {
                             false
                         }
                     });
-                    let Ok(frame) = wire_rx.next() else { continue };
+                    let Ok(frame) = wire_rx.next() else {
+                        std::thread::yield_now();
+                        continue;
+                    };
                     // An answer passed the SubDevices: bit 1 of its source address is set.
                     let answer = frame.len() > 14 && frame[12..14] == [0x88, 0xA4] && frame[6] & 0x02 != 0;
                     match rx.receive_frame(frame) {

@@ -7,7 +7,7 @@
 
 use std::f64::consts::TAU;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicI64, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use ethercrab::subdevice_group::{DcConfiguration, HasDc, Op};
@@ -39,6 +39,18 @@ pub const MAX_LOST_FRAMES: u32 = 10;
 pub const INIT_ATTEMPTS: u32 = 3;
 /// How long the drives have to reach OP.
 pub const OP_TIMEOUT: Duration = Duration::from_secs(5);
+/// Where in the SYNC0 period the frame should reach the DC reference SubDevice: half way
+/// between two SYNC0 pulses (the SYNC0 shift), as far as can be from the pulse at which the
+/// drives take their targets.
+pub const SYNC0_SHIFT_FRACTION: f64 = 0.5;
+/// Share of the measured SYNC0 phase error corrected per cycle (a first-order lock: the
+/// error decays by this factor each cycle; small, so that one late wake-up moves the grid
+/// little).
+pub const PHASE_GAIN: f64 = 1.0 / 16.0;
+/// The most the lock moves the next cycle (share of the period): 1 % is 10 µs at 1 kHz,
+/// far more than any clock drift (100 ppm is 0.1 µs per cycle).
+pub const MAX_TRIM_FRACTION: f64 = 0.01;
+
 /// Cycles a fault reset or an OP recovery may take inside one acknowledge.
 pub const RECOVERY_CYCLES: u32 = 200;
 
@@ -179,6 +191,8 @@ pub struct BusMonitor {
     max_round_trip_ns: AtomicU64,
     link: Arc<crate::link::LinkCounters>,
     subdevices: AtomicU64,
+    sync0_phase_ns: AtomicI64,
+    trim_ns: AtomicI64,
 }
 
 /// What [`BusMonitor::report`] reads.
@@ -198,6 +212,11 @@ pub struct BusReport {
     pub round_trip_us: f64,
     /// Longest round trip of an answered frame so far (µs).
     pub max_round_trip_us: f64,
+    /// Phase error of the answered frames against the SYNC0 shift: when they reached the DC
+    /// reference SubDevice minus when they should have (µs, within ± half a period),
+    /// averaged with weight [`PHASE_GAIN`] (over the last ~16 cycles: one late frame is
+    /// the machine's scheduling, not the lock).
+    pub sync0_phase_us: f64,
 }
 
 impl BusMonitor {
@@ -212,8 +231,26 @@ impl BusMonitor {
             frames_dropped: r(&self.link.dropped),
             round_trip_us: r(&self.last_round_trip_ns) as f64 * 1e-3,
             max_round_trip_us: r(&self.max_round_trip_ns) as f64 * 1e-3,
+            sync0_phase_us: self.sync0_phase_ns.load(Ordering::Relaxed) as f64 * 1e-3,
         }
     }
+
+    /// The lock's trim of the next cycle (ns; taken once): the control loop adds it to its
+    /// next deadline, so that its frames keep their place in the SYNC0 period.
+    pub fn take_trim(&self) -> i64 {
+        self.trim_ns.swap(0, Ordering::Relaxed)
+    }
+}
+
+/// The phase error (ns, wrapped into ± half a period) of a frame that reached the DC
+/// reference `offset_ns` into its SYNC0 period, and the trim of the next cycle that
+/// corrects [`PHASE_GAIN`] of it, at most [`MAX_TRIM_FRACTION`] of the period.
+pub fn sync0_lock(offset_ns: u64, period_ns: u64) -> (i64, i64) {
+    let p = period_ns.max(1) as i64;
+    let want = (period_ns as f64 * SYNC0_SHIFT_FRACTION) as i64;
+    let e = (offset_ns as i64 - want + p / 2).rem_euclid(p) - p / 2;
+    let max = (period_ns as f64 * MAX_TRIM_FRACTION) as i64;
+    (e, ((-e as f64 * PHASE_GAIN) as i64).clamp(-max, max))
 }
 
 /// One drive's process data and master-side state.
@@ -284,6 +321,8 @@ pub struct Master {
     opts: Options,
     pub(crate) axes: Vec<AxisData>,
     lost_in_row: u32,
+    /// The SYNC0 phase error averaged over the last cycles (ns; the lock's gain as weight).
+    phase_avg: f64,
     /// The latched bus fault, until [`Master::recover`] clears it.
     pub fault: Option<BusFault>,
     stats: CycleStats,
@@ -404,7 +443,7 @@ impl Master {
                     DcConfiguration {
                         start_delay: Duration::from_millis(50),
                         sync0_period: period,
-                        sync0_shift: period / 2,
+                        sync0_shift: Duration::from_nanos((opts.period_ns as f64 * SYNC0_SHIFT_FRACTION) as u64),
                     },
                 )
                 .await
@@ -445,6 +484,7 @@ impl Master {
                 opts: opts.clone(),
                 axes: vec![AxisData::default(); opts.axes],
                 lost_in_row: 0,
+                phase_avg: 0.0,
                 fault: None,
                 stats: CycleStats::default(),
                 infos,
@@ -517,6 +557,11 @@ impl Master {
             Ok(resp) => {
                 self.lost_in_row = 0;
                 let ns = (rt * 1e3) as u64;
+                let offset = u64::try_from(resp.extra.cycle_start_offset.as_nanos()).unwrap_or(0);
+                let (phase, trim) = sync0_lock(offset, self.opts.period_ns);
+                self.phase_avg += (phase as f64 - self.phase_avg) * PHASE_GAIN;
+                m.sync0_phase_ns.store(self.phase_avg as i64, Ordering::Relaxed);
+                m.trim_ns.store(trim, Ordering::Relaxed);
                 m.last_round_trip_ns.store(ns, Ordering::Relaxed);
                 m.max_round_trip_ns.fetch_max(ns, Ordering::Relaxed);
                 let want = 3 * self.axes.len() as u16;
@@ -555,10 +600,11 @@ impl Master {
         }
     }
 
-    /// Names the SubDevice behind a working-counter mismatch or a state other than OP.
+    /// Names the SubDevice behind a working-counter mismatch or a state other than OP (a
+    /// status read lost on the way is asked again: a lost frame must not name a drive).
     fn diagnose(&self, got: u16, want: u16) -> BusFault {
         for (k, sd) in self.group.iter(self.md).enumerate() {
-            match async_io::block_on(sd.status()) {
+            match status_of(&sd) {
                 Ok((SubDeviceState::Op, _)) => {}
                 Ok((_, code)) => return BusFault::LeftOp { drive: k + 1, code: u16::from(code) },
                 Err(ethercrab::error::Error::SubDevice(code)) => {
@@ -580,7 +626,7 @@ impl Master {
             a.power = false;
         }
         for (k, sd) in self.group.iter(self.md).enumerate() {
-            match async_io::block_on(sd.status()) {
+            match status_of(&sd) {
                 Ok((SubDeviceState::Op, _)) => {}
                 Ok(_) | Err(ethercrab::error::Error::SubDevice(_)) => {
                     // Acknowledge the error and ask for OP again (AL control: OP | ack).
@@ -631,6 +677,25 @@ impl Master {
     pub fn period_ns(&self) -> u64 {
         self.opts.period_ns
     }
+}
+
+/// Status reads of one SubDevice before it is taken as gone from the bus: one lost frame
+/// (on a loaded machine, one in a hundred) must not name the wrong drive missing.
+pub const STATUS_ATTEMPTS: u32 = 3;
+
+/// A SubDevice's AL state and status code, asked up to [`STATUS_ATTEMPTS`] times while the
+/// read itself fails (an AL error of the SubDevice is an answer, not a failure).
+fn status_of<S>(
+    sd: &ethercrab::SubDeviceRef<'_, S>,
+) -> Result<(SubDeviceState, ethercrab::AlStatusCode), ethercrab::error::Error> {
+    let mut last = Err(ethercrab::error::Error::Internal);
+    for _ in 0..STATUS_ATTEMPTS {
+        last = async_io::block_on(sd.status());
+        if matches!(last, Ok(_) | Err(ethercrab::error::Error::SubDevice(_))) {
+            break;
+        }
+    }
+    last
 }
 
 /// Discovers the SubDevices on `interface` without configuring them for a robot
@@ -715,6 +780,29 @@ mod tests {
             cycle(&mut a, &mut d);
         }
         assert!(a.enabled());
+    }
+
+    #[test]
+    fn the_sync0_lock_wraps_its_error_and_corrects_a_share_of_it() {
+        let p: u64 = 1_000_000;
+        // On the shift: nothing to do.
+        assert_eq!(sync0_lock(500_000, p), (0, 0));
+        // 40 µs late: the next cycle 1/16 of it earlier.
+        assert_eq!(sync0_lock(540_000, p), (40_000, -2_500));
+        // 40 µs early: later.
+        assert_eq!(sync0_lock(460_000, p), (-40_000, 2_500));
+        // Just after the pulse is half a period early, not half late; the trim is capped.
+        assert_eq!(sync0_lock(10_000, p), (-490_000, 10_000));
+        assert_eq!(sync0_lock(990_000, p), (490_000, -10_000));
+        // A drift of 100 ppm (0.1 µs a cycle) is followed: the error stays where the trim
+        // equals the drift, 16 × 0.1 µs = 1.6 µs.
+        let (mut offset, mut e) = (500_000i64, 0);
+        for _ in 0..2000 {
+            let (err, trim) = sync0_lock(offset.rem_euclid(p as i64) as u64, p);
+            e = err;
+            offset += 100 + trim;
+        }
+        assert!((1_500..=1_700).contains(&e), "steady error {e} ns");
     }
 
     #[test]

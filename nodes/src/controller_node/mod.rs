@@ -49,7 +49,7 @@ use std::sync::{Arc, Mutex, mpsc};
 use std::time::Duration;
 
 use zenarm_controller::config::ControllerConfig;
-use zenarm_controller::rt::{run_fixed_rate, setup_realtime};
+use zenarm_controller::rt::{run_fixed_rate_trimmed, setup_realtime};
 use zenarm_controller::sim;
 use zenarm_kinematics::model::RobotModel;
 use zenarm_wire::codec::encode;
@@ -154,12 +154,13 @@ pub async fn run_with(
     let control = match drives {
         zenarm_ethercat::DriveSpec::Sim => {
             let core = sim::arm(model.clone(), cfg.clone(), start).map_err(|e| NodeError::Model(e.to_string()))?;
-            spawn_control(core, channels, period, realtime)?
+            spawn_control(core, channels, period, realtime, None)?
         }
         zenarm_ethercat::DriveSpec::Ethercat { interface, mode } => {
             let (core, monitor) = ethercat_core(&model, &cfg, start, &interface, mode, realtime)?;
-            let _ = shared.fieldbus.set(monitor);
-            spawn_control(core, channels, period, realtime)?
+            let _ = shared.fieldbus.set(monitor.clone());
+            // The loop phase-locked to the drives' SYNC0 by the bus's trim.
+            spawn_control(core, channels, period, realtime, Some(monitor))?
         }
     };
 
@@ -247,12 +248,14 @@ type Channels = (
     mpsc::Receiver<(u64, [f64; 6])>,
 );
 
-/// Starts the fixed-rate control thread around `core`.
+/// Starts the fixed-rate control thread around `core`; with a fieldbus's `lock`, its grid
+/// follows the bus's trim (the distributed clock's SYNC0 phase).
 fn spawn_control<D: zenarm_controller::drive::Drive + Send + 'static>(
     core: zenarm_controller::controller::Controller<D>,
     (sh, rx, pipe_rx, stream_rx): Channels,
     period: u64,
     realtime: bool,
+    lock: Option<Arc<zenarm_ethercat::BusMonitor>>,
 ) -> Result<std::thread::JoinHandle<()>, NodeError> {
     std::thread::Builder::new()
         .name("zenarm-control".into())
@@ -267,9 +270,10 @@ fn spawn_control<D: zenarm_controller::drive::Drive + Send + 'static>(
             };
             let mut lp = ControlLoop::new(core, sh.clone(), rx, pipe_rx, stream_rx);
             let mut t0 = None;
-            run_fixed_rate(period, u64::MAX, spin, &sh.stop, |deadline| {
+            run_fixed_rate_trimmed(period, u64::MAX, spin, &sh.stop, |deadline| {
                 let t = deadline - *t0.get_or_insert(deadline) + period;
                 lp.cycle(t, deadline);
+                lock.as_ref().map_or(0, |m| m.take_trim())
             });
         })
         .map_err(|e| NodeError::Zenoh(format!("control thread: {e}")))

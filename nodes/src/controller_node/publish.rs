@@ -120,6 +120,7 @@ pub(crate) fn fieldbus(r: &zenarm_ethercat::BusReport) -> FieldbusStats {
         frames_dropped: r.frames_dropped,
         round_trip_us: r.round_trip_us,
         max_round_trip_us: r.max_round_trip_us,
+        sync0_phase_us: r.sync0_phase_us,
     }
 }
 

@@ -1,6 +1,8 @@
-//! The emulator as a program: `zenarm-ecat-emu --interface <if> [--robot rx60] [--drives 6]`: emulated CiA 402 drives
-//! answering an EtherCAT MainDevice on a network interface (a veth end in a test's network
-//! namespace; never a real plant network).
+//! The emulator as a program: `zenarm-ecat-emu --interface <if> [--robot rx60] [--drives 6]
+//! [--clock-ppm 0]`: emulated CiA 402 drives answering an EtherCAT MainDevice on a network
+//! interface (a veth end in a test's network namespace; never a real plant network).
+//! `--clock-ppm` makes the SubDevices' clock run that many millionths fast (negative: slow)
+//! against the host's, as a real bus's quartz does against the MainDevice's.
 //!
 //! Commands on standard input, one per line (drives numbered from 1):
 //! `fault <n> <code>` (a CiA 402 error code, hex), `clear <n>`, `safeop <n> <code>` (fall
@@ -20,6 +22,8 @@ use zenarm_kinematics::model::presets;
 
 /// Most drives one emulator runs (a line of SubDevices; the RX60 has six).
 const MAX_DRIVES: usize = 16;
+/// The largest clock error `--clock-ppm` emulates (a quartz is within ±100 ppm).
+const MAX_CLOCK_PPM: f64 = 1000.0;
 
 fn unix_ns() -> u128 {
     SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0)
@@ -28,13 +32,14 @@ fn unix_ns() -> u128 {
 /// Runs the emulator with command-line `args` (without the program name) until `quit`.
 pub fn run(args: Vec<String>) -> Result<(), String> {
     let mut args = args.into_iter();
-    let (mut iface, mut robot, mut count) = (None, "rx60".to_string(), 6usize);
+    let (mut iface, mut robot, mut count, mut ppm) = (None, "rx60".to_string(), 6usize, 0.0f64);
     while let Some(a) = args.next() {
         let mut val = || args.next().ok_or_else(|| format!("{a} needs a value"));
         match a.as_str() {
             "--interface" => iface = Some(val()?),
             "--robot" => robot = val()?,
             "--drives" => count = val()?.parse().map_err(|e| format!("--drives: {e}"))?,
+            "--clock-ppm" => ppm = val()?.parse().map_err(|e| format!("--clock-ppm: {e}"))?,
             other => return Err(format!("unknown argument {other}")),
         }
     }
@@ -42,6 +47,10 @@ pub fn run(args: Vec<String>) -> Result<(), String> {
     if !(1..=MAX_DRIVES).contains(&count) {
         return Err(format!("--drives must be 1..={MAX_DRIVES}"));
     }
+    if !(-MAX_CLOCK_PPM..=MAX_CLOCK_PPM).contains(&ppm) {
+        return Err(format!("--clock-ppm must be within ±{MAX_CLOCK_PPM}"));
+    }
+    let rate = 1.0 + ppm * 1e-6;
     // The motors stand where the simulated arm starts (its homing reference).
     let cfg = sim::config_for(&robot, ControllerConfig::default());
     let start = presets::ready(&robot).ok_or_else(|| format!("unknown robot {robot}"))?;
@@ -130,7 +139,8 @@ pub fn run(args: Vec<String>) -> Result<(), String> {
         if frame.len() < 14 || frame[6] & 0x02 != 0 {
             continue;
         }
-        let t = t0.elapsed().as_nanos() as u64;
+        // The SubDevices' own time: the host's, off by the clock error.
+        let t = (t0.elapsed().as_nanos() as f64 * rate) as u64;
         if bus.process(&mut frame, t).is_err() {
             continue;
         }

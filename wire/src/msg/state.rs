@@ -242,6 +242,11 @@ pub struct FieldbusStats {
     pub round_trip_us: f64,
     /// Longest round trip of an answered frame (µs).
     pub max_round_trip_us: f64,
+    /// The control loop's phase error against the drives' SYNC0 (µs, within ± half a
+    /// period): when the frames reached the DC reference SubDevice minus when they should
+    /// have, half way between two SYNC0 pulses, averaged over the last ~16 cycles. The loop
+    /// is locked to it.
+    pub sync0_phase_us: f64,
 }
 
 /// The kind of fieldbus.
