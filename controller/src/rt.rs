@@ -166,11 +166,13 @@ pub fn run_fixed_rate(
     })
 }
 
-/// The most one cycle may move the grid of [`run_fixed_rate_trimmed`]: a tenth of the period.
-pub const MAX_TRIM_FRACTION: f64 = 0.1;
+/// The most one cycle may move the grid of [`run_fixed_rate_trimmed`], whatever its caller
+/// asks: a tenth of the period (a fieldbus's lock asks far less: `zenarm_ethercat`'s
+/// `MAX_TRIM_FRACTION`).
+pub const MAX_GRID_TRIM_FRACTION: f64 = 0.1;
 
 /// [`run_fixed_rate`] whose grid a cycle may move: `cycle` returns a trim (ns, at most
-/// [`MAX_TRIM_FRACTION`] of the period either way) added to the next deadline — a
+/// [`MAX_GRID_TRIM_FRACTION`] of the period either way) added to the next deadline — a
 /// fieldbus's distributed clock phase-locks the loop with it.
 pub fn run_fixed_rate_trimmed(
     period_ns: u64,
@@ -179,7 +181,7 @@ pub fn run_fixed_rate_trimmed(
     stop: &AtomicBool,
     mut cycle: impl FnMut(u64) -> i64,
 ) -> LoopStats {
-    let max_trim = (period_ns as f64 * MAX_TRIM_FRACTION) as i64;
+    let max_trim = (period_ns as f64 * MAX_GRID_TRIM_FRACTION) as i64;
     let mut stats =
         LoopStats { cycles: 0, overruns: 0, lateness: Histogram::new(20_000), compute: Histogram::new(20_000) };
     let mut deadline = monotonic_ns() + period_ns;
