@@ -75,6 +75,40 @@ pub(crate) fn serve(
         };
         let (stop, rx) = tokio::sync::watch::channel(false);
         let mut tasks = Vec::new();
+        // The controller first: its drives must come up (an EtherCAT bus within its
+        // bring-up timeout) before anything is announced; a failed start ends here, with
+        // its cause and a non-zero exit.
+        let cfg = zenarm_controller::sim::config_for(&preset, zenarm_controller::config::ControllerConfig::default());
+        let (ready_tx, ready_rx) = tokio::sync::oneshot::channel();
+        let (s, mut crx) = (session.clone(), rx.clone());
+        let opts = zenarm_nodes::controller_node::Options {
+            robot: robot.clone(),
+            cfg: cfg.clone(),
+            state_rate_hz,
+            realtime: !no_realtime,
+            lookahead: (lookahead_ms.round() as usize).max(1),
+            mirror,
+            model: model.clone(),
+            start,
+            drives: drives.clone(),
+            ready: Some(ready_tx),
+        };
+        let mut controller = tokio::spawn(async move {
+            zenarm_nodes::controller_node::run_with(s, opts, async move {
+                let _ = crx.changed().await;
+            })
+            .await
+        });
+        tokio::select! {
+            r = ready_rx => {
+                if r.is_err() {
+                    // The controller ended before it was ready: its error says why.
+                    return Err(controller_ended(controller.await));
+                }
+            }
+            r = &mut controller => return Err(controller_ended(r)),
+            _ = tokio::signal::ctrl_c() => return Ok(()),
+        }
         if with_kinematics {
             for kind in [SolverKind::Analytic, SolverKind::Jacobian] {
                 let solver = kind.build(model.clone())?;
@@ -115,7 +149,6 @@ pub(crate) fn serve(
             }));
         }
         let mut pendant_url = None;
-        let cfg = zenarm_controller::sim::config_for(&preset, zenarm_controller::config::ControllerConfig::default());
         if let Some((addr, hosts, programs)) = pendant_at {
             let bound = pendant::bind(addr)
                 .await?
@@ -137,24 +170,6 @@ pub(crate) fn serve(
                     .map_err(|e| zenarm_nodes::NodeError::Zenoh(format!("{e:#}")))
             }));
         }
-        let (s, mut crx) = (session.clone(), rx.clone());
-        let opts = zenarm_nodes::controller_node::Options {
-            robot: robot.clone(),
-            cfg,
-            state_rate_hz,
-            realtime: !no_realtime,
-            lookahead: (lookahead_ms.round() as usize).max(1),
-            mirror,
-            model: model.clone(),
-            start,
-            drives: drives.clone(),
-        };
-        tasks.push(tokio::spawn(async move {
-            zenarm_nodes::controller_node::run_with(s, opts, async move {
-                let _ = crx.changed().await;
-            })
-            .await
-        }));
         let recorder = record_to.map(|path| {
             let (s, mut rrx, r) = (session.clone(), rx.clone(), robot.clone());
             tokio::spawn(async move {
@@ -166,7 +181,7 @@ pub(crate) fn serve(
         });
         let on = match &drives {
             zenarm_ethercat::DriveSpec::Sim => "simulated".to_string(),
-            zenarm_ethercat::DriveSpec::Ethercat { interface, mode } => format!("EtherCAT ({mode:?} on {interface})"),
+            zenarm_ethercat::DriveSpec::Ethercat { interface, mode, .. } => format!("EtherCAT ({mode:?} on {interface})"),
         };
         if with_kinematics {
             println!("zenarm up: {on} {} — controller node and kinematics nodes (analytic, jacobian)", model.name());
@@ -222,7 +237,12 @@ pub(crate) fn serve(
             let _ = c.close().await;
             println!("still serving; Ctrl-C stops");
         }
-        let _ = tokio::signal::ctrl_c().await;
+        // Until Ctrl-C — or the controller's end: a fatal error of the running controller
+        // (its drives gone for good) ends every node and the process, with the cause.
+        let ended = tokio::select! {
+            _ = tokio::signal::ctrl_c() => None,
+            r = &mut controller => Some(controller_ended(r)),
+        };
         let _ = stop.send(true);
         if let Some(r) = recorder {
             if let Ok(Err(e)) = r.await {
@@ -234,8 +254,25 @@ pub(crate) fn serve(
                 eprintln!("node ended with: {e}");
             }
         }
-        Ok(())
+        match ended {
+            Some(e) => Err(e),
+            None => {
+                if let Ok(Err(e)) = controller.await {
+                    eprintln!("controller ended with: {e}");
+                }
+                Ok(())
+            }
+        }
     })
+}
+
+/// Why the controller node ended (it runs until shut down, so any end is a failure).
+fn controller_ended(r: Result<Result<(), zenarm_nodes::NodeError>, tokio::task::JoinError>) -> anyhow::Error {
+    match r {
+        Ok(Err(e)) => anyhow::anyhow!("controller: {e}"),
+        Ok(Ok(())) => anyhow::anyhow!("controller: ended"),
+        Err(e) => anyhow::anyhow!("controller: {e}"),
+    }
 }
 
 /// `zenarm demo circle`.

@@ -18,7 +18,7 @@ use zenarm_kinematics::RobotModel;
 
 use crate::AXES;
 use crate::config::ControllerConfig;
-use crate::drive::{BrakeState, Drive, DriveSet};
+use crate::drive::{BrakeState, Drive, DriveSet, ResetProgress};
 use crate::error::{CommandError, ConfigError};
 use crate::group::{AxisState, GroupState};
 use crate::motion::{JointMove, SetpointSource};
@@ -29,6 +29,20 @@ pub const SPEED_WINDOW: usize = 10;
 
 /// Stop causes kept in the log (oldest dropped first).
 pub const STOP_LOG_LEN: usize = 64;
+
+/// The longest a reset may wait for drives that clear over fieldbus cycles (ns): an
+/// EtherCAT reset takes at most ~0.4 s at 1 kHz (docs/ethercat.md); past this it is refused.
+pub const RESET_TIMEOUT_NS: u64 = 2_000_000_000;
+
+/// What [`Controller::reset`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ResetOutcome {
+    /// The stop is cleared.
+    Done,
+    /// The drives clear over the next cycles; [`Controller::take_reset_result`] gives the
+    /// outcome (the stop stays latched meanwhile: nothing can move).
+    Pending,
+}
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Motion {
@@ -141,6 +155,10 @@ pub struct Controller<D: Drive> {
     tcp_hist: [Vector3<f64>; SPEED_WINDOW],
     tcp_idx: usize,
     now_ns: u64,
+    /// A reset waiting for its drives: since when (ns).
+    resetting: Option<u64>,
+    /// The outcome of the last pending reset, until taken.
+    reset_result: Option<Result<(), CommandError>>,
 }
 
 fn rad_of_deg(v: f64) -> f64 {
@@ -211,6 +229,8 @@ impl<D: Drive> Controller<D> {
             tcp_hist: [Vector3::zeros(); SPEED_WINDOW],
             tcp_idx: 0,
             now_ns: 0,
+            resetting: None,
+            reset_result: None,
         })
     }
 
@@ -447,8 +467,14 @@ impl<D: Drive> Controller<D> {
         }
     }
 
-    /// Clears a latched stop once its cause is gone; motion never resumes by itself.
-    pub fn reset(&mut self, now_ns: u64) -> Result<(), CommandError> {
+    /// Clears a latched stop once its cause is gone; motion never resumes by itself. Drives
+    /// that clear over fieldbus cycles make it [`ResetOutcome::Pending`]: the step advances
+    /// it each cycle (never waiting inside a call) and [`Controller::take_reset_result`]
+    /// gives the outcome, the refusal naming the drive whose fault stays.
+    pub fn reset(&mut self, now_ns: u64) -> Result<ResetOutcome, CommandError> {
+        if self.resetting.is_some() {
+            return Err(self.refuse("reset", ": a reset is in progress"));
+        }
         if self.stop.is_some() {
             return Err(self.refuse("reset", ": wait until the stop ramp has ended"));
         }
@@ -458,16 +484,78 @@ impl<D: Drive> Controller<D> {
         if let Some(c) = self.input_cause(now_ns) {
             return Err(CommandError::CauseActive(c));
         }
-        for (k, d) in self.drives.drives.iter_mut().enumerate() {
-            if !d.acknowledge() {
-                let s = d.status();
-                return Err(CommandError::CauseActive(StopCause::DriveFault {
-                    joint: k + 1,
-                    fault: s.fault.unwrap_or(crate::drive::DriveFault::Drive),
-                    code: s.code,
-                }));
+        let mut pending = false;
+        for k in 0..AXES {
+            match self.drives.drives[k].acknowledge() {
+                ResetProgress::Refused => return Err(self.refusal(k)),
+                ResetProgress::Pending => pending = true,
+                ResetProgress::Cleared => {}
             }
         }
+        if pending {
+            self.resetting = Some(now_ns);
+            self.reset_result = None;
+            return Ok(ResetOutcome::Pending);
+        }
+        self.complete_reset();
+        Ok(ResetOutcome::Done)
+    }
+
+    /// The outcome of the last [`ResetOutcome::Pending`] reset, once it is known (taken once).
+    pub fn take_reset_result(&mut self) -> Option<Result<(), CommandError>> {
+        self.reset_result.take()
+    }
+
+    /// A reset is waiting for its drives.
+    pub fn reset_pending(&self) -> bool {
+        self.resetting.is_some()
+    }
+
+    /// The refusal of a reset on drive `k` (from 0): its fault and code as it reports them.
+    fn refusal(&self, k: usize) -> CommandError {
+        let s = self.drives.drives[k].status();
+        CommandError::CauseActive(StopCause::DriveFault {
+            joint: k + 1,
+            fault: s.fault.unwrap_or(crate::drive::DriveFault::Drive),
+            code: s.code,
+        })
+    }
+
+    /// One cycle of a pending reset: refused as soon as a drive refuses, done when every
+    /// drive has cleared (and no safety input forbids it now), refused after
+    /// [`RESET_TIMEOUT_NS`].
+    fn advance_reset(&mut self, now_ns: u64) {
+        let Some(since) = self.resetting else { return };
+        let mut pending = false;
+        for k in 0..AXES {
+            match self.drives.drives[k].reset_progress() {
+                ResetProgress::Refused => {
+                    self.resetting = None;
+                    self.reset_result = Some(Err(self.refusal(k)));
+                    return;
+                }
+                ResetProgress::Pending => pending = true,
+                ResetProgress::Cleared => {}
+            }
+        }
+        if pending {
+            if now_ns.saturating_sub(since) > RESET_TIMEOUT_NS {
+                self.resetting = None;
+                self.reset_result = Some(Err(CommandError::ResetTimeout { seconds: RESET_TIMEOUT_NS as f64 * 1e-9 }));
+            }
+            return;
+        }
+        self.resetting = None;
+        self.reset_result = Some(match self.input_cause(now_ns) {
+            Some(c) => Err(CommandError::CauseActive(c)),
+            None => {
+                self.complete_reset();
+                Ok(())
+            }
+        });
+    }
+
+    fn complete_reset(&mut self) {
         self.latched = None;
         self.motion = Motion::Hold;
         self.hold = self.q;
@@ -480,7 +568,6 @@ impl<D: Drive> Controller<D> {
                 d.set_power(false);
             }
         }
-        Ok(())
     }
 
     /// Switches the operating mode (only while nothing moves).
@@ -736,8 +823,9 @@ impl<D: Drive> Controller<D> {
     pub fn step(&mut self, now_ns: u64) {
         let dt = self.cfg.period_ns as f64 * 1e-9;
         self.now_ns = now_ns;
-        // 1. Read drives.
+        // 1. Read drives (and advance a reset that waits for them).
         D::exchange_set(&mut self.drives.drives, dt);
+        self.advance_reset(now_ns);
         if self.homed {
             match self.read_joints() {
                 Some(q) => {

@@ -94,6 +94,17 @@ pub struct DriveStatus {
     pub code: u16,
 }
 
+/// How clearing a drive's latched fault stands ([`Drive::acknowledge`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ResetProgress {
+    /// No fault is left.
+    Cleared,
+    /// Still clearing (a fieldbus drive's reset takes bus cycles); ask again next cycle.
+    Pending,
+    /// The fault stays: its cause is not gone ([`Drive::status`] says what it is).
+    Refused,
+}
+
 /// One servo axis behind a fieldbus.
 pub trait Drive {
     /// Switches the power stage on or off (off engages the brake).
@@ -104,8 +115,16 @@ pub trait Drive {
     fn status(&self) -> DriveStatus;
     /// One fieldbus cycle of `dt_s` seconds (a real drive exchanges its process data here).
     fn exchange(&mut self, dt_s: f64);
-    /// Clears a latched fault if its cause is gone; `true` when no fault remains.
-    fn acknowledge(&mut self) -> bool;
+    /// Starts clearing a latched fault (its cause must be gone). A drive that clears at
+    /// once answers [`ResetProgress::Cleared`] or [`ResetProgress::Refused`]; one that
+    /// needs fieldbus cycles answers [`ResetProgress::Pending`], and the controller asks
+    /// [`Drive::reset_progress`] every cycle after — never waiting inside a call.
+    fn acknowledge(&mut self) -> ResetProgress;
+    /// How the clearing begun by [`Drive::acknowledge`] stands now (by default: cleared
+    /// when the drive reports no fault).
+    fn reset_progress(&self) -> ResetProgress {
+        if self.status().fault.is_none() { ResetProgress::Cleared } else { ResetProgress::Refused }
+    }
     /// Motor angle (rad) at the homing reference mark, when the drive is on it.
     fn reference_angle(&self) -> Option<f64>;
     /// One fieldbus cycle for all the drives of a set: a bus that carries every drive's
@@ -259,11 +278,15 @@ impl Drive for SimDrive {
         self.pos += self.vel * dt;
     }
 
-    fn acknowledge(&mut self) -> bool {
+    fn acknowledge(&mut self) -> ResetProgress {
         if !self.inject[0] {
             self.latched = None;
         }
-        self.latched.is_none() && !self.inject[1] && !self.inject[2]
+        if self.latched.is_none() && !self.inject[1] && !self.inject[2] {
+            ResetProgress::Cleared
+        } else {
+            ResetProgress::Refused
+        }
     }
 
     fn reference_angle(&self) -> Option<f64> {

@@ -63,6 +63,12 @@ pub enum CommandError {
         /// The limit (s).
         max: f64,
     },
+    /// The drives did not clear their faults within [`crate::controller::RESET_TIMEOUT_NS`].
+    #[error("cannot reset: the drives did not clear their faults within {seconds:.1} s (RESET_TIMEOUT_NS)")]
+    ResetTimeout {
+        /// The limit (s).
+        seconds: f64,
+    },
     /// A stop cause is still active, so the reset cannot clear it.
     #[error("cannot reset: {0} is still active")]
     CauseActive(StopCause),

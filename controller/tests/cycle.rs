@@ -420,7 +420,7 @@ fn refused_commands_change_nothing() {
             r.c.stream_setpoint(&START_JOINTS, Some(&[f64::NAN; 6]), SetpointSource::Client, r.t),
         ),
         ("power on twice", r.c.power(true, r.t)),
-        ("reset nothing", r.c.reset(r.t)),
+        ("reset nothing", r.c.reset(r.t).map(|_| ())),
         ("stop standing", r.c.stop(r.t).and(Err(CommandError::NotFinite { what: "placeholder" }))),
     ];
     for (name, res) in &cases {

@@ -123,11 +123,11 @@ fn master(interface: &str, seconds: u64) {
         period_ns: PERIOD_NS,
         axes: 6,
         increments: cfg.drive.encoder_increments,
-        link_priority: rt.then_some(zenarm_ethercat::LINK_PRIORITY),
     };
     let m = zenarm_ethercat::Master::open(opts).unwrap();
     let monitor = m.monitor();
-    let axes = zenarm_ethercat::EcAxis::axes(m, cfg.drive.encoder_increments);
+    let d = &cfg.drive;
+    let axes = zenarm_ethercat::EcAxis::axes(m, d.encoder_increments, &[], d.brake_release_ms, d.brake_engage_ms);
     let bus = axes[0].bus();
     let axes: [zenarm_ethercat::EcAxis; 6] = axes.try_into().ok().unwrap();
     let mut ec = zenarm_controller::controller::Controller::new(

@@ -4,15 +4,63 @@
 use std::f64::consts::TAU;
 use std::sync::{Arc, Mutex, MutexGuard};
 
-use zenarm_controller::drive::{BrakeState, Drive, DriveFault, DriveStatus};
+use zenarm_controller::drive::{BrakeState, Drive, DriveFault, DriveStatus, ResetProgress};
 
+use crate::cycle::Progress;
 use crate::master::{BusFault, Master};
 
 /// Bits of the digital inputs (0x60FD, manufacturer-specific 16–31) that report the
-/// holding brake: lifted, gripping (the emulated drive's; docs/ethercat.md).
+/// holding brake on drives that use this convention (the emulated drive's): lifted,
+/// gripping ([`BrakeFeedback::StatusBits`]).
 pub const DI_BRAKE_RELEASED: u32 = 1 << 16;
 /// See [`DI_BRAKE_RELEASED`].
 pub const DI_BRAKE_ENGAGED: u32 = 1 << 17;
+
+/// Where the controller learns that a drive's holding brake is lifted (docs/ethercat.md,
+/// "Brakes"). CiA 402 has no standard object for it: most drives control their brake
+/// themselves and report nothing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BrakeFeedback {
+    /// The drive controls its brake (the CiA 402 default): lifted once operation has been
+    /// enabled for the configured release time (`drive.brake_release_ms`), closed
+    /// `drive.brake_engage_ms` after operation is disabled. Nothing is measured: the time
+    /// is the drive's data sheet's.
+    #[default]
+    Drive,
+    /// The drive reports it in 0x60FD bits 16 (lifted) and 17 (gripping),
+    /// ([`DI_BRAKE_RELEASED`], [`DI_BRAKE_ENGAGED`]); without either bit it is moving.
+    StatusBits,
+    /// A feedback contact on the drive's digital input `n` (0x60FD bit `n`, 16–31): set
+    /// when the brake is lifted.
+    Input(u8),
+}
+
+impl std::str::FromStr for BrakeFeedback {
+    type Err = String;
+
+    /// `drive`, `bits` or `input<n>` (16 ≤ n ≤ 31).
+    ///
+    /// # Example
+    /// ```
+    /// use zenarm_ethercat::BrakeFeedback;
+    /// assert_eq!("drive".parse::<BrakeFeedback>(), Ok(BrakeFeedback::Drive));
+    /// assert_eq!("bits".parse::<BrakeFeedback>(), Ok(BrakeFeedback::StatusBits));
+    /// assert_eq!("input20".parse::<BrakeFeedback>(), Ok(BrakeFeedback::Input(20)));
+    /// assert!("input3".parse::<BrakeFeedback>().is_err()); // bits 0–15 are CiA 402's own
+    /// ```
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "drive" => Ok(Self::Drive),
+            "bits" => Ok(Self::StatusBits),
+            _ => match s.strip_prefix("input").and_then(|n| n.parse::<u8>().ok()) {
+                Some(n) if (16..=31).contains(&n) => Ok(Self::Input(n)),
+                _ => Err(format!(
+                    "brake feedback `{s}`: expected `drive`, `bits` or `input<n>` with 16 ≤ n ≤ 31 (0x60FD's manufacturer bits)"
+                )),
+            },
+        }
+    }
+}
 
 /// Axis `k` of an EtherCAT bus.
 pub struct EcAxis {
@@ -22,11 +70,25 @@ pub struct EcAxis {
     velocity: f64,
     status: DriveStatus,
     increments: f64,
+    brake: BrakeFeedback,
+    /// `drive.brake_release_ms` and `drive.brake_engage_ms` (s), for [`BrakeFeedback::Drive`].
+    release_s: f64,
+    engage_s: f64,
+    /// How long operation has been enabled (positive) or not (negative), s.
+    enabled_for_s: f64,
 }
 
 impl EcAxis {
-    /// The robot's axes on `master`, J1 first (bus order).
-    pub fn axes(master: Master, increments: u32) -> Vec<EcAxis> {
+    /// The robot's axes on `master`, J1 first (bus order), each with its brake feedback
+    /// (`brakes[k]`, or the last given for the rest; [`BrakeFeedback::Drive`] when none)
+    /// and the brake's release and engage times (ms) from the drive configuration.
+    pub fn axes(
+        master: Master,
+        increments: u32,
+        brakes: &[BrakeFeedback],
+        release_ms: f64,
+        engage_ms: f64,
+    ) -> Vec<EcAxis> {
         let n = master.axes.len();
         let bus = Arc::new(Mutex::new(master));
         (0..n)
@@ -37,6 +99,10 @@ impl EcAxis {
                 velocity: 0.0,
                 status: DriveStatus { powered: false, brake: BrakeState::Engaged, fault: None, encoder: None, code: 0 },
                 increments: f64::from(increments),
+                brake: brakes.get(k).or(brakes.last()).copied().unwrap_or_default(),
+                release_s: release_ms.max(0.0) * 1e-3,
+                engage_s: engage_ms.max(0.0) * 1e-3,
+                enabled_for_s: -1e9,
             })
             .collect()
     }
@@ -50,20 +116,55 @@ impl EcAxis {
         self.bus.lock().ok()
     }
 
-    /// This axis's status from the bus's last cycle.
-    fn read(&mut self, m: &Master) {
+    /// The holding brake as this axis's feedback tells it.
+    fn brake_state(&self, powered: bool, di: u32) -> BrakeState {
+        let moving = if powered { BrakeState::Releasing } else { BrakeState::Engaging };
+        match self.brake {
+            BrakeFeedback::Drive => {
+                let t = self.enabled_for_s;
+                if t >= self.release_s {
+                    BrakeState::Released
+                } else if t > 0.0 {
+                    BrakeState::Releasing
+                } else if -t >= self.engage_s {
+                    BrakeState::Engaged
+                } else {
+                    BrakeState::Engaging
+                }
+            }
+            BrakeFeedback::StatusBits => {
+                if di & DI_BRAKE_RELEASED != 0 {
+                    BrakeState::Released
+                } else if di & DI_BRAKE_ENGAGED != 0 {
+                    BrakeState::Engaged
+                } else {
+                    moving
+                }
+            }
+            BrakeFeedback::Input(n) => {
+                if di & (1 << n) != 0 {
+                    BrakeState::Released
+                } else if powered {
+                    BrakeState::Releasing
+                } else {
+                    BrakeState::Engaged
+                }
+            }
+        }
+    }
+
+    /// This axis's status from the bus's last cycle (`dt`: the cycle's length, s).
+    fn read(&mut self, m: &Master, dt: f64) {
         let a = &m.axes[self.k];
         let powered = a.enabled();
-        let di = a.digital_inputs;
-        let brake = if di & DI_BRAKE_RELEASED != 0 {
-            BrakeState::Released
-        } else if di & DI_BRAKE_ENGAGED != 0 {
-            BrakeState::Engaged
-        } else if powered {
-            BrakeState::Releasing
-        } else {
-            BrakeState::Engaging
+        // Time with operation enabled (or not), for a brake the drive controls itself.
+        self.enabled_for_s = match (powered, self.enabled_for_s > 0.0) {
+            (true, true) => self.enabled_for_s + dt,
+            (true, false) => dt,
+            (false, false) => self.enabled_for_s - dt,
+            (false, true) => -dt,
         };
+        let brake = self.brake_state(powered, a.digital_inputs);
         let (fault, code) = match m.fault {
             Some(BusFault::FramesLost { count }) => (Some(DriveFault::FramesLost), count.min(0xFFFF) as u16),
             Some(BusFault::WorkingCounter { got, .. }) => (Some(DriveFault::WorkingCounter), got),
@@ -73,6 +174,14 @@ impl EcAxis {
             _ => (None, 0),
         };
         self.status = DriveStatus { powered, brake, fault, encoder: a.valid.then_some(a.position), code };
+    }
+}
+
+fn progress(p: Progress) -> ResetProgress {
+    match p {
+        Progress::Cleared => ResetProgress::Cleared,
+        Progress::Pending => ResetProgress::Pending,
+        Progress::Refused => ResetProgress::Refused,
     }
 }
 
@@ -97,29 +206,31 @@ impl Drive for EcAxis {
         let Some(first) = drives.first() else { return };
         let bus = first.bus.clone();
         let Ok(mut m) = bus.lock() else { return };
-        let healthy = m.fault.is_none();
         for d in drives.iter() {
             let a = &mut m.axes[d.k];
-            // A bus fault cuts the power of every drive until it is reset.
-            a.power = d.power && healthy;
+            a.power = d.power;
             a.velocity = d.velocity;
         }
         m.cycle(dt_s);
         for d in drives.iter_mut() {
-            d.read(&m);
+            d.read(&m, dt_s);
         }
     }
 
-    fn acknowledge(&mut self) -> bool {
+    /// Starts the bus's reset (once for all axes: the first call starts it, the others
+    /// find it running) — it runs one step per cycle in [`Master::cycle`].
+    fn acknowledge(&mut self) -> ResetProgress {
         let bus = self.bus.clone();
-        let Ok(mut m) = bus.lock() else { return false };
-        if m.recover().is_err() {
-            self.read(&m);
-            return false;
+        let Ok(mut m) = bus.lock() else { return ResetProgress::Refused };
+        m.request_reset();
+        progress(m.reset_progress(self.k))
+    }
+
+    fn reset_progress(&self) -> ResetProgress {
+        match self.lock() {
+            Some(m) => progress(m.reset_progress(self.k)),
+            None => ResetProgress::Refused,
         }
-        let ok = m.reset_drives();
-        self.read(&m);
-        ok && self.status.fault.is_none()
     }
 
     fn reference_angle(&self) -> Option<f64> {

@@ -24,14 +24,25 @@
 //! velocity is φ̇·N/2π increments/s. The 32-bit position actual value is unwrapped into a
 //! 64-bit count: nₖ = nₖ₋₁ + (pₖ − pₖ₋₁ mod 2³²) read as a signed difference.
 
+//! # Layout
+//! | module | what |
+//! |---|---|
+//! | [`link`] | the frames on the wire, on the calling thread (no slot of ethercrab's PDU loop can leak) |
+//! | `master` | bring-up to OP, the MainDevice's state, the bus's counters |
+//! | `cycle` | one process-data cycle, naming a faulted SubDevice, the reset — one bounded step per cycle |
+//! | `axis` | one drive behind the `Drive` trait; brake feedback |
+
 mod axis;
-mod link;
+mod cycle;
+pub mod link;
 mod master;
 
-pub use axis::EcAxis;
+pub use axis::{BrakeFeedback, DI_BRAKE_ENGAGED, DI_BRAKE_RELEASED, EcAxis};
+pub use cycle::{Progress, Recovery, STATUS_ATTEMPTS};
+pub use link::Wire;
 pub use master::{
-    BusFault, BusMonitor, BusReport, CycleStats, LINK_PRIORITY, MAX_LOST_FRAMES, Master, Mode, Options, SubDeviceInfo,
-    scan,
+    ATTEMPT_TIMEOUT, BRINGUP_TIMEOUT, BusFault, BusMonitor, BusReport, CycleStats, MAX_LOST_FRAMES, Master, Mode,
+    Options, RECOVERY_CYCLES, SubDeviceInfo, scan, scan_on,
 };
 
 /// Errors bringing the bus up.
@@ -53,7 +64,8 @@ pub enum EthercatError {
     Config(String),
 }
 
-/// The `--drives` argument: `sim` (the default) or `ethercat:<interface>[,csv]`.
+/// The `--drives` argument: `sim` (the default) or
+/// `ethercat:<interface>[,csp|,csv][,brake=<feedback>[:<feedback>…]]`.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum DriveSpec {
     /// Simulated drives.
@@ -64,23 +76,33 @@ pub enum DriveSpec {
         interface: String,
         /// CSP (default) or CSV.
         mode: Mode,
+        /// Each drive's brake feedback, J1 first (one for all when one is given; empty:
+        /// [`BrakeFeedback::Drive`] for all).
+        brakes: Vec<BrakeFeedback>,
     },
 }
 
 impl std::str::FromStr for DriveSpec {
     type Err = String;
 
-    /// Parses `sim` or `ethercat:<interface>[,csp|,csv]`.
+    /// Parses `sim` or `ethercat:<interface>[,csp|,csv][,brake=<feedback>[:…]]`, the
+    /// feedback `drive`, `bits` or `input<n>` ([`BrakeFeedback`]) for all drives or one
+    /// per drive, colon-separated.
     ///
     /// # Example
     /// ```
-    /// use zenarm_ethercat::{DriveSpec, Mode};
+    /// use zenarm_ethercat::{BrakeFeedback, DriveSpec, Mode};
     /// assert_eq!("sim".parse::<DriveSpec>(), Ok(DriveSpec::Sim));
     /// assert_eq!(
     ///     "ethercat:veth0,csv".parse::<DriveSpec>(),
-    ///     Ok(DriveSpec::Ethercat { interface: "veth0".into(), mode: Mode::Csv })
+    ///     Ok(DriveSpec::Ethercat { interface: "veth0".into(), mode: Mode::Csv, brakes: vec![] })
+    /// );
+    /// assert_eq!(
+    ///     "ethercat:veth0,brake=bits".parse::<DriveSpec>(),
+    ///     Ok(DriveSpec::Ethercat { interface: "veth0".into(), mode: Mode::Csp, brakes: vec![BrakeFeedback::StatusBits] })
     /// );
     /// assert!("ethercat:".parse::<DriveSpec>().is_err());
+    /// assert!("ethercat:veth0,brake=drive:bits".parse::<DriveSpec>().is_err()); // one, or one per axis
     /// assert!("canopen:can0".parse::<DriveSpec>().is_err());
     /// ```
     fn from_str(s: &str) -> Result<Self, String> {
@@ -88,20 +110,39 @@ impl std::str::FromStr for DriveSpec {
             return Ok(Self::Sim);
         }
         let Some(rest) = s.strip_prefix("ethercat:") else {
-            return Err(format!("drives `{s}`: expected `sim` or `ethercat:<interface>[,csv]`"));
+            return Err(format!("drives `{s}`: expected `sim` or `ethercat:<interface>[,csv][,brake=…]`"));
         };
-        let (interface, mode) = match rest.split_once(',') {
-            Some((i, "csp")) => (i, Mode::Csp),
-            Some((i, "csv")) => (i, Mode::Csv),
-            Some((_, m)) => return Err(format!("drives `{s}`: mode `{m}` is not csp or csv")),
-            None => (rest, Mode::Csp),
-        };
+        let mut parts = rest.split(',');
+        let interface = parts.next().unwrap_or_default();
         let valid = !interface.is_empty()
             && interface.len() < 16
             && interface.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.' | '@'));
         if !valid {
             return Err(format!("drives `{s}`: `{interface}` is not a network interface name"));
         }
-        Ok(Self::Ethercat { interface: interface.into(), mode })
+        let (mut mode, mut brakes) = (Mode::Csp, Vec::new());
+        for p in parts {
+            match p {
+                "csp" => mode = Mode::Csp,
+                "csv" => mode = Mode::Csv,
+                _ => match p.strip_prefix("brake=") {
+                    Some(list) => {
+                        brakes = list
+                            .split(':')
+                            .map(str::parse::<BrakeFeedback>)
+                            .collect::<Result<Vec<_>, _>>()
+                            .map_err(|e| format!("drives `{s}`: {e}"))?;
+                        if !(brakes.len() == 1 || brakes.len() == 6) {
+                            return Err(format!(
+                                "drives `{s}`: give one brake feedback for all drives or one per drive (6), not {}",
+                                brakes.len()
+                            ));
+                        }
+                    }
+                    None => return Err(format!("drives `{s}`: `{p}` is not csp, csv or brake=<feedback>")),
+                },
+            }
+        }
+        Ok(Self::Ethercat { interface: interface.into(), mode, brakes })
     }
 }

@@ -1,29 +1,28 @@
-//! The bus: bring-up to OP, one process-data cycle per control cycle, fault diagnosis and
-//! recovery.
-//!
-//! Over 500 lines: bring-up, the cycle, diagnosis and recovery share the group and the
-//! axes' process data; split apart, each would reach into the others' fields. A third of it
-//! is the unit tests against the emulated SubDevices.
+//! The bus: bring-up to OP, the MainDevice's state and the bus's counters. The cycle, the
+//! naming of a faulted SubDevice and the recovery are in [`crate::cycle`]; every frame goes
+//! through [`crate::link::Link`] on the calling thread.
 
-use std::f64::consts::TAU;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicI64, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use ethercrab::subdevice_group::{DcConfiguration, HasDc, Op};
 use ethercrab::{
-    DcSync, DefaultLock, MainDevice, MainDeviceConfig, PduStorage, RegisterAddress, RetryBehaviour, SubDeviceGroup,
-    SubDeviceState, Timeouts,
+    DcSync, DefaultLock, MainDevice, MainDeviceConfig, PduStorage, RetryBehaviour, SubDeviceGroup, SubDeviceState,
+    Timeouts,
 };
 
 use crate::EthercatError;
-use crate::link::Link;
+use crate::cycle::{AxisData, Naming, Recovery};
+use crate::link::socket::RawSocket;
+use crate::link::{Link, Wire};
 
 /// Most SubDevices on the bus (a six-axis arm needs six; room for I/O terminals).
 pub const MAX_SUBDEVICES: usize = 16;
 /// Most bytes of process data of the group.
 pub const MAX_PDI: usize = 512;
-const MAX_FRAMES: usize = 16;
+/// Frame slots of the PDU loop (ethercrab's storage; a power of two).
+pub const MAX_FRAMES: usize = crate::link::SLOTS;
 const MAX_PDU_DATA: usize = PduStorage::element_size(1100);
 
 /// A frame not answered within this time is lost (never resent: a resent buffer that a
@@ -39,6 +38,12 @@ pub const MAX_LOST_FRAMES: u32 = 10;
 pub const INIT_ATTEMPTS: u32 = 3;
 /// How long the drives have to reach OP.
 pub const OP_TIMEOUT: Duration = Duration::from_secs(5);
+/// The longest one bring-up attempt may take (discovery, the SDOs of every drive, the
+/// distributed clocks' static drift compensation, OP): past it, the attempt fails.
+pub const ATTEMPT_TIMEOUT: Duration = Duration::from_secs(10);
+/// The longest the whole bring-up may take, every attempt included: `zenarm up`,
+/// `zenarm controller` and `zenarm drives` end with the cause within it (docs/ethercat.md).
+pub const BRINGUP_TIMEOUT: Duration = Duration::from_secs(20);
 /// Where in the SYNC0 period the frame should reach the DC reference SubDevice: half way
 /// between two SYNC0 pulses (the SYNC0 shift), as far as can be from the pulse at which the
 /// drives take their targets.
@@ -51,7 +56,8 @@ pub const PHASE_GAIN: f64 = 1.0 / 16.0;
 /// far more than any clock drift (100 ppm is 0.1 µs per cycle).
 pub const MAX_TRIM_FRACTION: f64 = 0.01;
 
-/// Cycles a fault reset or an OP recovery may take inside one acknowledge.
+/// Cycles each phase of a reset may take (the SubDevices back to OP; the drives' fault
+/// bits clear): 200 ms at 1 kHz. The reset runs beside the control cycles, one step a cycle.
 pub const RECOVERY_CYCLES: u32 = 200;
 
 /// The RxPDO written to every drive (0x1600): controlword, mode, target position and
@@ -60,8 +66,8 @@ pub const RX_PDO: [u32; 4] = [0x6040_0010, 0x6060_0008, 0x607A_0020, 0x60FF_0020
 /// The TxPDO written to every drive (0x1A00): statusword, mode display, position and
 /// velocity actual, error code, digital inputs — 17 bytes.
 pub const TX_PDO: [u32; 6] = [0x6041_0010, 0x6061_0008, 0x6064_0020, 0x606C_0020, 0x603F_0010, 0x60FD_0020];
-const OUT_LEN: usize = 11;
-const IN_LEN: usize = 17;
+pub(crate) const OUT_LEN: usize = 11;
+pub(crate) const IN_LEN: usize = 17;
 
 /// The operation mode of the drives.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -73,7 +79,7 @@ pub enum Mode {
 }
 
 impl Mode {
-    fn code(self) -> i8 {
+    pub(crate) fn code(self) -> i8 {
         match self {
             Mode::Csp => 8,
             Mode::Csv => 9,
@@ -95,14 +101,7 @@ pub struct Options {
     /// Encoder increments per motor turn the robot configuration says; a drive reporting
     /// another resolution (0x608F:1) is refused.
     pub increments: u32,
-    /// SCHED_FIFO priority of the link's sender and receiver threads (`None`: normal). Set
-    /// it above the control loop's when that loop is real-time: a spinning real-time loop
-    /// would otherwise keep the threads that carry its frames off the CPU.
-    pub link_priority: Option<i32>,
 }
-
-/// The link threads' priority above a real-time control loop at 80.
-pub const LINK_PRIORITY: i32 = 81;
 
 /// A bus or drive failure, named after the drive (from 1) and its code.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -184,15 +183,20 @@ pub struct CycleStats {
 /// logs or waits for a reader.
 #[derive(Debug, Default)]
 pub struct BusMonitor {
-    cycles: AtomicU64,
-    lost: AtomicU64,
-    longest_loss: AtomicU64,
-    last_round_trip_ns: AtomicU64,
-    max_round_trip_ns: AtomicU64,
-    link: Arc<crate::link::LinkCounters>,
-    subdevices: AtomicU64,
-    sync0_phase_ns: AtomicI64,
-    trim_ns: AtomicI64,
+    pub(crate) cycles: AtomicU64,
+    pub(crate) lost: AtomicU64,
+    pub(crate) longest_loss: AtomicU64,
+    pub(crate) last_round_trip_ns: AtomicU64,
+    pub(crate) max_round_trip_ns: AtomicU64,
+    pub(crate) link: Arc<crate::link::LinkCounters>,
+    pub(crate) subdevices: AtomicU64,
+    pub(crate) sync0_phase_ns: AtomicI64,
+    pub(crate) trim_ns: AtomicI64,
+    /// CPU time the control thread spent in the link's calls (sending, waiting awake,
+    /// receiving; its sleep in `ppoll` not counted).
+    pub(crate) link_cpu_ns: AtomicU64,
+    /// Cycles of the longest single cycle's work on the bus (ns).
+    pub(crate) max_cycle_ns: AtomicU64,
 }
 
 /// What [`BusMonitor::report`] reads.
@@ -217,6 +221,11 @@ pub struct BusReport {
     /// averaged with weight [`PHASE_GAIN`] (over the last ~16 cycles: one late frame is
     /// the machine's scheduling, not the lock).
     pub sync0_phase_us: f64,
+    /// CPU time of the link's calls so far (µs): sending, receiving and waiting awake.
+    pub link_cpu_us: f64,
+    /// The longest time one cycle spent on the bus (µs): its frames, and a naming or reset
+    /// step beside them.
+    pub max_cycle_us: f64,
 }
 
 impl BusMonitor {
@@ -232,6 +241,8 @@ impl BusMonitor {
             round_trip_us: r(&self.last_round_trip_ns) as f64 * 1e-3,
             max_round_trip_us: r(&self.max_round_trip_ns) as f64 * 1e-3,
             sync0_phase_us: self.sync0_phase_ns.load(Ordering::Relaxed) as f64 * 1e-3,
+            link_cpu_us: r(&self.link_cpu_ns) as f64 * 1e-3,
+            max_cycle_us: r(&self.max_cycle_ns) as f64 * 1e-3,
         }
     }
 
@@ -253,80 +264,30 @@ pub fn sync0_lock(offset_ns: u64, period_ns: u64) -> (i64, i64) {
     (e, ((-e as f64 * PHASE_GAIN) as i64).clamp(-max, max))
 }
 
-/// One drive's process data and master-side state.
-#[derive(Debug, Clone, Copy, Default)]
-pub(crate) struct AxisData {
-    /// Power wanted.
-    pub power: bool,
-    /// Motor velocity command (rad/s).
-    pub velocity: f64,
-    /// Fault reset wanted (a rising edge of controlword bit 7 is sent).
-    pub reset: bool,
-    reset_phase: bool,
-    target: f64,
-    tracking: bool,
-    /// Statusword.
-    pub statusword: u16,
-    /// Error code (0x603F).
-    pub error_code: u16,
-    /// Digital inputs (0x60FD).
-    pub digital_inputs: u32,
-    last_raw: Option<i32>,
-    /// Unwrapped position actual value (increments).
-    pub position: i64,
-    /// Inputs received at least once.
-    pub valid: bool,
-}
-
-impl AxisData {
-    /// Operation enabled (statusword xxxx xxxx x01x 0111).
-    pub fn enabled(&self) -> bool {
-        self.statusword & 0x6F == 0x27
-    }
-
-    /// The fault bit.
-    pub fn faulted(&self) -> bool {
-        self.statusword & 0x08 != 0
-    }
-
-    /// The controlword for this cycle, after the CiA 402 device control state machine.
-    fn controlword(&mut self) -> u16 {
-        if self.faulted() {
-            if self.reset {
-                // A rising edge of bit 7: 0x00, then 0x80.
-                self.reset_phase = !self.reset_phase;
-                return if self.reset_phase { 0x0000 } else { 0x0080 };
-            }
-            return 0x0000;
-        }
-        self.reset = false;
-        if !self.power {
-            return 0x0006; // shutdown: power stage off, ready to switch on
-        }
-        match self.statusword & 0x6F {
-            0x21 => 0x0007,        // ready to switch on → switch on
-            0x23 | 0x27 => 0x000F, // switched on → enable operation; keep it
-            _ => 0x0006,           // switch-on disabled (or quick stop) → shutdown first
-        }
-    }
-}
-
-type Group = SubDeviceGroup<MAX_SUBDEVICES, MAX_PDI, DefaultLock, Op, HasDc>;
+pub(crate) type Group = SubDeviceGroup<MAX_SUBDEVICES, MAX_PDI, DefaultLock, Op, HasDc>;
 
 /// The EtherCAT MainDevice with its drives in OP.
 pub struct Master {
-    md: &'static MainDevice<'static>,
-    group: Group,
-    _link: Link,
-    opts: Options,
+    pub(crate) md: &'static MainDevice<'static>,
+    pub(crate) group: Group,
+    pub(crate) link: Link,
+    pub(crate) opts: Options,
     pub(crate) axes: Vec<AxisData>,
-    lost_in_row: u32,
+    /// Each SubDevice's AL state in the last answered cycle frame.
+    pub(crate) states: Vec<SubDeviceState>,
+    /// Their configured station addresses, in bus order.
+    pub(crate) addresses: Vec<u16>,
+    pub(crate) lost_in_row: u32,
     /// The SYNC0 phase error averaged over the last cycles (ns; the lock's gain as weight).
-    phase_avg: f64,
-    /// The latched bus fault, until [`Master::recover`] clears it.
+    pub(crate) phase_avg: f64,
+    /// The latched bus fault, until a reset clears it ([`Master::request_reset`]).
     pub fault: Option<BusFault>,
-    stats: CycleStats,
-    monitor: Arc<BusMonitor>,
+    /// A SubDevice seen outside OP whose AL status code is being read.
+    pub(crate) naming: Option<Naming>,
+    /// Where a reset stands.
+    pub(crate) recovery: Recovery,
+    pub(crate) stats: CycleStats,
+    pub(crate) monitor: Arc<BusMonitor>,
     infos: Vec<SubDeviceInfo>,
 }
 
@@ -334,25 +295,62 @@ fn bus_err(what: &str) -> impl Fn(ethercrab::error::Error) -> EthercatError + '_
     move |e| EthercatError::Bus(format!("{what}: {e}"))
 }
 
+/// A PDU loop of its own for one bring-up attempt (a few KiB, kept for the process's
+/// lifetime: ethercrab's MainDevice borrows it for `'static`), on `wire`.
+fn main_device(
+    wire: Box<dyn Wire>,
+    timeouts: Timeouts,
+    cfg: MainDeviceConfig,
+) -> Result<(Link, &'static MainDevice<'static>), EthercatError> {
+    let storage: &'static PduStorage<MAX_FRAMES, MAX_PDU_DATA> = Box::leak(Box::new(PduStorage::new()));
+    let (tx, rx, pdu_loop) = storage.try_split().map_err(|_| EthercatError::Bus("PDU storage".into()))?;
+    let md: &'static MainDevice<'static> = Box::leak(Box::new(MainDevice::new(pdu_loop, timeouts, cfg)));
+    Ok((Link::new(wire, tx, rx), md))
+}
+
+fn open_socket(interface: &str) -> Result<Box<dyn Wire>, EthercatError> {
+    let s = RawSocket::open(interface).map_err(|e| EthercatError::Interface {
+        interface: interface.into(),
+        reason: if e.kind() == std::io::ErrorKind::PermissionDenied {
+            format!("{e} (raw sockets need root or CAP_NET_RAW)")
+        } else {
+            e.to_string()
+        },
+    })?;
+    Ok(Box::new(s))
+}
+
 impl Master {
-    /// Brings the bus up: discovery, PDO mapping, DC, OP.
+    /// Brings the bus on `opts.interface` up: discovery, PDO mapping, DC, OP — within
+    /// [`BRINGUP_TIMEOUT`], or the cause.
     pub fn open(opts: Options) -> Result<Self, EthercatError> {
+        let interface = opts.interface.clone();
+        Self::open_with(opts, || open_socket(&interface))
+    }
+
+    /// [`Master::open`] on wires that `wire` opens, one per attempt (an emulated line in
+    /// tests).
+    pub fn open_with(
+        opts: Options,
+        mut wire: impl FnMut() -> Result<Box<dyn Wire>, EthercatError>,
+    ) -> Result<Self, EthercatError> {
+        let t0 = Instant::now();
         let mut last = None;
         for _ in 0..INIT_ATTEMPTS {
-            match Self::open_once(&opts) {
+            let left = BRINGUP_TIMEOUT.saturating_sub(t0.elapsed());
+            if left.is_zero() {
+                break;
+            }
+            match Self::open_once(&opts, wire()?, left.min(ATTEMPT_TIMEOUT)) {
                 Ok(m) => return Ok(m),
                 Err(e @ (EthercatError::Interface { .. } | EthercatError::Config(_))) => return Err(e),
                 Err(e) => last = Some(e),
             }
         }
-        Err(last.unwrap_or_else(|| EthercatError::Bus("no attempt".into())))
+        Err(last.unwrap_or_else(|| EthercatError::Bus(format!("no answer within {BRINGUP_TIMEOUT:?}"))))
     }
 
-    fn open_once(opts: &Options) -> Result<Self, EthercatError> {
-        // Each attempt has its own PDU storage for the process's lifetime (a few KiB).
-        let storage: &'static PduStorage<MAX_FRAMES, MAX_PDU_DATA> = Box::leak(Box::new(PduStorage::new()));
-        let (tx, rx, pdu_loop) = storage.try_split().map_err(|_| EthercatError::Bus("PDU storage".into()))?;
-        let link = Link::start(&opts.interface, tx, rx, opts.link_priority)?;
+    fn open_once(opts: &Options, wire: Box<dyn Wire>, budget: Duration) -> Result<Self, EthercatError> {
         let timeouts = Timeouts {
             pdu: PDU_TIMEOUT,
             state_transition: OP_TIMEOUT,
@@ -361,134 +359,38 @@ impl Master {
             ..Timeouts::default()
         };
         let cfg = MainDeviceConfig { dc_static_sync_iterations: 1000, retry_behaviour: RetryBehaviour::None };
-        let md: &'static MainDevice<'static> = Box::leak(Box::new(MainDevice::new(pdu_loop, timeouts, cfg)));
-        let period = Duration::from_nanos(opts.period_ns);
-        async_io::block_on(async {
-            let mut group = md
-                .init_single_group::<MAX_SUBDEVICES, MAX_PDI>(ethercrab::std::ethercat_now)
-                .await
-                .map_err(bus_err("discovery"))?;
-            if group.len() != opts.axes {
-                return Err(EthercatError::Config(format!(
-                    "found {} SubDevices on {}, the robot has {} axes",
-                    group.len(),
-                    opts.interface,
-                    opts.axes
-                )));
-            }
-            let mut infos = Vec::new();
-            for (k, mut sd) in group.iter_mut(md).enumerate() {
-                let drive = k + 1;
-                let id = sd.identity();
-                infos.push(SubDeviceInfo {
-                    address: sd.configured_address(),
-                    name: sd.name().to_string(),
-                    identity: (id.vendor_id, id.product_id, id.revision, id.serial),
-                    state: "PRE-OP".into(),
-                });
-                let device_type: u32 = sd.sdo_read(0x1000, 0).await.map_err(bus_err("device type (0x1000)"))?;
-                if device_type & 0xFFFF != 402 {
-                    return Err(EthercatError::Config(format!(
-                        "drive {drive} ({}) is not a CiA 402 drive (device type {device_type:#010x})",
-                        sd.name()
-                    )));
-                }
-                if let Ok(modes) = sd.sdo_read::<u32>(0x6502, 0).await {
-                    let bit = 1u32 << (opts.mode.code() - 1);
-                    if modes & bit == 0 {
-                        return Err(EthercatError::Config(format!(
-                            "drive {drive} does not support {:?} (supported drive modes {modes:#010x})",
-                            opts.mode
-                        )));
-                    }
-                }
-                if let Ok(inc) = sd.sdo_read::<u32>(0x608F, 1).await {
-                    if inc != opts.increments {
-                        return Err(EthercatError::Config(format!(
-                            "drive {drive}: encoder {inc} increments per turn, the robot configuration says {}",
-                            opts.increments
-                        )));
-                    }
-                }
-                let w = |what: &'static str| bus_err(what);
-                sd.sdo_write(0x1C12, 0, 0u8).await.map_err(w("RxPDO assignment (0x1C12)"))?;
-                sd.sdo_write(0x1C13, 0, 0u8).await.map_err(w("TxPDO assignment (0x1C13)"))?;
-                sd.sdo_write_array(0x1600, RX_PDO).await.map_err(w("RxPDO mapping (0x1600)"))?;
-                sd.sdo_write_array(0x1A00, TX_PDO).await.map_err(w("TxPDO mapping (0x1A00)"))?;
-                sd.sdo_write_array(0x1C12, [0x1600u16]).await.map_err(w("RxPDO assignment (0x1C12)"))?;
-                sd.sdo_write_array(0x1C13, [0x1A00u16]).await.map_err(w("TxPDO assignment (0x1C13)"))?;
-                sd.sdo_write(0x6060, 0, opts.mode.code() as u8).await.map_err(w("mode of operation (0x6060)"))?;
-                // Synchronised to SYNC0 at the control period where the drive has the objects.
-                for index in [0x1C32u16, 0x1C33] {
-                    let _ = sd.sdo_write(index, 1, 2u16).await;
-                    let _ = sd.sdo_write(index, 2, opts.period_ns as u32).await;
-                }
-                sd.set_dc_sync(DcSync::Sync0);
-            }
-            let group = group.into_pre_op_pdi(md).await.map_err(bus_err("PRE-OP with process data"))?;
-            for (k, sd) in group.iter(md).enumerate() {
-                let io = sd.io_raw();
-                if io.outputs().len() != OUT_LEN || io.inputs().len() != IN_LEN {
-                    return Err(EthercatError::Config(format!(
-                        "drive {}: process data {} out / {} in bytes, the mapping asks {OUT_LEN} / {IN_LEN}",
-                        k + 1,
-                        io.outputs().len(),
-                        io.inputs().len()
-                    )));
-                }
-            }
-            let group = group
-                .configure_dc_sync(
-                    md,
-                    DcConfiguration {
-                        start_delay: Duration::from_millis(50),
-                        sync0_period: period,
-                        sync0_shift: Duration::from_nanos((opts.period_ns as f64 * SYNC0_SHIFT_FRACTION) as u64),
-                    },
-                )
-                .await
-                .map_err(bus_err("distributed clocks"))?;
-            let group = group.into_safe_op(md).await.map_err(bus_err("SAFE-OP"))?;
-            let group = group.request_into_op(md).await.map_err(bus_err("OP"))?;
-            let t0 = Instant::now();
-            loop {
-                // Valid outputs (power off) every cycle until all are in OP.
-                for sd in group.iter(md) {
-                    let mut o = sd.outputs_raw_mut();
-                    o[..2].copy_from_slice(&0x0006u16.to_le_bytes());
-                    o[2] = opts.mode.code() as u8;
-                }
-                if let Ok(r) = group.tx_rx_dc(md).await {
-                    if r.all_op() {
-                        break;
-                    }
-                }
-                if t0.elapsed() > OP_TIMEOUT {
-                    return Err(EthercatError::Bus(format!("the drives did not reach OP within {OP_TIMEOUT:?}")));
-                }
-                async_io::Timer::after(period).await;
-            }
-            for i in &mut infos {
-                i.state = "OP".into();
-            }
-            let monitor = Arc::new(BusMonitor {
-                link: link.counters.clone(),
-                subdevices: AtomicU64::new(infos.len() as u64),
-                ..BusMonitor::default()
-            });
-            Ok(Self {
-                md,
-                group,
-                monitor,
-                _link: link,
-                opts: opts.clone(),
-                axes: vec![AxisData::default(); opts.axes],
-                lost_in_row: 0,
-                phase_avg: 0.0,
-                fault: None,
-                stats: CycleStats::default(),
-                infos,
-            })
+        let (mut link, md) = main_device(wire, timeouts, cfg)?;
+        let deadline = Instant::now() + budget;
+        let up = link
+            .run(bring_up(md, opts), deadline)
+            .ok_or_else(|| EthercatError::Bus(format!("bring-up did not finish within {budget:?}")))?;
+        let (group, mut infos) = up?;
+        for i in &mut infos {
+            i.state = "OP".into();
+        }
+        let monitor = Arc::new(BusMonitor {
+            link: link.counters.clone(),
+            subdevices: AtomicU64::new(infos.len() as u64),
+            ..BusMonitor::default()
+        });
+        let n = group.len();
+        let addresses = group.iter(md).map(|sd| sd.configured_address()).collect();
+        Ok(Self {
+            md,
+            group,
+            monitor,
+            link,
+            opts: opts.clone(),
+            axes: vec![AxisData::default(); opts.axes],
+            states: vec![SubDeviceState::Op; n],
+            addresses,
+            lost_in_row: 0,
+            phase_avg: 0.0,
+            fault: None,
+            naming: None,
+            recovery: Recovery::Idle,
+            stats: CycleStats::default(),
+            infos,
         })
     }
 
@@ -504,173 +406,12 @@ impl Master {
 
     /// Frames the link dropped (late replies, foreign frames).
     pub fn frames_dropped(&self) -> u64 {
-        self._link.counters.dropped.load(Ordering::Relaxed)
+        self.link.counters.dropped.load(Ordering::Relaxed)
     }
 
     /// The bus's counters, for a reader on another thread (read without a lock).
     pub fn monitor(&self) -> Arc<BusMonitor> {
         self.monitor.clone()
-    }
-
-    /// One process-data cycle of `dt` seconds: outputs from the axes' commands, the frame,
-    /// inputs into the axes; a failure latches a [`BusFault`].
-    pub fn cycle(&mut self, dt: f64) {
-        let k = f64::from(self.opts.increments) / TAU;
-        let mode = self.opts.mode;
-        for (a, sd) in self.axes.iter_mut().zip(self.group.iter(self.md)) {
-            let cw = a.controlword();
-            // CSP target: integrates the velocity while enabled, follows the actual otherwise.
-            if a.enabled() && a.power && a.tracking {
-                a.target += a.velocity * dt * k;
-            } else {
-                a.target = a.position as f64;
-                a.tracking = a.enabled() && a.power;
-            }
-            let mut o = sd.outputs_raw_mut();
-            o[0..2].copy_from_slice(&cw.to_le_bytes());
-            o[2] = mode.code() as u8;
-            o[3..7].copy_from_slice(&(a.target.round() as i64 as i32).to_le_bytes());
-            let v = if a.enabled() && a.power { (a.velocity * k).round() as i32 } else { 0 };
-            o[7..11].copy_from_slice(&v.to_le_bytes());
-        }
-        let t = Instant::now();
-        // The cycle waits for its frame at most CYCLE_WAIT of the period: a lost frame
-        // costs the control loop that, not a PDU timeout of several periods (which held the
-        // robot's set-points still for 5 ms: 0.13 mm on the thesis circle).
-        let wait = Duration::from_nanos((self.opts.period_ns as f64 * CYCLE_WAIT) as u64).min(PDU_TIMEOUT);
-        let r =
-            async_io::block_on(futures_lite::future::or(async { Some(self.group.tx_rx_dc(self.md).await) }, async {
-                async_io::Timer::after(wait).await;
-                None
-            }));
-        let r = r.unwrap_or(Err(ethercrab::error::Error::Timeout(ethercrab::error::TimeoutError::Pdu)));
-        let rt = t.elapsed().as_secs_f64() * 1e6;
-        self.stats.cycles += 1;
-        self.stats.last_round_trip_us = rt;
-        if self.stats.round_trips_us.len() >= 4096 {
-            self.stats.round_trips_us.drain(..2048);
-        }
-        self.stats.round_trips_us.push(rt);
-        let m = &self.monitor;
-        m.cycles.store(self.stats.cycles, Ordering::Relaxed);
-        match r {
-            Ok(resp) => {
-                self.lost_in_row = 0;
-                let ns = (rt * 1e3) as u64;
-                let offset = u64::try_from(resp.extra.cycle_start_offset.as_nanos()).unwrap_or(0);
-                let (phase, trim) = sync0_lock(offset, self.opts.period_ns);
-                self.phase_avg += (phase as f64 - self.phase_avg) * PHASE_GAIN;
-                m.sync0_phase_ns.store(self.phase_avg as i64, Ordering::Relaxed);
-                m.trim_ns.store(trim, Ordering::Relaxed);
-                m.last_round_trip_ns.store(ns, Ordering::Relaxed);
-                m.max_round_trip_ns.fetch_max(ns, Ordering::Relaxed);
-                let want = 3 * self.axes.len() as u16;
-                let all_op = resp.subdevice_states.len() == self.axes.len()
-                    && resp.subdevice_states.iter().all(|s| *s == SubDeviceState::Op);
-                if (resp.working_counter != want || !all_op) && self.fault.is_none() {
-                    self.fault = Some(self.diagnose(resp.working_counter, want));
-                }
-                for (a, sd) in self.axes.iter_mut().zip(self.group.iter(self.md)) {
-                    let io = sd.io_raw();
-                    let i = io.inputs();
-                    if i.len() < IN_LEN {
-                        continue;
-                    }
-                    let raw = i32::from_le_bytes([i[3], i[4], i[5], i[6]]);
-                    a.statusword = u16::from_le_bytes([i[0], i[1]]);
-                    a.error_code = u16::from_le_bytes([i[11], i[12]]);
-                    a.digital_inputs = u32::from_le_bytes([i[13], i[14], i[15], i[16]]);
-                    a.position = match a.last_raw {
-                        Some(p) => a.position + i64::from(raw.wrapping_sub(p)),
-                        None => i64::from(raw),
-                    };
-                    a.last_raw = Some(raw);
-                    a.valid = true;
-                }
-            }
-            Err(_) => {
-                self.stats.lost += 1;
-                self.lost_in_row += 1;
-                m.lost.store(self.stats.lost, Ordering::Relaxed);
-                m.longest_loss.fetch_max(u64::from(self.lost_in_row), Ordering::Relaxed);
-                if self.lost_in_row >= MAX_LOST_FRAMES && self.fault.is_none() {
-                    self.fault = Some(BusFault::FramesLost { count: self.lost_in_row });
-                }
-            }
-        }
-    }
-
-    /// Names the SubDevice behind a working-counter mismatch or a state other than OP (a
-    /// status read lost on the way is asked again: a lost frame must not name a drive).
-    fn diagnose(&self, got: u16, want: u16) -> BusFault {
-        for (k, sd) in self.group.iter(self.md).enumerate() {
-            match status_of(&sd) {
-                Ok((SubDeviceState::Op, _)) => {}
-                Ok((_, code)) => return BusFault::LeftOp { drive: k + 1, code: u16::from(code) },
-                Err(ethercrab::error::Error::SubDevice(code)) => {
-                    return BusFault::LeftOp { drive: k + 1, code: u16::from(code) };
-                }
-                Err(_) => return BusFault::Missing { drive: k + 1 },
-            }
-        }
-        BusFault::WorkingCounter { got, want }
-    }
-
-    /// Brings every SubDevice back to OP (error acknowledged) and clears the bus fault;
-    /// `Err` names what still fails. Runs cycles (power off) while it waits.
-    pub fn recover(&mut self) -> Result<(), BusFault> {
-        if self.fault.is_none() {
-            return Ok(());
-        }
-        for a in &mut self.axes {
-            a.power = false;
-        }
-        for (k, sd) in self.group.iter(self.md).enumerate() {
-            match status_of(&sd) {
-                Ok((SubDeviceState::Op, _)) => {}
-                Ok(_) | Err(ethercrab::error::Error::SubDevice(_)) => {
-                    // Acknowledge the error and ask for OP again (AL control: OP | ack).
-                    let _ = async_io::block_on(sd.register_write(RegisterAddress::AlControl, 0x18u8));
-                }
-                Err(_) => return Err(BusFault::Missing { drive: k + 1 }),
-            }
-        }
-        self.fault = None;
-        self.lost_in_row = 0;
-        let dt = self.opts.period_ns as f64 * 1e-9;
-        for _ in 0..RECOVERY_CYCLES {
-            self.cycle(dt);
-            if self.fault.is_some() {
-                // Not yet in OP: keep asking while the SubDevices come up.
-                self.fault = None;
-                std::thread::sleep(Duration::from_nanos(self.opts.period_ns));
-                continue;
-            }
-            return Ok(());
-        }
-        let f = self.diagnose(0, 3 * self.axes.len() as u16);
-        self.fault = Some(f);
-        Err(f)
-    }
-
-    /// Sends fault resets to the faulted drives for up to [`RECOVERY_CYCLES`] cycles;
-    /// `true` when none is faulted any more.
-    pub fn reset_drives(&mut self) -> bool {
-        let dt = self.opts.period_ns as f64 * 1e-9;
-        for _ in 0..RECOVERY_CYCLES {
-            if !self.axes.iter().any(AxisData::faulted) {
-                return true;
-            }
-            for a in &mut self.axes {
-                a.reset = a.faulted();
-            }
-            self.cycle(dt);
-            if self.fault.is_some() {
-                return false;
-            }
-            std::thread::sleep(Duration::from_nanos(self.opts.period_ns / 2));
-        }
-        !self.axes.iter().any(AxisData::faulted)
     }
 
     /// The period the bus runs at (ns).
@@ -679,35 +420,138 @@ impl Master {
     }
 }
 
-/// Status reads of one SubDevice before it is taken as gone from the bus: one lost frame
-/// (on a loaded machine, one in a hundred) must not name the wrong drive missing.
-pub const STATUS_ATTEMPTS: u32 = 3;
-
-/// A SubDevice's AL state and status code, asked up to [`STATUS_ATTEMPTS`] times while the
-/// read itself fails (an AL error of the SubDevice is an answer, not a failure).
-fn status_of<S>(
-    sd: &ethercrab::SubDeviceRef<'_, S>,
-) -> Result<(SubDeviceState, ethercrab::AlStatusCode), ethercrab::error::Error> {
-    let mut last = Err(ethercrab::error::Error::Internal);
-    for _ in 0..STATUS_ATTEMPTS {
-        last = async_io::block_on(sd.status());
-        if matches!(last, Ok(_) | Err(ethercrab::error::Error::SubDevice(_))) {
-            break;
+/// Discovery to OP on `md`: the group and what was found.
+async fn bring_up(
+    md: &'static MainDevice<'static>,
+    opts: &Options,
+) -> Result<(Group, Vec<SubDeviceInfo>), EthercatError> {
+    let period = Duration::from_nanos(opts.period_ns);
+    let mut group = md
+        .init_single_group::<MAX_SUBDEVICES, MAX_PDI>(ethercrab::std::ethercat_now)
+        .await
+        .map_err(bus_err("discovery"))?;
+    if group.len() != opts.axes {
+        return Err(EthercatError::Config(format!(
+            "found {} SubDevices on {}, the robot has {} axes",
+            group.len(),
+            opts.interface,
+            opts.axes
+        )));
+    }
+    let mut infos = Vec::new();
+    for (k, mut sd) in group.iter_mut(md).enumerate() {
+        let drive = k + 1;
+        let id = sd.identity();
+        infos.push(SubDeviceInfo {
+            address: sd.configured_address(),
+            name: sd.name().to_string(),
+            identity: (id.vendor_id, id.product_id, id.revision, id.serial),
+            state: "PRE-OP".into(),
+        });
+        let device_type: u32 = sd.sdo_read(0x1000, 0).await.map_err(bus_err("device type (0x1000)"))?;
+        if device_type & 0xFFFF != 402 {
+            return Err(EthercatError::Config(format!(
+                "drive {drive} ({}) is not a CiA 402 drive (device type {device_type:#010x})",
+                sd.name()
+            )));
+        }
+        if let Ok(modes) = sd.sdo_read::<u32>(0x6502, 0).await {
+            let bit = 1u32 << (opts.mode.code() - 1);
+            if modes & bit == 0 {
+                return Err(EthercatError::Config(format!(
+                    "drive {drive} does not support {:?} (supported drive modes {modes:#010x})",
+                    opts.mode
+                )));
+            }
+        }
+        if let Ok(inc) = sd.sdo_read::<u32>(0x608F, 1).await {
+            if inc != opts.increments {
+                return Err(EthercatError::Config(format!(
+                    "drive {drive}: encoder {inc} increments per turn, the robot configuration says {}",
+                    opts.increments
+                )));
+            }
+        }
+        let w = |what: &'static str| bus_err(what);
+        sd.sdo_write(0x1C12, 0, 0u8).await.map_err(w("RxPDO assignment (0x1C12)"))?;
+        sd.sdo_write(0x1C13, 0, 0u8).await.map_err(w("TxPDO assignment (0x1C13)"))?;
+        sd.sdo_write_array(0x1600, RX_PDO).await.map_err(w("RxPDO mapping (0x1600)"))?;
+        sd.sdo_write_array(0x1A00, TX_PDO).await.map_err(w("TxPDO mapping (0x1A00)"))?;
+        sd.sdo_write_array(0x1C12, [0x1600u16]).await.map_err(w("RxPDO assignment (0x1C12)"))?;
+        sd.sdo_write_array(0x1C13, [0x1A00u16]).await.map_err(w("TxPDO assignment (0x1C13)"))?;
+        sd.sdo_write(0x6060, 0, opts.mode.code() as u8).await.map_err(w("mode of operation (0x6060)"))?;
+        // Synchronised to SYNC0 at the control period where the drive has the objects.
+        for index in [0x1C32u16, 0x1C33] {
+            let _ = sd.sdo_write(index, 1, 2u16).await;
+            let _ = sd.sdo_write(index, 2, opts.period_ns as u32).await;
+        }
+        sd.set_dc_sync(DcSync::Sync0);
+    }
+    let group = group.into_pre_op_pdi(md).await.map_err(bus_err("PRE-OP with process data"))?;
+    for (k, sd) in group.iter(md).enumerate() {
+        let io = sd.io_raw();
+        if io.outputs().len() != OUT_LEN || io.inputs().len() != IN_LEN {
+            return Err(EthercatError::Config(format!(
+                "drive {}: process data {} out / {} in bytes, the mapping asks {OUT_LEN} / {IN_LEN}",
+                k + 1,
+                io.outputs().len(),
+                io.inputs().len()
+            )));
         }
     }
-    last
+    let group = group
+        .configure_dc_sync(
+            md,
+            DcConfiguration {
+                start_delay: Duration::from_millis(50),
+                sync0_period: period,
+                sync0_shift: Duration::from_nanos((opts.period_ns as f64 * SYNC0_SHIFT_FRACTION) as u64),
+            },
+        )
+        .await
+        .map_err(bus_err("distributed clocks"))?;
+    let group = group.into_safe_op(md).await.map_err(bus_err("SAFE-OP"))?;
+    let group = group.request_into_op(md).await.map_err(bus_err("OP"))?;
+    let t0 = Instant::now();
+    loop {
+        // Valid outputs (power off) every cycle until all are in OP.
+        for sd in group.iter(md) {
+            let mut o = sd.outputs_raw_mut();
+            o[..2].copy_from_slice(&0x0006u16.to_le_bytes());
+            o[2] = opts.mode.code() as u8;
+        }
+        if let Ok(r) = group.tx_rx_dc(md).await {
+            if r.all_op() {
+                break;
+            }
+        }
+        if t0.elapsed() > OP_TIMEOUT {
+            let states: Vec<String> = match group.tx_rx_dc(md).await {
+                Ok(r) => r.subdevice_states.iter().map(|s| format!("{s}")).collect(),
+                Err(e) => vec![format!("unknown ({e})")],
+            };
+            return Err(EthercatError::Bus(format!(
+                "the drives did not reach OP within {OP_TIMEOUT:?} (states: {})",
+                states.join(", ")
+            )));
+        }
+        async_io::Timer::after(period).await;
+    }
+    Ok((group, infos))
 }
 
 /// Discovers the SubDevices on `interface` without configuring them for a robot
-/// (`zenarm drives scan`): name, identity, state.
+/// (`zenarm drives`): name, identity, state — within [`BRINGUP_TIMEOUT`], or the cause.
 pub fn scan(interface: &str) -> Result<Vec<SubDeviceInfo>, EthercatError> {
-    let storage: &'static PduStorage<MAX_FRAMES, MAX_PDU_DATA> = Box::leak(Box::new(PduStorage::new()));
-    let (tx, rx, pdu_loop) = storage.try_split().map_err(|_| EthercatError::Bus("PDU storage".into()))?;
-    let _link = Link::start(interface, tx, rx, None)?;
+    scan_on(open_socket(interface)?)
+}
+
+/// [`scan`] on a wire of the caller's.
+pub fn scan_on(wire: Box<dyn Wire>) -> Result<Vec<SubDeviceInfo>, EthercatError> {
     let timeouts = Timeouts { pdu: Duration::from_millis(20), ..Timeouts::default() };
     let cfg = MainDeviceConfig { dc_static_sync_iterations: 100, retry_behaviour: RetryBehaviour::Count(3) };
-    let md: &'static MainDevice<'static> = Box::leak(Box::new(MainDevice::new(pdu_loop, timeouts, cfg)));
-    async_io::block_on(async {
+    let (mut link, md) = main_device(wire, timeouts, cfg)?;
+    let found = async {
         let group = md
             .init_single_group::<MAX_SUBDEVICES, MAX_PDI>(ethercrab::std::ethercat_now)
             .await
@@ -727,60 +571,15 @@ pub fn scan(interface: &str) -> Result<Vec<SubDeviceInfo>, EthercatError> {
             });
         }
         Ok(v)
-    })
+    };
+    link.run(found, Instant::now() + BRINGUP_TIMEOUT)
+        .unwrap_or_else(|| Err(EthercatError::Bus(format!("discovery did not finish within {BRINGUP_TIMEOUT:?}"))))
 }
 
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
-    use zenarm_controller::config::DriveConfig;
-    use zenarm_ecat_emu::cia402::{Cia402, State};
-
-    /// The MainDevice's side of the state machine against the emulated drive's: one cycle
-    /// of controlword out, statusword back.
-    fn cycle(a: &mut AxisData, d: &mut Cia402) {
-        d.controlword = a.controlword();
-        d.step(1e-3, true);
-        a.statusword = d.statusword();
-    }
-
-    #[test]
-    fn the_controlword_sequence_enables_disables_and_resets_a_cia402_drive() {
-        let mut d = Cia402::new(&DriveConfig::default(), 0.0, 0);
-        let mut a = AxisData::default();
-        d.step(1e-3, true);
-        a.statusword = d.statusword();
-        a.power = true;
-        for _ in 0..200 {
-            cycle(&mut a, &mut d);
-        }
-        assert_eq!(d.state(), State::OperationEnabled);
-        assert!(a.enabled(), "statusword {:#06x}", a.statusword);
-        a.power = false;
-        cycle(&mut a, &mut d);
-        assert_eq!(d.state(), State::ReadyToSwitchOn, "power off: shutdown, not a fault");
-        assert!(!a.enabled());
-        // A fault holds; the reset edge clears it once the cause is gone, then power again.
-        d.inject = Some(0x2310);
-        a.power = true;
-        cycle(&mut a, &mut d);
-        assert!(a.faulted());
-        d.inject = None;
-        for _ in 0..3 {
-            cycle(&mut a, &mut d);
-        }
-        assert!(a.faulted(), "no reset asked: the fault stays");
-        a.reset = true;
-        for _ in 0..4 {
-            cycle(&mut a, &mut d);
-        }
-        assert!(!a.faulted(), "statusword {:#06x}", a.statusword);
-        for _ in 0..200 {
-            cycle(&mut a, &mut d);
-        }
-        assert!(a.enabled());
-    }
 
     #[test]
     fn the_sync0_lock_wraps_its_error_and_corrects_a_share_of_it() {

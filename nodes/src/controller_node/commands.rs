@@ -43,6 +43,10 @@ pub const POSE_QUEUE: usize = 256;
 
 /// How long the node waits for the control thread's answer to a command.
 pub const CONTROL_ANSWER: Duration = Duration::from_secs(1);
+/// How long it waits for a reset's: the drives may take up to the core's
+/// `RESET_TIMEOUT_NS` to clear (fieldbus cycles), then the core refuses it.
+pub const RESET_ANSWER: Duration =
+    Duration::from_nanos(zenarm_controller::controller::RESET_TIMEOUT_NS + 1_000_000_000);
 
 /// What [`Node::new`] is made of.
 pub(crate) struct Parts {
@@ -52,7 +56,7 @@ pub(crate) struct Parts {
     pub robot: String,
     pub cfg: ControllerConfig,
     pub shared: Arc<Shared>,
-    pub control: mpsc::Sender<Request>,
+    pub control: mpsc::SyncSender<Request>,
     pub pipe: mpsc::SyncSender<Pipe>,
     pub stream: mpsc::SyncSender<(u64, [f64; 6])>,
     pub lookahead: usize,
@@ -67,7 +71,9 @@ pub(crate) struct Node {
     pub robot: String,
     pub cfg: ControllerConfig,
     pub shared: Arc<Shared>,
-    control: Mutex<mpsc::Sender<Request>>,
+    /// The control thread's command queue and the sequence number of the last command put
+    /// in it (one lock: a stop's place in the order is known exactly).
+    control: Mutex<(mpsc::SyncSender<Request>, u64)>,
     pub pipe: mpsc::SyncSender<Pipe>,
     stream: mpsc::SyncSender<(u64, [f64; 6])>,
     pub lookahead: usize,
@@ -213,7 +219,7 @@ impl Node {
             robot: p.robot,
             cfg: p.cfg,
             shared: p.shared,
-            control: Mutex::new(p.control),
+            control: Mutex::new((p.control, 0)),
             pipe: p.pipe,
             stream: p.stream,
             lookahead: p.lookahead,
@@ -280,24 +286,36 @@ impl Node {
     }
 
     /// Sends a command to the control thread (in order); its answer arrives on the receiver.
-    pub fn send(&self, cmd: Cmd) -> tokio::sync::oneshot::Receiver<Result<(), String>> {
+    /// `None` when the control thread's queue is full ([`super::control_loop::CONTROL_QUEUE`]):
+    /// the command is not sent (answer `busy`).
+    pub fn send(&self, cmd: Cmd) -> Option<tokio::sync::oneshot::Receiver<Result<(), String>>> {
         let (tx, rx) = tokio::sync::oneshot::channel();
-        if let Ok(c) = self.control.lock() {
-            let _ = c.send(Request { cmd, reply: tx });
-        }
-        rx
+        let mut c = self.control.lock().ok()?;
+        let seq = c.1 + 1;
+        c.0.try_send(Request { cmd, seq, reply: tx }).ok()?;
+        c.1 = seq;
+        Some(rx)
     }
 
-    /// Sends a command nobody waits for.
+    /// Sends a command nobody waits for (dropped when the queue is full).
     pub fn fire(&self, cmd: Cmd) {
+        let _ = self.send(cmd);
+    }
+
+    /// A stop: the control thread takes it in its next cycle after the commands sent before
+    /// it — a flag, not a queue entry, so that anyone's flood of stops grows nothing.
+    pub fn request_stop(&self) {
         if let Ok(c) = self.control.lock() {
-            let _ = c.send(Request::fire(cmd));
+            self.shared.request_stop(c.1);
         }
     }
 
-    /// Waits for the control thread's answer.
-    pub async fn answer_of(rx: tokio::sync::oneshot::Receiver<Result<(), String>>) -> Result<(), String> {
-        match tokio::time::timeout(CONTROL_ANSWER, rx).await {
+    /// Waits for the control thread's answer at most `wait`.
+    pub async fn answer_within(
+        rx: tokio::sync::oneshot::Receiver<Result<(), String>>,
+        wait: Duration,
+    ) -> Result<(), String> {
+        match tokio::time::timeout(wait, rx).await {
             Ok(Ok(r)) => r,
             Ok(Err(_)) => Err("the control thread has stopped".to_string()),
             Err(_) => Err("the control thread did not answer".to_string()),
@@ -439,12 +457,32 @@ impl Node {
             Routed::Refused(r) => return self.answer(&verb, &q, &r).await,
             Routed::Core(cmd) => cmd,
         };
+        if cmd == Cmd::Stop {
+            // Anyone's stop: a flag the control thread reads every cycle (nothing queued).
+            let g = self.shared.snapshot().map(|s| s.group);
+            let r = match g {
+                Some(g @ (GroupState::Disabled | GroupState::ErrorStop)) => CommandReply::err(
+                    ReplyCode::Refused,
+                    format!("`stop` is not allowed while the robot is {g:?}: nothing is moving"),
+                ),
+                _ => {
+                    self.request_stop();
+                    CommandReply::ok()
+                }
+            };
+            return self.answer(&verb, &q, &r).await;
+        }
         let abort = cmd == Cmd::Abort;
+        let wait = if cmd == Cmd::Reset { RESET_ANSWER } else { CONTROL_ANSWER };
         // Sent now, in order; answered when the control thread has taken it.
-        let rx = self.send(cmd);
+        let Some(rx) = self.send(cmd) else {
+            self.counters.busy.fetch_add(1, Ordering::Relaxed);
+            let r = CommandReply::err(ReplyCode::Busy, "the control thread has too many commands queued: ask again");
+            return self.answer(&verb, &q, &r).await;
+        };
         let node = self.clone();
         tokio::spawn(async move {
-            let r = match Node::answer_of(rx).await {
+            let r = match Node::answer_within(rx, wait).await {
                 Ok(()) => {
                     if abort {
                         program::note_abort(&node);

@@ -9,7 +9,7 @@ use std::sync::atomic::Ordering;
 use std::sync::mpsc;
 
 use tokio::sync::oneshot;
-use zenarm_controller::controller::{Controller, STOP_LOG_LEN};
+use zenarm_controller::controller::{Controller, ResetOutcome, STOP_LOG_LEN};
 use zenarm_controller::drive::Drive;
 use zenarm_controller::feed::{FeedHold, FeedStep};
 use zenarm_controller::group::GroupState;
@@ -31,27 +31,21 @@ pub(crate) enum Cmd {
     /// The client's pose or set-point stream is over and holds its last point: back to
     /// standby on it, without a stop (a jog released).
     EndStream,
-    /// A controlled stop with this cause (lease lapsed, remote IK failed).
-    External(StopCause),
     /// Feed hold of the running path: pause (`0`) or resume (`1`).
     Feed(f64),
     /// Decelerate along the path, then end the motion (a controlled stop on the path).
     Abort,
 }
 
-/// A command and where its answer goes.
+/// A command, its place in the order the node sent them, and where its answer goes.
 pub(crate) struct Request {
     pub cmd: Cmd,
+    pub seq: u64,
     pub reply: oneshot::Sender<Result<(), String>>,
 }
 
-impl Request {
-    /// A command nobody waits for.
-    pub fn fire(cmd: Cmd) -> Self {
-        let (reply, _) = oneshot::channel();
-        Self { cmd, reply }
-    }
-}
+/// Commands queued for the control thread, at most: a full queue answers `busy` at once.
+pub const CONTROL_QUEUE: usize = 64;
 
 /// Messages of the remote-IK pipeline to the control thread.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -91,6 +85,13 @@ pub(crate) struct ControlLoop<D: Drive> {
     /// Snapshots are handed out every this many cycles (every ~10 ms).
     publish_every: u64,
     inputs_seen: u64,
+    /// The answer of a reset that waits for its drives (fieldbus cycles), sent when the
+    /// core has its outcome.
+    pending_reset: Option<oneshot::Sender<Result<(), String>>>,
+    /// The sequence number of the last command taken.
+    taken_seq: u64,
+    /// `stop` requests taken so far (`Shared::stops`).
+    stops_seen: u64,
 }
 
 impl<D: Drive> ControlLoop<D> {
@@ -120,6 +121,9 @@ impl<D: Drive> ControlLoop<D> {
             cycles: 0,
             publish_every: (10_000_000 / period).max(1),
             inputs_seen: 0,
+            pending_reset: None,
+            taken_seq: 0,
+            stops_seen: 0,
         }
     }
 
@@ -156,6 +160,15 @@ impl<D: Drive> ControlLoop<D> {
             self.c.external_stop(StopCause::LeaseExpired, t);
         }
         self.commands(t);
+        // Stops: anyone's, once the commands sent before them are taken; and the node's own.
+        let stops = self.shared.stops.load(Ordering::Acquire);
+        if stops != self.stops_seen && self.taken_seq >= self.shared.stop_after.load(Ordering::Acquire) {
+            self.stops_seen = stops;
+            let _ = self.c.stop(t);
+        }
+        if let Some(cause) = self.shared.external.try_lock().ok().and_then(|mut g| g.take()) {
+            self.c.external_stop(cause, t);
+        }
         self.note_halt();
         if matches!(self.c.group_state(), GroupState::Stopping | GroupState::ErrorStop | GroupState::Disabled) {
             if let Some(id) = self.active.take() {
@@ -175,6 +188,11 @@ impl<D: Drive> ControlLoop<D> {
         }
         self.pipeline(t);
         self.c.step(t);
+        if let Some(res) = self.c.take_reset_result() {
+            if let Some(reply) = self.pending_reset.take() {
+                let _ = reply.send(res.map_err(|e| e.to_string()));
+            }
+        }
         self.note_halt();
         self.cycles += 1;
         if self.cycles % self.publish_every == 0 {
@@ -185,19 +203,24 @@ impl<D: Drive> ControlLoop<D> {
     fn commands(&mut self, t: u64) {
         for _ in 0..COMMANDS_PER_CYCLE {
             let Ok(r) = self.commands.try_recv() else { break };
+            self.taken_seq = r.seq;
             let c = &mut self.c;
             let res = match r.cmd {
                 Cmd::Power(on) => c.power(on, t).map_err(|e| e.to_string()),
                 Cmd::Home => c.home(t).map_err(|e| e.to_string()),
-                Cmd::Reset => c.reset(t).map_err(|e| e.to_string()),
+                Cmd::Reset => match c.reset(t) {
+                    Ok(ResetOutcome::Done) => Ok(()),
+                    Ok(ResetOutcome::Pending) => {
+                        // Answered when the drives have cleared (or refused), a few cycles on.
+                        self.pending_reset = Some(r.reply);
+                        continue;
+                    }
+                    Err(e) => Err(e.to_string()),
+                },
                 Cmd::Mode(m) => c.set_mode(m, t).map_err(|e| e.to_string()),
                 Cmd::MoveJoint(q, f) => c.move_joints(&q, f, t).map_err(|e| e.to_string()),
                 Cmd::Stop => c.stop(t).map_err(|e| e.to_string()),
                 Cmd::EndStream => c.finish_stream(SetpointSource::Client).map_err(|e| e.to_string()),
-                Cmd::External(cause) => {
-                    c.external_stop(cause, t);
-                    Ok(())
-                }
                 Cmd::Feed(rate) if self.active.is_some() => {
                     self.feed.set_target(rate);
                     Ok(())
@@ -379,7 +402,7 @@ mod tests {
 
         fn send_io(&mut self, cmd: Cmd, io: bool) -> Result<(), String> {
             let (reply, mut rx) = oneshot::channel();
-            self.cmd.send(Request { cmd, reply }).unwrap();
+            self.cmd.send(Request { cmd, seq: 0, reply }).unwrap();
             self.tick(io);
             rx.try_recv().unwrap()
         }

@@ -93,6 +93,9 @@ pub struct Options {
     pub start: [f64; 6],
     /// The drives: simulated (default) or EtherCAT CiA 402 drives on an interface.
     pub drives: zenarm_ethercat::DriveSpec,
+    /// Told once the drives are up and the node serves (a failed start ends [`run_with`]
+    /// with its cause instead).
+    pub ready: Option<tokio::sync::oneshot::Sender<()>>,
 }
 
 impl Options {
@@ -109,6 +112,7 @@ impl Options {
             model: zenarm_kinematics::model::presets::rx60(),
             start: sim::START_JOINTS,
             drives: zenarm_ethercat::DriveSpec::Sim,
+            ready: None,
         }
     }
 }
@@ -135,7 +139,7 @@ pub async fn run_with(
     opts: Options,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<(), NodeError> {
-    let Options { robot, cfg, state_rate_hz, realtime, lookahead, mirror, model, start, drives } = opts;
+    let Options { robot, cfg, state_rate_hz, realtime, lookahead, mirror, model, start, drives, ready } = opts;
     if !(1..=60_000).contains(&lookahead) {
         return Err(NodeError::Model(format!("lookahead must be 1..=60000 cycles, got {lookahead}")));
     }
@@ -144,7 +148,7 @@ pub async fn run_with(
     }
     cfg.validate().map_err(|e| NodeError::Model(e.to_string()))?;
     let shared = Arc::new(Shared::new());
-    let (tx, rx) = mpsc::channel::<control_loop::Request>();
+    let (tx, rx) = mpsc::sync_channel::<control_loop::Request>(control_loop::CONTROL_QUEUE);
     let (pipe_tx, pipe_rx) = mpsc::sync_channel::<control_loop::Pipe>(lookahead);
     // Client joint set-points: bounded; the control thread takes the newest each cycle.
     // Each carries the halt count at its arrival (see `Shared::halts`).
@@ -156,8 +160,13 @@ pub async fn run_with(
             let core = sim::arm(model.clone(), cfg.clone(), start).map_err(|e| NodeError::Model(e.to_string()))?;
             spawn_control(core, channels, period, realtime, None)?
         }
-        zenarm_ethercat::DriveSpec::Ethercat { interface, mode } => {
-            let (core, monitor) = ethercat_core(&model, &cfg, start, &interface, mode, realtime)?;
+        zenarm_ethercat::DriveSpec::Ethercat { interface, mode, brakes } => {
+            // The bring-up waits for the bus (at most BRINGUP_TIMEOUT): off the async workers.
+            let (m, c) = (model.clone(), cfg.clone());
+            let (core, monitor) =
+                tokio::task::spawn_blocking(move || ethercat_core(&m, &c, start, &interface, mode, &brakes))
+                    .await
+                    .map_err(|e| NodeError::Drives(format!("bring-up: {e}")))??;
             let _ = shared.fieldbus.set(monitor.clone());
             // The loop phase-locked to the drives' SYNC0 by the bus's trim.
             spawn_control(core, channels, period, realtime, Some(monitor))?
@@ -185,6 +194,9 @@ pub async fn run_with(
         counters: inbox.counters.clone(),
     })?;
     let pose_task = tokio::spawn(pose_stream::run(node.clone(), node.take_pose_rx()?));
+    if let Some(r) = ready {
+        let _ = r.send(());
+    }
     let program_task = tokio::spawn(program::publish(node.clone(), state_rate_hz));
     let teleop_task = tokio::spawn(teleop::run(node.clone()));
     let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / state_rate_hz.clamp(0.1, 1000.0)));
@@ -280,16 +292,17 @@ fn spawn_control<D: zenarm_controller::drive::Drive + Send + 'static>(
 }
 
 /// A controller core on EtherCAT CiA 402 drives: the bus brought to OP on `interface`,
-/// the configuration's gears, encoder resolution and 5→6 coupling; the arm stands at
-/// `start`, its homing reference. `realtime`: the link's threads get SCHED_FIFO above the
-/// control thread's. With the core, the bus's counters (for the state's `fieldbus`).
+/// the configuration's gears, encoder resolution and 5→6 coupling, each drive's brake
+/// feedback (`brakes`, [`zenarm_ethercat::BrakeFeedback`]); the arm stands at `start`, its
+/// homing reference. The frames go out and come back on the control thread itself. With
+/// the core, the bus's counters (for the state's `fieldbus`).
 pub fn ethercat_core(
     model: &RobotModel,
     cfg: &ControllerConfig,
     start: [f64; 6],
     interface: &str,
     mode: zenarm_ethercat::Mode,
-    realtime: bool,
+    brakes: &[zenarm_ethercat::BrakeFeedback],
 ) -> Result<
     (zenarm_controller::controller::Controller<zenarm_ethercat::EcAxis>, Arc<zenarm_ethercat::BusMonitor>),
     NodeError,
@@ -300,13 +313,14 @@ pub fn ethercat_core(
         period_ns: cfg.period_ns,
         axes: 6,
         increments: cfg.drive.encoder_increments,
-        link_priority: realtime.then_some(zenarm_ethercat::LINK_PRIORITY),
     };
     let master = zenarm_ethercat::Master::open(opts).map_err(|e| NodeError::Drives(e.to_string()))?;
     let monitor = master.monitor();
-    let axes: [zenarm_ethercat::EcAxis; 6] = zenarm_ethercat::EcAxis::axes(master, cfg.drive.encoder_increments)
-        .try_into()
-        .map_err(|_| NodeError::Drives("the bus did not give six axes".into()))?;
+    let d = &cfg.drive;
+    let axes: [zenarm_ethercat::EcAxis; 6] =
+        zenarm_ethercat::EcAxis::axes(master, d.encoder_increments, brakes, d.brake_release_ms, d.brake_engage_ms)
+            .try_into()
+            .map_err(|_| NodeError::Drives("the bus did not give six axes".into()))?;
     let set = zenarm_controller::drive::DriveSet::new(axes, &cfg.drive);
     let core = zenarm_controller::controller::Controller::new(model.clone(), cfg.clone(), set, start)
         .map_err(|e| NodeError::Model(e.to_string()))?;

@@ -21,13 +21,12 @@ use zenarm_wire::keys;
 use zenarm_wire::msg::*;
 
 use super::commands::{Node, PoseIn};
-use super::control_loop::Cmd;
 use super::pipeline::{BATCH, batch_request};
 
 /// Runs the Cartesian stream until its queue closes.
 pub(crate) async fn run(node: Arc<Node>, mut rx: tokio::sync::mpsc::Receiver<PoseIn>) {
     let timeout = Duration::from_secs_f64(node.cfg.stream_timeout_ms * 0.8e-3);
-    let stop = |cause: StopCause| node.fire(Cmd::External(cause));
+    let stop = |cause: StopCause| node.shared.demand_stop(cause);
     // The last solution delivered and when its pose arrived (monotonic ns).
     let mut last: Option<([f64; 6], u64)> = None;
     let mut delivered: Option<Instant> = None;

@@ -44,6 +44,17 @@ pub(crate) struct Shared {
     pub lease_deadline: Deadline,
     /// The fieldbus's counters, when the drives are on one (read without a lock).
     pub fieldbus: OnceLock<Arc<zenarm_ethercat::BusMonitor>>,
+    /// `stop` requests so far: anyone may send one, so they are a counter the control
+    /// thread reads every cycle, not queue entries — a flood of stops grows nothing and
+    /// delays nothing.
+    pub stops: AtomicU64,
+    /// The newest stop applies once the control thread has taken every command sent before
+    /// it (their sequence numbers up to this one): a command sent before a stop never
+    /// starts after it.
+    pub stop_after: AtomicU64,
+    /// A stop the node's own tasks demand (remote IK failed, a verified solution refused),
+    /// taken by the control thread in its next cycle.
+    pub external: Mutex<Option<StopCause>>,
 }
 
 impl Shared {
@@ -60,12 +71,29 @@ impl Shared {
             rejected: AtomicU64::new(0),
             lease_deadline: Deadline::default(),
             fieldbus: OnceLock::new(),
+            stops: AtomicU64::new(0),
+            stop_after: AtomicU64::new(0),
+            external: Mutex::new(None),
         }
     }
 
     /// The newest snapshot, if the control thread has published one.
     pub fn snapshot(&self) -> Option<Snapshot> {
         self.snapshot.lock().ok().and_then(|g| g.as_ref().map(|(s, _, _)| s.clone()))
+    }
+
+    /// Asks the control thread for a stop (category 2) once it has taken the commands up to
+    /// sequence number `after`.
+    pub fn request_stop(&self, after: u64) {
+        self.stop_after.fetch_max(after, Ordering::Release);
+        self.stops.fetch_add(1, Ordering::Release);
+    }
+
+    /// Demands a stop with `cause` in the next cycle (the first demanded is kept until taken).
+    pub fn demand_stop(&self, cause: StopCause) {
+        if let Ok(mut g) = self.external.lock() {
+            g.get_or_insert(cause);
+        }
     }
 
     /// The current halt count.
