@@ -8,124 +8,19 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // test code
 
-use std::io::{BufRead, BufReader, Write};
-use std::process::{ChildStdin, Command, Stdio};
-use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+
+#[path = "common/ecat.rs"]
+mod ecat;
+#[path = "common/netns.rs"]
+mod netns;
+use ecat::{controller_clock, radius, run, state_has};
+use netns::{Pair, zenarm_in as zenarm};
 
 /// The emulated drives' clock error (ppm): 200 ppm drift the SYNC0 grid 0.2 µs a cycle
 /// against the controller's clock, a whole period in 5 s if the loop were not locked.
 const CLOCK_PPM: &str = "200";
-
-/// Entry point of the emulator when this test binary is run inside the drives' namespace
-/// (by the test below; it does nothing when run on its own).
-#[test]
-#[ignore = "helper: the emulated drives, started by the EtherCAT test inside its namespace"]
-fn ethercat_emulator_helper() {
-    let Ok(iface) = std::env::var("ZENARM_ECAT_EMU_INTERFACE") else { return };
-    // The drives' clock 200 ppm fast, as a quartz may be: the loop must stay locked to SYNC0.
-    let args = vec!["--interface".into(), iface, "--clock-ppm".into(), CLOCK_PPM.into()];
-    if let Err(e) = zenarm_ecat_emu::cli::run(args) {
-        eprintln!("emulator: {e}");
-        std::process::exit(1);
-    }
-    std::process::exit(0);
-}
-
-#[path = "common/netns.rs"]
-mod netns;
-use netns::{Pair, zenarm_in as zenarm};
-
-fn unix_ns() -> u128 {
-    SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_nanos()
-}
-
-/// The emulator's output lines and its command input.
-struct Emulator {
-    lines: Arc<Mutex<Vec<String>>>,
-    stdin: ChildStdin,
-}
-
-impl Emulator {
-    fn send(&mut self, cmd: &str) {
-        writeln!(self.stdin, "{cmd}").unwrap();
-        self.stdin.flush().unwrap();
-        self.wait_for(&format!("ok {cmd}"), 5.0);
-    }
-
-    fn wait_for(&self, what: &str, secs: f64) -> String {
-        let t = Instant::now();
-        loop {
-            // `contains`: the first line shares its start with the test harness's own words.
-            if let Some(l) = self.lines.lock().unwrap().iter().find(|l| l.contains(what)) {
-                return l.clone();
-            }
-            assert!(t.elapsed().as_secs_f64() < secs, "no `{what}` from the emulator within {secs} s");
-            std::thread::sleep(Duration::from_millis(10));
-        }
-    }
-
-    fn count(&self) -> usize {
-        self.lines.lock().unwrap().len()
-    }
-
-    fn since(&self, n: usize) -> Vec<String> {
-        self.lines.lock().unwrap()[n..].to_vec()
-    }
-}
-
-fn run(c: &mut Command) -> String {
-    let o = c.output().expect("zenarm");
-    assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn radius(o: &std::process::Output) -> f64 {
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let out = String::from_utf8_lossy(&o.stdout);
-    let line = out.lines().find(|l| l.contains("radius_error_max_mm")).unwrap_or_else(|| panic!("{out}"));
-    let v: serde_json::Value = serde_json::from_str(line).unwrap();
-    v["radius_error_max_mm"].as_f64().unwrap()
-}
-
-/// Waits until the controller's state (JSON) contains `what`.
-fn state_has(ns: &str, ep: &str, what: &str, secs: f64) -> String {
-    let t = Instant::now();
-    loop {
-        let o = zenarm(ns, &["status", "--json", "--connect", ep]).output().expect("status");
-        let s = String::from_utf8_lossy(&o.stdout).into_owned();
-        if s.contains(what) {
-            return s;
-        }
-        assert!(t.elapsed().as_secs_f64() < secs, "the state never showed `{what}`: {s}");
-        std::thread::sleep(Duration::from_millis(100));
-    }
-}
-
-/// The offset from the controller's clock to Unix time (ns), taken low: a state message
-/// was published between the start and the end of a `status --json`, so the start minus
-/// its time is at most the true offset (events converted with it come out early, and a
-/// delay measured from them long). Of five tries, the one with the shortest window.
-fn controller_clock(ns: &str, ep: &str) -> (i128, u128) {
-    // The best of several queries: the offset is known within the query's time, which on a
-    // loaded machine can be half a second; up to 20 tries for one within 50 ms.
-    let mut best: Option<(i128, u128)> = None;
-    for _ in 0..20 {
-        if best.is_some_and(|(_, w)| w < 50_000_000) {
-            break;
-        }
-        let t0 = unix_ns();
-        let o = zenarm(ns, &["status", "--json", "--connect", ep]).output().unwrap();
-        let t1 = unix_ns();
-        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-        let t = i128::from(v["state"]["time_ns"].as_u64().unwrap());
-        let w = t1 - t0;
-        if best.is_none_or(|(_, bw)| w < bw) {
-            best = Some((t0 as i128 - t, w));
-        }
-    }
-    best.unwrap()
-}
 
 #[test]
 fn six_emulated_cia402_drives_on_a_veth_link() {
@@ -138,31 +33,12 @@ fn six_emulated_cia402_drives_on_a_veth_link() {
     };
     let [m, s] = setup.names.clone();
     let [vm, vs] = setup.links.clone();
-    // No IPv6 on the link: only EtherCAT frames cross it.
-    for (ns, dev) in [(&m, &vm), (&s, &vs)] {
-        let _ = Command::new("ip")
-            .args(["netns", "exec", ns, "sysctl", "-qw", &format!("net.ipv6.conf.{dev}.disable_ipv6=1")])
-            .status();
-    }
-    // The drives: this test binary again, as the emulator, in the drives' namespace.
-    let exe = std::env::current_exe().unwrap();
-    let mut emu = Command::new("ip")
-        .args(["netns", "exec", &s])
-        .arg(&exe)
-        .args(["ethercat_emulator_helper", "--exact", "--ignored", "--nocapture", "--test-threads", "1"])
-        .env("ZENARM_ECAT_EMU_INTERFACE", &vs)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("emulator");
-    let lines = Arc::new(Mutex::new(Vec::new()));
-    let (l, out) = (lines.clone(), emu.stdout.take().unwrap());
-    std::thread::spawn(move || {
-        for line in BufReader::new(out).lines().map_while(Result::ok) {
-            l.lock().unwrap().push(line);
-        }
-    });
-    let mut drives = Emulator { lines, stdin: emu.stdin.take().unwrap() };
+    ecat::quiet_link(&setup);
+    // The drives: this test binary again, as the emulator, in the drives' namespace — their
+    // clock 200 ppm fast, no brake bits in 0x60FD (as most real drives), at real-time
+    // priority (they stand for SubDevice hardware, which never waits for a CPU).
+    let args = format!("--clock-ppm {CLOCK_PPM} --no-brake-bits --realtime 82");
+    let (mut drives, emu) = ecat::start(&s, &vs, &args);
     setup.children.push(emu);
     drives.wait_for("ready 6", 10.0);
 
@@ -184,7 +60,8 @@ fn six_emulated_cia402_drives_on_a_veth_link() {
     let ep = "tcp/127.0.0.1:7447";
     let mark = drives.count();
     setup.children.push(
-        zenarm(&m, &["up", "--drives", &spec, "--no-realtime", "--no-pendant", "--no-bridge", "--listen", ep])
+        // Real-time, as `zenarm up` runs by default: the control thread at SCHED_FIFO 80.
+        zenarm(&m, &["up", "--drives", &spec, "--no-pendant", "--no-bridge", "--listen", ep])
             .stdout(Stdio::null())
             .spawn()
             .expect("zenarm up"),

@@ -65,6 +65,9 @@ pub struct Cia402 {
     pub error_code: u16,
     /// An injected fault with its CiA 402 error code (tests): the drive faults while set.
     pub inject: Option<u16>,
+    /// Whether 0x60FD reports the brake in bits 16/17 (this emulator's convention; most
+    /// real drives report nothing there: `--no-brake-bits`).
+    pub brake_bits: bool,
     increments: f64,
     encoder_offset: i64,
     prev_target: Option<f64>,
@@ -84,6 +87,7 @@ impl Cia402 {
             target_velocity: 0,
             error_code: 0,
             inject: None,
+            brake_bits: true,
             increments: c.encoder_increments as f64,
             encoder_offset,
             prev_target: None,
@@ -134,6 +138,9 @@ impl Cia402 {
 
     /// Digital inputs (0x60FD): the brake feedback bits.
     pub fn digital_inputs(&self) -> u32 {
+        if !self.brake_bits {
+            return 0;
+        }
         match self.sim.status().brake {
             BrakeState::Released => DI_BRAKE_RELEASED,
             BrakeState::Engaged => DI_BRAKE_ENGAGED,

@@ -1,8 +1,11 @@
 //! The emulator as a program: `zenarm-ecat-emu --interface <if> [--robot rx60] [--drives 6]
-//! [--clock-ppm 0]`: emulated CiA 402 drives answering an EtherCAT MainDevice on a network
-//! interface (a veth end in a test's network namespace; never a real plant network).
-//! `--clock-ppm` makes the SubDevices' clock run that many millionths fast (negative: slow)
-//! against the host's, as a real bus's quartz does against the MainDevice's.
+//! [--clock-ppm 0] [--no-brake-bits] [--realtime <priority>]`: emulated CiA 402 drives
+//! answering an EtherCAT MainDevice on a network interface (a veth end in a test's network
+//! namespace; never a real plant network). `--clock-ppm` makes the SubDevices' clock run
+//! that many millionths fast (negative: slow) against the host's, as a real bus's quartz
+//! does against the MainDevice's. `--no-brake-bits` leaves 0x60FD's bits 16/17 clear, as
+//! most real drives do. `--realtime` runs the emulator at SCHED_FIFO (it stands for
+//! SubDevice hardware, which never waits for a CPU).
 //!
 //! Commands on standard input, one per line (drives numbered from 1):
 //! `fault <n> <code>` (a CiA 402 error code, hex), `clear <n>`, `safeop <n> <code>` (fall
@@ -33,6 +36,7 @@ fn unix_ns() -> u128 {
 pub fn run(args: Vec<String>) -> Result<(), String> {
     let mut args = args.into_iter();
     let (mut iface, mut robot, mut count, mut ppm) = (None, "rx60".to_string(), 6usize, 0.0f64);
+    let (mut brake_bits, mut priority) = (true, None);
     while let Some(a) = args.next() {
         let mut val = || args.next().ok_or_else(|| format!("{a} needs a value"));
         match a.as_str() {
@@ -40,6 +44,14 @@ pub fn run(args: Vec<String>) -> Result<(), String> {
             "--robot" => robot = val()?,
             "--drives" => count = val()?.parse().map_err(|e| format!("--drives: {e}"))?,
             "--clock-ppm" => ppm = val()?.parse().map_err(|e| format!("--clock-ppm: {e}"))?,
+            "--no-brake-bits" => brake_bits = false,
+            "--realtime" => {
+                let p: i32 = val()?.parse().map_err(|e| format!("--realtime: {e}"))?;
+                if !(1..=99).contains(&p) {
+                    return Err("--realtime takes a SCHED_FIFO priority 1..=99".into());
+                }
+                priority = Some(p);
+            }
             other => return Err(format!("unknown argument {other}")),
         }
     }
@@ -61,6 +73,15 @@ pub fn run(args: Vec<String>) -> Result<(), String> {
     }
     motor[5] = d.gear_ratios[5] * (start[5] + d.coupling_5_6 * start[4]);
     let mut bus = crate::drives(count, d, &motor);
+    for e in &mut bus.escs {
+        e.drive.brake_bits = brake_bits;
+    }
+    if let Some(p) = priority {
+        let r = zenarm_controller::rt::setup_realtime(p);
+        if let Err(e) = &r.fifo {
+            eprintln!("emulator: {e}");
+        }
+    }
     let mut link = crate::link::Link::open(&iface, Duration::from_millis(5)).map_err(|e| format!("{iface}: {e}"))?;
     let (cmd_tx, cmd_rx) = mpsc::channel::<String>();
     std::thread::spawn(move || {
