@@ -8,8 +8,8 @@ use std::time::{Duration, Instant};
 
 use ethercrab::subdevice_group::{DcConfiguration, HasDc, Op};
 use ethercrab::{
-    DcSync, DefaultLock, MainDevice, MainDeviceConfig, PduStorage, RetryBehaviour, SubDeviceGroup, SubDeviceState,
-    Timeouts,
+    Command, DcSync, DefaultLock, MainDevice, MainDeviceConfig, PduStorage, RegisterAddress, RetryBehaviour,
+    SubDeviceGroup, SubDeviceState, Timeouts,
 };
 
 use crate::EthercatError;
@@ -295,6 +295,17 @@ fn bus_err(what: &str) -> impl Fn(ethercrab::error::Error) -> EthercatError + '_
     move |e| EthercatError::Bus(format!("{what}: {e}"))
 }
 
+/// Discovery failed: a timeout means nothing answered (no SubDevice, no cable, the wrong
+/// interface) — said so, with ethercrab's words.
+fn discovery_err(interface: &str, e: ethercrab::error::Error) -> EthercatError {
+    match e {
+        ethercrab::error::Error::Timeout(_) => EthercatError::Bus(format!(
+            "no SubDevice answered on {interface} (discovery: {e}): check the cable, the drives' power and the interface"
+        )),
+        e => EthercatError::Bus(format!("discovery on {interface}: {e}")),
+    }
+}
+
 /// A PDU loop of its own for one bring-up attempt (a few KiB, kept for the process's
 /// lifetime: ethercrab's MainDevice borrows it for `'static`), on `wire`.
 fn main_device(
@@ -429,7 +440,7 @@ async fn bring_up(
     let mut group = md
         .init_single_group::<MAX_SUBDEVICES, MAX_PDI>(ethercrab::std::ethercat_now)
         .await
-        .map_err(bus_err("discovery"))?;
+        .map_err(|e| discovery_err(&opts.interface, e))?;
     if group.len() != opts.axes {
         return Err(EthercatError::Config(format!(
             "found {} SubDevices on {}, the robot has {} axes",
@@ -510,8 +521,15 @@ async fn bring_up(
         )
         .await
         .map_err(bus_err("distributed clocks"))?;
-    let group = group.into_safe_op(md).await.map_err(bus_err("SAFE-OP"))?;
-    let group = group.request_into_op(md).await.map_err(bus_err("OP"))?;
+    let addresses: Vec<u16> = infos.iter().map(|i| i.address).collect();
+    let group = match group.into_safe_op(md).await {
+        Ok(g) => g,
+        Err(e) => return Err(refusal(md, &addresses, "SAFE-OP", e).await),
+    };
+    let group = match group.request_into_op(md).await {
+        Ok(g) => g,
+        Err(e) => return Err(refusal(md, &addresses, "OP", e).await),
+    };
     let t0 = Instant::now();
     loop {
         // Valid outputs (power off) every cycle until all are in OP.
@@ -540,14 +558,40 @@ async fn bring_up(
     Ok((group, infos))
 }
 
+/// Why the SubDevices did not reach `state`: the first that reports an AL error, with its
+/// AL status code (a refusal — not tried again, as a configuration error is not), or the
+/// MainDevice's error `e` when none does.
+async fn refusal(md: &MainDevice<'_>, addresses: &[u16], state: &str, e: ethercrab::error::Error) -> EthercatError {
+    use ethercrab::EtherCrabWireRead;
+    for (k, a) in addresses.iter().enumerate() {
+        let Ok(status) = Command::fprd(*a, RegisterAddress::AlStatus.into()).receive::<u16>(md).await else {
+            continue;
+        };
+        if status & 0x10 == 0 {
+            continue;
+        }
+        let code = Command::fprd(*a, RegisterAddress::AlStatusCode.into()).receive::<u16>(md).await.unwrap_or(0);
+        // ethercrab's words for the code begin with the code itself ("0x001d: Invalid …").
+        let words = ethercrab::AlStatusCode::unpack_from_slice(&code.to_le_bytes())
+            .map(|c| c.to_string())
+            .unwrap_or_else(|_| format!("{code:#06x}"));
+        return EthercatError::Config(format!(
+            "drive {} refused {state}: AL status code {words}; it stays in state {:#04x}",
+            k + 1,
+            status & 0x0F
+        ));
+    }
+    EthercatError::Bus(format!("{state}: {e}"))
+}
+
 /// Discovers the SubDevices on `interface` without configuring them for a robot
 /// (`zenarm drives`): name, identity, state — within [`BRINGUP_TIMEOUT`], or the cause.
 pub fn scan(interface: &str) -> Result<Vec<SubDeviceInfo>, EthercatError> {
-    scan_on(open_socket(interface)?)
+    scan_on(open_socket(interface)?, interface)
 }
 
-/// [`scan`] on a wire of the caller's.
-pub fn scan_on(wire: Box<dyn Wire>) -> Result<Vec<SubDeviceInfo>, EthercatError> {
+/// [`scan`] on a wire of the caller's (`name`: what to call it in errors).
+pub fn scan_on(wire: Box<dyn Wire>, name: &str) -> Result<Vec<SubDeviceInfo>, EthercatError> {
     let timeouts = Timeouts { pdu: Duration::from_millis(20), ..Timeouts::default() };
     let cfg = MainDeviceConfig { dc_static_sync_iterations: 100, retry_behaviour: RetryBehaviour::Count(3) };
     let (mut link, md) = main_device(wire, timeouts, cfg)?;
@@ -555,7 +599,7 @@ pub fn scan_on(wire: Box<dyn Wire>) -> Result<Vec<SubDeviceInfo>, EthercatError>
         let group = md
             .init_single_group::<MAX_SUBDEVICES, MAX_PDI>(ethercrab::std::ethercat_now)
             .await
-            .map_err(bus_err("discovery"))?;
+            .map_err(|e| discovery_err(name, e))?;
         let mut v = Vec::new();
         for sd in group.iter(md) {
             let id = sd.identity();

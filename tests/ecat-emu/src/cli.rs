@@ -1,11 +1,14 @@
 //! The emulator as a program: `zenarm-ecat-emu --interface <if> [--robot rx60] [--drives 6]
-//! [--clock-ppm 0] [--no-brake-bits] [--realtime <priority>]`: emulated CiA 402 drives
+//! [--clock-ppm 0] [--no-brake-bits] [--realtime <priority>] [--refuse preop|safeop|op]`:
+//! emulated CiA 402 drives
 //! answering an EtherCAT MainDevice on a network interface (a veth end in a test's network
 //! namespace; never a real plant network). `--clock-ppm` makes the SubDevices' clock run
 //! that many millionths fast (negative: slow) against the host's, as a real bus's quartz
 //! does against the MainDevice's. `--no-brake-bits` leaves 0x60FD's bits 16/17 clear, as
 //! most real drives do. `--realtime` runs the emulator at SCHED_FIFO (it stands for
-//! SubDevice hardware, which never waits for a CPU).
+//! SubDevice hardware, which never waits for a CPU). `--refuse` makes the first SubDevice
+//! refuse that state (AL status code 0x001D for SAFE-OP, invalid output configuration;
+//! 0x0011 otherwise), for tests of a failed bring-up.
 //!
 //! Commands on standard input, one per line (drives numbered from 1):
 //! `fault <n> <code>` (a CiA 402 error code, hex), `clear <n>`, `safeop <n> <code>` (fall
@@ -36,7 +39,7 @@ fn unix_ns() -> u128 {
 pub fn run(args: Vec<String>) -> Result<(), String> {
     let mut args = args.into_iter();
     let (mut iface, mut robot, mut count, mut ppm) = (None, "rx60".to_string(), 6usize, 0.0f64);
-    let (mut brake_bits, mut priority) = (true, None);
+    let (mut brake_bits, mut priority, mut refuse) = (true, None, None);
     while let Some(a) = args.next() {
         let mut val = || args.next().ok_or_else(|| format!("{a} needs a value"));
         match a.as_str() {
@@ -45,6 +48,14 @@ pub fn run(args: Vec<String>) -> Result<(), String> {
             "--drives" => count = val()?.parse().map_err(|e| format!("--drives: {e}"))?,
             "--clock-ppm" => ppm = val()?.parse().map_err(|e| format!("--clock-ppm: {e}"))?,
             "--no-brake-bits" => brake_bits = false,
+            "--refuse" => {
+                refuse = Some(match val()?.as_str() {
+                    "preop" => (2, crate::esc::AL_INVALID_STATE_CHANGE),
+                    "safeop" => (4, crate::esc::AL_INVALID_OUTPUTS),
+                    "op" => (8, crate::esc::AL_INVALID_STATE_CHANGE),
+                    other => return Err(format!("--refuse {other}: expected preop, safeop or op")),
+                })
+            }
             "--realtime" => {
                 let p: i32 = val()?.parse().map_err(|e| format!("--realtime: {e}"))?;
                 if !(1..=99).contains(&p) {
@@ -75,6 +86,9 @@ pub fn run(args: Vec<String>) -> Result<(), String> {
     let mut bus = crate::drives(count, d, &motor);
     for e in &mut bus.escs {
         e.drive.brake_bits = brake_bits;
+    }
+    if let Some(e) = bus.escs.first_mut() {
+        e.refuse = refuse;
     }
     if let Some(p) = priority {
         let r = zenarm_controller::rt::setup_realtime(p);

@@ -70,6 +70,9 @@ pub struct Esc {
     clock_offset: u64,
     /// Whether it is on the bus (a dropped SubDevice neither answers nor counts).
     pub present: bool,
+    /// An AL state (2 PRE-OP, 4 SAFE-OP, 8 OP) this SubDevice refuses to enter, with the AL
+    /// status code it gives (tests of a failed bring-up).
+    pub refuse: Option<(u8, u16)>,
     last_step_ns: Option<u64>,
     step_rest_ns: u64,
     last_pd_write_ns: u64,
@@ -184,6 +187,7 @@ impl Esc {
             dict: Dictionary::new(serial, increments),
             clock_offset: 1_000_000_007 * (position as u64 + 1),
             present: true,
+            refuse: None,
             last_step_ns: None,
             step_rest_ns: 0,
             last_pd_write_ns: 0,
@@ -280,6 +284,10 @@ impl Esc {
             (SAFEOP | OP, PREOP) => Ok(PREOP),
             (OP, SAFEOP) => Ok(SAFEOP),
             _ => Err(AL_INVALID_STATE_CHANGE),
+        };
+        let next = match (next, self.refuse) {
+            (Ok(s), Some((r, code))) if s == r && s != cur => Err(code),
+            (n, _) => n,
         };
         match next {
             Ok(s) => {
