@@ -25,6 +25,9 @@ use zenarm_ethercat::{EcAxis, Master, Mode, Options};
 
 const PERIOD_NS: u64 = 1_000_000;
 
+/// One rig at a time: both tests run real-time loops on the wall clock.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 struct Rig {
     c: Controller<EcAxis>,
     wire: EmuWire,
@@ -121,6 +124,7 @@ impl Rig {
 fn faults_are_named_resets_refused_then_done_and_the_cycles_never_stall() {
     // Real-time when permitted (as `zenarm up` runs it): the gap measured is the code's,
     // not the scheduler's.
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let rt = zenarm_controller::rt::setup_realtime(80);
     eprintln!("test loop: {}", rt.describe());
     let mut r = Rig::new(6);
@@ -167,4 +171,41 @@ fn faults_are_named_resets_refused_then_done_and_the_cycles_never_stall() {
     let gap_ms = r.max_gap_ns as f64 * 1e-6;
     eprintln!("{} cycles through three faults, their naming and five resets: longest gap {gap_ms:.3} ms", r.cycles);
     assert!(gap_ms <= 2.0, "a control cycle stalled: {gap_ms:.3} ms between two cycle starts");
+}
+
+/// After the MainDevice's distributed-clock set-up (propagation delays from the port
+/// times, offsets, 1000 drift-compensation writes), every SubDevice's system time agrees
+/// with the reference's: its time difference register (0x092C, sign and magnitude) within
+/// ±100 ns (before: −1 000 … −5 000 ns, the hop delay added to the port times but not to
+/// the system time's reads). Then the loop, phase-locked to SYNC0, delivers every cycle's outputs between
+/// two of the drives' own pulses, none within 100 µs before the pulse that takes them.
+#[test]
+fn the_clocks_agree_along_the_line_and_frames_reach_the_drives_between_pulses() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _ = zenarm_controller::rt::setup_realtime(80);
+    let mut r = Rig::new(6);
+    // The reference (drive 1) is the one the others compare with: the drift compensation's
+    // writes (FRMW) reach only them.
+    for (k, e) in r.wire.line().bus.escs.iter().enumerate().skip(1) {
+        let b = e.peek(0x092C, 4);
+        let v = u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+        let ns = i64::from(v & 0x7FFF_FFFF) * if v & 0x8000_0000 != 0 { -1 } else { 1 };
+        eprintln!("drive {}: system time difference {ns} ns", k + 1);
+        assert!(ns.abs() <= 100, "drive {}: 0x092C = {ns} ns", k + 1);
+    }
+    r.standby();
+    // Locked in (the lock's error decays by 1/16 a cycle), then counted afresh.
+    r.cycles(1000);
+    let before: Vec<_> = r.wire.line().bus.escs.iter().map(|e| e.sync0).collect();
+    r.cycles(3000);
+    for (k, (e, b)) in r.wire.line().bus.escs.iter().zip(before).enumerate() {
+        let (pulses, fresh, near) = (e.sync0.pulses - b.pulses, e.sync0.fresh - b.fresh, e.sync0.near - b.near);
+        eprintln!(
+            "drive {}: {pulses} pulses, {fresh} with new outputs, {near} within 100 µs, shortest margin {:.0} µs",
+            k + 1,
+            e.sync0.min_margin_ns as f64 * 1e-3
+        );
+        assert!(pulses >= 2900 && fresh * 100 >= pulses * 99, "drive {}: {fresh} of {pulses} pulses fed", k + 1);
+        assert_eq!(near, 0, "drive {}: outputs within 100 µs of their pulse", k + 1);
+    }
 }

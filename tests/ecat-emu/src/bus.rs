@@ -1,7 +1,7 @@
 //! A line of emulated SubDevices and the EtherCAT frame as it passes through them
 //! (ETG.1000.4 §5: datagrams, addressing modes, working counter).
 
-use crate::esc::{Esc, Event};
+use crate::esc::{Esc, Event, HOP_NS};
 
 /// The EtherCAT EtherType.
 pub const ETHERTYPE: u16 = 0x88A4;
@@ -58,8 +58,8 @@ impl Bus {
         }
         let payload_len = usize::from(header & 0x07FF);
         let end = (16 + payload_len).min(frame.len());
-        for e in &mut self.escs {
-            e.advance(t);
+        for (pos, e) in self.escs.iter_mut().enumerate() {
+            e.advance(t + pos as u64 * HOP_NS);
         }
         let mut at = 16;
         loop {
@@ -91,6 +91,8 @@ impl Bus {
             if !e.present {
                 continue;
             }
+            // The datagram passes this SubDevice after the hops before it.
+            let t = t + pos as u64 * HOP_NS;
             let adp = u16::from_le_bytes([d[2], d[3]]);
             let ado = u16::from_le_bytes([d[4], d[5]]);
             let (data, _) = d[10..].split_at_mut(n);

@@ -15,8 +15,11 @@ pub const ABORT_LENGTH: u32 = 0x0607_0010;
 pub const ABORT_COMMAND: u32 = 0x0504_0001;
 /// SDO abort: unsupported access to an object (complete access is not implemented).
 pub const ABORT_UNSUPPORTED: u32 = 0x0601_0000;
-/// SDO abort: object cannot be mapped to the PDO / value out of range.
+/// SDO abort: object cannot be mapped to the PDO.
 pub const ABORT_NOT_MAPPABLE: u32 = 0x0604_0041;
+/// SDO abort: value range of parameter exceeded (only for write access) — a value the
+/// object does not take (CiA 301 table "SDO abort codes").
+pub const ABORT_VALUE_RANGE: u32 = 0x0609_0030;
 /// SDO abort: data cannot be transferred because of the present device state (PDO
 /// mapping written outside PRE-OP).
 pub const ABORT_STATE: u32 = 0x0800_0022;
@@ -239,7 +242,7 @@ pub fn write(d: &mut Dictionary, drive: &mut Cia402, index: u16, sub: u8, data: 
                 1 => {
                     let t = value(data, 2)? as u16;
                     if t != 0 && t != 2 {
-                        return Err(ABORT_NOT_MAPPABLE);
+                        return Err(ABORT_VALUE_RANGE);
                     }
                     d.sync_type[k] = t;
                     Ok(())
@@ -259,7 +262,7 @@ pub fn write(d: &mut Dictionary, drive: &mut Cia402, index: u16, sub: u8, data: 
         0x6060 if sub == 0 => {
             let m = value(data, 1)? as u8 as i8;
             if m != crate::cia402::MODE_CSP && m != crate::cia402::MODE_CSV {
-                return Err(ABORT_NOT_MAPPABLE);
+                return Err(ABORT_VALUE_RANGE);
             }
             drive.mode = m;
             Ok(())
@@ -279,12 +282,18 @@ pub fn write(d: &mut Dictionary, drive: &mut Cia402, index: u16, sub: u8, data: 
     }
 }
 
+/// CoE services (ETG.1000.6 §5.6.1, the CoE header's top four bits).
+const SERVICE_SDO_REQUEST: u8 = 0x02;
+const SERVICE_SDO_INFO: u8 = 0x08;
+
 /// Answers one CoE mailbox request (the mailbox payload after the 6-byte mailbox header);
 /// returns the CoE payload of the response.
 pub fn serve(d: &mut Dictionary, drive: &mut Cia402, req: &[u8], preop: bool) -> Vec<u8> {
     // CoE header (2 bytes: number, service in the top 4 bits), SDO command, index, sub.
+    // An abort is an SDO *request* (service 2) with command specifier 4 (ETG.1000.6
+    // 5.6.2.7.1), not a response (3).
     let abort = |index: u16, sub: u8, code: u32| {
-        let mut r = vec![0x00, 0x30, 0x80];
+        let mut r = vec![0x00, SERVICE_SDO_REQUEST << 4, 0x80];
         r.extend_from_slice(&index.to_le_bytes());
         r.push(sub);
         r.extend_from_slice(&code.to_le_bytes());
@@ -297,7 +306,14 @@ pub fn serve(d: &mut Dictionary, drive: &mut Cia402, req: &[u8], preop: bool) ->
     let cmd = req[2];
     let index = u16::from_le_bytes([req[3], req[4]]);
     let sub = req[5];
-    if service != 0x02 {
+    if service == SERVICE_SDO_INFO {
+        // SDO information is not implemented (nor advertised in the SII): an SDO info
+        // error request (opcode 7) with the abort code, as ETG.1000.6 5.6.3.9 codes it.
+        let mut r = vec![0x00, SERVICE_SDO_INFO << 4, 0x07, 0x00, 0x00, 0x00];
+        r.extend_from_slice(&ABORT_COMMAND.to_le_bytes());
+        return r;
+    }
+    if service != SERVICE_SDO_REQUEST {
         return abort(index, sub, ABORT_COMMAND);
     }
     if cmd & 0x10 != 0 {
@@ -368,6 +384,24 @@ mod tests {
         assert_eq!(write(&mut d, &mut drive, 0x1600, 0, &[0], false), Err(ABORT_STATE));
         assert_eq!(write(&mut d, &mut drive, 0x6041, 0, &[0, 0], true), Err(ABORT_READ_ONLY));
         assert_eq!(read(&d, &drive, 0x1234, 0), Err(ABORT_NO_OBJECT));
+    }
+
+    #[test]
+    fn an_abort_is_an_sdo_request_with_the_cia301_code() {
+        let mut d = Dictionary::new(1, 16384);
+        let mut drive = Cia402::new(&DriveConfig::default(), 0.0, 0);
+        // Download 0x6060 = 1 (profile position: not supported).
+        let req = [0x00, 0x20, 0x2F, 0x60, 0x60, 0x00, 1, 0, 0, 0];
+        let r = serve(&mut d, &mut drive, &req, true);
+        assert_eq!(r[1] >> 4, 2, "an abort is coded as an SDO request (ETG.1000.6 5.6.2.7.1)");
+        assert_eq!(r[2], 0x80, "command specifier 4: abort");
+        assert_eq!(u32::from_le_bytes([r[6], r[7], r[8], r[9]]), ABORT_VALUE_RANGE);
+        // An upload's answer stays a response (service 3).
+        let req = [0x00, 0x20, 0x40, 0x60, 0x60, 0x00, 0, 0, 0, 0];
+        assert_eq!(serve(&mut d, &mut drive, &req, true)[1] >> 4, 3);
+        // SDO information (not implemented, not advertised): an SDO info error.
+        let r = serve(&mut d, &mut drive, &[0x00, 0x80, 0x01, 0x00, 0x00, 0x00, 0, 0, 0, 0], true);
+        assert_eq!((r[1] >> 4, r[2]), (8, 0x07));
     }
 
     #[test]

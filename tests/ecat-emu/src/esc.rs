@@ -27,6 +27,10 @@ pub const PD_IN: u16 = 0x1180;
 pub const SM_WATCHDOG_NS: u64 = 100_000_000;
 /// Time a frame takes through one SubDevice and its cable (ns), for the DC port times.
 pub const HOP_NS: u64 = 500;
+/// The most the time control loop moves the system time per reference time written (ns):
+/// 10 ns a write, 10 ppm at 1 kHz — a bound like a real ESC's speed counter, so that one
+/// wild write (a MainDevice's initial zeros) cannot throw the clock.
+pub const MAX_STEER_NS: i64 = 10;
 
 /// AL status code: invalid requested state change.
 pub const AL_INVALID_STATE_CHANGE: u16 = 0x0011;
@@ -45,6 +49,25 @@ const INIT: u8 = 1;
 const PREOP: u8 = 2;
 const SAFEOP: u8 = 4;
 const OP: u8 = 8;
+
+/// A process-data write this close before the SYNC0 pulse that takes it nearly missed its
+/// period (ns): the MainDevice's frames should arrive half a period from the pulses.
+pub const NEAR_PULSE_NS: u64 = 100_000;
+
+/// How a SubDevice's SYNC0 pulses met the process data.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Sync0Stats {
+    /// Pulses generated.
+    pub pulses: u64,
+    /// Pulses that took a process-data write made since the previous pulse.
+    pub fresh: u64,
+    /// Of those, the writes within [`NEAR_PULSE_NS`] before their pulse.
+    pub near: u64,
+    /// The shortest time from a write to the pulse that took it (ns; `u64::MAX`: none yet).
+    pub min_margin_ns: u64,
+    /// System time of the last process-data write not yet taken by a pulse.
+    pending_write: Option<u64>,
+}
 
 /// What changed in a SubDevice, for the emulator's event log.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -68,6 +91,9 @@ pub struct Esc {
     pub dict: Dictionary,
     /// Offset of this SubDevice's local clock from the emulator's (ns).
     clock_offset: u64,
+    /// What the time control loop has added to the system time so far (ns): each reference
+    /// time written to 0x0910 moves it towards the reference by at most [`MAX_STEER_NS`].
+    steer_ns: i64,
     /// Whether it is on the bus (a dropped SubDevice neither answers nor counts).
     pub present: bool,
     /// An AL state (2 PRE-OP, 4 SAFE-OP, 8 OP) this SubDevice refuses to enter, with the AL
@@ -76,6 +102,12 @@ pub struct Esc {
     last_step_ns: Option<u64>,
     step_rest_ns: u64,
     last_pd_write_ns: u64,
+    /// The system time (ns) of the next SYNC0 pulse while SYNC0 is active.
+    next_sync0: Option<u64>,
+    /// SYNC0 pulses so far, and the process-data writes that came within
+    /// [`NEAR_PULSE_NS`] before the pulse that took them (a frame that nearly missed its
+    /// period), and the shortest margin of a write before its pulse (ns).
+    pub sync0: Sync0Stats,
     was_enabled: bool,
     /// Events since the last [`Esc::take_events`].
     events: Vec<Event>,
@@ -96,6 +128,14 @@ fn get_u16(m: &[u8], at: usize) -> u16 {
 fn get_u32(m: &[u8], at: usize) -> u32 {
     u32::from_le_bytes([m[at], m[at + 1], m[at + 2], m[at + 3]])
 }
+
+fn get_u64(m: &[u8], at: usize) -> u64 {
+    u64::from(get_u32(m, at)) | (u64::from(get_u32(m, at + 4)) << 32)
+}
+
+/// The most drive cycles one frame's arrival catches up (a second at 1 kHz): after a longer
+/// silence the drive's grid skips ahead.
+const MAX_CATCH_UP: u32 = 1000;
 
 /// The SII EEPROM image (ETG.2010): identity, mailbox, and the strings, general, FMMU and
 /// sync manager categories.
@@ -127,13 +167,14 @@ pub fn sii_image(serial: u32) -> Vec<u8> {
         s.extend_from_slice(t.as_bytes());
     }
     category(&mut e, 10, s);
-    // General (30): group 2, image 0, order 1, name 1; CoE: SDO, SDO info, PDO assign and
-    // configuration (no complete access); one CiA 402 channel.
+    // General (30): group 2, image 0, order 1, name 1; CoE details: SDO, PDO assign and
+    // configuration (0x0D: bit 1, SDO information, and bit 5, complete access, clear —
+    // neither is implemented); one CiA 402 channel.
     let mut g = vec![0u8; 32];
     g[0] = 2;
     g[2] = 1;
     g[3] = 1;
-    g[5] = 0x0F;
+    g[5] = 0x0D;
     g[9] = 1;
     category(&mut e, 30, g);
     // FMMU usage (40): outputs, inputs, sync manager status.
@@ -186,11 +227,14 @@ impl Esc {
             drive,
             dict: Dictionary::new(serial, increments),
             clock_offset: 1_000_000_007 * (position as u64 + 1),
+            steer_ns: 0,
             present: true,
             refuse: None,
             last_step_ns: None,
             step_rest_ns: 0,
             last_pd_write_ns: 0,
+            next_sync0: None,
+            sync0: Sync0Stats::default(),
             was_enabled: false,
             events: Vec::new(),
         }
@@ -305,8 +349,29 @@ impl Esc {
         t.wrapping_add(self.clock_offset)
     }
 
+    /// System time (ns) at emulator time `t`: the local clock plus the offset the MainDevice
+    /// wrote (0x0920).
     fn system_time(&self, t: u64) -> u64 {
-        self.local(t).wrapping_add(get_u32(&self.mem, 0x0920) as u64 | (u64::from(get_u32(&self.mem, 0x0924)) << 32))
+        self.local(t).wrapping_add(get_u64(&self.mem, 0x0920)).wrapping_add_signed(self.steer_ns)
+    }
+
+    /// `len` bytes of the register map at `addr` (tests: what a MainDevice left there).
+    pub fn peek(&self, addr: u16, len: usize) -> &[u8] {
+        let a = usize::from(addr);
+        &self.mem[a..(a + len).min(MEMORY)]
+    }
+
+    /// The bits of byte `a` the MainDevice may write (ESC datasheets' register map): 0x0502
+    /// (SII control) only bit 0, write enable — its bits 5–7 tell the EEPROM's size and how
+    /// many bytes a read returns, read-only; 0x0503 only the command bits 0–2 (the error and
+    /// busy flags above them are the ESC's); whole bytes elsewhere as [`Esc::writable`].
+    fn write_mask(a: usize) -> u8 {
+        match a {
+            0x0502 => 0x01,
+            0x0503 => 0x07,
+            a if Self::writable(a) => 0xFF,
+            _ => 0x00,
+        }
     }
 
     /// Whether byte `a` may be written by the MainDevice.
@@ -323,8 +388,8 @@ impl Esc {
         }
     }
 
-    /// A read of `len` bytes at `addr` by a datagram arriving at emulator time `t`
-    /// (`pos`: this SubDevice's place on the line, `count` SubDevices in all).
+    /// A read of `out.len()` bytes at `addr` by a datagram passing this SubDevice at
+    /// emulator time `t` (its own place on the line: the bus adds the hops before it).
     pub fn read(&mut self, addr: u16, out: &mut [u8], t: u64) {
         let a = usize::from(addr);
         let end = a + out.len();
@@ -334,7 +399,9 @@ impl Esc {
             self.mem[0x0910..0x0918].copy_from_slice(&st.to_le_bytes());
         }
         let (s3, l3, e3) = self.sm(3);
-        if e3 && overlaps(usize::from(s3), usize::from(l3)) {
+        // Under SYNC0 the inputs are the drive's at the last pulse (filled there); in free run
+        // they are read as the frame passes.
+        if e3 && !self.sync0_active() && overlaps(usize::from(s3), usize::from(l3)) {
             self.fill_inputs(usize::from(s3));
         }
         for (i, b) in out.iter_mut().enumerate() {
@@ -347,13 +414,15 @@ impl Esc {
         }
     }
 
-    /// A write of `data` at `addr` arriving at emulator time `t` (pos/count as in `read`).
+    /// A write of `data` at `addr` by a datagram passing this SubDevice at emulator time `t`
+    /// (its own place on the line), the `pos`-th of `count` on it.
     pub fn write(&mut self, addr: u16, data: &[u8], t: u64, pos: usize, count: usize) {
         let a = usize::from(addr);
         let end = a + data.len();
         for (i, b) in data.iter().enumerate() {
-            if Self::writable(a + i) {
-                self.mem[a + i] = *b;
+            let m = Self::write_mask(a + i);
+            if m != 0 {
+                self.mem[a + i] = (self.mem[a + i] & !m) | (b & m);
             }
         }
         let overlaps = |s: usize, n: usize| a < s + n && s < end;
@@ -365,7 +434,7 @@ impl Esc {
         }
         if overlaps(0x0900, 4) {
             // Latch the receive times: port 0 on the way out, port 1 on the way back.
-            let t0 = self.local(t.wrapping_add(pos as u64 * HOP_NS));
+            let t0 = self.local(t);
             let back = 2 * (count - 1 - pos) as u64 * HOP_NS;
             put_u32(&mut self.mem, 0x0900, t0 as u32);
             put_u32(&mut self.mem, 0x0904, if pos + 1 < count { t0.wrapping_add(back) as u32 } else { 0 });
@@ -373,7 +442,9 @@ impl Esc {
         }
         if overlaps(0x0910, 8) && data.len() >= 4 {
             // A reference time written (drift compensation): record the difference in the
-            // sign-and-magnitude register 0x092C.
+            // sign-and-magnitude register 0x092C, and steer the system time towards it — the
+            // ESC's time control loop, which changes its clock's speed by a bounded amount
+            // (here: at most MAX_STEER_NS per write), so that the difference settles at 0.
             let mut b = [0u8; 8];
             let n = data.len().min(8);
             b[..n].copy_from_slice(&data[..n]);
@@ -388,6 +459,7 @@ impl Esc {
                 d.min(0x7FFF_FFFF) as u32
             };
             put_u32(&mut self.mem, 0x092C, v);
+            self.steer_ns -= d.clamp(-MAX_STEER_NS, MAX_STEER_NS);
         }
         let (s0, l0, e0) = self.sm(0);
         if e0 && l0 > 0 && overlaps(usize::from(s0) + usize::from(l0) - 1, 1) {
@@ -396,7 +468,10 @@ impl Esc {
         let (s2, l2, e2) = self.sm(2);
         if e2 && l2 > 0 && overlaps(usize::from(s2), usize::from(l2)) {
             self.last_pd_write_ns = t;
-            if self.al_state().0 == OP {
+            if self.sync0_active() {
+                // Taken by the next SYNC0 pulse (a frame after its pulse is a period late).
+                self.sync0.pending_write = Some(self.system_time(t));
+            } else if self.al_state().0 == OP {
                 self.take_outputs(usize::from(s2));
             }
         }
@@ -482,27 +557,80 @@ impl Esc {
         }
     }
 
-    /// Runs the drive up to emulator time `t`: in steps of its SYNC0 period when the
-    /// distributed clock's SYNC0 is active, else of 1 ms; supervises the SM watchdog.
+    /// SYNC0 and cyclic operation are active (0x0981 bits 0 and 1).
+    pub fn sync0_active(&self) -> bool {
+        self.mem[0x0981] & 0x03 == 0x03
+    }
+
+    /// Runs the drive up to emulator time `t` (this SubDevice's place on the line). Under
+    /// SYNC0, once per pulse at the system times start (0x0990) + k·cycle (0x09A0) of its
+    /// own distributed clock: at each pulse the drive takes the outputs in its sync
+    /// manager (as the last frame before the pulse left them), steps one cycle, and its
+    /// inputs are latched for the frames that follow. In free run (no SYNC0) it steps every
+    /// 1 ms and takes its outputs as they are written. Supervises the SM watchdog.
     pub fn advance(&mut self, t: u64) {
-        let sync0 = self.mem[0x0981] & 0x03 == 0x03;
-        let cycle = if sync0 { u64::from(get_u32(&self.mem, 0x09A0)).clamp(50_000, 100_000_000) } else { 1_000_000 };
-        let Some(last) = self.last_step_ns else {
-            self.last_step_ns = Some(t);
-            return;
-        };
-        let mut elapsed = t.saturating_sub(last) + self.step_rest_ns;
         let op = self.al_state().0 == OP && self.present;
-        let mut steps = 0;
-        while elapsed >= cycle && steps < 1000 {
-            self.drive.step(cycle as f64 * 1e-9, op);
-            elapsed -= cycle;
-            steps += 1;
+        if self.sync0_active() {
+            let cycle = u64::from(get_u32(&self.mem, 0x09A0)).clamp(50_000, 100_000_000);
+            let now = self.system_time(t);
+            let mut next = self.next_sync0.unwrap_or_else(|| get_u64(&self.mem, 0x0990));
+            let mut steps = 0;
+            // Wrapping comparison: the clock is 64 bits and wraps.
+            while (now.wrapping_sub(next) as i64) >= 0 && steps < MAX_CATCH_UP {
+                self.pulse(next, cycle, op);
+                next = next.wrapping_add(cycle);
+                steps += 1;
+            }
+            if steps == MAX_CATCH_UP {
+                // Long without frames: skip to the grid ahead (the drive held its target).
+                let behind = now.wrapping_sub(next) / cycle + 1;
+                next = next.wrapping_add(behind * cycle);
+            }
+            self.next_sync0 = Some(next);
+            self.last_step_ns = Some(t);
+        } else {
+            self.next_sync0 = None;
+            let cycle = 1_000_000;
+            let Some(last) = self.last_step_ns else {
+                self.last_step_ns = Some(t);
+                return;
+            };
+            let mut elapsed = t.saturating_sub(last) + self.step_rest_ns;
+            let mut steps = 0;
+            while elapsed >= cycle && steps < MAX_CATCH_UP {
+                self.drive.step(cycle as f64 * 1e-9, op);
+                elapsed -= cycle;
+                steps += 1;
+            }
+            self.step_rest_ns = if steps == MAX_CATCH_UP { 0 } else { elapsed };
+            self.last_step_ns = Some(t);
         }
-        self.step_rest_ns = if steps == 1000 { 0 } else { elapsed };
-        self.last_step_ns = Some(t);
         if self.al_state().0 == OP && t.saturating_sub(self.last_pd_write_ns) > SM_WATCHDOG_NS {
             self.set_al(SAFEOP, Some(AL_SM_WATCHDOG));
+        }
+    }
+
+    /// One SYNC0 pulse at system time `at`: the outputs taken, one drive cycle, the inputs
+    /// latched.
+    fn pulse(&mut self, at: u64, cycle: u64, op: bool) {
+        let st = &mut self.sync0;
+        st.pulses += 1;
+        if let Some(w) = st.pending_write.take() {
+            let margin = at.wrapping_sub(w);
+            st.fresh += 1;
+            st.min_margin_ns = if st.fresh == 1 { margin } else { st.min_margin_ns.min(margin) };
+            if margin < NEAR_PULSE_NS {
+                st.near += 1;
+            }
+        }
+        let (s2, l2, e2) = self.sm(2);
+        if op && e2 && l2 > 0 {
+            self.take_outputs(usize::from(s2));
+        }
+        self.drive.step(cycle as f64 * 1e-9, op);
+        let (s3, l3, e3) = self.sm(3);
+        if e3 && l3 > 0 {
+            self.fill_inputs(usize::from(s3));
         }
     }
 
@@ -556,6 +684,38 @@ mod tests {
         let mut c = [0u8; 2];
         e.read(0x0502, &mut c, 0);
         assert_eq!(c[1] & 0x80, 0, "not busy");
+    }
+
+    #[test]
+    fn the_sii_size_bits_are_read_only() {
+        // A MainDevice's write of the control word must not clear "8-byte reads" (bit 6):
+        // SOEM writes 0x0000 there first, and then reads 8 bytes at a time.
+        let mut e = esc();
+        e.write(0x0502, &[0x00, 0x00], 0, 0, 1);
+        assert_eq!(e.peek(0x0502, 1)[0] & 0x40, 0x40, "8-byte reads");
+        e.write(0x0502, &[0xFF, 0x00], 0, 0, 1);
+        assert_eq!(e.peek(0x0502, 1)[0], 0x41, "write enable set, size bits unchanged");
+        // The busy and error flags of 0x0503 are the ESC's, not the MainDevice's.
+        e.write(0x0502, &[0x00, 0xF8], 0, 0, 1);
+        assert_eq!(e.peek(0x0503, 1)[0] & 0xF8, 0);
+    }
+
+    #[test]
+    fn under_sync0_outputs_apply_at_the_next_pulse_and_inputs_are_latched_there() {
+        let mut e = esc();
+        // SYNC0 every 1 ms from system time 10 ms (local clock + offset 0 here).
+        let start = e.system_time(10_000_000);
+        e.mem[0x0990..0x0998].copy_from_slice(&start.to_le_bytes());
+        put_u32(&mut e.mem, 0x09A0, 1_000_000);
+        e.mem[0x0981] = 0x03;
+        e.advance(9_000_000);
+        assert_eq!(e.sync0.pulses, 0, "before the start time");
+        e.advance(10_000_000);
+        assert_eq!(e.sync0.pulses, 1, "the first pulse at the start time");
+        e.advance(12_500_000);
+        assert_eq!(e.sync0.pulses, 3);
+        e.advance(12_600_000);
+        assert_eq!(e.sync0.pulses, 3, "no pulse between the grid's times");
     }
 
     #[test]
