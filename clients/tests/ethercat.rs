@@ -27,8 +27,7 @@ fn six_emulated_cia402_drives_on_a_veth_link() {
     let mut setup = match Pair::create(["ecm", "ecs"], ["em", "es"], None) {
         Ok(p) => p,
         Err(why) => {
-            eprintln!("skipped: {why} (the EtherCAT link is a veth pair between two namespaces)");
-            return;
+            return netns::skip("ethercat", &format!("{why} (the EtherCAT link is a veth pair between two namespaces)"));
         }
     };
     let [m, s] = setup.names.clone();

@@ -43,8 +43,10 @@ fn a_failed_bring_up_ends_up_controller_and_drives_with_its_cause() {
     let mut setup = match Pair::create(["efm", "efs"], ["fm", "fs"], None) {
         Ok(p) => p,
         Err(why) => {
-            eprintln!("skipped: {why} (the EtherCAT link is a veth pair between two namespaces)");
-            return;
+            return netns::skip(
+                "ethercat_start",
+                &format!("{why} (the EtherCAT link is a veth pair between two namespaces)"),
+            );
         }
     };
     let [m, s] = setup.names.clone();

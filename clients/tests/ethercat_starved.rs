@@ -104,8 +104,10 @@ fn the_bus_comes_back_after_the_controller_is_starved_and_stopped() {
     let mut setup = match Pair::create(["esm", "ess"], ["tm", "ts"], None) {
         Ok(p) => p,
         Err(why) => {
-            eprintln!("skipped: {why} (the EtherCAT link is a veth pair between two namespaces)");
-            return;
+            return netns::skip(
+                "ethercat_starved",
+                &format!("{why} (the EtherCAT link is a veth pair between two namespaces)"),
+            );
         }
     };
     let [m, s] = setup.names.clone();
@@ -134,8 +136,7 @@ fn the_bus_comes_back_after_the_controller_is_starved_and_stopped() {
     let quota = match ecat::Quota::new(&format!("zarm-starve-{}", std::process::id()), zpid) {
         Ok(q) => q,
         Err(why) => {
-            eprintln!("skipped: {why} (the starvation needs a cgroup with a CPU quota)");
-            return;
+            return netns::skip("ethercat_starved", &format!("{why} (the starvation needs a cgroup with a CPU quota)"));
         }
     };
     run(&mut zenarm(&m, &["power", "on", "--connect", ep]));

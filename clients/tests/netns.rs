@@ -19,10 +19,7 @@ fn controller_and_kinematics_node_on_two_hosts() {
     let (addr_a, addr_b) = (format!("10.{net}.77.1"), format!("10.{net}.77.2"));
     let mut hosts = match Pair::create(["ctl", "kin"], ["zc", "zk"], Some([&addr_a, &addr_b])) {
         Ok(p) => p,
-        Err(why) => {
-            eprintln!("skipped: {why}");
-            return;
-        }
+        Err(why) => return netns::skip("netns", &why),
     };
     let [a, b] = hosts.names.clone();
     let ctl_lan = format!("tcp/{addr_a}:7447");

@@ -10,6 +10,12 @@
 //! threads above it (81), as `zenarm up --drives ethercat:…` does without `--no-realtime`,
 //! and the emulator — standing in for the SubDevices' hardware — above those (82).
 //!
+//! Then the link itself, side by side on the same bus: ethercrab's own `tx_rx_task` (a thread
+//! of its own woken by epoll, the cycle's future given up after 0.8 of the period) against
+//! zenarm's `Link` (the frames sent and received on the cycle's own thread) — one
+//! process-data frame per 1 ms on a fixed grid, no controller: round trip p50/p99, lost
+//! cycles, CPU per cycle of the process.
+//!
 //! Not criterion: what is measured is each cycle against a fixed grid of deadlines and the
 //! tail of the distribution, not the mean of back-to-back iterations.
 
@@ -174,6 +180,124 @@ fn master(interface: &str, seconds: u64) {
     }
 }
 
+/// One kind of link for the comparison.
+#[derive(Clone, Copy, PartialEq)]
+enum LinkKind {
+    /// ethercrab's `tx_rx_task` on a thread of its own.
+    EthercrabTask,
+    /// zenarm's `Link`.
+    Own,
+}
+
+type BenchGroup = ethercrab::SubDeviceGroup<
+    16,
+    256,
+    ethercrab::DefaultLock,
+    ethercrab::subdevice_group::Op,
+    ethercrab::subdevice_group::HasDc,
+>;
+
+/// The emulated drives to OP with their default mapping and SYNC0 at 1 ms.
+async fn to_op(md: &'static ethercrab::MainDevice<'static>) -> BenchGroup {
+    use ethercrab::subdevice_group::DcConfiguration;
+    let mut group = md.init_single_group::<16, 256>(ethercrab::std::ethercat_now).await.unwrap();
+    for mut sd in group.iter_mut(md) {
+        sd.set_dc_sync(ethercrab::DcSync::Sync0);
+    }
+    let group = group.into_pre_op_pdi(md).await.unwrap();
+    let dc = DcConfiguration {
+        start_delay: std::time::Duration::from_millis(50),
+        sync0_period: std::time::Duration::from_nanos(PERIOD_NS),
+        sync0_shift: std::time::Duration::from_nanos(PERIOD_NS / 2),
+    };
+    let group = group.configure_dc_sync(md, dc).await.unwrap();
+    let group = group.into_safe_op(md).await.unwrap();
+    let group = group.request_into_op(md).await.unwrap();
+    for _ in 0..5000 {
+        if group.tx_rx_dc(md).await.is_ok_and(|r| r.all_op()) {
+            return group;
+        }
+        async_io::Timer::after(std::time::Duration::from_millis(1)).await;
+    }
+    panic!("not in OP");
+}
+
+/// `seconds` of 1 kHz process-data cycles through `kind`: (round trips µs sorted, lost, CPU µs/cycle).
+fn link_run(interface: &str, kind: LinkKind, seconds: u64) -> (Vec<f64>, u64, f64) {
+    use std::time::{Duration, Instant};
+    let storage: &'static ethercrab::PduStorage<16, { ethercrab::PduStorage::element_size(1100) }> =
+        Box::leak(Box::new(ethercrab::PduStorage::new()));
+    let (tx, rx, pdu_loop) = storage.try_split().unwrap();
+    let timeouts = ethercrab::Timeouts { pdu: Duration::from_millis(5), ..ethercrab::Timeouts::default() };
+    let cfg = ethercrab::MainDeviceConfig {
+        dc_static_sync_iterations: 1000,
+        retry_behaviour: ethercrab::RetryBehaviour::None,
+    };
+    let md: &'static ethercrab::MainDevice<'static> =
+        Box::leak(Box::new(ethercrab::MainDevice::new(pdu_loop, timeouts, cfg)));
+    let wait = Duration::from_nanos(PERIOD_NS * 8 / 10);
+    // The cycle: ethercrab's way (block on the future, give it up at the deadline) or ours.
+    let mut own = None;
+    let group = match kind {
+        LinkKind::EthercrabTask => {
+            let task = ethercrab::std::tx_rx_task(interface, tx, rx).unwrap();
+            std::thread::spawn(move || async_io::block_on(task));
+            async_io::block_on(to_op(md))
+        }
+        LinkKind::Own => {
+            let wire = zenarm_ethercat::link::socket::RawSocket::open(interface).unwrap();
+            let mut link = zenarm_ethercat::link::Link::new(Box::new(wire), tx, rx);
+            let g = link.run(to_op(md), Instant::now() + Duration::from_secs(20)).unwrap();
+            own = Some(link);
+            g
+        }
+    };
+    let mut rts = Vec::with_capacity(seconds as usize * 1000);
+    let mut lost = 0;
+    let stop = AtomicBool::new(false);
+    let cpu0 = cpu_ns();
+    let stats = run_fixed_rate_trimmed(PERIOD_NS, seconds * 1000, SPIN_NS, &stop, |_| {
+        let t = Instant::now();
+        let ok = match own.as_mut() {
+            Some(link) => matches!(link.run(group.tx_rx_dc(md), t + wait), Some(Ok(_))),
+            None => async_io::block_on(futures_lite::future::or(async { group.tx_rx_dc(md).await.is_ok() }, async {
+                async_io::Timer::after(wait).await;
+                false
+            })),
+        };
+        if ok {
+            rts.push(t.elapsed().as_secs_f64() * 1e6);
+        } else {
+            lost += 1;
+        }
+        0
+    });
+    let cpu = (cpu_ns() - cpu0) as f64 / stats.cycles as f64 * 1e-3;
+    rts.sort_by(|a, b| a.total_cmp(b));
+    (rts, lost, cpu)
+}
+
+/// The two links side by side.
+fn compare_links(interface: &str, seconds: u64) {
+    println!();
+    println!("| link | cycles | lost | round trip p50 µs | p99 | max | CPU µs/cycle |");
+    println!("|---|---:|---:|---:|---:|---:|---:|");
+    for (name, kind) in [
+        ("ethercrab tx_rx_task (thread of its own, epoll)", LinkKind::EthercrabTask),
+        ("zenarm Link (the cycle's thread, ppoll)", LinkKind::Own),
+    ] {
+        let (rt, lost, cpu) = link_run(interface, kind, seconds);
+        let q = |p: f64| rt.get(((rt.len().max(1) - 1) as f64 * p) as usize).copied().unwrap_or(f64::NAN);
+        println!(
+            "| {name} | {} | {lost} | {:.0} | {:.0} | {:.0} | {cpu:.1} |",
+            rt.len() as u64 + lost,
+            q(0.5),
+            q(0.99),
+            q(1.0)
+        );
+    }
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if let Some(i) = args.iter().position(|a| a == "--emulator") {
@@ -189,6 +313,7 @@ fn main() {
     let seconds = std::env::var("ZENARM_ECAT_BENCH_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(20u64);
     if let Some(i) = args.iter().position(|a| a == "--master") {
         master(&args[i + 1], seconds);
+        compare_links(&args[i + 1], seconds);
         return;
     }
     if args.iter().any(|a| a == "--test" || a == "--list") {

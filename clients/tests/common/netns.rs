@@ -78,3 +78,18 @@ impl Drop for Pair {
         }
     }
 }
+
+/// A test that needs root, namespaces or another tool skips: it says so on its output, and
+/// into the file `ZENARM_SKIP_LOG` names when set (`.ci/run` lists them, and fails when it
+/// runs as root and one skipped).
+pub fn skip(test: &str, why: &str) {
+    let line = format!("skipped: {test}: {why}");
+    eprintln!("{line}");
+    println!("{line}");
+    if let Ok(path) = std::env::var("ZENARM_SKIP_LOG") {
+        use std::io::Write;
+        if let Ok(mut f) = std::fs::OpenOptions::new().create(true).append(true).open(path) {
+            let _ = writeln!(f, "{line}");
+        }
+    }
+}

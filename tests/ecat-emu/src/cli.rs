@@ -13,7 +13,8 @@
 //! Commands on standard input, one per line (drives numbered from 1):
 //! `fault <n> <code>` (a CiA 402 error code, hex), `clear <n>`, `safeop <n> <code>` (fall
 //! back to SAFE-OP with an AL status code, hex), `drop <n>`, `restore <n>`,
-//! `lose <frames>`, `quit`. Events on standard output, one per line, times in Unix ns:
+//! `lose <frames>`, `sync0` (each SubDevice's SYNC0 counters: `sync0 <n> <pulses> pulses
+//! <fed> fed <near> near`), `quit`. Events on standard output, one per line, times in Unix ns:
 //! `ready <drives>`, `al <n> <status> <code> <t>`, `power-cut <n> <t>`, `power-on <n> <t>`,
 //! `ok <command>` / `error <words>`.
 
@@ -152,6 +153,13 @@ pub fn run(args: Vec<String>) -> Result<(), String> {
                     bus.escs[n].present = true;
                     Ok(())
                 }
+                (Some("sync0"), _) => {
+                    for (n, e) in bus.escs.iter().enumerate() {
+                        let st = e.sync0;
+                        say(format!("sync0 {} {} pulses {} fed {} near", n + 1, st.pulses, st.fresh, st.near));
+                    }
+                    Ok(())
+                }
                 (Some("lose"), _) => match w.get(1).and_then(|s| s.parse::<u64>().ok()) {
                     Some(k) if k <= 100_000 => {
                         lose = k;
@@ -160,7 +168,7 @@ pub fn run(args: Vec<String>) -> Result<(), String> {
                     _ => Err("lose <frames> (at most 100000)"),
                 },
                 _ => Err(
-                    "commands: fault <n> <code>, clear <n>, safeop <n> <code>, drop <n>, restore <n>, lose <frames>, quit",
+                    "commands: fault <n> <code>, clear <n>, safeop <n> <code>, drop <n>, restore <n>, lose <frames>, sync0, quit",
                 ),
             };
             say(match reply {
