@@ -87,7 +87,7 @@ fn describe(m: &StateMsg) -> String {
 /// The fieldbus's health in a line: cycles, lost ones, dropped frames, round trips.
 fn fieldbus_line(f: &zenarm_wire::msg::FieldbusStats) -> String {
     format!(
-        "fieldbus: EtherCAT, {} SubDevices, {} cycles, {} lost (longest run {}), {} frames dropped, round trip {:.0} µs (longest {:.0} µs), SYNC0 phase {:+.1} µs",
+        "fieldbus: EtherCAT, {} SubDevices, {} cycles, {} lost (longest run {}), {} frames dropped, round trip {:.0} µs (longest {:.0} µs), SYNC0 phase {:+.1} µs, link CPU {:.1} µs/cycle, longest cycle on the bus {:.0} µs",
         f.subdevices,
         f.cycles,
         f.lost,
@@ -95,7 +95,9 @@ fn fieldbus_line(f: &zenarm_wire::msg::FieldbusStats) -> String {
         f.frames_dropped,
         f.round_trip_us,
         f.max_round_trip_us,
-        f.sync0_phase_us
+        f.sync0_phase_us,
+        f.link_cpu_us / f.cycles.max(1) as f64,
+        f.max_cycle_us
     )
 }
 

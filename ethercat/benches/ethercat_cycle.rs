@@ -13,8 +13,8 @@
 //! Then the link itself, side by side on the same bus: ethercrab's own `tx_rx_task` (a thread
 //! of its own woken by epoll, the cycle's future given up after 0.8 of the period) against
 //! zenarm's `Link` (the frames sent and received on the cycle's own thread) — one
-//! process-data frame per 1 ms on a fixed grid, no controller: round trip p50/p99, lost
-//! cycles, CPU per cycle of the process.
+//! process-data frame per 1 ms on a fixed grid, no controller, the loop sleeping until each
+//! deadline (no spin): round trip p50/p99, lost cycles, CPU per cycle of the process.
 //!
 //! Not criterion: what is measured is each cycle against a fixed grid of deadlines and the
 //! tail of the distribution, not the mean of back-to-back iterations.
@@ -222,8 +222,20 @@ async fn to_op(md: &'static ethercrab::MainDevice<'static>) -> BenchGroup {
     panic!("not in OP");
 }
 
-/// `seconds` of 1 kHz process-data cycles through `kind`: (round trips µs sorted, lost, CPU µs/cycle).
-fn link_run(interface: &str, kind: LinkKind, seconds: u64) -> (Vec<f64>, u64, f64) {
+/// Frame slots nobody owns: of sixteen reads asked at once (each polled once), those that
+/// find no free slot.
+fn leaked_slots(md: &'static ethercrab::MainDevice<'static>) -> usize {
+    use std::future::Future;
+    use std::task::{Context, Poll, Waker};
+    let mut reads: Vec<std::pin::Pin<Box<dyn Future<Output = Result<u16, ethercrab::error::Error>>>>> =
+        (0..16).map(|_| Box::pin(ethercrab::Command::brd(0x0130).receive::<u16>(md)) as _).collect();
+    let mut cx = Context::from_waker(Waker::noop());
+    reads.iter_mut().map(|r| r.as_mut().poll(&mut cx)).filter(|p| matches!(p, Poll::Ready(Err(_)))).count()
+}
+
+/// `seconds` of 1 kHz process-data cycles through `kind`: (round trips µs sorted, lost, CPU
+/// µs/cycle, frame slots leaked at the end).
+fn link_run(interface: &str, kind: LinkKind, seconds: u64) -> (Vec<f64>, u64, f64, usize) {
     use std::time::{Duration, Instant};
     let storage: &'static ethercrab::PduStorage<16, { ethercrab::PduStorage::element_size(1100) }> =
         Box::leak(Box::new(ethercrab::PduStorage::new()));
@@ -241,7 +253,15 @@ fn link_run(interface: &str, kind: LinkKind, seconds: u64) -> (Vec<f64>, u64, f6
     let group = match kind {
         LinkKind::EthercrabTask => {
             let task = ethercrab::std::tx_rx_task(interface, tx, rx).unwrap();
-            std::thread::spawn(move || async_io::block_on(task));
+            // Under ZENARM_ECAT_BENCH_RT its thread runs above the loop, as the earlier
+            // link's threads did (81 over 80): a fair race.
+            let rt = std::env::var_os("ZENARM_ECAT_BENCH_RT").is_some();
+            std::thread::spawn(move || {
+                if rt {
+                    let _ = zenarm_controller::rt::setup_realtime(81);
+                }
+                async_io::block_on(task)
+            });
             async_io::block_on(to_op(md))
         }
         LinkKind::Own => {
@@ -256,7 +276,8 @@ fn link_run(interface: &str, kind: LinkKind, seconds: u64) -> (Vec<f64>, u64, f6
     let mut lost = 0;
     let stop = AtomicBool::new(false);
     let cpu0 = cpu_ns();
-    let stats = run_fixed_rate_trimmed(PERIOD_NS, seconds * 1000, SPIN_NS, &stop, |_| {
+    // No spin before the deadline: the CPU column is the link's and the timer's.
+    let stats = run_fixed_rate_trimmed(PERIOD_NS, seconds * 1000, 0, &stop, |_| {
         let t = Instant::now();
         let ok = match own.as_mut() {
             Some(link) => matches!(link.run(group.tx_rx_dc(md), t + wait), Some(Ok(_))),
@@ -274,22 +295,24 @@ fn link_run(interface: &str, kind: LinkKind, seconds: u64) -> (Vec<f64>, u64, f6
     });
     let cpu = (cpu_ns() - cpu0) as f64 / stats.cycles as f64 * 1e-3;
     rts.sort_by(|a, b| a.total_cmp(b));
-    (rts, lost, cpu)
+    // Any frame still in flight has timed out by now (5 ms).
+    std::thread::sleep(Duration::from_millis(20));
+    (rts, lost, cpu, leaked_slots(md))
 }
 
 /// The two links side by side.
 fn compare_links(interface: &str, seconds: u64) {
     println!();
-    println!("| link | cycles | lost | round trip p50 µs | p99 | max | CPU µs/cycle |");
-    println!("|---|---:|---:|---:|---:|---:|---:|");
+    println!("| link | cycles | lost | round trip p50 µs | p99 | max | CPU µs/cycle | slots leaked (of 16) |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|");
     for (name, kind) in [
         ("ethercrab tx_rx_task (thread of its own, epoll)", LinkKind::EthercrabTask),
         ("zenarm Link (the cycle's thread, ppoll)", LinkKind::Own),
     ] {
-        let (rt, lost, cpu) = link_run(interface, kind, seconds);
+        let (rt, lost, cpu, leaked) = link_run(interface, kind, seconds);
         let q = |p: f64| rt.get(((rt.len().max(1) - 1) as f64 * p) as usize).copied().unwrap_or(f64::NAN);
         println!(
-            "| {name} | {} | {lost} | {:.0} | {:.0} | {:.0} | {cpu:.1} |",
+            "| {name} | {} | {lost} | {:.0} | {:.0} | {:.0} | {cpu:.1} | {leaked} |",
             rt.len() as u64 + lost,
             q(0.5),
             q(0.99),

@@ -121,6 +121,8 @@ pub(crate) fn fieldbus(r: &zenarm_ethercat::BusReport) -> FieldbusStats {
         round_trip_us: r.round_trip_us,
         max_round_trip_us: r.max_round_trip_us,
         sync0_phase_us: r.sync0_phase_us,
+        link_cpu_us: r.link_cpu_us,
+        max_cycle_us: r.max_cycle_us,
     }
 }
 

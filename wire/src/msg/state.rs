@@ -247,6 +247,14 @@ pub struct FieldbusStats {
     /// have, half way between two SYNC0 pulses, averaged over the last ~16 cycles. The loop
     /// is locked to it.
     pub sync0_phase_us: f64,
+    /// CPU time the control thread spent in the link's calls so far (µs): sending,
+    /// receiving and waiting awake (its sleep while a frame is on the wire not counted).
+    #[serde(default)]
+    pub link_cpu_us: f64,
+    /// The longest time one control cycle spent on the bus so far (µs): its frame, and a
+    /// step of naming a fault or of a reset beside it.
+    #[serde(default)]
+    pub max_cycle_us: f64,
 }
 
 /// The kind of fieldbus.
