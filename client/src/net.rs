@@ -8,6 +8,20 @@ use std::path::PathBuf;
 
 use zenarm_wire::limits::ZENOH_MAX_MESSAGE_BYTES;
 
+/// How long an incoming link may take for zenoh's handshake (ms) before it is closed
+/// (zenoh's `transport/unicast/accept_timeout`; its default is 10 000). A link that opened
+/// TCP and says nothing holds a place among the pending ones this long: 2 s is ample for a
+/// handshake over a WLAN and frees a place a fifth as late.
+pub const ACCEPT_TIMEOUT_MS: u64 = 2_000;
+
+/// Incoming links in their handshake at once, at most (zenoh's
+/// `transport/unicast/accept_pending`; its default is 100). zenoh *closes* a new link while
+/// this many are pending: with the default, 100 half-open TCP connections kept out every new
+/// session — `stop` included — for their 10 s each. 1024 pending places, each freed within
+/// [`ACCEPT_TIMEOUT_MS`], keep a new session's way open against hundreds held open
+/// (docs/reliability.md, "Admission").
+pub const ACCEPT_PENDING: usize = 1024;
+
 /// Where a node listens and what it connects to.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct NetConfig {
@@ -47,16 +61,23 @@ impl NetConfig {
 
     /// The zenoh configuration: peer mode, multicast scouting off, zenoh's defragmentation
     /// limit at [`ZENOH_MAX_MESSAGE_BYTES`] (its default, 1 GiB, is what a peer could make
-    /// it allocate). A configuration file is taken as it is, with the same limit unless
-    /// the file sets one.
+    /// it allocate), the admission of incoming links at [`ACCEPT_PENDING`] and
+    /// [`ACCEPT_TIMEOUT_MS`]. A configuration file is taken as it is, with the same limits
+    /// where the file sets none.
     pub fn to_zenoh(&self) -> Result<zenoh::Config, NetError> {
         let limit = ZENOH_MAX_MESSAGE_BYTES.to_string();
+        let limits = [
+            ("max_message_size", "transport/link/rx/max_message_size", limit.clone()),
+            ("accept_timeout", "transport/unicast/accept_timeout", ACCEPT_TIMEOUT_MS.to_string()),
+            ("accept_pending", "transport/unicast/accept_pending", ACCEPT_PENDING.to_string()),
+        ];
         if let Some(p) = &self.config_file {
             let mut c = zenoh::Config::from_file(p).map_err(|e| NetError(format!("{}: {e}", p.display())))?;
             let text = std::fs::read_to_string(p).unwrap_or_default();
-            if !text.contains("max_message_size") {
-                c.insert_json5("transport/link/rx/max_message_size", &limit)
-                    .map_err(|e| NetError(format!("{}: {e}", p.display())))?;
+            for (name, key, value) in &limits {
+                if !text.contains(name) {
+                    c.insert_json5(key, value).map_err(|e| NetError(format!("{}: {e}", p.display())))?;
+                }
             }
             return Ok(c);
         }
@@ -66,7 +87,9 @@ impl NetConfig {
         };
         set(&mut c, "mode", "\"peer\"".into())?;
         set(&mut c, "scouting/multicast/enabled", "false".into())?;
-        set(&mut c, "transport/link/rx/max_message_size", limit)?;
+        for (_, key, value) in limits {
+            set(&mut c, key, value)?;
+        }
         let list = |v: &[String]| serde_json::to_string(v).unwrap_or_else(|_| "[]".into());
         set(&mut c, "listen/endpoints", list(&self.listen))?;
         set(&mut c, "connect/endpoints", list(&self.connect))?;

@@ -27,7 +27,10 @@ fn six_emulated_cia402_drives_on_a_veth_link() {
     let mut setup = match Pair::create(["ecm", "ecs"], ["em", "es"], None) {
         Ok(p) => p,
         Err(why) => {
-            return netns::skip("ethercat", &format!("{why} (the EtherCAT link is a veth pair between two namespaces)"));
+            return netns::skip(
+                "ethercat",
+                &format!("{why} (the EtherCAT link is a veth pair between two namespaces)"),
+            );
         }
     };
     let [m, s] = setup.names.clone();

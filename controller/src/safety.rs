@@ -49,6 +49,38 @@ impl SafetyInputs {
     pub fn all_clear() -> Self {
         Self { estop_pressed: false, enabling: Enabling::Enabled, light_curtain_clear: true, door_closed: true }
     }
+
+    /// The less safe of two reports, input by input: an e-stop pressed in either, the
+    /// curtain or the door open in either, the enabling device at its worst (panic, then
+    /// released, then enabled). The control cycle evaluates the worst of every report that
+    /// arrived since the last cycle, so that a clear report right after an unsafe one
+    /// cannot hide it.
+    ///
+    /// # Example
+    /// ```
+    /// use zenarm_controller::safety::{Enabling, SafetyInputs};
+    /// let clear = SafetyInputs::all_clear();
+    /// let pressed = SafetyInputs { estop_pressed: true, ..clear };
+    /// assert_eq!(clear.worst(pressed), pressed);
+    /// assert_eq!(pressed.worst(clear), pressed); // the order does not matter
+    /// let panic = SafetyInputs { enabling: Enabling::Panic, ..clear };
+    /// let released = SafetyInputs { enabling: Enabling::Released, ..clear };
+    /// assert_eq!(panic.worst(released).enabling, Enabling::Panic);
+    /// assert_eq!(clear.worst(clear), clear);
+    /// ```
+    pub fn worst(self, other: Self) -> Self {
+        let rank = |e: Enabling| match e {
+            Enabling::Enabled => 0,
+            Enabling::Released => 1,
+            Enabling::Panic => 2,
+        };
+        Self {
+            estop_pressed: self.estop_pressed || other.estop_pressed,
+            enabling: if rank(other.enabling) > rank(self.enabling) { other.enabling } else { self.enabling },
+            light_curtain_clear: self.light_curtain_clear && other.light_curtain_clear,
+            door_closed: self.door_closed && other.door_closed,
+        }
+    }
 }
 
 /// Stop categories of IEC 60204-1.

@@ -222,13 +222,15 @@ async fn to_op(md: &'static ethercrab::MainDevice<'static>) -> BenchGroup {
     panic!("not in OP");
 }
 
+/// One read of a register, pinned.
+type Read = std::pin::Pin<Box<dyn std::future::Future<Output = Result<u16, ethercrab::error::Error>>>>;
+
 /// Frame slots nobody owns: of sixteen reads asked at once (each polled once), those that
 /// find no free slot.
 fn leaked_slots(md: &'static ethercrab::MainDevice<'static>) -> usize {
-    use std::future::Future;
     use std::task::{Context, Poll, Waker};
-    let mut reads: Vec<std::pin::Pin<Box<dyn Future<Output = Result<u16, ethercrab::error::Error>>>>> =
-        (0..16).map(|_| Box::pin(ethercrab::Command::brd(0x0130).receive::<u16>(md)) as _).collect();
+    let mut reads: Vec<Read> =
+        (0..16).map(|_| Box::pin(ethercrab::Command::brd(0x0130).receive::<u16>(md)) as Read).collect();
     let mut cx = Context::from_waker(Waker::noop());
     reads.iter_mut().map(|r| r.as_mut().poll(&mut cx)).filter(|p| matches!(p, Poll::Ready(Err(_)))).count()
 }

@@ -196,8 +196,8 @@ impl Master {
         let rt = t.elapsed().as_secs_f64() * 1e6;
         self.stats.cycles += 1;
         self.stats.last_round_trip_us = rt;
-        if self.stats.round_trips_us.len() >= 4096 {
-            self.stats.round_trips_us.drain(..2048);
+        if self.stats.round_trips_us.len() >= crate::master::ROUND_TRIPS_KEPT {
+            self.stats.round_trips_us.drain(..crate::master::ROUND_TRIPS_KEPT / 2);
         }
         self.stats.round_trips_us.push(rt);
         self.monitor.cycles.store(self.stats.cycles, Ordering::Relaxed);
@@ -255,7 +255,13 @@ impl Master {
         }
         let m = &self.monitor;
         m.link_cpu_ns.fetch_add(thread_cpu_ns().saturating_sub(cpu), Ordering::Relaxed);
-        m.max_cycle_ns.fetch_max(t.elapsed().as_nanos() as u64, Ordering::Relaxed);
+        let took = t.elapsed().as_nanos() as u64;
+        if m.max_cycle_ns.fetch_max(took, Ordering::Relaxed) < took {
+            m.max_cycle_at.store(self.stats.cycles, Ordering::Relaxed);
+        }
+        if took > self.opts.period_ns {
+            m.slow_cycles.fetch_add(1, Ordering::Relaxed);
+        }
     }
 
     /// What the cycle frame says, outside a reset: a SubDevice that did not answer its AL

@@ -165,6 +165,9 @@ pub struct SubDeviceInfo {
     pub state: String,
 }
 
+/// Round trips kept in [`CycleStats::round_trips_us`] (the older half dropped when full).
+pub const ROUND_TRIPS_KEPT: usize = 4096;
+
 /// Timing of the process-data cycles.
 #[derive(Debug, Clone, Default)]
 pub struct CycleStats {
@@ -174,7 +177,7 @@ pub struct CycleStats {
     pub lost: u64,
     /// Round trip of the last cycle's frame (µs).
     pub last_round_trip_us: f64,
-    /// Round trips of the last cycles (µs), newest last, at most 4096.
+    /// Round trips of the last cycles (µs), newest last, at most [`ROUND_TRIPS_KEPT`].
     pub round_trips_us: Vec<f64>,
 }
 
@@ -195,8 +198,12 @@ pub struct BusMonitor {
     /// CPU time the control thread spent in the link's calls (sending, waiting awake,
     /// receiving; its sleep in `ppoll` not counted).
     pub(crate) link_cpu_ns: AtomicU64,
-    /// Cycles of the longest single cycle's work on the bus (ns).
+    /// The longest single cycle's work on the bus (ns).
     pub(crate) max_cycle_ns: AtomicU64,
+    /// The cycle (its number) that took it.
+    pub(crate) max_cycle_at: AtomicU64,
+    /// Cycles whose work on the bus took longer than the period.
+    pub(crate) slow_cycles: AtomicU64,
 }
 
 /// What [`BusMonitor::report`] reads.
@@ -226,6 +233,10 @@ pub struct BusReport {
     /// The longest time one cycle spent on the bus (µs): its frames, and a naming or reset
     /// step beside them.
     pub max_cycle_us: f64,
+    /// The cycle (its number since start) that took [`BusReport::max_cycle_us`].
+    pub max_cycle_at: u64,
+    /// Cycles whose work on the bus took longer than the period.
+    pub slow_cycles: u64,
 }
 
 impl BusMonitor {
@@ -243,6 +254,8 @@ impl BusMonitor {
             sync0_phase_us: self.sync0_phase_ns.load(Ordering::Relaxed) as f64 * 1e-3,
             link_cpu_us: r(&self.link_cpu_ns) as f64 * 1e-3,
             max_cycle_us: r(&self.max_cycle_ns) as f64 * 1e-3,
+            max_cycle_at: r(&self.max_cycle_at),
+            slow_cycles: r(&self.slow_cycles),
         }
     }
 
@@ -400,7 +413,8 @@ impl Master {
             fault: None,
             naming: None,
             recovery: Recovery::Idle,
-            stats: CycleStats::default(),
+            // Allocated once here: the cycle never grows it.
+            stats: CycleStats { round_trips_us: Vec::with_capacity(ROUND_TRIPS_KEPT), ..CycleStats::default() },
             infos,
         })
     }

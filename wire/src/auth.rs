@@ -27,9 +27,20 @@ pub const LEASE_ID_BYTES: usize = 8;
 /// Hex digits of a tag.
 pub const TAG_HEX: usize = 64;
 
-/// A lease secret. Its `Debug` form does not show it.
-#[derive(Clone, PartialEq, Eq)]
+/// A lease secret (or a hand-over ticket). Its `Debug` form does not show it, and `==`
+/// compares in constant time (`subtle`): how long a comparison takes tells nothing of
+/// where a guess went wrong.
+#[derive(Clone)]
 pub struct Secret([u8; SECRET_BYTES]);
+
+impl PartialEq for Secret {
+    fn eq(&self, other: &Self) -> bool {
+        use subtle::ConstantTimeEq;
+        self.0.ct_eq(&other.0).into()
+    }
+}
+
+impl Eq for Secret {}
 
 impl std::fmt::Debug for Secret {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {

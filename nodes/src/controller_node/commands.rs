@@ -61,6 +61,9 @@ pub(crate) struct Parts {
     pub stream: mpsc::SyncSender<(u64, [f64; 6])>,
     pub lookahead: usize,
     pub counters: Arc<Counters>,
+    /// The control lease (shared with the inbox, which routes the holder's signed commands
+    /// to a queue of their own).
+    pub lease: Arc<Mutex<Lease>>,
 }
 
 /// Everything the node's tasks share.
@@ -84,7 +87,7 @@ pub(crate) struct Node {
     pub closed_form: Result<&'static str, String>,
     pub verifier: Arc<Verifier>,
     pub solver: SolverName,
-    pub lease: Mutex<Lease>,
+    pub lease: Arc<Mutex<Lease>>,
     /// The holder's motion (a line or a program) is being planned.
     pub planning: AtomicBool,
     /// Somebody's `check_only` program is being checked (without control).
@@ -211,7 +214,6 @@ impl Node {
         let model = p.model;
         let (pose_tx, pose_rx) = tokio::sync::mpsc::channel(POSE_QUEUE);
         let dt = p.cfg.period_ns as f64 * 1e-9;
-        let deadline = p.shared.lease_deadline.clone();
         Ok(Arc::new(Self {
             replicas: p.replicas,
             events_key: keys::events(&p.robot),
@@ -228,7 +230,7 @@ impl Node {
             closed_form: closed_form_of(&model),
             model,
             solver: Arc::new(Mutex::new("analytic".to_string())),
-            lease: Mutex::new(Lease::new(deadline)),
+            lease: p.lease,
             planning: AtomicBool::new(false),
             checking: AtomicBool::new(false),
             motion_id: AtomicU64::new(0),

@@ -148,12 +148,12 @@ impl<D: Drive> ControlLoop<D> {
     pub fn cycle(&mut self, t: u64, mono_ns: u64) {
         // The safety inputs, as of their arrival — only when a new message came: silence
         // is the core's `safety-io-silent` after its timeout.
-        if let Ok(i) = self.shared.inputs.try_lock() {
-            if i.count != self.inputs_seen {
-                self.inputs_seen = i.count;
-                let at = t.saturating_sub(mono_ns.saturating_sub(i.arrival_ns));
-                self.c.set_safety_inputs(i.inputs, at);
-            }
+        // Every report counts: the worst of those since the last cycle (an unsafe one
+        // followed by a clear one in the same cycle still stops the robot).
+        if let Some((inputs, arrival_ns, count)) = self.shared.take_inputs(self.inputs_seen) {
+            self.inputs_seen = count;
+            let at = t.saturating_sub(mono_ns.saturating_sub(arrival_ns));
+            self.c.set_safety_inputs(inputs, at);
         }
         // The lease: its deadline is checked every cycle.
         if self.shared.lease_deadline.lapse(mono_ns) {
@@ -442,6 +442,26 @@ mod tests {
         assert!(at - last_word <= timeout + 2 * P, "stopped {} ms after the last message", (at - last_word) / P);
         // No reset while silent.
         assert!(r.send_io(Cmd::Reset, false).is_err());
+    }
+
+    #[test]
+    fn an_unsafe_report_followed_by_a_clear_one_in_the_same_cycle_still_stops_the_robot() {
+        // Before: newest wins — a second publisher's single `estop_pressed` (or an
+        // unreadable message, counted unsafe) was overwritten by the safety I/O's next
+        // clear report within the cycle, and no stop came (3–4 of 100 tries).
+        for unsafe_one in [
+            SafetyInputs { estop_pressed: true, ..SafetyInputs::all_clear() },
+            SafetyInputs::default(), // what an unreadable message counts as
+        ] {
+            let mut r = Rig::new().powered_and_homed();
+            r.send(Cmd::MoveJoint([0.3, 0.6, 1.4, 0.0, 0.7, 0.0], 0.2)).unwrap();
+            r.tick(true);
+            r.shared.set_inputs(unsafe_one, r.t);
+            r.shared.set_inputs(SafetyInputs::all_clear(), r.t);
+            r.tick(false);
+            let s = r.l.core().snapshot();
+            assert!(s.stopping.or(s.latched).is_some(), "no stop after {unsafe_one:?}");
+        }
     }
 
     #[test]

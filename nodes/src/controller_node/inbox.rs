@@ -2,11 +2,13 @@
 //! with its arrival (monotonic ns: heartbeats and timeouts run from it) and put it into a
 //! bounded queue of its kind. A full queue drops a publication (counted) or answers a
 //! query `busy` at once — a flood of one kind cannot delay another, nor the control loop.
+//! The holder's signed commands have a queue of their own (the signature checked here, in
+//! the callback): nobody's unsigned flood can make the holder's commands `busy`.
 //! The safety inputs skip the queues: they are decoded in the callback and handed to the
 //! control loop with their arrival; one that does not decode counts as unsafe inputs.
 
-use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 
 use tokio::sync::mpsc;
 use zenarm_controller::safety::SafetyInputs;
@@ -18,12 +20,16 @@ use zenoh::Wait;
 use zenoh::query::Query;
 use zenoh::sample::Sample;
 
+use super::lease::Lease;
 use super::publish::inputs_of;
 use super::shared::{Shared, now_ns};
 use crate::NodeError;
 
-/// Queued commands (besides `stop` and `lease`), at most.
+/// Queued commands (besides `stop` and `lease`) not signed by the holder, at most.
 pub const COMMAND_QUEUE: usize = 64;
+
+/// Queued commands signed by the lease's holder, at most.
+pub const HOLDER_QUEUE: usize = 64;
 
 /// Queued `stop` commands, at most.
 pub const STOP_QUEUE: usize = 16;
@@ -44,6 +50,7 @@ pub(crate) struct Arrived<T> {
 pub(crate) struct Rx {
     pub stop: mpsc::Receiver<Arrived<Query>>,
     pub lease: mpsc::Receiver<Arrived<Query>>,
+    pub holder: mpsc::Receiver<Arrived<Query>>,
     pub commands: mpsc::Receiver<Arrived<Query>>,
     pub joints: mpsc::Receiver<Arrived<Sample>>,
     pub pose: mpsc::Receiver<Arrived<Sample>>,
@@ -94,12 +101,34 @@ fn busy(q: &Query, counters: &Counters) {
     }
 }
 
+/// Whether command query `q` is signed by the holder of the control lease: its `lease`
+/// field the live holder's and its attachment the HMAC of key and payload with the lease's
+/// secret. A payload over the request bound is nobody's (it is refused later).
+fn holder_signed(q: &Query, lease: &Mutex<Lease>, at_ns: u64) -> bool {
+    let (Some(tag), Some(payload)) = (q.attachment(), q.payload()) else { return false };
+    let payload = payload.to_bytes();
+    if payload.len() > zenarm_wire::limits::MAX_PROGRAM_BYTES {
+        return false;
+    }
+    let Ok(v) = serde_json::from_slice::<serde_json::Value>(&payload) else { return false };
+    let Some(id) = v.get("lease").and_then(serde_json::Value::as_str) else { return false };
+    let Ok(mut l) = lease.lock() else { return false };
+    l.holder_signature(id, q.key_expr().as_str(), &payload, &tag.to_bytes(), at_ns)
+}
+
 impl Inbox {
-    /// Declares the controller's queryable and subscribers on `session`.
-    pub async fn declare(session: &Session, robot: &str, shared: Arc<Shared>) -> Result<Self, NodeError> {
+    /// Declares the controller's queryable and subscribers on `session`; `lease` routes the
+    /// holder's signed commands to their own queue.
+    pub async fn declare(
+        session: &Session,
+        robot: &str,
+        shared: Arc<Shared>,
+        lease: Arc<Mutex<Lease>>,
+    ) -> Result<Self, NodeError> {
         let counters = Arc::new(Counters::default());
         let (stop_tx, stop) = mpsc::channel(STOP_QUEUE);
-        let (lease_tx, lease) = mpsc::channel(LEASE_QUEUE);
+        let (lease_tx, lease_rx) = mpsc::channel(LEASE_QUEUE);
+        let (holder_tx, holder) = mpsc::channel(HOLDER_QUEUE);
         let (cmd_tx, commands) = mpsc::channel(COMMAND_QUEUE);
         let c = counters.clone();
         let q = session
@@ -110,6 +139,7 @@ impl Inbox {
                 let tx = match verb {
                     "stop" => &stop_tx,
                     "lease" => &lease_tx,
+                    _ if holder_signed(&q, &lease, at_ns) => &holder_tx,
                     _ => &cmd_tx,
                 };
                 if let Err(mpsc::error::TrySendError::Full(Arrived { item, .. })) =
@@ -149,7 +179,7 @@ impl Inbox {
             })
             .await?;
         Ok(Self {
-            rx: Rx { stop, lease, commands, joints, pose, twist },
+            rx: Rx { stop, lease: lease_rx, holder, commands, joints, pose, twist },
             counters,
             handles: Handles { _q: q, _subs: vec![j, p, t, io] },
         })

@@ -76,6 +76,8 @@ pub enum Refuse {
     Ending,
     /// A bad or expired hand-over ticket.
     BadTicket,
+    /// The operating system's random source failed: no id or secret can be drawn.
+    NoRandom,
 }
 
 impl Refuse {
@@ -96,6 +98,10 @@ impl Refuse {
             Refuse::BadTicket => {
                 (ReplyCode::NotHolder, "the hand-over ticket is not valid (wrong, used or expired)".into())
             }
+            Refuse::NoRandom => (
+                ReplyCode::Internal,
+                "the controller's random source failed: it hands out no lease (a guessable secret is none)".into(),
+            ),
         }
     }
 }
@@ -170,8 +176,9 @@ struct Ticket {
     until_ns: u64,
 }
 
-/// The source of the lease's random bytes (the OS's generator; a seeded one in tests).
-pub type RandomSource = Box<dyn FnMut(&mut [u8]) + Send>;
+/// The source of the lease's random bytes (the OS's generator; a seeded one in tests):
+/// fills the buffer, `false` when it cannot.
+pub type RandomSource = Box<dyn FnMut(&mut [u8]) -> bool + Send>;
 
 /// The control lease of one robot.
 pub struct Lease {
@@ -181,22 +188,11 @@ pub struct Lease {
     random: RandomSource,
 }
 
-/// Randomness from the operating system (the default).
-pub fn os_random(buf: &mut [u8]) {
-    if getrandom::fill(buf).is_err() {
-        // No OS randomness is a broken machine; never hand out a predictable secret:
-        // mix the clock and the address space as a last resort, and say so.
-        eprintln!("controller node: the OS random source failed; using a clock-derived secret");
-        let mut x = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos())
-            as u64
-            ^ (buf.as_ptr() as u64).rotate_left(17);
-        for b in buf.iter_mut() {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            *b = x as u8;
-        }
-    }
+/// Randomness from the operating system (the default); `false` when it fails — then no
+/// lease is handed out (there is no fallback: a secret derived from a clock is a guessable
+/// one).
+pub fn os_random(buf: &mut [u8]) -> bool {
+    getrandom::fill(buf).is_ok()
 }
 
 fn ttl_ns(ttl_ms: Option<f64>) -> u64 {
@@ -276,9 +272,10 @@ impl Lease {
             return Err(Refuse::Ending);
         }
         let mut id = [0u8; LEASE_ID_BYTES];
-        (self.random)(&mut id);
         let mut sec = [0u8; SECRET_BYTES];
-        (self.random)(&mut sec);
+        if !((self.random)(&mut id) && (self.random)(&mut sec)) {
+            return Err(Refuse::NoRandom);
+        }
         let ttl = ttl_ns(ttl_ms);
         let h = Holder {
             id: lease_id_hex(id),
@@ -314,6 +311,13 @@ impl Lease {
             Some(t) if h.secret.verify(key, payload, t) => Ok(h),
             _ => Err(Refuse::BadSignature),
         }
+    }
+
+    /// Whether a message is signed by the live holder of lease `id` (its sequence number
+    /// not looked at, nothing changed): the inbox's routing of the holder's commands to a
+    /// queue of their own. The command's own check ([`Lease::authorize`]) follows.
+    pub fn holder_signature(&mut self, id: &str, key: &str, payload: &[u8], tag: &[u8], now_ns: u64) -> bool {
+        self.signed(Some(id), key, payload, Some(tag), now_ns).is_ok()
     }
 
     /// `heartbeat`: the lease lives `ttl` from now (the message's arrival).
@@ -378,7 +382,9 @@ impl Lease {
         }
         let r = Self::reply(h, false);
         let mut t = [0u8; SECRET_BYTES];
-        (self.random)(&mut t);
+        if !(self.random)(&mut t) {
+            return Err(Refuse::NoRandom);
+        }
         let secret = Secret::from_bytes(t);
         let hex = secret.to_hex();
         self.ticket = Some(Ticket { secret, until_ns: now_ns + (HAND_OVER_TICKET_MS * 1e6) as u64 });
@@ -440,6 +446,7 @@ mod tests {
                     n = n.wrapping_add(37);
                     *x = n;
                 }
+                true
             }),
         );
         (l, d)
@@ -472,9 +479,18 @@ mod tests {
         assert_ne!(a.secret, b.secret);
         // The OS source: two secrets differ (a check that cannot pass by counting).
         let (mut x, mut y) = ([0u8; 16], [0u8; 16]);
-        os_random(&mut x);
-        os_random(&mut y);
+        assert!(os_random(&mut x) && os_random(&mut y));
         assert_ne!(x, y);
+    }
+
+    #[test]
+    fn a_failed_random_source_hands_out_no_lease() {
+        // Before: a clock-seeded xorshift secret — guessable from the acquire's time.
+        let d = Deadline::default();
+        let mut l = Lease::with_random(d.clone(), Box::new(|_: &mut [u8]| false));
+        assert_eq!(l.acquire("alice", None, None, 0), Err(Refuse::NoRandom));
+        assert_eq!(d.get(), 0, "no deadline set: nobody holds control");
+        assert_eq!(l.holder_name(0), None);
     }
 
     #[test]

@@ -173,7 +173,8 @@ pub async fn run_with(
         }
     };
 
-    let inbox = inbox::Inbox::declare(&session, &robot, shared.clone()).await?;
+    let lease = Arc::new(Mutex::new(lease::Lease::new(shared.lease_deadline.clone())));
+    let inbox = inbox::Inbox::declare(&session, &robot, shared.clone(), lease.clone()).await?;
     let _token = session.liveliness().declare_token(keys::alive(&robot, "controller")).await?;
     let _mirror_token = match &mirror {
         Some(m) => Some(m.liveliness().declare_token(keys::alive(&robot, "controller")).await?),
@@ -192,6 +193,7 @@ pub async fn run_with(
         stream: stream_tx,
         lookahead,
         counters: inbox.counters.clone(),
+        lease,
     })?;
     let pose_task = tokio::spawn(pose_stream::run(node.clone(), node.take_pose_rx()?));
     if let Some(r) = ready {
@@ -203,8 +205,10 @@ pub async fn run_with(
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let state_key = keys::state(&robot);
     let mut rx = inbox.rx;
-    // Lost fieldbus cycles are logged here, at most once a second, never by the control thread.
+    // Lost fieldbus cycles and a new longest cycle on the bus are logged here, at most once a
+    // second, never by the control thread.
     let mut logged_lost = (0u64, std::time::Instant::now());
+    let mut logged_slow = 0u64;
     tokio::pin!(shutdown);
     loop {
         // In order: stops, then the client streams, then commands — so that the set-points
@@ -219,6 +223,7 @@ pub async fn run_with(
             Some(s) = rx.joints.recv() => node.joint_setpoint(s),
             Some(s) = rx.pose.recv() => node.pose_setpoint(s),
             Some(s) = rx.twist.recv() => node.twist(s),
+            Some(q) = rx.holder.recv() => node.command(q).await,
             Some(q) = rx.lease.recv() => node.lease(q).await,
             Some(q) = rx.commands.recv() => node.command(q).await,
             _ = tick.tick() => {
@@ -230,6 +235,15 @@ pub async fn run_with(
                                 f.lost, f.cycles, f.longest_loss, f.frames_dropped
                             );
                             logged_lost = (f.lost, std::time::Instant::now());
+                        }
+                        if f.slow_cycles > logged_slow && logged_lost.1.elapsed() >= Duration::from_secs(1) {
+                            let r = shared.fieldbus.get().map(|b| b.report()).unwrap_or_default();
+                            eprintln!(
+                                "controller: {} fieldbus cycles took longer than the period so far (longest {:.0} µs, cycle {})",
+                                f.slow_cycles, r.max_cycle_us, r.max_cycle_at
+                            );
+                            logged_slow = f.slow_cycles;
+                            logged_lost.1 = std::time::Instant::now();
                         }
                     }
                     if let Ok(bytes) = encode(&m) {

@@ -123,6 +123,7 @@ pub(crate) fn fieldbus(r: &zenarm_ethercat::BusReport) -> FieldbusStats {
         sync0_phase_us: r.sync0_phase_us,
         link_cpu_us: r.link_cpu_us,
         max_cycle_us: r.max_cycle_us,
+        slow_cycles: r.slow_cycles,
     }
 }
 

@@ -15,10 +15,12 @@ use super::lease::Deadline;
 /// them out.
 pub(crate) type Published = Option<(Snapshot, Vec<(u64, StopCause)>, PipelineStats)>;
 
-/// The safety inputs as last received, when (monotonic ns) and how many messages so far.
+/// The safety inputs as last received, the worst of those received since the control
+/// thread last took them, when the last arrived (monotonic ns) and how many so far.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Inputs {
     pub inputs: SafetyInputs,
+    pub worst: SafetyInputs,
     pub arrival_ns: u64,
     pub count: u64,
 }
@@ -63,7 +65,12 @@ impl Shared {
             snapshot: Mutex::new(None),
             // No message yet: unsafe inputs, "received" never (the controller counts them
             // silent from its start).
-            inputs: Mutex::new(Inputs { inputs: SafetyInputs::default(), arrival_ns: 0, count: 0 }),
+            inputs: Mutex::new(Inputs {
+                inputs: SafetyInputs::default(),
+                worst: SafetyInputs::default(),
+                arrival_ns: 0,
+                count: 0,
+            }),
             stop: AtomicBool::new(false),
             ended: AtomicU64::new(0),
             halts: AtomicU64::new(0),
@@ -101,13 +108,28 @@ impl Shared {
         self.halts.load(Ordering::Acquire)
     }
 
-    /// Records safety inputs that arrived at `arrival_ns`.
+    /// Records safety inputs that arrived at `arrival_ns`; until the control thread takes
+    /// them ([`Shared::take_inputs`]) the worst of every report since counts.
     pub fn set_inputs(&self, inputs: SafetyInputs, arrival_ns: u64) {
         if let Ok(mut g) = self.inputs.lock() {
+            g.worst = g.worst.worst(inputs);
             g.inputs = inputs;
             g.arrival_ns = arrival_ns;
             g.count += 1;
         }
+    }
+
+    /// The control thread's take (it only `try_lock`s): when reports arrived since `seen`
+    /// (a count), the worst of them with the last one's arrival and the new count; the
+    /// worst starts again from the last report.
+    pub fn take_inputs(&self, seen: u64) -> Option<(SafetyInputs, u64, u64)> {
+        let mut g = self.inputs.try_lock().ok()?;
+        if g.count == seen {
+            return None;
+        }
+        let taken = (g.worst, g.arrival_ns, g.count);
+        g.worst = g.inputs;
+        Some(taken)
     }
 }
 

@@ -255,6 +255,9 @@ pub struct FieldbusStats {
     /// step of naming a fault or of a reset beside it.
     #[serde(default)]
     pub max_cycle_us: f64,
+    /// Cycles whose work on the bus took longer than the control period.
+    #[serde(default)]
+    pub slow_cycles: u64,
 }
 
 /// The kind of fieldbus.
