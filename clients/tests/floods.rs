@@ -1,0 +1,248 @@
+//! Floods against `zenarm up` (a process on loopback), each with its expected outcome
+//! (docs/reliability.md, "Isolation"):
+//!
+//! - 200 TCP connections held open to the zenoh port without a handshake (reopened as the
+//!   listener closes them): a new session still reaches `stop` within 1 s (before: 11–12 s,
+//!   zenoh's 100 pending places each held 10 s);
+//! - an unsigned flood of commands from another session: the holder's 200 signed commands
+//!   meanwhile get no `busy` (before: 1–2 of every ~200);
+//! - one unsafe safety message (`{"estop_pressed": true}`, unreadable, so unsafe) from a
+//!   second publisher, 100 times: 100 stops (before: 3–4 of 100 missed, overwritten by the
+//!   simulated safety I/O's next clear report in the same cycle).
+//!
+//! Bounded in count and time; loopback only.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // test code
+
+mod common;
+
+use std::net::TcpStream;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use common::Killed;
+use zenarm_client::{Control, NetConfig, StateWatch};
+use zenarm_wire::keys;
+use zenarm_wire::msg::*;
+
+/// `zenarm up` on a free loopback port; its endpoint.
+fn up() -> (Killed, String) {
+    let port = zenarm_nodes::net::free_loopback_port().expect("port");
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_zenarm"))
+        .args(["up", "--no-realtime", "--no-pendant", "--no-bridge", "--listen", &ep])
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .expect("spawn zenarm up");
+    (Killed(child), ep)
+}
+
+async fn session(ep: &str) -> zenoh::Session {
+    let net = NetConfig::connect_to(ep.to_string());
+    for _ in 0..100 {
+        if let Ok(s) = net.open().await {
+            return s;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    panic!("no session to {ep}");
+}
+
+/// Back to standby under `ctl` after a stop: reset once the ramp has ended, power on,
+/// until standby with nothing latched (at most 10 s).
+async fn back_to_standby(ctl: &Control, w: &StateWatch) {
+    let t = Instant::now();
+    while t.elapsed() < Duration::from_secs(10) {
+        let Some(m) = w.latest() else { continue };
+        match (m.state.group, m.state.latched.is_some(), m.state.stopping.is_some()) {
+            (GroupStateMsg::Standby, false, false) => return,
+            (_, _, true) => {}
+            (_, true, false) => {
+                let _ = ctl.command(Command::Reset).await;
+            }
+            (GroupStateMsg::Disabled, false, false) => {
+                let _ = ctl.command(Command::Power { on: true }).await;
+            }
+            _ => {}
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    panic!("not back to standby: {:?}", w.latest().map(|m| m.state));
+}
+
+/// Power on and home under `ctl`; standby.
+async fn ready(ctl: &Control, w: &StateWatch) {
+    assert!(ctl.command(Command::Power { on: true }).await.unwrap().ok);
+    w.until("power", Duration::from_secs(5), |m| m.state.group == GroupStateMsg::Standby).await.unwrap();
+    assert!(ctl.command(Command::Home).await.unwrap().ok);
+    w.until("homing", Duration::from_secs(10), |m| m.state.homed && m.state.group == GroupStateMsg::Standby)
+        .await
+        .unwrap();
+}
+
+#[test]
+fn a_new_session_reaches_stop_within_1_s_through_200_half_open_connections() {
+    let _turn = common::one_controller_at_a_time();
+    let (_child, ep) = up();
+    let addr: std::net::SocketAddr = ep.trim_start_matches("tcp/").parse().unwrap();
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
+    rt.block_on(async move {
+        let operator = session(&ep).await;
+        let w = StateWatch::new(&operator, "rx60").await.unwrap();
+        w.first(Duration::from_secs(20)).await.expect("state");
+        let ctl = Control::acquire(&operator, "rx60", "operator", 1000.0).await.expect("control");
+        ready(&ctl, &w).await;
+        // A long joint move the stop must end.
+        let far = vec![0.3, 0.6, 1.4, 0.0, 0.7, 0.0];
+        assert!(ctl.command(Command::MoveJoint { target: far, speed_fraction: Some(0.02) }).await.unwrap().ok);
+        w.until("moving", Duration::from_secs(5), |m| m.state.group == GroupStateMsg::Moving).await.unwrap();
+
+        // 200 connections held open without a word, each reopened when the listener closes it.
+        let stop = Arc::new(AtomicBool::new(false));
+        let opened = Arc::new(AtomicU64::new(0));
+        let mut holders = Vec::new();
+        for _ in 0..4 {
+            let (stop, opened) = (stop.clone(), opened.clone());
+            holders.push(std::thread::spawn(move || {
+                let mut conns: Vec<Option<TcpStream>> = (0..50).map(|_| None).collect();
+                let t0 = Instant::now();
+                while !stop.load(Ordering::Relaxed) && t0.elapsed() < Duration::from_secs(60) {
+                    for c in conns.iter_mut() {
+                        let closed = match c {
+                            Some(s) => {
+                                let mut b = [0u8; 64];
+                                s.set_nonblocking(true).ok();
+                                matches!(std::io::Read::read(s, &mut b), Ok(0))
+                                    || matches!(std::io::Read::read(s, &mut b), Err(e) if e.kind() != std::io::ErrorKind::WouldBlock)
+                            }
+                            None => true,
+                        };
+                        if closed {
+                            *c = TcpStream::connect_timeout(&addr, Duration::from_millis(200)).ok();
+                            opened.fetch_add(1, Ordering::Relaxed);
+                        }
+                    }
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+            }));
+        }
+        // Let them fill every place zenoh keeps for handshakes (its default 100 would be full).
+        tokio::time::sleep(Duration::from_secs(3)).await;
+
+        let t = Instant::now();
+        let newcomer = NetConfig::connect_to(ep.clone()).open().await.expect("a new session opens");
+        let stop_key = keys::cmd("rx60", "stop");
+        let r: Result<CommandReply, _> =
+            zenarm_client::ask::query(&newcomer, &stop_key, br#"{"v":2}"#.to_vec(), None, Duration::from_secs(5)).await;
+        let took = t.elapsed();
+        stop.store(true, Ordering::Relaxed);
+        for h in holders {
+            let _ = h.join();
+        }
+        eprintln!(
+            "a new session's stop answered {:.0} ms after it began opening, {} half-open connections opened meanwhile",
+            took.as_secs_f64() * 1e3,
+            opened.load(Ordering::Relaxed)
+        );
+        let r = r.expect("stop answered");
+        assert!(r.ok, "{r:?}");
+        assert!(took < Duration::from_secs(1), "stop took {took:?} through the half-open connections");
+        w.until("stopped", Duration::from_secs(5), |m| m.state.group == GroupStateMsg::Standby).await.unwrap();
+        assert!(opened.load(Ordering::Relaxed) >= 200, "the flood held its connections");
+    });
+}
+
+#[test]
+fn the_holders_commands_are_never_busy_under_an_unsigned_flood() {
+    let _turn = common::one_controller_at_a_time();
+    let (_child, ep) = up();
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
+    rt.block_on(async move {
+        let operator = session(&ep).await;
+        let hostile = session(&ep).await;
+        let w = StateWatch::new(&operator, "rx60").await.unwrap();
+        w.first(Duration::from_secs(20)).await.expect("state");
+        let ctl = Control::acquire(&operator, "rx60", "operator", 1000.0).await.expect("control");
+        // The flood: unsigned `home`, 16 tasks each asking again as soon as it is answered —
+        // more in hand at once than the commands' queue holds (64), so that the queue is full.
+        let stop = Arc::new(AtomicBool::new(false));
+        let sent = Arc::new(AtomicU64::new(0));
+        let mut flood = Vec::new();
+        for _ in 0..16 {
+            let (s, stop, sent) = (hostile.clone(), stop.clone(), sent.clone());
+            flood.push(tokio::spawn(async move {
+                let key = keys::cmd("rx60", "home");
+                let t0 = Instant::now();
+                while !stop.load(Ordering::Relaxed) && t0.elapsed() < Duration::from_secs(60) {
+                    let asks: Vec<_> = (0..8)
+                        .map(|_| s.get(&key).payload(br#"{"v":2}"#.to_vec()).timeout(Duration::from_secs(2)).into_future())
+                        .collect();
+                    for a in asks {
+                        if let Ok(replies) = a.await {
+                            while replies.recv_async().await.is_ok() {}
+                        }
+                        sent.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+            }));
+        }
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        let mut busy = 0;
+        let mut refused = Vec::new();
+        for i in 0..200 {
+            let mode = if i % 2 == 0 { ModeMsg::T1 } else { ModeMsg::Auto };
+            match ctl.command(Command::Mode { mode }).await {
+                Ok(r) if r.ok => {}
+                Ok(r) if r.code.as_deref() == Some("busy") => busy += 1,
+                Ok(r) => refused.push(format!("{r:?}")),
+                Err(e) if e.code() == Some("busy") => busy += 1,
+                Err(e) => refused.push(format!("{e}")),
+            }
+        }
+        stop.store(true, Ordering::Relaxed);
+        for f in flood {
+            let _ = f.await;
+        }
+        let flooded = sent.load(Ordering::Relaxed);
+        let inbox = w.latest().and_then(|m| m.inbox).unwrap_or_default();
+        eprintln!(
+            "200 signed commands of the holder under {flooded} unsigned ones: {busy} busy, {} refused otherwise; inbox {inbox:?}",
+            refused.len()
+        );
+        assert!(flooded > 500, "the flood ran ({flooded})");
+        assert_eq!(busy, 0, "the holder's commands waited behind the flood");
+        assert!(refused.is_empty(), "{refused:?}");
+    });
+}
+
+#[test]
+fn one_unsafe_safety_message_stops_the_robot_100_times_of_100() {
+    let _turn = common::one_controller_at_a_time();
+    let (_child, ep) = up();
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
+    rt.block_on(async move {
+        let operator = session(&ep).await;
+        let rogue = session(&ep).await;
+        let w = StateWatch::new(&operator, "rx60").await.unwrap();
+        w.first(Duration::from_secs(20)).await.expect("state");
+        let ctl = Control::acquire(&operator, "rx60", "operator", 1000.0).await.expect("control");
+        let key = keys::io_safety("rx60");
+        let mut stopped = 0;
+        for _ in 0..100 {
+            back_to_standby(&ctl, &w).await;
+            let before = w.latest().map_or(0, |m| m.stops.len());
+            // One message, unreadable (no `v`, fields missing): counted as unsafe inputs.
+            rogue.put(&key, br#"{"estop_pressed": true}"#.to_vec()).await.unwrap();
+            let t = Instant::now();
+            let mut saw = false;
+            while !saw && t.elapsed() < Duration::from_secs(2) {
+                saw = w.latest().is_some_and(|m| m.stops.len() > before || m.state.latched.is_some());
+                tokio::time::sleep(Duration::from_millis(5)).await;
+            }
+            stopped += usize::from(saw);
+        }
+        eprintln!("one unsafe message from a second publisher: {stopped} stops of 100");
+        assert_eq!(stopped, 100);
+    });
+}
