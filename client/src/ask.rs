@@ -61,7 +61,11 @@ pub async fn query<T: Message>(
     attachment: Option<String>,
     timeout: Duration,
 ) -> Result<T, Refusal> {
-    let mut get = s.get(key).payload(payload).timeout(timeout);
+    // A kinematics node serves its clients in turn, each known by this parameter (the
+    // session's id): one client's flood costs another a turn, not its place.
+    let selector =
+        if key.contains("/kin/") && !key.contains('?') { format!("{key}?client={}", s.zid()) } else { key.to_string() };
+    let mut get = s.get(selector).payload(payload).timeout(timeout);
     if let Some(a) = attachment {
         get = get.attachment(a.into_bytes());
     }

@@ -246,3 +246,127 @@ fn one_unsafe_safety_message_stops_the_robot_100_times_of_100() {
         assert_eq!(stopped, 100);
     });
 }
+
+/// The IK flood of one process: 10 000-pose batches on both solvers' shared keys, four in
+/// flight, for `ZENARM_IK_FLOOD_S` seconds; prints what it was answered.
+#[test]
+#[ignore = "helper: a flood of IK batches, started as processes of its own by the IK flood test"]
+fn ik_flood_helper() {
+    let Ok(ep) = std::env::var("ZENARM_IK_FLOOD_EP") else { return };
+    let secs: u64 = std::env::var("ZENARM_IK_FLOOD_S").ok().and_then(|s| s.parse().ok()).unwrap_or(10);
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
+    rt.block_on(async move {
+        let s = session(&ep).await;
+        let poses: Vec<serde_json::Value> = (0..10_000)
+            .map(|i| {
+                let d = f64::from(i % 100) * 1e-3;
+                serde_json::json!({"position_m": [0.30 + d, 0.05, 0.35], "quaternion_wxyz": [0.0, 0.0, 1.0, 0.0]})
+            })
+            .collect();
+        let body = serde_json::to_vec(&serde_json::json!({
+            "v": 2, "poses": poses, "seed": [0.0, 0.5, 1.5, 0.0, 0.8, 0.0], "chain": true
+        }))
+        .unwrap();
+        let (mut sent, mut answered, mut busy) = (0u64, 0u64, 0u64);
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_secs(secs) {
+            let mut asks = Vec::new();
+            for k in 0..4 {
+                let solver = if (sent + k) % 2 == 0 { "analytic" } else { "jacobian" };
+                let key = format!("zenarm/rx60/kin/{solver}/ik_batch");
+                asks.push(s.get(key).payload(body.clone()).timeout(Duration::from_secs(5)).into_future());
+            }
+            for a in asks {
+                sent += 1;
+                let Ok(replies) = a.await else { continue };
+                while let Ok(r) = replies.recv_async().await {
+                    match r.result() {
+                        Ok(_) => answered += 1,
+                        Err(e) if String::from_utf8_lossy(&e.payload().to_bytes()).contains("busy") => busy += 1,
+                        Err(_) => {}
+                    }
+                }
+            }
+        }
+        println!("flood: {sent} sent, {answered} answered, {busy} busy in {secs} s");
+    });
+}
+
+#[test]
+fn the_holders_lines_complete_under_three_processes_of_ik_batch_floods() {
+    let _turn = common::one_controller_at_a_time();
+    let (child, ep) = up();
+    let pid = child.0.id();
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
+    rt.block_on(async move {
+        let operator = session(&ep).await;
+        let w = StateWatch::new(&operator, "rx60").await.unwrap();
+        w.first(Duration::from_secs(20)).await.expect("state");
+        let ctl = Control::acquire(&operator, "rx60", "operator", 1000.0).await.expect("control");
+        ready(&ctl, &w).await;
+        let q = w.latest().unwrap().state.joints;
+        let fk: FkReply = zenarm_client::ask::ask(
+            &operator,
+            &keys::kin("rx60", "analytic", keys::KinService::Fk),
+            &FkRequest { v: VERSION, joints: q.to_vec() },
+            Duration::from_secs(3),
+        )
+        .await
+        .unwrap();
+        let at = |dx: f64| PoseMsg { position_m: [fk.tcp.position_m[0] + dx, fk.tcp.position_m[1], fk.tcp.position_m[2]], ..fk.tcp };
+        // Three flood processes at nice 19, 25 s each.
+        let exe = std::env::current_exe().unwrap();
+        let floods: Vec<_> = (0..3)
+            .map(|_| {
+                std::process::Command::new("nice")
+                    .args(["-n", "19"])
+                    .arg(&exe)
+                    .args(["ik_flood_helper", "--exact", "--ignored", "--nocapture", "--test-threads", "1"])
+                    .env("ZENARM_IK_FLOOD_EP", &ep)
+                    .env("ZENARM_IK_FLOOD_S", "25")
+                    .stdout(std::process::Stdio::piped())
+                    .spawn()
+                    .expect("flood process")
+            })
+            .collect();
+        tokio::time::sleep(Duration::from_secs(3)).await;
+        let stops_before = w.latest().map_or(0, |m| m.stops.len());
+        let mut done = 0;
+        let t0 = Instant::now();
+        for i in 0..8 {
+            let pose = at(if i % 2 == 0 { 0.06 } else { -0.06 });
+            let r = ctl.command(Command::MoveLinear { pose, speed_mm_s: 100.0 }).await;
+            assert!(r.as_ref().is_ok_and(|r| r.ok), "line {i} refused: {r:?}");
+            w.until("moving", Duration::from_secs(5), |m| m.state.group == GroupStateMsg::Moving).await.ok();
+            let end = w
+                .until("the line's end", Duration::from_secs(10), |m| m.state.group != GroupStateMsg::Moving)
+                .await;
+            let m = w.latest().unwrap();
+            assert!(end.is_ok() && m.state.group == GroupStateMsg::Standby, "line {i} ended in {:?}: {:?}", m.state.group, m.stops.last());
+            done += 1;
+        }
+        let took = t0.elapsed();
+        let stops: Vec<String> =
+            w.latest().unwrap().stops.iter().skip(stops_before).map(|s| s.cause.words.clone()).collect();
+        let rss = std::fs::read_to_string(format!("/proc/{pid}/status"))
+            .unwrap_or_default()
+            .lines()
+            .find(|l| l.starts_with("VmHWM:"))
+            .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse::<f64>().ok()))
+            .unwrap_or(0.0)
+            / 1024.0;
+        let mut said = Vec::new();
+        for f in floods {
+            let o = f.wait_with_output().unwrap();
+            said.push(String::from_utf8_lossy(&o.stdout).lines().filter_map(|l| l.split("flood: ").nth(1)).collect::<String>());
+        }
+        eprintln!(
+            "{done} of 8 lines of 120 mm at 100 mm/s in {:.1} s under three IK floods ({said:?}); stops {stops:?}; zenarm up peak RSS {rss:.0} MB",
+            took.as_secs_f64()
+        );
+        assert_eq!(done, 8);
+        assert!(stops.is_empty(), "{stops:?}");
+        assert!(rss <= 256.0, "peak RSS {rss:.0} MB over the 256 MB bound");
+        assert!(said.iter().all(|s| s.contains("answered")), "the floods ran: {said:?}");
+    });
+}

@@ -128,6 +128,17 @@ pub fn setup_realtime(priority: i32) -> RtSetup {
     RtSetup { fifo, mlock }
 }
 
+/// Sets the calling thread's nice value (Linux: `setpriority` on the thread's own id, which
+/// applies to that thread alone). A thread of lower priority yields the cores to the
+/// others under load — the kinematics workers beside the control path.
+pub fn set_thread_nice(nice: i32) -> Result<(), String> {
+    // SAFETY: gettid takes nothing and returns the calling thread's id.
+    let tid = unsafe { libc::gettid() };
+    // SAFETY: setpriority takes plain integers.
+    let rc = unsafe { libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, nice) };
+    if rc == 0 { Ok(()) } else { Err(format!("setpriority refused: {}", std::io::Error::last_os_error())) }
+}
+
 /// CLOCK_MONOTONIC in ns.
 #[inline]
 pub fn monotonic_ns() -> u64 {

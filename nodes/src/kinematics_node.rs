@@ -13,15 +13,22 @@
 //! **Bounded work** (`docs/reliability.md`): every request is bounded by the wire before it
 //! is solved (poses per batch, the iterative time budget ≤ 50 ms). FK and a closed-form IK
 //! (a few microseconds, [`IkSolver::fixed_cost`]) are answered at once; iterative IK and
-//! every batch run off the zenoh event loop on at most [`workers`] threads, first come
-//! first served, with at most
-//! [`MAX_PENDING`] requests in hand (more are answered `busy` at once); a batch stops
-//! after [`MAX_BATCH_SOLVE_MS`] and answers the poses solved so far (`partial`). One
-//! client cannot hold the node: the longest a request waits is the pending ones' bounded
-//! work shared by the workers.
+//! every batch run off the zenoh event loop on worker threads of the node's own, with at
+//! most [`MAX_PENDING`] requests and [`MAX_PENDING_BYTES`] of their payloads in hand (more
+//! are answered `busy` at once); a batch stops after [`MAX_BATCH_SOLVE_MS`] and answers the
+//! poses solved so far (`partial`).
+//!
+//! **The controller's pipeline first, then each client in turn.** Batches on the replica's
+//! own key (`kin/<solver>/ik_batch/<instance>`, where the controller's pipeline sends them)
+//! have a worker of their own at normal priority that nothing else uses; every other
+//! request goes to [`client_workers`] threads at a lower priority ([`CLIENT_NICE`]: in
+//! `zenarm up` they share the process with the control path and yield to it), taken from
+//! the clients' queues in turn — a client is the `client` parameter of the query's selector
+//! (`…/ik_batch?client=<id>`, the client library sends its session's id), at most
+//! [`MAX_PENDING_PER_CLIENT`] of its requests in hand — so one client's flood costs the
+//! others a turn, not their place.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 use zenarm_wire::limits::MAX_BATCH_SOLVE_MS;
@@ -68,9 +75,30 @@ impl SolverKind {
 /// Requests in hand (solving or waiting for a worker), at most.
 pub const MAX_PENDING: usize = 64;
 
-/// Threads that solve at once: the machine's cores, 1 to 8.
+/// Bytes of the payloads of the requests in hand, at most (32 MiB): a bound on the memory
+/// a flood of batches can take (a 10 000-pose batch is about 1 MB).
+pub const MAX_PENDING_BYTES: usize = 32 << 20;
+
+/// Requests of one client in hand, at most (the others keep their turns).
+pub const MAX_PENDING_PER_CLIENT: usize = 16;
+
+/// Clients kept apart at most; more share one queue (a flood of made-up names cannot
+/// grow the table).
+pub const MAX_CLIENTS: usize = 64;
+
+/// The nice value of the client workers (Linux: per thread): below the control path's
+/// threads, so that in `zenarm up` a flood of batches yields the cores to it.
+pub const CLIENT_NICE: i32 = 10;
+
+/// Threads that solve clients' requests: the machine's cores less one (the pipeline's
+/// worker), 1 to 8.
+pub fn client_workers() -> usize {
+    (std::thread::available_parallelism().map_or(2, |n| n.get()).saturating_sub(1)).clamp(1, 8)
+}
+
+/// Threads that solve at once: the pipeline's worker and [`client_workers`].
 pub fn workers() -> usize {
-    std::thread::available_parallelism().map_or(2, |n| n.get()).clamp(1, 8)
+    client_workers() + 1
 }
 
 fn json_encoding<M: Message>() -> Encoding {
@@ -215,45 +243,218 @@ pub fn handle_ik_batch_within(
     })
 }
 
-/// The requests in hand and the workers: a request waits for a worker in arrival order.
+/// One request in hand: the query, its payload's size, its client and its work (solve and
+/// answer it).
+struct Job {
+    query: Query,
+    bytes: usize,
+    client: String,
+    run: Box<dyn FnOnce(&Query) + Send>,
+}
+
+/// The requests in hand: the pipeline's, and each client's in turn.
+#[derive(Default)]
+struct Queues {
+    pipeline: std::collections::VecDeque<Job>,
+    /// Clients with requests waiting, in the order of their turns.
+    clients: std::collections::VecDeque<(String, std::collections::VecDeque<Job>)>,
+    /// Requests in hand by client (waiting or solving).
+    in_hand: std::collections::HashMap<String, usize>,
+    pending: usize,
+    bytes: usize,
+    closed: bool,
+}
+
+/// The node's workers and their queues.
 struct Work {
-    pending: AtomicUsize,
-    workers: tokio::sync::Semaphore,
+    q: std::sync::Mutex<Queues>,
+    pipeline_ready: std::sync::Condvar,
+    clients_ready: std::sync::Condvar,
+}
+
+/// Why a request was not taken.
+enum Full {
+    /// [`MAX_PENDING`] or [`MAX_PENDING_BYTES`] reached.
+    Node,
+    /// The client has [`MAX_PENDING_PER_CLIENT`] in hand.
+    Client,
+}
+
+/// Lowers the calling thread's priority to `nice` (Linux: a thread's own nice value).
+fn lower_priority(nice: i32) {
+    // A thread's nice value: setpriority(PRIO_PROCESS, 0, …) applies to the calling thread
+    // on Linux. Refused (a container without the right) is harmless: it stays at 0.
+    let _ = zenarm_controller::rt::set_thread_nice(nice);
 }
 
 impl Work {
-    /// Solves `f` on a worker and answers `q`, unless too many requests are in hand.
-    fn take<R: Message + Send + Sync + 'static>(
-        self: &Arc<Self>,
-        q: Query,
-        f: impl FnOnce() -> Result<R, DecodeError> + Send + 'static,
-    ) {
-        if self.pending.fetch_add(1, Ordering::AcqRel) >= MAX_PENDING {
-            self.pending.fetch_sub(1, Ordering::AcqRel);
-            tokio::spawn(async move {
-                let m = ErrorReply::new(
-                    ErrorCode::Busy,
-                    format!("the kinematics node has {MAX_PENDING} requests in hand (MAX_PENDING): ask again"),
-                );
-                reply_code(&q, m).await;
-            });
-            return;
+    fn start(client_threads: usize) -> Result<Arc<Self>, NodeError> {
+        let w = Arc::new(Self {
+            q: std::sync::Mutex::new(Queues::default()),
+            pipeline_ready: std::sync::Condvar::new(),
+            clients_ready: std::sync::Condvar::new(),
+        });
+        let spawn = |name: String, pipeline: bool| {
+            let w = w.clone();
+            std::thread::Builder::new()
+                .name(name)
+                .spawn(move || {
+                    if !pipeline {
+                        lower_priority(CLIENT_NICE);
+                    }
+                    while let Some(job) = w.next(pipeline) {
+                        let Job { query, bytes, client, run } = job;
+                        run(&query);
+                        w.done(bytes, &client);
+                    }
+                })
+                .map(|_| ())
+                .map_err(|e| NodeError::Zenoh(format!("kinematics worker: {e}")))
+        };
+        spawn("zenarm-kin-pipeline".into(), true)?;
+        for i in 0..client_threads {
+            spawn(format!("zenarm-kin-{i}"), false)?;
         }
-        let work = self.clone();
-        tokio::spawn(async move {
-            let out = match work.workers.acquire().await {
-                Ok(_permit) => tokio::task::spawn_blocking(f).await,
-                Err(_) => return,
-            };
-            match out {
-                Ok(Ok(r)) => reply_ok(&q, &r).await,
-                Ok(Err(e)) => reply_error(&q, &e).await,
-                Err(e) => {
-                    reply_code(&q, ErrorReply::new(ErrorCode::Internal, format!("solver task failed: {e}"))).await
+        Ok(w)
+    }
+
+    /// The next job of a worker (the pipeline's worker takes only the pipeline's); `None`
+    /// once closed.
+    fn next(&self, pipeline: bool) -> Option<Job> {
+        let mut q = self.q.lock().ok()?;
+        loop {
+            if q.closed {
+                return None;
+            }
+            if pipeline {
+                if let Some(j) = q.pipeline.pop_front() {
+                    return Some(j);
+                }
+                q = self.pipeline_ready.wait(q).ok()?;
+                continue;
+            }
+            if let Some((client, mut jobs)) = q.clients.pop_front() {
+                let j = jobs.pop_front();
+                if !jobs.is_empty() {
+                    q.clients.push_back((client, jobs)); // its next request waits for its next turn
+                }
+                if j.is_some() {
+                    return j;
+                }
+                continue;
+            }
+            q = self.clients_ready.wait(q).ok()?;
+        }
+    }
+
+    fn done(&self, bytes: usize, client: &str) {
+        if let Ok(mut q) = self.q.lock() {
+            q.pending -= 1;
+            q.bytes -= bytes;
+            if let Some(n) = q.in_hand.get_mut(client) {
+                *n -= 1;
+                if *n == 0 {
+                    q.in_hand.remove(client);
                 }
             }
-            work.pending.fetch_sub(1, Ordering::AcqRel);
+        }
+    }
+
+    /// Queues `job` for the pipeline's worker or in its client's turn; when full, gives it
+    /// back with why.
+    fn push(&self, pipeline: bool, mut job: Job) -> Result<(), Box<(Full, Job)>> {
+        let Ok(mut q) = self.q.lock() else { return Err(Box::new((Full::Node, job))) };
+        if q.pending >= MAX_PENDING || q.bytes + job.bytes > MAX_PENDING_BYTES {
+            return Err(Box::new((Full::Node, job)));
+        }
+        // More clients than the table keeps share one queue.
+        if pipeline {
+            job.client = String::new();
+        } else if !(q.in_hand.contains_key(&job.client) || q.in_hand.len() < MAX_CLIENTS) {
+            job.client = "*".to_string();
+        }
+        let client = job.client.clone();
+        let n = q.in_hand.get(&client).copied().unwrap_or(0);
+        if !pipeline && n >= MAX_PENDING_PER_CLIENT {
+            return Err(Box::new((Full::Client, job)));
+        }
+        q.pending += 1;
+        q.bytes += job.bytes;
+        *q.in_hand.entry(client.clone()).or_default() += 1;
+        if pipeline {
+            q.pipeline.push_back(job);
+            self.pipeline_ready.notify_one();
+        } else {
+            match q.clients.iter_mut().find(|(c, _)| *c == client) {
+                Some((_, jobs)) => jobs.push_back(job),
+                None => q.clients.push_back((client, std::collections::VecDeque::from([job]))),
+            }
+            self.clients_ready.notify_one();
+        }
+        Ok(())
+    }
+
+    /// Solves `f` on a worker and answers `q` with it, or answers `busy` at once.
+    fn take<R: Message + Send + Sync + 'static>(
+        &self,
+        q: Query,
+        pipeline: bool,
+        f: impl FnOnce() -> Result<R, DecodeError> + Send + 'static,
+    ) {
+        let client = q.parameters().get("client").unwrap_or("").chars().take(64).collect::<String>();
+        let bytes = q.payload().map_or(0, |p| p.len());
+        let run = Box::new(move |q: &Query| match f() {
+            Ok(r) => reply_ok_wait(q, &r),
+            Err(e) => reply_code_wait(q, ErrorReply::from_decode(&e)),
         });
+        match self.push(pipeline, Job { query: q, bytes, client, run }) {
+            Ok(()) => {}
+            Err(full) => {
+                let (why, job) = *full;
+                let m = match why {
+                    Full::Node => format!(
+                        "the kinematics node has {MAX_PENDING} requests or {} MiB in hand (MAX_PENDING, MAX_PENDING_BYTES): ask again",
+                        MAX_PENDING_BYTES >> 20
+                    ),
+                    Full::Client => format!(
+                        "this client has {MAX_PENDING_PER_CLIENT} requests in hand (MAX_PENDING_PER_CLIENT): wait for their answers"
+                    ),
+                };
+                reply_code_wait(&job.query, ErrorReply::new(ErrorCode::Busy, m));
+            }
+        }
+    }
+
+    /// Ends the workers (those solving finish their request).
+    fn close(&self) {
+        if let Ok(mut q) = self.q.lock() {
+            q.closed = true;
+        }
+        self.pipeline_ready.notify_all();
+        self.clients_ready.notify_all();
+    }
+}
+
+/// Answers `q` with `m` from a worker thread (zenoh's blocking API).
+fn reply_ok_wait<M: Message>(q: &Query, m: &M) {
+    use zenoh::Wait;
+    let key = q.key_expr().clone();
+    match encode(m) {
+        Ok(b) => {
+            if let Err(e) = q.reply(key, b).encoding(json_encoding::<M>()).wait() {
+                eprintln!("kinematics node: reply failed: {e}");
+            }
+        }
+        Err(e) => reply_code_wait(q, ErrorReply::new(ErrorCode::Internal, e.to_string())),
+    }
+}
+
+/// [`reply_ok_wait`] for an error.
+fn reply_code_wait(q: &Query, m: ErrorReply) {
+    use zenoh::Wait;
+    let Ok(b) = encode(&m) else { return };
+    if let Err(e) = q.reply_err(b).encoding(json_encoding::<ErrorReply>()).wait() {
+        eprintln!("kinematics node: error reply failed: {e}");
     }
 }
 
@@ -300,7 +501,7 @@ pub async fn run_as(
     let batch = session.declare_queryable(keys::kin(robot, name, KinService::IkBatch)).await?;
     let own = session.declare_queryable(keys::kin_replica(robot, name, instance)).await?;
     let _token = session.liveliness().declare_token(keys::kin_alive(robot, name, instance)).await?;
-    let work = Arc::new(Work { pending: AtomicUsize::new(0), workers: tokio::sync::Semaphore::new(workers()) });
+    let work = Work::start(client_workers())?;
     tokio::pin!(shutdown);
     loop {
         tokio::select! {
@@ -325,19 +526,21 @@ pub async fn run_as(
                     continue;
                 }
                 let (s, bytes) = (solver.clone(), payload(&q));
-                work.take(q, move || handle_ik(s.as_ref(), &bytes));
+                work.take(q, false, move || handle_ik(s.as_ref(), &bytes));
             }
             q = batch.recv_async() => {
                 let Ok(q) = q else { break };
                 let (s, bytes) = (solver.clone(), payload(&q));
-                work.take(q, move || handle_ik_batch(s.as_ref(), &bytes));
+                work.take(q, false, move || handle_ik_batch(s.as_ref(), &bytes));
             }
             q = own.recv_async() => {
                 let Ok(q) = q else { break };
+                // The replica's own key: the controller's pipeline.
                 let (s, bytes) = (solver.clone(), payload(&q));
-                work.take(q, move || handle_ik_batch(s.as_ref(), &bytes));
+                work.take(q, true, move || handle_ik_batch(s.as_ref(), &bytes));
             }
         }
     }
+    work.close();
     Ok(())
 }

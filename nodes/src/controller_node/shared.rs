@@ -20,7 +20,7 @@ pub(crate) type Published = Option<(Snapshot, Vec<(u64, StopCause)>, PipelineSta
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Inputs {
     pub inputs: SafetyInputs,
-    pub worst: SafetyInputs,
+    pub worst: Option<SafetyInputs>,
     pub arrival_ns: u64,
     pub count: u64,
 }
@@ -65,12 +65,7 @@ impl Shared {
             snapshot: Mutex::new(None),
             // No message yet: unsafe inputs, "received" never (the controller counts them
             // silent from its start).
-            inputs: Mutex::new(Inputs {
-                inputs: SafetyInputs::default(),
-                worst: SafetyInputs::default(),
-                arrival_ns: 0,
-                count: 0,
-            }),
+            inputs: Mutex::new(Inputs { inputs: SafetyInputs::default(), worst: None, arrival_ns: 0, count: 0 }),
             stop: AtomicBool::new(false),
             ended: AtomicU64::new(0),
             halts: AtomicU64::new(0),
@@ -112,7 +107,7 @@ impl Shared {
     /// them ([`Shared::take_inputs`]) the worst of every report since counts.
     pub fn set_inputs(&self, inputs: SafetyInputs, arrival_ns: u64) {
         if let Ok(mut g) = self.inputs.lock() {
-            g.worst = g.worst.worst(inputs);
+            g.worst = Some(g.worst.map_or(inputs, |w| w.worst(inputs)));
             g.inputs = inputs;
             g.arrival_ns = arrival_ns;
             g.count += 1;
@@ -120,16 +115,14 @@ impl Shared {
     }
 
     /// The control thread's take (it only `try_lock`s): when reports arrived since `seen`
-    /// (a count), the worst of them with the last one's arrival and the new count; the
-    /// worst starts again from the last report.
+    /// (a count), the worst of them with the last one's arrival and the new count.
     pub fn take_inputs(&self, seen: u64) -> Option<(SafetyInputs, u64, u64)> {
         let mut g = self.inputs.try_lock().ok()?;
         if g.count == seen {
             return None;
         }
-        let taken = (g.worst, g.arrival_ns, g.count);
-        g.worst = g.inputs;
-        Some(taken)
+        let worst = g.worst.take().unwrap_or(g.inputs);
+        Some((worst, g.arrival_ns, g.count))
     }
 }
 
