@@ -56,6 +56,9 @@ pub struct CircleResult {
     pub height_error_max_mm: f64,
     /// Duration of the circle (s).
     pub duration_s: f64,
+    /// The longest time between two of this client's set-points (ms; 20 when it kept its
+    /// pace): a client starved by its own machine shows here, not in the controller.
+    pub max_send_gap_ms: f64,
 }
 
 const CENTRE: [f64; 3] = [0.374, 0.049, 0.320];
@@ -188,20 +191,32 @@ pub(crate) async fn circle_for(
         let mut last_time = 0;
         let mut tick = tokio::time::interval(Duration::from_millis(20));
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
+        // This client's own pace: the longest gap between two of its set-points.
+        let (mut sent_at, mut max_gap): (Option<Instant>, Duration) = (None, Duration::ZERO);
         for i in 0..=POINTS {
             tick.tick().await;
             c.put_pose(PoseMsg::from_pose(&at(i % POINTS))).await.map_err(|e| anyhow!("{e}"))?;
+            let now = Instant::now();
+            if let Some(t) = sent_at {
+                max_gap = max_gap.max(now - t);
+            }
+            sent_at = Some(now);
             // Measure from 1 s in (the first set-point reached) on, once per state message.
-            if let Some(p) = sample_tcp(&w, &mut last_time, i)? {
-                if t0.elapsed() > Duration::from_secs(1) {
-                    tcp.push(p);
-                }
+            match sample_tcp(&w, &mut last_time, i) {
+                Ok(Some(p)) if t0.elapsed() > Duration::from_secs(1) => tcp.push(p),
+                Ok(_) => {}
+                Err(e) => bail!(
+                    "{e} (this client's longest gap between set-points so far: {:.0} ms)",
+                    max_gap.as_secs_f64() * 1e3
+                ),
             }
         }
         let duration_s = t0.elapsed().as_secs_f64();
         must(&c, Command::Stop).await?;
         until(&w, "the stop", 3.0, |m| m.state.group == GroupStateMsg::Standby).await?;
-        stats(&tcp, duration_s, cen)
+        let mut r = stats(&tcp, duration_s, cen)?;
+        r.max_send_gap_ms = max_gap.as_secs_f64() * 1e3;
+        Ok(r)
     }
     .await;
     let _ = c.release().await;
@@ -240,6 +255,7 @@ fn stats(tcp: &[[f64; 3]], duration_s: f64, centre: [f64; 3]) -> Result<CircleRe
         radius_error_mean_mm: sum / tcp.len() as f64 * 1e3,
         height_error_max_mm: worst_z * 1e3,
         duration_s,
+        max_send_gap_ms: 0.0,
     })
 }
 

@@ -69,6 +69,11 @@ pub(crate) fn serve(
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     rt.block_on(async move {
         let session = zenoh::open(net.to_zenoh()?).await.map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+        if !no_realtime {
+            // zenoh's threads carry the safety inputs, stops, heartbeats and set-points: real-
+            // time above everything but the control thread and the safety I/O.
+            raise_zenoh_threads();
+        }
         let mirror = match &public {
             Some(p) => Some(zenoh::open(p.to_zenoh()?).await.map_err(|e| anyhow::anyhow!("zenoh (public): {e}"))?),
             None => None,
@@ -124,7 +129,8 @@ pub(crate) fn serve(
         if !no_sim_safety_io {
             let (s, mut srx, r) = (session.clone(), rx.clone(), robot.clone());
             tasks.push(tokio::spawn(async move {
-                zenarm_nodes::safety_io::run(s, &r, zenarm_nodes::safety_io::all_clear(), async move {
+                let priority = (!no_realtime).then_some(zenarm_nodes::safety_io::SAFETY_IO_PRIORITY);
+                zenarm_nodes::safety_io::run_with(s, &r, zenarm_nodes::safety_io::all_clear(), priority, async move {
                     let _ = srx.changed().await;
                 })
                 .await
@@ -264,6 +270,21 @@ pub(crate) fn serve(
             }
         }
     })
+}
+
+/// The SCHED_FIFO priority of zenoh's threads (receiving, sending, accepting; its
+/// application and network runtimes) in `zenarm up` and `zenarm controller` when real-time
+/// is on: below the control thread (80) and the safety I/O (75), above everything else.
+pub(crate) const ZENOH_PRIORITY: i32 = 70;
+
+/// Raises zenoh's runtime threads (`rx-*`, `tx-*`, `acc-*`, `app-*`, `net-*`) to
+/// [`ZENOH_PRIORITY`]; says so when refused.
+fn raise_zenoh_threads() {
+    match zenarm_controller::rt::raise_threads(&["rx-", "tx-", "acc-", "app-", "net-"], ZENOH_PRIORITY) {
+        Ok(0) => {}
+        Ok(_) => {}
+        Err(e) => eprintln!("zenoh's threads stay at normal priority: {e}"),
+    }
 }
 
 /// Why the controller node ended (it runs until shut down, so any end is a failure).

@@ -139,6 +139,36 @@ pub fn set_thread_nice(nice: i32) -> Result<(), String> {
     if rc == 0 { Ok(()) } else { Err(format!("setpriority refused: {}", std::io::Error::last_os_error())) }
 }
 
+/// Raises the threads of this process whose names begin with one of `prefixes` to
+/// SCHED_FIFO `priority` (Linux: /proc/self/task/<tid>/comm): how many were raised, or why
+/// none could be. A thread's name is what it was spawned with (zenoh names its runtimes'
+/// threads `rx-0`, `tx-0`, `acc-0`, …).
+pub fn raise_threads(prefixes: &[&str], priority: i32) -> Result<usize, String> {
+    let dir = std::fs::read_dir("/proc/self/task").map_err(|e| format!("/proc/self/task: {e}"))?;
+    let mut raised = 0;
+    let mut refused = None;
+    for t in dir.flatten() {
+        let Some(tid) = t.file_name().to_str().and_then(|s| s.parse::<libc::pid_t>().ok()) else { continue };
+        let name = std::fs::read_to_string(t.path().join("comm")).unwrap_or_default();
+        if !prefixes.iter().any(|p| name.trim().starts_with(p)) {
+            continue;
+        }
+        let param = libc::sched_param { sched_priority: priority };
+        // SAFETY: sched_setscheduler reads the sched_param we pass by reference; `tid` is a
+        // thread of this process (from /proc/self/task). It has no other effect on memory.
+        let rc = unsafe { libc::sched_setscheduler(tid, libc::SCHED_FIFO, &param) };
+        if rc == 0 {
+            raised += 1;
+        } else {
+            refused = Some(std::io::Error::last_os_error().to_string());
+        }
+    }
+    match (raised, refused) {
+        (0, Some(e)) => Err(format!("SCHED_FIFO refused: {e}")),
+        (n, _) => Ok(n),
+    }
+}
+
 /// CLOCK_MONOTONIC in ns.
 #[inline]
 pub fn monotonic_ns() -> u64 {

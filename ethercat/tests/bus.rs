@@ -31,6 +31,8 @@ static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
 struct Rig {
     c: Controller<EcAxis>,
     wire: EmuWire,
+    /// The bus's counters: the SYNC0 lock's trim of each next cycle.
+    monitor: std::sync::Arc<zenarm_ethercat::BusMonitor>,
     t: u64,
     last_start: Option<u64>,
     max_gap_ns: u64,
@@ -50,13 +52,14 @@ impl Rig {
         };
         let w = wire.clone();
         let m = Master::open_with(opts, move || Ok(w.boxed())).expect("bring-up on the emulated line");
+        let monitor = m.monitor();
         let d = &cfg.drive;
         let axes: [EcAxis; 6] =
             EcAxis::axes(m, d.encoder_increments, &[], d.brake_release_ms, d.brake_engage_ms).try_into().ok().unwrap();
         let start = zenarm_kinematics::model::presets::ready("rx60").unwrap();
         let model = zenarm_kinematics::model::presets::rx60();
         let c = Controller::new(model, cfg.clone(), DriveSet::new(axes, &cfg.drive), start).unwrap();
-        Self { c, wire, t: 0, last_start: None, max_gap_ns: 0, cycles: 0 }
+        Self { c, wire, monitor, t: 0, last_start: None, max_gap_ns: 0, cycles: 0 }
     }
 
     /// Runs 1 kHz cycles on the wall clock until `done` (checked after each) or `max` cycles.
@@ -65,6 +68,7 @@ impl Rig {
         let mut reached = false;
         let (c, t, last, gap, n) =
             (&mut self.c, &mut self.t, &mut self.last_start, &mut self.max_gap_ns, &mut self.cycles);
+        let monitor = self.monitor.clone();
         run_fixed_rate_trimmed(PERIOD_NS, max, 50_000, &stop, |_| {
             let now = monotonic_ns();
             if let Some(p) = *last {
@@ -77,7 +81,8 @@ impl Rig {
             c.step(*t);
             reached = done(c);
             stop.store(reached, Ordering::Relaxed);
-            0
+            // Phase-locked to the drives' SYNC0, as the controller node runs the loop.
+            monitor.take_trim()
         });
         // The test looks between two runs: the next run's first cycle starts a new gap.
         self.last_start = None;

@@ -21,6 +21,11 @@ use crate::NodeError;
 /// timeout of 100 ms.
 pub const PERIOD: Duration = Duration::from_millis(20);
 
+/// The SCHED_FIFO priority of the publishing thread when real-time is on: it stands for a
+/// safety I/O's hardware, which a busy computer does not delay — below the control
+/// thread's (80), above zenoh's threads (`ZENOH_PRIORITY`, 70) and everything else.
+pub const SAFETY_IO_PRIORITY: i32 = 75;
+
 /// The inputs the simulated safety I/O starts with: all clear, the enabling device held.
 pub fn all_clear() -> SafetyIoMsg {
     SafetyIoMsg {
@@ -54,6 +59,18 @@ pub async fn run(
     initial: SafetyIoMsg,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<(), NodeError> {
+    run_with(session, robot, initial, None, shutdown).await
+}
+
+/// [`run`] with its publishing thread at SCHED_FIFO `priority` (`zenarm up` asks
+/// [`SAFETY_IO_PRIORITY`] unless `--no-realtime`).
+pub async fn run_with(
+    session: Session,
+    robot: &str,
+    initial: SafetyIoMsg,
+    priority: Option<i32>,
+    shutdown: impl std::future::Future<Output = ()>,
+) -> Result<(), NodeError> {
     if !keys::valid_name(robot) {
         return Err(NodeError::Name(robot.into()));
     }
@@ -69,6 +86,12 @@ pub async fn run(
         .name("zenarm-safety-io".into())
         .spawn(move || {
             use zenoh::Wait;
+            if let Some(p) = priority {
+                let r = zenarm_controller::rt::setup_realtime(p);
+                if let Err(e) = &r.fifo {
+                    eprintln!("simulated safety I/O: {e}; its heartbeat runs at normal priority");
+                }
+            }
             let mut next = std::time::Instant::now();
             while !stp.load(std::sync::atomic::Ordering::Relaxed) {
                 let m =

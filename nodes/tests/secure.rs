@@ -186,6 +186,25 @@ async fn every_role_may_do_what_the_table_says_and_nothing_else() {
     assert!(!asked.load(std::sync::atomic::Ordering::Relaxed), "the controller asked the viewer's queryable");
     assert!(command(&ctl, Command::SelectSolver { solver: "analytic".into() }).await.ok);
 
+    // Phantom replicas: a viewer's liveliness tokens (a kinematics replica's, the
+    // controller's) never reach the controller — not listed, never asked — and the
+    // replica's own batch key, the controller pipeline's, is not the viewer's to ask.
+    let _phantom = viewer.liveliness().declare_token("zenarm/rx60/alive/kin-analytic/phantom").await.unwrap();
+    let _fake_controller = viewer.liveliness().declare_token("zenarm/rx60/alive/controller").await.unwrap();
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let listed = st.borrow().clone().unwrap().replicas;
+    assert!(listed.iter().all(|r| r.instance != "phantom"), "a viewer's token became a replica: {listed:?}");
+    assert!(!listed.is_empty(), "the kinematics node's own replica is listed");
+    let own = listed[0].instance.clone();
+    let batch = br#"{"v": 2, "poses": [], "seed": [0, 0, 0, 0, 0, 0]}"#.to_vec();
+    let replies = viewer
+        .get(format!("zenarm/rx60/kin/analytic/ik_batch/{own}"))
+        .payload(batch)
+        .timeout(Duration::from_secs(1))
+        .await
+        .unwrap();
+    assert!(replies.recv_async().await.is_err(), "a viewer asked the pipeline's own key of a replica");
+
     // Nothing of the above reached the controller: powered, standby, no stop, operator holds.
     tokio::time::sleep(Duration::from_millis(300)).await;
     let s = wait(&st, 1.0, |_| true).await;

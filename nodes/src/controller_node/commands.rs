@@ -74,9 +74,8 @@ pub(crate) struct Node {
     pub robot: String,
     pub cfg: ControllerConfig,
     pub shared: Arc<Shared>,
-    /// The control thread's command queue and the sequence number of the last command put
-    /// in it (one lock: a stop's place in the order is known exactly).
-    control: Mutex<(mpsc::SyncSender<Request>, u64)>,
+    /// The control thread's command queue.
+    control: Mutex<mpsc::SyncSender<Request>>,
     pub pipe: mpsc::SyncSender<Pipe>,
     stream: mpsc::SyncSender<(u64, [f64; 6])>,
     pub lookahead: usize,
@@ -221,7 +220,7 @@ impl Node {
             robot: p.robot,
             cfg: p.cfg,
             shared: p.shared,
-            control: Mutex::new((p.control, 0)),
+            control: Mutex::new(p.control),
             pipe: p.pipe,
             stream: p.stream,
             lookahead: p.lookahead,
@@ -287,29 +286,19 @@ impl Node {
         }
     }
 
-    /// Sends a command to the control thread (in order); its answer arrives on the receiver.
-    /// `None` when the control thread's queue is full ([`super::control_loop::CONTROL_QUEUE`]):
-    /// the command is not sent (answer `busy`).
-    pub fn send(&self, cmd: Cmd) -> Option<tokio::sync::oneshot::Receiver<Result<(), String>>> {
+    /// Sends a command that arrived at `at_ns` to the control thread (in order); its answer
+    /// arrives on the receiver. `None` when the control thread's queue is full
+    /// ([`super::control_loop::CONTROL_QUEUE`]): the command is not sent (answer `busy`).
+    pub fn send(&self, cmd: Cmd, at_ns: u64) -> Option<tokio::sync::oneshot::Receiver<Result<(), String>>> {
         let (tx, rx) = tokio::sync::oneshot::channel();
-        let mut c = self.control.lock().ok()?;
-        let seq = c.1 + 1;
-        c.0.try_send(Request { cmd, seq, reply: tx }).ok()?;
-        c.1 = seq;
+        let c = self.control.lock().ok()?;
+        c.try_send(Request { cmd, at_ns, reply: tx }).ok()?;
         Some(rx)
     }
 
     /// Sends a command nobody waits for (dropped when the queue is full).
     pub fn fire(&self, cmd: Cmd) {
-        let _ = self.send(cmd);
-    }
-
-    /// A stop: the control thread takes it in its next cycle after the commands sent before
-    /// it — a flag, not a queue entry, so that anyone's flood of stops grows nothing.
-    pub fn request_stop(&self) {
-        if let Ok(c) = self.control.lock() {
-            self.shared.request_stop(c.1);
-        }
+        let _ = self.send(cmd, super::shared::now_ns());
     }
 
     /// Waits for the control thread's answer at most `wait`.
@@ -450,7 +439,7 @@ impl Node {
                 }
                 let node = self.clone();
                 tokio::spawn(async move {
-                    let r = node.start_linear(pose, speed_mm_s).await;
+                    let r = node.start_linear(pose, speed_mm_s, a.at_ns).await;
                     node.planning.store(false, Ordering::Release);
                     node.answer("move_linear", &q, &r).await;
                 });
@@ -460,24 +449,15 @@ impl Node {
             Routed::Core(cmd) => cmd,
         };
         if cmd == Cmd::Stop {
-            // Anyone's stop: a flag the control thread reads every cycle (nothing queued).
-            let g = self.shared.snapshot().map(|s| s.group);
-            let r = match g {
-                Some(g @ (GroupState::Disabled | GroupState::ErrorStop)) => CommandReply::err(
-                    ReplyCode::Refused,
-                    format!("`stop` is not allowed while the robot is {g:?}: nothing is moving"),
-                ),
-                _ => {
-                    self.request_stop();
-                    CommandReply::ok()
-                }
-            };
+            // Stops are served by the inbox's callback (`inbox::serve_stop`); one that came
+            // this way is served the same way.
+            let r = super::inbox::stop_reply(&self.shared, a.at_ns);
             return self.answer(&verb, &q, &r).await;
         }
         let abort = cmd == Cmd::Abort;
         let wait = if cmd == Cmd::Reset { RESET_ANSWER } else { CONTROL_ANSWER };
         // Sent now, in order; answered when the control thread has taken it.
-        let Some(rx) = self.send(cmd) else {
+        let Some(rx) = self.send(cmd, a.at_ns) else {
             self.counters.busy.fetch_add(1, Ordering::Relaxed);
             let r = CommandReply::err(ReplyCode::Busy, "the control thread has too many commands queued: ask again");
             return self.answer(&verb, &q, &r).await;
@@ -531,7 +511,7 @@ impl Node {
         let id = self.next_motion_id();
         let node = self.clone();
         tokio::spawn(async move {
-            let r = program::check_and_start(&node, &req, id).await;
+            let r = program::check_and_start(&node, &req, (id, at_ns)).await;
             let slot = if signed { &node.planning } else { &node.checking };
             slot.store(false, Ordering::Release);
             reply(&q, &r).await;
@@ -542,7 +522,7 @@ impl Node {
     /// Plans a straight line to `pose` at `speed_mm_s` and streams it through the selected
     /// kinematics node (at most the look-ahead buffered). The whole line must be reachable
     /// before anything moves: its end is asked for first.
-    async fn start_linear(&self, pose: PoseMsg, speed_mm_s: f64) -> CommandReply {
+    async fn start_linear(&self, pose: PoseMsg, speed_mm_s: f64, at_ns: u64) -> CommandReply {
         let target = match pose.to_pose() {
             Ok(t) => t,
             Err(e) => return CommandReply::of_decode(&e),
@@ -587,7 +567,7 @@ impl Node {
             return linear::refusal(&target, reach);
         }
         let id = self.next_motion_id();
-        if !start_path(producer, id, linear::path(line), snap.joints, rtt0).await {
+        if !start_path(producer, (id, at_ns), linear::path(line), snap.joints, rtt0).await {
             return CommandReply::err(ReplyCode::Refused, "the control thread has stopped");
         }
         CommandReply::ok()

@@ -37,10 +37,10 @@ pub(crate) enum Cmd {
     Abort,
 }
 
-/// A command, its place in the order the node sent them, and where its answer goes.
+/// A command, when it arrived (monotonic ns), and where its answer goes.
 pub(crate) struct Request {
     pub cmd: Cmd,
-    pub seq: u64,
+    pub at_ns: u64,
     pub reply: oneshot::Sender<Result<(), String>>,
 }
 
@@ -50,8 +50,8 @@ pub const CONTROL_QUEUE: usize = 64;
 /// Messages of the remote-IK pipeline to the control thread.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) enum Pipe {
-    /// A Cartesian motion starts (its id).
-    Start(u64),
+    /// A Cartesian motion starts (its id, and when the command that asked it arrived).
+    Start(u64, u64),
     /// One joint set-point, one control period after the previous at full feed.
     Point(u64, [f64; 6]),
     /// The motion's last point was sent: stop on it.
@@ -88,10 +88,11 @@ pub(crate) struct ControlLoop<D: Drive> {
     /// The answer of a reset that waits for its drives (fieldbus cycles), sent when the
     /// core has its outcome.
     pending_reset: Option<oneshot::Sender<Result<(), String>>>,
-    /// The sequence number of the last command taken.
-    taken_seq: u64,
     /// `stop` requests taken so far (`Shared::stops`).
     stops_seen: u64,
+    /// The arrival of the newest stop taken (monotonic ns): motion that arrived before it
+    /// does not start.
+    stopped_at: u64,
 }
 
 impl<D: Drive> ControlLoop<D> {
@@ -122,8 +123,8 @@ impl<D: Drive> ControlLoop<D> {
             publish_every: (10_000_000 / period).max(1),
             inputs_seen: 0,
             pending_reset: None,
-            taken_seq: 0,
             stops_seen: 0,
+            stopped_at: 0,
         }
     }
 
@@ -159,16 +160,17 @@ impl<D: Drive> ControlLoop<D> {
         if self.shared.lease_deadline.lapse(mono_ns) {
             self.c.external_stop(StopCause::LeaseExpired, t);
         }
-        self.commands(t);
-        // Stops: anyone's, once the commands sent before them are taken; and the node's own.
+        // Stops first: anyone's (a flag, read every cycle) and the node's own.
         let stops = self.shared.stops.load(Ordering::Acquire);
-        if stops != self.stops_seen && self.taken_seq >= self.shared.stop_after.load(Ordering::Acquire) {
+        if stops != self.stops_seen {
             self.stops_seen = stops;
+            self.stopped_at = self.shared.stop_arrival.load(Ordering::Acquire);
             let _ = self.c.stop(t);
         }
         if let Some(cause) = self.shared.external.try_lock().ok().and_then(|mut g| g.take()) {
             self.c.external_stop(cause, t);
         }
+        self.commands(t);
         self.note_halt();
         if matches!(self.c.group_state(), GroupState::Stopping | GroupState::ErrorStop | GroupState::Disabled) {
             if let Some(id) = self.active.take() {
@@ -203,7 +205,12 @@ impl<D: Drive> ControlLoop<D> {
     fn commands(&mut self, t: u64) {
         for _ in 0..COMMANDS_PER_CYCLE {
             let Ok(r) = self.commands.try_recv() else { break };
-            self.taken_seq = r.seq;
+            // Motion that arrived before the newest stop does not start after it.
+            let motion = matches!(r.cmd, Cmd::Home | Cmd::MoveJoint(..) | Cmd::Feed(_));
+            if motion && r.at_ns <= self.stopped_at {
+                let _ = r.reply.send(Err("a stop arrived after this command: it does not start".to_string()));
+                continue;
+            }
             let c = &mut self.c;
             let res = match r.cmd {
                 Cmd::Power(on) => c.power(on, t).map_err(|e| e.to_string()),
@@ -247,8 +254,9 @@ impl<D: Drive> ControlLoop<D> {
         if self.active.is_none() {
             // Between motions: the next one's start (older ids' leftovers are dropped).
             while let Ok(m) = self.pipe.try_recv() {
-                let Pipe::Start(id) = m else { continue };
-                if self.c.group_state() == GroupState::Standby {
+                let Pipe::Start(id, at_ns) = m else { continue };
+                // A path whose command arrived before the newest stop does not start.
+                if self.c.group_state() == GroupState::Standby && at_ns > self.stopped_at {
                     self.active = Some(id);
                     self.feed.reset();
                     self.aborting = false;
@@ -402,7 +410,7 @@ mod tests {
 
         fn send_io(&mut self, cmd: Cmd, io: bool) -> Result<(), String> {
             let (reply, mut rx) = oneshot::channel();
-            self.cmd.send(Request { cmd, seq: 0, reply }).unwrap();
+            self.cmd.send(Request { cmd, at_ns: self.t, reply }).unwrap();
             self.tick(io);
             rx.try_recv().unwrap()
         }
@@ -462,6 +470,32 @@ mod tests {
             let s = r.l.core().snapshot();
             assert!(s.stopping.or(s.latched).is_some(), "no stop after {unsafe_one:?}");
         }
+    }
+
+    #[test]
+    fn a_motion_command_that_arrived_before_a_stop_never_starts_after_it() {
+        // The stop is a flag read before the commands; a move queued before it (it waited
+        // in the queue while the stop overtook it) is refused, not started.
+        let mut r = Rig::new().powered_and_homed();
+        let (reply, mut rx) = oneshot::channel();
+        let move_at = r.t;
+        r.cmd
+            .send(Request { cmd: Cmd::MoveJoint([0.3, 0.6, 1.4, 0.0, 0.7, 0.0], 0.2), at_ns: move_at, reply })
+            .unwrap();
+        r.shared.request_stop(move_at + 1);
+        r.tick(true);
+        let answer = rx.try_recv().unwrap();
+        assert!(answer.is_err_and(|e| e.contains("a stop arrived after")), "the move was not refused");
+        for _ in 0..50 {
+            r.tick(true);
+        }
+        assert_eq!(r.l.core().group_state(), GroupState::Standby, "nothing moves");
+        // A move that arrived after the stop runs.
+        let (reply, mut rx) = oneshot::channel();
+        r.cmd.send(Request { cmd: Cmd::MoveJoint([0.3, 0.6, 1.4, 0.0, 0.7, 0.0], 0.2), at_ns: r.t, reply }).unwrap();
+        r.tick(true);
+        assert_eq!(rx.try_recv().unwrap(), Ok(()));
+        assert_eq!(r.l.core().group_state(), GroupState::Moving);
     }
 
     #[test]

@@ -4,6 +4,12 @@
 //! query `busy` at once — a flood of one kind cannot delay another, nor the control loop.
 //! The holder's signed commands have a queue of their own (the signature checked here, in
 //! the callback): nobody's unsigned flood can make the holder's commands `busy`.
+//!
+//! Three things are served in the callback itself, on zenoh's receiving thread, never
+//! waiting behind the node's tasks: the safety inputs, `stop` (a flag the control thread
+//! reads every cycle, with the stop's arrival: a motion command that arrived before it
+//! never starts after it) and the lease's heartbeat (the lease of a live holder does not
+//! lapse because the node's tasks are busy).
 //! The safety inputs skip the queues: they are decoded in the callback and handed to the
 //! control loop with their arrival; one that does not decode counts as unsafe inputs.
 
@@ -12,7 +18,7 @@ use std::sync::{Arc, Mutex};
 
 use tokio::sync::mpsc;
 use zenarm_controller::safety::SafetyInputs;
-use zenarm_wire::codec::{decode, encode};
+use zenarm_wire::codec::{Message, decode, encode};
 use zenarm_wire::keys;
 use zenarm_wire::msg::*;
 use zenoh::Session;
@@ -31,9 +37,6 @@ pub const COMMAND_QUEUE: usize = 64;
 /// Queued commands signed by the lease's holder, at most.
 pub const HOLDER_QUEUE: usize = 64;
 
-/// Queued `stop` commands, at most.
-pub const STOP_QUEUE: usize = 16;
-
 /// Queued lease requests, at most.
 pub const LEASE_QUEUE: usize = 64;
 
@@ -48,7 +51,6 @@ pub(crate) struct Arrived<T> {
 
 /// The queues.
 pub(crate) struct Rx {
-    pub stop: mpsc::Receiver<Arrived<Query>>,
     pub lease: mpsc::Receiver<Arrived<Query>>,
     pub holder: mpsc::Receiver<Arrived<Query>>,
     pub commands: mpsc::Receiver<Arrived<Query>>,
@@ -101,6 +103,80 @@ fn busy(q: &Query, counters: &Counters) {
     }
 }
 
+/// Answers `q` with `m` from a callback (zenoh's blocking API; the reply is queued to the
+/// transport, not waited for on the wire).
+fn reply_now<M: Message>(q: &Query, m: &M) {
+    if let Ok(b) = encode(m) {
+        let _ = q.reply(q.key_expr().clone(), b).encoding(zenarm_client::ask::encoding::<M>()).wait();
+    }
+}
+
+/// Publishes an event of an answer given in a callback.
+fn event_now(session: &Session, key: &str, verb: &str, r: &CommandReply) {
+    let ev =
+        EventMsg { v: VERSION, verb: verb.to_string(), ok: r.ok, code: r.code.clone(), message: r.message.clone() };
+    if let Ok(b) = encode(&ev) {
+        let _ = session.put(key, b).encoding(zenarm_client::ask::encoding::<EventMsg>()).wait();
+    }
+}
+
+/// The answer to a `stop` that arrived at `at_ns`: refused when nothing can move (the
+/// group disabled or in an error stop); otherwise the control thread's flag is raised.
+pub(crate) fn stop_reply(shared: &Shared, at_ns: u64) -> CommandReply {
+    use zenarm_controller::group::GroupState;
+    match shared.snapshot().map(|s| s.group) {
+        Some(g @ (GroupState::Disabled | GroupState::ErrorStop)) => CommandReply::err(
+            ReplyCode::Refused,
+            format!("`stop` is not allowed while the robot is {g:?}: nothing is moving"),
+        ),
+        _ => {
+            shared.request_stop(at_ns);
+            CommandReply::ok()
+        }
+    }
+}
+
+/// `cmd/stop`, served in the callback.
+fn serve_stop(q: &Query, shared: &Shared, at_ns: u64) -> CommandReply {
+    let payload = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+    let r = match CommandRequest::decode("stop", &payload) {
+        Ok(_) => stop_reply(shared, at_ns),
+        Err(CommandDecodeError::Decode(e)) => CommandReply::of_decode(&e),
+        Err(e) => CommandReply::err(ReplyCode::Malformed, e.to_string()),
+    };
+    reply_now(q, &r);
+    r
+}
+
+/// A lease heartbeat served in the callback; `None` when `q` is another lease action (the
+/// node's task serves those).
+fn serve_heartbeat(q: &Query, lease: &Mutex<Lease>, at_ns: u64) -> Option<CommandReply> {
+    let payload = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+    let r = decode::<LeaseRequest>(&payload).ok()?;
+    if r.action != LeaseAction::Heartbeat {
+        return None;
+    }
+    let tag = q.attachment().map(|a| a.to_bytes().into_owned());
+    let signed = (q.key_expr().as_str(), &payload[..], tag.as_deref());
+    let (id, seq) = (r.lease.as_deref().unwrap_or_default(), r.seq.unwrap_or_default());
+    let answer = match lease.lock() {
+        Ok(mut l) => l.heartbeat(id, seq, r.ttl_ms, signed, at_ns),
+        Err(_) => return Some(CommandReply::err(ReplyCode::Internal, "lease lock")),
+    };
+    match answer {
+        Ok(m) => {
+            reply_now(q, &m);
+            Some(CommandReply::ok())
+        }
+        Err(e) => {
+            let (code, words) = e.reply();
+            let c = CommandReply::err(code, words);
+            reply_now(q, &c);
+            Some(c)
+        }
+    }
+}
+
 /// Whether command query `q` is signed by the holder of the control lease: its `lease`
 /// field the live holder's and its attachment the HMAC of key and payload with the lease's
 /// secret. A payload over the request bound is nobody's (it is refused later).
@@ -126,18 +202,29 @@ impl Inbox {
         lease: Arc<Mutex<Lease>>,
     ) -> Result<Self, NodeError> {
         let counters = Arc::new(Counters::default());
-        let (stop_tx, stop) = mpsc::channel(STOP_QUEUE);
         let (lease_tx, lease_rx) = mpsc::channel(LEASE_QUEUE);
         let (holder_tx, holder) = mpsc::channel(HOLDER_QUEUE);
         let (cmd_tx, commands) = mpsc::channel(COMMAND_QUEUE);
         let c = counters.clone();
+        let (sh, events, ev_session) = (shared.clone(), keys::events(robot), session.clone());
         let q = session
             .declare_queryable(format!("{}/{robot}/cmd/*", keys::ROOT))
             .callback(move |q: Query| {
                 let at_ns = now_ns();
                 let verb = q.key_expr().as_str().rsplit('/').next().unwrap_or("");
+                if verb == "stop" {
+                    let r = serve_stop(&q, &sh, at_ns);
+                    return event_now(&ev_session, &events, "stop", &r);
+                }
+                if verb == "lease" {
+                    if let Some(r) = serve_heartbeat(&q, &lease, at_ns) {
+                        if !r.ok {
+                            event_now(&ev_session, &events, "lease", &r);
+                        }
+                        return;
+                    }
+                }
                 let tx = match verb {
-                    "stop" => &stop_tx,
                     "lease" => &lease_tx,
                     _ if holder_signed(&q, &lease, at_ns) => &holder_tx,
                     _ => &cmd_tx,
@@ -179,7 +266,7 @@ impl Inbox {
             })
             .await?;
         Ok(Self {
-            rx: Rx { stop, lease: lease_rx, holder, commands, joints, pose, twist },
+            rx: Rx { lease: lease_rx, holder, commands, joints, pose, twist },
             counters,
             handles: Handles { _q: q, _subs: vec![j, p, t, io] },
         })

@@ -219,7 +219,6 @@ pub async fn run_with(
         tokio::select! {
             biased;
             _ = &mut shutdown => break,
-            Some(q) = rx.stop.recv() => node.command(q).await,
             Some(s) = rx.joints.recv() => node.joint_setpoint(s),
             Some(s) = rx.pose.recv() => node.pose_setpoint(s),
             Some(s) = rx.twist.recv() => node.twist(s),

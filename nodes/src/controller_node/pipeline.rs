@@ -118,12 +118,12 @@ pub(crate) fn batch_request(poses: Vec<PoseMsg>, seed: [f64; 6]) -> IkBatchReque
 /// the control thread has gone.
 pub(crate) async fn start_path(
     p: Producer,
-    id: u64,
+    (id, at_ns): (u64, u64),
     targets: Arc<dyn PathSource>,
     seed0: [f64; 6],
     rtt0: Duration,
 ) -> bool {
-    if !hand_over(&p.pipe, Pipe::Start(id)).await {
+    if !hand_over(&p.pipe, Pipe::Start(id, at_ns)).await {
         return false;
     }
     tokio::spawn(produce(p, id, targets, seed0, rtt0));
@@ -144,8 +144,13 @@ async fn produce(p: Producer, id: u64, targets: Arc<dyn PathSource>, seed0: [f64
             .collect();
         let req = batch_request(poses, seed);
         let (session, key, replicas) = (p.session.clone(), p.key.clone(), p.replicas.clone());
+        // The verification of every solution, run on each replica's answer: one that fails
+        // rejects its replica and the batch goes to the next (replicas.rs).
+        let check = solutions_pass(p.verifier.clone(), req.poses.clone(), seed, dt);
         let sent = Instant::now();
-        tokio::spawn(async move { (replicas.ask(&session, &key, &req, timeout).await, req.poses, sent.elapsed()) })
+        tokio::spawn(async move {
+            (replicas.ask_checked(&session, &key, &req, timeout, &check).await, req.poses, sent.elapsed())
+        })
     };
     let debug = std::env::var_os("ZENARM_DEBUG_PIPELINE").is_some(); // once per motion
     // A batch covers half the look-ahead, or two of the slowest recent round trips if that
@@ -263,6 +268,33 @@ async fn produce(p: Producer, id: u64, targets: Arc<dyn PathSource>, seed0: [f64
         from = next;
     }
     let _ = hand_over(&p.pipe, Pipe::End(id)).await;
+}
+
+/// The check of a batch's answer before it is taken: every exact solution passes the
+/// verification ([`super::verify`]) against the one before it (the first against `seed`),
+/// each step allowed `dt` — what the producer checks again before it moves the robot. A
+/// pose without a solution is not the replica's fault (the caller stops `unreachable`).
+pub(crate) fn solutions_pass(
+    verifier: Arc<super::verify::Verifier>,
+    poses: Vec<PoseMsg>,
+    seed: [f64; 6],
+    dt: f64,
+) -> impl Fn(&IkBatchReply) -> bool + Send + Sync + 'static {
+    move |r: &IkBatchReply| {
+        if r.results.len() > poses.len() {
+            return false;
+        }
+        let mut prev = seed;
+        for (item, pose) in r.results.iter().zip(&poses) {
+            let (IkStatusMsg::Exact, Some(j)) = (&item.status, &item.joints) else { return true };
+            let Ok(asked) = pose.to_pose() else { return false };
+            match verifier.check(&asked, j, &prev, dt) {
+                Ok(q) => prev = q,
+                Err(_) => return false,
+            }
+        }
+        true
+    }
 }
 
 /// A path of flange poses only, as a closure of the index.

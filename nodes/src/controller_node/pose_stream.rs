@@ -64,8 +64,28 @@ pub(crate) async fn run(node: Arc<Node>, mut rx: tokio::sync::mpsc::Receiver<Pos
             }
             _ => timeout,
         };
+        // Each replica's answer checked as it arrives (the same checks as below): a wrong
+        // one rejects its replica and the batch goes to the next (replicas.rs).
+        let check = {
+            let verifier = node.verifier.clone();
+            let asked: Vec<(zenarm_kinematics::Pose, u64)> = batch.iter().map(|p| (p.pose, p.at_ns)).collect();
+            let min_dt = node.dt;
+            move |r: &IkBatchReply| {
+                let (mut prev, mut prev_at) = (seed, seed_at);
+                for (item, (pose, at)) in r.results.iter().zip(&asked) {
+                    let (IkStatusMsg::Exact, Some(j)) = (&item.status, &item.joints) else { return true };
+                    let dt = prev_at.map_or(f64::INFINITY, |t| (at.saturating_sub(t) as f64 * 1e-9).max(min_dt));
+                    let want = PoseMsg::from_pose(pose).to_pose().unwrap_or(*pose);
+                    match verifier.check(&want, j, &prev, dt) {
+                        Ok(q) => (prev, prev_at) = (q, Some(*at)),
+                        Err(_) => return false,
+                    }
+                }
+                r.results.len() <= asked.len()
+            }
+        };
         let asked = Instant::now();
-        let Some(reply) = node.replicas.ask(&node.session, &key, &req, wait).await else {
+        let Some(reply) = node.replicas.ask_checked(&node.session, &key, &req, wait, &check).await else {
             stop(StopCause::IkPipelineWatchdog);
             (last, delivered) = (None, None);
             continue;

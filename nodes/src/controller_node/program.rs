@@ -139,7 +139,7 @@ fn check_failed(name: &str, problems: &[Problem]) -> ProgramReply {
 }
 
 /// Parses, plans and checks a program; unless `check_only`, starts it.
-pub(crate) async fn check_and_start(ctx: &Node, req: &ProgramRequest, id: u64) -> ProgramReply {
+pub(crate) async fn check_and_start(ctx: &Node, req: &ProgramRequest, (id, at_ns): (u64, u64)) -> ProgramReply {
     let Some(snap) = ctx.shared.snapshot() else {
         return ProgramReply::err(ReplyCode::Refused, "the controller has not started yet");
     };
@@ -242,7 +242,7 @@ pub(crate) async fn check_and_start(ctx: &Node, req: &ProgramRequest, id: u64) -
         });
     }
     let path: Arc<dyn PathSource> = Arc::new(PlanPath::new(plan));
-    if !start_path(ctx.producer(&key), id, path, start, rtt).await {
+    if !start_path(ctx.producer(&key), (id, at_ns), path, start, rtt).await {
         return ProgramReply::err(ReplyCode::Refused, "the control thread has stopped");
     }
     r.message = Some(format!("{}: running ({} segments, {:.1} s)", req.name, r.segments, r.duration_s));

@@ -12,6 +12,12 @@
 //! asked only after the others. Requests are idempotent (a chained batch from the same seed), so a late
 //! duplicate answer is dropped. Only when no replica answers within the budget (the
 //! look-ahead) does the caller see `None` and the robot make its controlled stop.
+//!
+//! An answer that fails the caller's check (the verification of every solution before it
+//! moves the robot, [`super::verify`]) is not taken: its replica is **rejected** — left out
+//! for [`SUSPECT_FOR`] — and the batch goes to the next replica at once. A wrong-answering
+//! peer so costs one extra round trip every 2 s, not the motion; only when every replica's
+//! answer fails does the caller get one that fails, and stop.
 //! Without any replica token (nodes older than replicas) the solver's shared key is asked,
 //! as before.
 
@@ -81,6 +87,10 @@ pub(crate) struct Replicas {
     rtts: Mutex<([Duration; RTTS], usize)>,
     /// Replicas (`<solver>/<instance>`) suspected since (see [`SUSPECT_FOR`]).
     suspect: Mutex<BTreeMap<String, Instant>>,
+    /// Replicas whose answer failed the check, since when: left out for [`SUSPECT_FOR`].
+    rejected: Mutex<BTreeMap<String, Instant>>,
+    /// Answers that failed the check.
+    pub rejections: AtomicUsize,
     /// Batches each replica answered first, by (solver, instance).
     answered: Mutex<BTreeMap<(String, String), u64>>,
     /// Batches answered by a replica other than the first one asked (failovers).
@@ -102,6 +112,8 @@ impl Replicas {
             next: AtomicUsize::new(0),
             rtts: Mutex::new(([Duration::from_millis(5); RTTS], 0)),
             suspect: Mutex::new(BTreeMap::new()),
+            rejected: Mutex::new(BTreeMap::new()),
+            rejections: AtomicUsize::new(0),
             answered: Mutex::new(BTreeMap::new()),
             failovers: AtomicUsize::new(0),
             failover_max_us: AtomicU64::new(0),
@@ -166,14 +178,32 @@ impl Replicas {
     }
 
     /// `order` with the replicas suspected within [`SUSPECT_FOR`] of `now` moved to its
-    /// end (in their order), the others as they were.
+    /// end (in their order), the others as they were; the rejected ones left out, unless
+    /// every one is.
     fn trusted_first(&self, solver: &str, order: Vec<String>, now: Instant) -> Vec<String> {
+        let rejected: BTreeSet<String> = match self.rejected.lock() {
+            Ok(mut r) => {
+                r.retain(|_, t| now.duration_since(*t) < SUSPECT_FOR);
+                r.keys().cloned().collect()
+            }
+            Err(_) => BTreeSet::new(),
+        };
+        let kept: Vec<String> = order.iter().filter(|r| !rejected.contains(&id(solver, r))).cloned().collect();
+        let order = if kept.is_empty() { order } else { kept };
         let Ok(mut sus) = self.suspect.lock() else { return order };
         sus.retain(|_, t| now.duration_since(*t) < SUSPECT_FOR);
         let (bad, mut good): (Vec<String>, Vec<String>) =
             order.into_iter().partition(|r| sus.contains_key(&id(solver, r)));
         good.extend(bad);
         good
+    }
+
+    fn reject(&self, solver: &str, who: &str, now: Instant) {
+        self.rejections.fetch_add(1, Ordering::Relaxed);
+        if let Ok(mut r) = self.rejected.lock() {
+            r.insert(id(solver, who), now);
+        }
+        self.suspect(solver, who, now);
     }
 
     fn suspect(&self, solver: &str, who: &str, now: Instant) {
@@ -204,6 +234,20 @@ impl Replicas {
         key: &str,
         req: &IkBatchRequest,
         budget: Duration,
+    ) -> Option<IkBatchReply> {
+        self.ask_checked(session, key, req, budget, &|_| true).await
+    }
+
+    /// [`Replicas::ask`], taking only an answer that passes `check` (the caller's
+    /// verification of its solutions): a failing one rejects its replica and the batch goes
+    /// to the next at once; when every replica's fails, the last failing answer.
+    pub async fn ask_checked(
+        &self,
+        session: &Session,
+        key: &str,
+        req: &IkBatchRequest,
+        budget: Duration,
+        check: &(dyn Fn(&IkBatchReply) -> bool + Sync),
     ) -> Option<IkBatchReply> {
         let solver = keys::solver_of(key)?.to_string();
         let mut order = self.of(&solver);
@@ -245,11 +289,20 @@ impl Replicas {
         asked.push(order[0].clone());
         // Every live replica asked: nothing to hedge to until a new one appears.
         let mut exhausted = false;
+        // The last answer that failed the check (returned when no replica does better).
+        let mut failed: Option<IkBatchReply> = None;
         loop {
             let next_at = if exhausted { until } else { (start + hedge * asked.len() as u32).min(until) };
             tokio::select! {
                 Some((who, r)) = pending.next() => {
-                    if let Some(r) = r {
+                    if let Some(r) = r.filter(|r| {
+                        let ok = check(r);
+                        if !ok {
+                            self.reject(&solver, &who, Instant::now());
+                            failed = Some(r.clone());
+                        }
+                        ok
+                    }) {
                         let took = start.elapsed();
                         self.trust(&solver, &who);
                         if let Ok(mut a) = self.answered.lock() {
@@ -271,13 +324,17 @@ impl Replicas {
                         }
                         return Some(r);
                     }
-                    // That replica could not answer (gone, refused): the next one now.
-                    // With none left, wait within the budget for one to appear.
+                    // That replica could not answer (gone, refused) or its answer failed the
+                    // check: the next one now. With none left, wait within the budget for
+                    // one to appear — or, after a failing answer, give that one back.
                     exhausted = !self.ask_next(&order, &mut asked, &solver, &mut pending, &launch);
+                    if exhausted && pending.is_empty() && failed.is_some() {
+                        return failed;
+                    }
                 }
                 _ = tokio::time::sleep_until(next_at.into()) => {
                     if Instant::now() >= until {
-                        return None;
+                        return failed;
                     }
                     exhausted = !self.ask_next(&order, &mut asked, &solver, &mut pending, &launch);
                 }

@@ -50,10 +50,9 @@ pub(crate) struct Shared {
     /// thread reads every cycle, not queue entries — a flood of stops grows nothing and
     /// delays nothing.
     pub stops: AtomicU64,
-    /// The newest stop applies once the control thread has taken every command sent before
-    /// it (their sequence numbers up to this one): a command sent before a stop never
-    /// starts after it.
-    pub stop_after: AtomicU64,
+    /// The newest stop's arrival (monotonic ns): a motion command that arrived before it
+    /// never starts after it, however long it waited in a queue.
+    pub stop_arrival: AtomicU64,
     /// A stop the node's own tasks demand (remote IK failed, a verified solution refused),
     /// taken by the control thread in its next cycle.
     pub external: Mutex<Option<StopCause>>,
@@ -74,7 +73,7 @@ impl Shared {
             lease_deadline: Deadline::default(),
             fieldbus: OnceLock::new(),
             stops: AtomicU64::new(0),
-            stop_after: AtomicU64::new(0),
+            stop_arrival: AtomicU64::new(0),
             external: Mutex::new(None),
         }
     }
@@ -84,10 +83,10 @@ impl Shared {
         self.snapshot.lock().ok().and_then(|g| g.as_ref().map(|(s, _, _)| s.clone()))
     }
 
-    /// Asks the control thread for a stop (category 2) once it has taken the commands up to
-    /// sequence number `after`.
-    pub fn request_stop(&self, after: u64) {
-        self.stop_after.fetch_max(after, Ordering::Release);
+    /// Asks the control thread for a stop (category 2) in its next cycle; the stop arrived
+    /// at `at_ns` (monotonic).
+    pub fn request_stop(&self, at_ns: u64) {
+        self.stop_arrival.fetch_max(at_ns, Ordering::Release);
         self.stops.fetch_add(1, Ordering::Release);
     }
 
