@@ -235,3 +235,67 @@ async fn a_tiny_speed_fraction_is_refused_not_run_at_full_speed() {
         assert_eq!(r.code.as_deref(), Some("refused"), "{r:?}");
     }
 }
+
+/// Issue 27, finding 6: a wrong-answering replica was never demoted. A peer declares a
+/// replica token of the analytic solver and answers the true solution with J1 off by
+/// 1e-6 rad — the check catches it, and before, the pipeline kept choosing it (2 of 3
+/// moves stopped `rejected-solution` with a healthy replica there). Now its wrong answer
+/// rejects it for 2 s and the batch goes to the healthy replica at once: every line
+/// completes, the peer is asked about once per 2 s.
+#[tokio::test(flavor = "multi_thread")]
+async fn a_replica_that_answers_wrongly_is_left_out_and_costs_no_motion() {
+    let (node, ep) = listening_session().await;
+    let _c = spawn_controller(&node, None);
+    let _k = spawn_kin(&node);
+    let rogue = client_of(&ep).await;
+    let _token = rogue.liveliness().declare_token("zenarm/rx60/alive/kin-analytic/rogue").await.unwrap();
+    let q = rogue.declare_queryable("zenarm/rx60/kin/analytic/ik_batch/rogue").await.unwrap();
+    let rs = rogue.clone();
+    let asked = Arc::new(AtomicUsize::new(0));
+    let n = asked.clone();
+    tokio::spawn(async move {
+        while let Ok(q) = q.recv_async().await {
+            n.fetch_add(1, Ordering::Relaxed);
+            let body = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+            let replies = rs.get("zenarm/rx60/kin/analytic/ik_batch").payload(body).await.unwrap();
+            if let Ok(r) = replies.recv_async().await {
+                let Ok(s) = r.result() else { continue };
+                let mut m: IkBatchReply = decode(&s.payload().to_bytes()).unwrap();
+                for it in &mut m.results {
+                    if let Some(j) = &mut it.joints {
+                        j[0] += 1e-6;
+                    }
+                }
+                let _ = q.reply(q.key_expr().clone(), encode(&m).unwrap()).await;
+            }
+        }
+    });
+    let c = client_of(&ep).await;
+    let (st, _history) = watch_state(&c).await;
+    wait_msg(&st, 5.0, |m| !m.safety.io_silent && m.replicas.len() >= 2).await;
+    let ctl = acquire(&c, "op").await.unwrap();
+    let s0 = power_and_home(&ctl, &st).await;
+    let m = presets::rx60();
+    let start = m.fk(&joints(&s0)).unwrap();
+    let t0 = std::time::Instant::now();
+    for i in 0..6 {
+        let mut target = start;
+        target.translation.vector.y += if i % 2 == 0 { 0.05 } else { 0.0 };
+        let r = command(&ctl, Command::MoveLinear { pose: PoseMsg::from_pose(&target), speed_mm_s: 100.0 }).await;
+        assert!(r.ok, "line {i}: {r:?}");
+        wait(&st, 2.0, |s| s["group"] == "moving" || s["latched"].is_object()).await;
+        let s = wait(&st, 5.0, |s| s["group"] != "moving").await;
+        assert_eq!(s["group"], "standby", "line {i} ended with {}", s["latched"]);
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    let m = st.borrow().clone().unwrap();
+    let rogue_asked = asked.load(Ordering::Relaxed);
+    eprintln!(
+        "6 lines in {secs:.1} s beside a replica 1e-6 rad off: it was asked {rogue_asked} times, {} failovers, {} rejected",
+        m.pipeline.map_or(0, |p| p.failovers),
+        m.pipeline.map_or(0, |p| p.rejected)
+    );
+    assert!(m.stops.is_empty(), "{:?}", m.stops);
+    // At most once per SUSPECT_FOR (2 s) of the lines, and once more at their start.
+    assert!(rogue_asked as f64 <= secs / 2.0 + 2.0, "the wrong replica was asked {rogue_asked} times in {secs:.1} s");
+}
