@@ -109,9 +109,90 @@ impl NetConfig {
 
     /// Opens a zenoh session with this configuration.
     pub async fn open(&self) -> Result<zenoh::Session, NetError> {
-        let c = self.to_zenoh()?;
+        self.open_with(None).await
+    }
+
+    /// Opens a zenoh session with this configuration, over TLS when given ([`Tls::apply`]).
+    pub async fn open_with(&self, tls: Option<&Tls>) -> Result<zenoh::Session, NetError> {
+        let mut c = self.to_zenoh()?;
+        if let Some(t) = tls {
+            c = t.apply(c)?;
+        }
         zenoh::open(c).await.map_err(|e| NetError(format!("zenoh: {e}")))
     }
+}
+
+/// TLS on every link of a session (docs/deploy.md, "TLS"): the certificates of one
+/// deployment in a directory — `ca.pem` (the deployment's own certificate authority), for a
+/// node that listens `server.pem` and `server.key`, for one that connects with mutual TLS
+/// `client.pem` and `client.key` (`zenarm certs` writes them all).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Tls {
+    /// The directory of the files.
+    pub dir: PathBuf,
+    /// Mutual TLS: a listener accepts only clients with a certificate of the CA, and a
+    /// client presents its own.
+    pub mtls: bool,
+}
+
+impl Tls {
+    fn file(&self, name: &str) -> Result<String, NetError> {
+        let p = self.dir.join(name);
+        if !p.is_file() {
+            return Err(NetError(format!("TLS: {} is missing (zenarm certs writes it)", p.display())));
+        }
+        serde_json::to_string(&p.to_string_lossy()).map_err(|e| NetError(format!("TLS: {e}")))
+    }
+
+    /// `c` with TLS on every link: the CA every peer's certificate must chain to, the
+    /// listener's certificate (when it listens), the client's (mutual TLS), and every
+    /// `tcp/` endpoint of `listen` and `connect` made `tls/` (the same address and port).
+    pub fn apply(&self, mut c: zenoh::Config) -> Result<zenoh::Config, NetError> {
+        let set = |c: &mut zenoh::Config, k: &str, v: String| {
+            c.insert_json5(k, &v).map_err(|e| NetError(format!("TLS: {k}: {e}")))
+        };
+        set(&mut c, "transport/link/tls/root_ca_certificate", self.file("ca.pem")?)?;
+        let listens = tls_endpoints(&mut c, "listen/endpoints")?;
+        tls_endpoints(&mut c, "connect/endpoints")?;
+        if listens {
+            set(&mut c, "transport/link/tls/listen_certificate", self.file("server.pem")?)?;
+            set(&mut c, "transport/link/tls/listen_private_key", self.file("server.key")?)?;
+        }
+        // zenoh's one switch for both sides: a listener asks for a client certificate, a
+        // client presents its own.
+        set(&mut c, "transport/link/tls/enable_mtls", self.mtls.to_string())?;
+        if self.mtls {
+            set(&mut c, "transport/link/tls/connect_certificate", self.file("client.pem")?)?;
+            set(&mut c, "transport/link/tls/connect_private_key", self.file("client.key")?)?;
+        }
+        Ok(c)
+    }
+}
+
+/// Rewrites the `tcp/` endpoints under `key` (a list, or lists by mode) to `tls/`; whether
+/// there is any endpoint there.
+fn tls_endpoints(c: &mut zenoh::Config, key: &str) -> Result<bool, NetError> {
+    let Ok(text) = c.get_json(key) else { return Ok(false) };
+    let mut v: serde_json::Value = serde_json::from_str(&text).map_err(|e| NetError(format!("{key}: {e}")))?;
+    let mut any = false;
+    let mut fix = |l: &mut serde_json::Value| {
+        if let Some(a) = l.as_array_mut() {
+            for e in a.iter_mut() {
+                if let Some(s) = e.as_str() {
+                    any = true;
+                    if let Some(rest) = s.strip_prefix("tcp/") {
+                        *e = serde_json::Value::String(format!("tls/{rest}"));
+                    }
+                }
+            }
+        }
+    };
+    match &mut v {
+        serde_json::Value::Object(m) => m.values_mut().for_each(&mut fix),
+        l => fix(l),
+    }
+    c.insert_json5(key, &v.to_string()).map_err(|e| NetError(format!("{key}: {e}")))?;
+    Ok(any)
 }
 
 /// A zenoh configuration or session that could not be made.

@@ -412,6 +412,8 @@ pub(crate) enum Command {
         /// A zenoh configuration file instead of --listen/--connect.
         #[arg(long)]
         zenoh_config: Option<PathBuf>,
+        #[command(flatten)]
+        tls: TlsArgs,
     },
     /// Run a cell of several robots in simulation on loopback: a zenoh router, and for each
     /// robot a controller and a kinematics node, each its own process and a client of the
@@ -449,6 +451,23 @@ pub(crate) enum Command {
         /// A zenoh configuration file instead of --listen (e.g. config/router/router.json5).
         #[arg(long, conflicts_with = "listen")]
         zenoh_config: Option<PathBuf>,
+        #[command(flatten)]
+        tls: TlsArgs,
+    },
+    /// Write the certificates of a TLS deployment into DIR: a certificate authority of its
+    /// own (ca.pem, ca.key), a listener's certificate for the given hosts (server.pem,
+    /// server.key) and a client's for mutual TLS (client.pem, client.key) — keys readable by
+    /// their owner only. Copy the directory to each machine (docs/deploy.md, "TLS").
+    Certs {
+        /// The directory (created; existing files are not overwritten).
+        dir: PathBuf,
+        /// A name or IP address the listeners are reached by (repeat; default 127.0.0.1 and
+        /// localhost).
+        #[arg(long = "host")]
+        hosts: Vec<String>,
+        /// Days the certificates are valid.
+        #[arg(long, default_value_t = 365)]
+        days: u32,
     },
     /// Run the controller on the simulated RX60 in real time through the thesis's circle test.
     Sim {
@@ -506,6 +525,29 @@ pub(crate) struct ConnectArgs {
     /// The robot: its name in the key expressions (`zenarm/<robot>/…`).
     #[arg(long, default_value = "rx60", value_parser = robot_name)]
     pub robot: String,
+    #[command(flatten)]
+    pub tls: TlsArgs,
+}
+
+/// TLS on every zenoh link (docs/deploy.md, "TLS").
+#[derive(Args, Clone, Default)]
+pub(crate) struct TlsArgs {
+    /// The deployment's certificates (`zenarm certs <DIR>` writes them): every `tcp/`
+    /// endpoint becomes `tls/` on the same address and port, and each peer's certificate
+    /// must chain to the directory's ca.pem.
+    #[arg(long, value_name = "DIR")]
+    pub tls: Option<PathBuf>,
+    /// Mutual TLS: listeners accept only clients that present a certificate of the CA;
+    /// clients present the directory's client.pem.
+    #[arg(long, requires = "tls")]
+    pub mtls: bool,
+}
+
+impl TlsArgs {
+    /// The TLS of these flags, if any.
+    pub fn get(&self) -> Option<zenarm_client::net::Tls> {
+        self.tls.clone().map(|dir| zenarm_client::net::Tls { dir, mtls: self.mtls })
+    }
 }
 
 #[derive(Args)]
@@ -627,6 +669,8 @@ pub(crate) struct ControllerArgs {
     /// CiA 402 drives on an EtherCAT bus in CSP (or CSV) mode (docs/ethercat.md).
     #[arg(long, default_value = "sim")]
     pub drives: zenarm_ethercat::DriveSpec,
+    #[command(flatten)]
+    pub tls: TlsArgs,
 }
 
 #[derive(Args)]

@@ -35,6 +35,7 @@ macro_rules! print {
 }
 
 mod cell;
+mod certs;
 mod cli;
 mod demo;
 mod jog;
@@ -73,9 +74,10 @@ where
     Fut: std::future::Future<Output = Result<()>>,
 {
     let net = zenarm_client::NetConfig::client(at.connect.as_deref(), at.zenoh_config.as_deref());
+    let tls = at.tls.get();
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     rt.block_on(async move {
-        let s = net.open().await?;
+        let s = net.open_with(tls.as_ref()).await?;
         let r = f(s.clone()).await;
         let _ = s.close().await;
         r
@@ -125,7 +127,8 @@ fn run_cli() -> Result<()> {
         Command::Robots => kin_cmd::robots(),
         Command::Drives { spec, json } => kin_cmd::drives(&spec, json),
         Command::Sim { json } => sim::run(json),
-        Command::Router { listen, zenoh_config } => serve::router(listen, zenoh_config),
+        Command::Router { listen, zenoh_config, tls } => serve::router(listen, zenoh_config, tls.get()),
+        Command::Certs { dir, hosts, days } => certs::write(&dir, &hosts, days),
         Command::Cell { listen, robots, demo, json, no_realtime, shared_kinematics } => {
             let robots = if robots.is_empty() {
                 cell::DEFAULT_ROBOTS.iter().map(|r| cell::member(r)).collect::<Result<Vec<_>>>()?
@@ -207,8 +210,8 @@ fn run_cli() -> Result<()> {
         Command::Demo { which: DemoCommand::Circle { at, json } } => serve::demo_circle(at, json),
         Command::Demo { which: DemoCommand::LegacyCircle { udp, at, json } } => serve::legacy_circle(udp, at, json),
         Command::Bridge { which: BridgeCommand::Udp { udp, at } } => serve::bridge_udp(&udp, at),
-        Command::Kinematics { robot, solver, name, instance, also, listen, connect, zenoh_config } => {
-            let at = serve::Endpoints { listen, connect, zenoh_config };
+        Command::Kinematics { robot, solver, name, instance, also, listen, connect, zenoh_config, tls } => {
+            let at = serve::Endpoints { listen, connect, zenoh_config, tls: tls.get() };
             serve::kinematics_node(&robot, solver, name, instance, &also, at)
         }
     }

@@ -33,7 +33,9 @@ pub(crate) fn serve(
         no_realtime,
         record: record_to,
         drives,
+        tls,
     } = args;
+    let tls = tls.get();
     let Some(model) = presets::by_name(&preset) else {
         bail!("unknown robot `{preset}`: choose one of {} (see `zenarm robots`)", presets::ALL.join(", "));
     };
@@ -68,7 +70,7 @@ pub(crate) fn serve(
     let public = public_listen.map(|ep| NetConfig { listen: vec![ep], connect: vec![], config_file: None });
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     rt.block_on(async move {
-        let session = zenoh::open(net.to_zenoh()?).await.map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+        let session = net.open_with(tls.as_ref()).await?;
         if !no_realtime {
             // zenoh's threads carry the safety inputs, stops, heartbeats and set-points: real-
             // time above everything but the control thread and the safety I/O.
@@ -200,9 +202,15 @@ pub(crate) fn serve(
         match &zenoh_config {
             Some(p) => println!("  zenoh configuration {}", p.display()),
             None => {
-                println!("  zenoh listening on {listen:?}, connecting to {connect:?} (multicast scouting off)");
-                if let Some(ep) = listen.first() {
-                    println!("  connect with endpoint {ep}");
+                // Under --tls every tcp/ endpoint is tls/ (the same address and port).
+                let shown = |v: &[String]| -> Vec<String> {
+                    v.iter().map(|e| if tls.is_some() { e.replacen("tcp/", "tls/", 1) } else { e.clone() }).collect()
+                };
+                let (l, c) = (shown(&listen), shown(&connect));
+                println!("  zenoh listening on {l:?}, connecting to {c:?} (multicast scouting off)");
+                if let Some(ep) = l.first() {
+                    let how = if tls.is_some() { " (with --tls and the deployment's certificates)" } else { "" };
+                    println!("  connect with endpoint {ep}{how}");
                 }
             }
         }
@@ -226,7 +234,7 @@ pub(crate) fn serve(
                 Some(ep) => NetConfig::connect_to(ep.clone()),
                 None => bail!("--demo needs a --listen endpoint to connect to"),
             };
-            let c = zenoh::open(client.to_zenoh()?).await.map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+            let c = client.open_with(tls.as_ref()).await?;
             println!("demo: the thesis's circle test over zenoh (IK on the kinematics node)");
             match demo::circle_for(&c, &robot, circle, true).await {
                 Ok(r) => demo::print(&r, false),
@@ -374,6 +382,8 @@ pub(crate) struct Endpoints {
     pub connect: Vec<String>,
     /// `--zenoh-config`.
     pub zenoh_config: Option<PathBuf>,
+    /// `--tls`, `--mtls`.
+    pub tls: Option<zenarm_client::net::Tls>,
 }
 
 /// `zenarm kinematics`: a kinematics node.
@@ -385,7 +395,7 @@ pub(crate) fn kinematics_node(
     also: &[crate::cell::Member],
     at: Endpoints,
 ) -> Result<()> {
-    let Endpoints { listen, connect, zenoh_config } = at;
+    let Endpoints { listen, connect, zenoh_config, tls } = at;
     use zenarm_nodes::kinematics_node::{self, SolverKind};
     let instance = instance.unwrap_or_else(kinematics_node::default_instance);
     if !zenarm_wire::keys::valid_name(&instance) {
@@ -423,7 +433,7 @@ pub(crate) fn kinematics_node(
     let net = NetConfig { listen: listen.clone(), connect: connect.clone(), config_file: zenoh_config.clone() };
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     rt.block_on(async move {
-        let session = zenoh::open(net.to_zenoh()?).await.map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+        let session = net.open_with(tls.as_ref()).await?;
         let name = solver.name();
         match &zenoh_config {
             Some(p) => println!("kinematics node `{name}`{family} for {key_name}, zenoh config {}", p.display()),
@@ -463,13 +473,21 @@ pub(crate) fn kinematics_node(
 }
 
 /// `zenarm router`: a zenoh router, until Ctrl-C.
-pub(crate) fn router(listen: Vec<String>, zenoh_config: Option<PathBuf>) -> Result<()> {
+pub(crate) fn router(
+    listen: Vec<String>,
+    zenoh_config: Option<PathBuf>,
+    tls: Option<zenarm_client::net::Tls>,
+) -> Result<()> {
     use zenarm_nodes::net::{DEFAULT_LISTEN, NetConfig};
     let listen = if listen.is_empty() && zenoh_config.is_none() { vec![DEFAULT_LISTEN.to_string()] } else { listen };
     let net = NetConfig { listen: listen.clone(), connect: vec![], config_file: zenoh_config.clone() };
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     rt.block_on(async move {
-        let session = zenoh::open(net.to_zenoh_router()?).await.map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+        let mut c = net.to_zenoh_router()?;
+        if let Some(t) = &tls {
+            c = t.apply(c)?;
+        }
+        let session = zenoh::open(c).await.map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
         match &zenoh_config {
             Some(p) => println!("zenoh router {}, config {}", session.zid(), p.display()),
             None => println!("zenoh router {} listening on {listen:?} (multicast scouting off)", session.zid()),

@@ -647,6 +647,76 @@ fn secure_deployment_runs_as_separate_processes() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Issue 27: the secure deployment over TLS with mutual authentication — `zenarm certs`
+/// writes a CA of its own and the certificates; the controller and the kinematics node
+/// listen and connect with `--tls <dir> --mtls`; an operator with them draws the circle; a
+/// session without the CA (plain TCP, another deployment's CA, or the CA without a client
+/// certificate) is refused.
+#[test]
+fn secure_deployment_over_tls_refuses_a_session_without_the_ca() {
+    let _turn = common::one_controller_at_a_time();
+    let dir = std::env::temp_dir().join(format!("zenarm-tls-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let certs = dir.join("certs");
+    let other = dir.join("other");
+    let ca_only = dir.join("ca-only");
+    for d in [&certs, &other] {
+        let o = zenarm(&["certs", d.to_str().unwrap(), "--host", "127.0.0.1"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    std::fs::create_dir_all(&ca_only).unwrap();
+    std::fs::copy(certs.join("ca.pem"), ca_only.join("ca.pem")).unwrap();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let mode = std::fs::metadata(certs.join("server.key")).unwrap().permissions().mode();
+        assert_eq!(mode & 0o077, 0, "a private key readable by others: {mode:o}");
+    }
+    let secure = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/secure");
+    let port = zenarm_nodes::net::free_loopback_port().expect("port");
+    let dict = secure.join("users.txt");
+    let write = |name: &str| {
+        let text = std::fs::read_to_string(secure.join(name)).expect("shipped config");
+        let text = text
+            .replace("tcp/127.0.0.1:7447", &format!("tcp/127.0.0.1:{port}"))
+            .replace("\"config/secure/users.txt\"", &serde_json::to_string(&dict).expect("path"));
+        let p = dir.join(name);
+        std::fs::write(&p, text).expect("write config");
+        p.to_str().unwrap().to_string()
+    };
+    let (ctl, kin, op) = (write("controller.json5"), write("kinematics.json5"), write("operator.json5"));
+    let c = certs.to_str().unwrap();
+    let spawn = |args: &[&str]| {
+        Killed(
+            std::process::Command::new(env!("CARGO_BIN_EXE_zenarm"))
+                .args(args)
+                .stdout(std::process::Stdio::null())
+                .spawn()
+                .expect("spawn"),
+        )
+    };
+    let _controller = spawn(&["controller", "--no-realtime", "--zenoh-config", &ctl, "--tls", c, "--mtls"]);
+    std::thread::sleep(std::time::Duration::from_millis(800));
+    let _kinematics = spawn(&["kinematics", "--solver", "analytic", "--zenoh-config", &kin, "--tls", c, "--mtls"]);
+    std::thread::sleep(std::time::Duration::from_millis(1200));
+    let o = zenarm(&["demo", "circle", "--zenoh-config", &op, "--tls", c, "--mtls", "--json"]);
+    assert!(o.status.success(), "over TLS: {}", stderr(&o));
+    let err = radius_error(&stdout(&o));
+    assert!(err <= 0.5, "radius error {err} mm");
+    for (what, extra) in [
+        ("plain TCP", vec![]),
+        ("another deployment's CA", vec!["--tls", other.to_str().unwrap(), "--mtls"]),
+        ("the CA but no client certificate", vec!["--tls", ca_only.to_str().unwrap()]),
+    ] {
+        let mut args = vec!["status", "--once", "--zenoh-config", op.as_str()];
+        args.extend(extra);
+        let o = zenarm(&args);
+        assert!(!o.status.success(), "{what}: a session was let in: {}", stdout(&o));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// Issue "legacy bridge": the thesis's circle as its UDP client, against `zenarm up`.
 #[test]
 fn legacy_circle_demo_runs_against_up() {
