@@ -92,8 +92,10 @@ pub struct MemberFigures {
     pub robot: String,
     /// Its preset.
     pub preset: String,
-    /// Its circle.
-    pub circle: CircleResult,
+    /// Its circle, when it completed.
+    pub circle: Option<CircleResult>,
+    /// Why its circle did not complete (the others' figures are reported all the same).
+    pub error: Option<String>,
     /// Cycles without a set-point during the circle.
     pub starved_cycles: u64,
     /// IK round trips of the controller's stream to its kinematics node (µs), sampled from
@@ -263,6 +265,10 @@ pub fn run(listen: &str, members: &[Member], o: Options) -> Result<()> {
         } else {
             print_figures(&figures);
         }
+        let failed: Vec<&str> = figures.robots.iter().filter(|r| r.error.is_some()).map(|r| r.robot.as_str()).collect();
+        if !failed.is_empty() {
+            bail!("the circles of {failed:?} did not complete (each robot's figures above)");
+        }
         let bad: Vec<&str> = figures.robots.iter().filter(|r| r.starved_cycles > 0).map(|r| r.robot.as_str()).collect();
         if !bad.is_empty() {
             bail!("starved cycles on {bad:?}: the look-ahead ran dry");
@@ -324,7 +330,10 @@ async fn circles(s: &zenoh::Session, members: &[Member], seen: &Seen, router: u3
     let samples = samples.lock().map_err(|_| anyhow!("lock"))?.clone();
     let mut robots = Vec::new();
     for (m, r) in members.iter().zip(results) {
-        let circle = r?;
+        let (circle, error) = match r {
+            Ok(c) => (Some(c), None),
+            Err(e) => (None, Some(format!("{e:#}"))),
+        };
         let starved =
             |b: &BTreeMap<String, StateMsg>| b.get(&m.name).and_then(|s| s.pipeline).map_or(0, |p| p.starved_cycles);
         let mut rtts = samples.get(&m.name).cloned().unwrap_or_default();
@@ -333,6 +342,7 @@ async fn circles(s: &zenoh::Session, members: &[Member], seen: &Seen, router: u3
             robot: m.name.clone(),
             preset: m.preset.clone(),
             circle,
+            error,
             starved_cycles: starved(&after).saturating_sub(starved(&before)),
             ik_rtt_p50_us: quantile(&rtts, 0.5),
             ik_rtt_p99_us: quantile(&rtts, 0.99),
@@ -350,17 +360,22 @@ fn print_figures(f: &CellFigures) {
     );
     println!("  robot      preset    radius err max / mean (mm)  starved  IK round trip p50 / p99 (ms)");
     for r in &f.robots {
+        let radius = match &r.circle {
+            Some(c) => format!("{:>8.3} / {:<8.3}", c.radius_error_max_mm, c.radius_error_mean_mm),
+            None => format!("{:<19}", "failed"),
+        };
         println!(
-            "  {:<10} {:<9} {:>8.3} / {:<8.3}            {:>7}  {:>6.2} / {:.2} ({} samples)",
+            "  {:<10} {:<9} {radius}            {:>7}  {:>6.2} / {:.2} ({} samples)",
             r.robot,
             r.preset,
-            r.circle.radius_error_max_mm,
-            r.circle.radius_error_mean_mm,
             r.starved_cycles,
             r.ik_rtt_p50_us as f64 * 1e-3,
             r.ik_rtt_p99_us as f64 * 1e-3,
             r.ik_rtt_samples
         );
+        if let Some(e) = &r.error {
+            println!("    {}: {e}", r.robot);
+        }
     }
 }
 

@@ -245,6 +245,21 @@ pub(crate) enum Command {
         #[command(flatten)]
         at: ConnectArgs,
     },
+    /// Set the simulated safety inputs (the simulated safety I/O's panel, `io/sim`): the
+    /// enabling device, the cage door, the light curtain. A real safety I/O has switches.
+    Io {
+        /// The enabling device: enabled, released or panic.
+        #[arg(long, value_enum)]
+        enabling: Option<EnablingArg>,
+        /// The cage door: closed or open.
+        #[arg(long, value_enum)]
+        door: Option<DoorArg>,
+        /// The light curtain: clear or interrupted.
+        #[arg(long, value_enum)]
+        curtain: Option<CurtainArg>,
+        #[command(flatten)]
+        at: ConnectArgs,
+    },
     /// Press the (simulated) emergency stop, or release it.
     Estop {
         /// Release it.
@@ -512,6 +527,35 @@ pub(crate) enum BridgeCommand {
         #[command(flatten)]
         at: ConnectArgs,
     },
+}
+
+/// `zenarm io --enabling`.
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub(crate) enum EnablingArg {
+    /// Middle position: motion allowed in T1.
+    Enabled,
+    /// Let go.
+    Released,
+    /// Squeezed through.
+    Panic,
+}
+
+/// `zenarm io --door`.
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub(crate) enum DoorArg {
+    /// Closed (interlock made).
+    Closed,
+    /// Open.
+    Open,
+}
+
+/// `zenarm io --curtain`.
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub(crate) enum CurtainArg {
+    /// Nothing in it.
+    Clear,
+    /// Interrupted.
+    Interrupted,
 }
 
 #[derive(Args)]

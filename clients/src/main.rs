@@ -177,6 +177,24 @@ fn run_cli() -> Result<()> {
         Command::Mode { mode, at } => robot_command(at, robot::Robot::Mode(mode.msg())),
         Command::Reset { at } => robot_command(at, robot::Robot::Reset),
         Command::Estop { release, at } => robot_command(at, robot::Robot::Estop { release }),
+        Command::Io { enabling, door, curtain, at } => {
+            use cli::{CurtainArg, DoorArg, EnablingArg};
+            use zenarm_wire::msg::{EnablingMsg, SimIoRequest};
+            if enabling.is_none() && door.is_none() && curtain.is_none() {
+                anyhow::bail!("say what to set: --enabling, --door or --curtain");
+            }
+            let r = SimIoRequest {
+                enabling: enabling.map(|e| match e {
+                    EnablingArg::Enabled => EnablingMsg::Enabled,
+                    EnablingArg::Released => EnablingMsg::Released,
+                    EnablingArg::Panic => EnablingMsg::Panic,
+                }),
+                door_closed: door.map(|d| d == DoorArg::Closed),
+                light_curtain_clear: curtain.map(|c| c == CurtainArg::Clear),
+                ..Default::default()
+            };
+            robot_command(at, robot::Robot::Io(r))
+        }
         Command::MoveJ { joints, speed, at } => robot_command(at, robot::Robot::MoveJ { joints, speed }),
         Command::MoveL { pose, speed_mm_s, at } => robot_command(at, robot::Robot::MoveL { pose, speed_mm_s }),
         Command::Stop { at } => robot_command(at, robot::Robot::Stop),

@@ -359,5 +359,9 @@ async fn execute(s: &zenoh::Session, c: &Control, robot: &str, name: &str, text:
             end.cause.unwrap_or_else(|| "stop".into())
         );
     }
+    if end.state == ProgramStateMsg::Aborted {
+        // Not done: a script that runs a program must not take an abort for its end.
+        bail!("{name}: aborted at line {} of its {} segments' program: not done", end.line, end.segments);
+    }
     Ok(())
 }

@@ -41,6 +41,8 @@ pub enum Robot {
         /// Release it instead.
         release: bool,
     },
+    /// Set simulated safety inputs (what is `None` stays).
+    Io(SimIoRequest),
     /// Joint move (degrees) at a fraction of the joint speeds.
     MoveJ {
         /// Target joints (deg).
@@ -249,6 +251,16 @@ pub async fn run(s: &zenoh::Session, robot: &str, cmd: Robot) -> Result<()> {
                 .await
                 .ok();
             println!("stopped");
+            Ok(())
+        }
+        Robot::Io(r) => {
+            let m = sim_io(s, robot, &r).await?;
+            println!(
+                "simulated inputs: enabling {:?}, door {}, light curtain {}",
+                m.enabling,
+                if m.door_closed { "closed" } else { "open" },
+                if m.light_curtain_clear { "clear" } else { "interrupted" }
+            );
             Ok(())
         }
         Robot::Estop { release } => {

@@ -893,6 +893,20 @@ fn robot_commands_drive_the_robot_and_say_what_to_do_next() {
     ok(&["estop", "--release"]);
     ok(&["reset"]);
     assert!(ok(&["stop"]).contains("nothing is moving"));
+    // The simulated panel: in T1 letting go of the enabling device stops the robot, and a
+    // reset is refused until it is held again.
+    let o = z(&["io"]);
+    assert!(!o.status.success() && stderr(&o).contains("say what to set"), "{}", stderr(&o));
+    ok(&["power", "on"]);
+    assert!(ok(&["io", "--enabling", "released"]).contains("enabling Released, door closed"));
+    let st = ok(&["status", "--once"]);
+    assert!(st.contains("STOPPED: enabling-released"), "{st}");
+    let o = z(&["reset"]);
+    assert!(!o.status.success() && stderr(&o).contains("enabling device released is still active"), "{}", stderr(&o));
+    ok(&["io", "--enabling", "enabled"]);
+    ok(&["reset"]);
+    assert!(ok(&["status", "--once"]).contains("standby"));
+    assert!(ok(&["move-j", "0", "30", "90", "0", "45", "0", "--speed", "0.8"]).starts_with("done"));
     // No controller: a clear error.
     let other = format!("tcp/127.0.0.1:{}", zenarm_nodes::net::free_loopback_port().expect("port"));
     let o = zenarm(&["status", "--once", "--connect", &other]);
@@ -1009,7 +1023,8 @@ fn programs_are_checked_offline_and_run_against_up() {
         stdin.write_all(b"x\na\n").expect("write a");
     }
     let o = child.wait_with_output().expect("run's output");
-    assert!(o.status.success(), "{}", stderr(&o));
+    // An abort is not the program's end: the exit says so (before: 0).
+    assert!(!o.status.success(), "an aborted run exited 0: {}", stdout(&o));
     assert!(stdout(&o).contains("slow.ngc: aborted at line"), "{}", stdout(&o));
     assert!(stderr(&o).contains("`x` is not a command here"), "{}", stderr(&o));
     let _ = std::fs::remove_dir_all(&dir);

@@ -299,3 +299,39 @@ fn an_ik_status_is_an_object_with_the_fields_of_its_kind_only() {
         assert!(e.to_string().contains(says), "{bad}: {e}");
     }
 }
+
+/// Issue 27: `null` was taken as "not given" outside the command verbs (IK `options.seed`,
+/// `frame`, `weights`; `io/sim`'s `estop_pressed`; `teleop/twist`'s `joints_rad_s`, with
+/// which a twist and a linear speed jogged the robot). In a request an optional field is
+/// left out; a `null` in its place is malformed, naming the rule. Replies and the state
+/// still carry `null` for "none".
+#[test]
+fn a_request_refuses_null_for_an_optional_field_and_a_reply_keeps_it() {
+    let pose = r#"{"position_m": [0.35, 0.05, 0.35], "quaternion_wxyz": [0.0, 0.0, 1.0, 0.0]}"#;
+    let ik = |options: &str| {
+        format!(r#"{{"v": 2, "pose": {pose}, "current": [0, 0.5, 1.5, 0, 0.8, 0], "options": {options}}}"#)
+    };
+    assert!(decode::<IkRequest>(ik("{}").as_bytes()).is_ok());
+    for o in [r#"{"seed": null}"#, r#"{"frame": null}"#, r#"{"weights": null}"#] {
+        let e = decode::<IkRequest>(ik(o).as_bytes()).unwrap_err();
+        assert!(
+            matches!(&e, DecodeError::Malformed { message, .. } if message.contains("leave the field out")),
+            "{o}: {e}"
+        );
+    }
+    let e = decode::<SimIoRequest>(br#"{"v": 2, "estop_pressed": null}"#).unwrap_err();
+    assert!(e.to_string().contains("leave the field out"), "{e}");
+    assert!(decode::<SimIoRequest>(br#"{"v": 2}"#).is_ok(), "left out: nothing changes");
+    let twist = |jog: &str| {
+        format!(
+            r#"{{"v": 2, "lease": "{LEASE}", "seq": 1, "linear_m_s": [0.05, 0, 0], "angular_rad_s": [0, 0, 0]{jog}}}"#
+        )
+    };
+    assert!(decode::<TwistMsg>(twist("").as_bytes()).is_ok());
+    assert!(decode::<TwistMsg>(twist(r#", "joints_rad_s": null"#).as_bytes()).is_err());
+    // A reply's `null` is its "none": the controller's own encoding decodes.
+    let r = CommandReply { v: VERSION, ok: true, code: None, message: None };
+    let bytes = encode(&r).unwrap();
+    assert!(String::from_utf8_lossy(&bytes).contains("null"));
+    assert_eq!(decode::<CommandReply>(&bytes).unwrap(), r);
+}

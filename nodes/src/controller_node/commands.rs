@@ -22,7 +22,7 @@ use zenoh::Session;
 use zenoh::query::Query;
 use zenoh::sample::Sample;
 
-use super::control_loop::{Cmd, Pipe, Request};
+use super::control_loop::{Answer, Cmd, Pipe, Refused, Request};
 use super::inbox::{Arrived, Counters};
 use super::lease::{Channel, Lease, Refuse};
 use super::pipeline::{Producer, batch_request, start_path};
@@ -289,7 +289,7 @@ impl Node {
     /// Sends a command that arrived at `at_ns` to the control thread (in order); its answer
     /// arrives on the receiver. `None` when the control thread's queue is full
     /// ([`super::control_loop::CONTROL_QUEUE`]): the command is not sent (answer `busy`).
-    pub fn send(&self, cmd: Cmd, at_ns: u64) -> Option<tokio::sync::oneshot::Receiver<Result<(), String>>> {
+    pub fn send(&self, cmd: Cmd, at_ns: u64) -> Option<tokio::sync::oneshot::Receiver<Answer>> {
         let (tx, rx) = tokio::sync::oneshot::channel();
         let c = self.control.lock().ok()?;
         c.try_send(Request { cmd, at_ns, reply: tx }).ok()?;
@@ -302,14 +302,11 @@ impl Node {
     }
 
     /// Waits for the control thread's answer at most `wait`.
-    pub async fn answer_within(
-        rx: tokio::sync::oneshot::Receiver<Result<(), String>>,
-        wait: Duration,
-    ) -> Result<(), String> {
+    pub async fn answer_within(rx: tokio::sync::oneshot::Receiver<Answer>, wait: Duration) -> Answer {
         match tokio::time::timeout(wait, rx).await {
             Ok(Ok(r)) => r,
-            Ok(Err(_)) => Err("the control thread has stopped".to_string()),
-            Err(_) => Err("the control thread did not answer".to_string()),
+            Ok(Err(_)) => Err(Refused { code: ReplyCode::Internal, message: "the control thread has stopped".into() }),
+            Err(_) => Err(Refused { code: ReplyCode::Internal, message: "the control thread did not answer".into() }),
         }
     }
 
@@ -471,7 +468,7 @@ impl Node {
                     }
                     CommandReply::ok()
                 }
-                Err(e) => CommandReply::err(ReplyCode::Refused, e),
+                Err(e) => CommandReply::err(e.code, e.message),
             };
             node.answer(&verb, &q, &r).await;
         });

@@ -11,11 +11,12 @@ use std::sync::mpsc;
 use tokio::sync::oneshot;
 use zenarm_controller::controller::{Controller, ResetOutcome, STOP_LOG_LEN};
 use zenarm_controller::drive::Drive;
+use zenarm_controller::error::CommandError;
 use zenarm_controller::feed::{FeedHold, FeedStep};
 use zenarm_controller::group::GroupState;
 use zenarm_controller::motion::SetpointSource;
 use zenarm_controller::safety::{Mode, StopCause};
-use zenarm_wire::msg::PipelineStats;
+use zenarm_wire::msg::{PipelineStats, ReplyCode};
 
 use super::shared::Shared;
 
@@ -37,11 +38,40 @@ pub(crate) enum Cmd {
     Abort,
 }
 
+/// The control thread's refusal of a command: its reply code and words.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Refused {
+    pub code: ReplyCode,
+    pub message: String,
+}
+
+impl Refused {
+    /// A refusal (`refused`) in these words.
+    pub fn words(message: impl Into<String>) -> Self {
+        Self { code: ReplyCode::Refused, message: message.into() }
+    }
+}
+
+impl From<CommandError> for Refused {
+    /// The core's error with its code: a bound exceeded is `too-large` (as for every
+    /// verb, docs/protocol.md), anything else `refused`.
+    fn from(e: CommandError) -> Self {
+        let code = match e {
+            CommandError::TooLong { .. } => ReplyCode::TooLarge,
+            _ => ReplyCode::Refused,
+        };
+        Self { code, message: e.to_string() }
+    }
+}
+
+/// What the control thread answers a command.
+pub(crate) type Answer = Result<(), Refused>;
+
 /// A command, when it arrived (monotonic ns), and where its answer goes.
 pub(crate) struct Request {
     pub cmd: Cmd,
     pub at_ns: u64,
-    pub reply: oneshot::Sender<Result<(), String>>,
+    pub reply: oneshot::Sender<Answer>,
 }
 
 /// Commands queued for the control thread, at most: a full queue answers `busy` at once.
@@ -87,7 +117,7 @@ pub(crate) struct ControlLoop<D: Drive> {
     inputs_seen: u64,
     /// The answer of a reset that waits for its drives (fieldbus cycles), sent when the
     /// core has its outcome.
-    pending_reset: Option<oneshot::Sender<Result<(), String>>>,
+    pending_reset: Option<oneshot::Sender<Answer>>,
     /// `stop` requests taken so far (`Shared::stops`).
     stops_seen: u64,
     /// The arrival of the newest stop taken (monotonic ns): motion that arrived before it
@@ -192,7 +222,7 @@ impl<D: Drive> ControlLoop<D> {
         self.c.step(t);
         if let Some(res) = self.c.take_reset_result() {
             if let Some(reply) = self.pending_reset.take() {
-                let _ = reply.send(res.map_err(|e| e.to_string()));
+                let _ = reply.send(res.map_err(Refused::from));
             }
         }
         self.note_halt();
@@ -208,13 +238,13 @@ impl<D: Drive> ControlLoop<D> {
             // Motion that arrived before the newest stop does not start after it.
             let motion = matches!(r.cmd, Cmd::Home | Cmd::MoveJoint(..) | Cmd::Feed(_));
             if motion && r.at_ns <= self.stopped_at {
-                let _ = r.reply.send(Err("a stop arrived after this command: it does not start".to_string()));
+                let _ = r.reply.send(Err(Refused::words("a stop arrived after this command: it does not start")));
                 continue;
             }
             let c = &mut self.c;
             let res = match r.cmd {
-                Cmd::Power(on) => c.power(on, t).map_err(|e| e.to_string()),
-                Cmd::Home => c.home(t).map_err(|e| e.to_string()),
+                Cmd::Power(on) => c.power(on, t).map_err(Refused::from),
+                Cmd::Home => c.home(t).map_err(Refused::from),
                 Cmd::Reset => match c.reset(t) {
                     Ok(ResetOutcome::Done) => Ok(()),
                     Ok(ResetOutcome::Pending) => {
@@ -222,12 +252,12 @@ impl<D: Drive> ControlLoop<D> {
                         self.pending_reset = Some(r.reply);
                         continue;
                     }
-                    Err(e) => Err(e.to_string()),
+                    Err(e) => Err(Refused::from(e)),
                 },
-                Cmd::Mode(m) => c.set_mode(m, t).map_err(|e| e.to_string()),
-                Cmd::MoveJoint(q, f) => c.move_joints(&q, f, t).map_err(|e| e.to_string()),
-                Cmd::Stop => c.stop(t).map_err(|e| e.to_string()),
-                Cmd::EndStream => c.finish_stream(SetpointSource::Client).map_err(|e| e.to_string()),
+                Cmd::Mode(m) => c.set_mode(m, t).map_err(Refused::from),
+                Cmd::MoveJoint(q, f) => c.move_joints(&q, f, t).map_err(Refused::from),
+                Cmd::Stop => c.stop(t).map_err(Refused::from),
+                Cmd::EndStream => c.finish_stream(SetpointSource::Client).map_err(Refused::from),
                 Cmd::Feed(rate) if self.active.is_some() => {
                     self.feed.set_target(rate);
                     Ok(())
@@ -238,7 +268,7 @@ impl<D: Drive> ControlLoop<D> {
                     Ok(())
                 }
                 Cmd::Feed(_) | Cmd::Abort => {
-                    Err("no path is running (pause, resume and abort act on move_linear and programs)".to_string())
+                    Err(Refused::words("no path is running (pause, resume and abort act on move_linear and programs)"))
                 }
             };
             // A halt is counted before the command is answered: a set-point handled after
@@ -404,11 +434,11 @@ mod tests {
             self.l.cycle(self.t, self.t);
         }
 
-        fn send(&mut self, cmd: Cmd) -> Result<(), String> {
+        fn send(&mut self, cmd: Cmd) -> Answer {
             self.send_io(cmd, true)
         }
 
-        fn send_io(&mut self, cmd: Cmd, io: bool) -> Result<(), String> {
+        fn send_io(&mut self, cmd: Cmd, io: bool) -> Answer {
             let (reply, mut rx) = oneshot::channel();
             self.cmd.send(Request { cmd, at_ns: self.t, reply }).unwrap();
             self.tick(io);
@@ -485,7 +515,7 @@ mod tests {
         r.shared.request_stop(move_at + 1);
         r.tick(true);
         let answer = rx.try_recv().unwrap();
-        assert!(answer.is_err_and(|e| e.contains("a stop arrived after")), "the move was not refused");
+        assert!(answer.is_err_and(|e| e.message.contains("a stop arrived after")), "the move was not refused");
         for _ in 0..50 {
             r.tick(true);
         }

@@ -6,7 +6,8 @@
 //! - a message is a JSON **object**: an array in the place of an object (a message read
 //!   positionally, `[1, "x", false]`) is `malformed`, at any depth;
 //! - unknown fields are errors (every message type denies them);
-//! - an optional number may not be `null`;
+//! - an optional number may not be `null`, nor in a request ([`Message::REQUEST`]) any
+//!   optional field: a field not given is left out;
 //! - each message type has its own size limit ([`Message::MAX_BYTES`]) and bounds
 //!   ([`Message::validate`]), checked before the message is used.
 
@@ -33,6 +34,10 @@ pub trait Message: Serialize + DeserializeOwned {
     fn validate(&self) -> Result<(), DecodeError> {
         Ok(())
     }
+    /// A request (what a node is sent): its optional fields are left out when not given,
+    /// and a `null` in their place is `malformed`. Replies and the state carry `null` for
+    /// "none".
+    const REQUEST: bool = false;
 }
 
 /// Why a payload was refused.
@@ -172,7 +177,8 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, DecodeError> {
     }
     let malformed =
         |e: serde_json::Error| DecodeError::Malformed { message: e.to_string(), line: e.line(), column: e.column() };
-    // One pass, objects only (`strict`).
+    // One pass, objects only (`strict`); a request's optional fields refuse `null`.
+    let _null = strict::RefuseNull::set(M::REQUEST);
     let mut de = serde_json::Deserializer::from_slice(bytes);
     let m = match M::deserialize(strict::Strict(&mut de)).and_then(|m| de.end().map(|()| m)) {
         Ok(m) => m,
@@ -220,8 +226,40 @@ fn positional(input: &serde_json::Value, output: &serde_json::Value, path: Strin
     }
 }
 
+/// Whether `c` is an invisible format character (Unicode general category Cf) that
+/// reorders or hides the text around it: the bidirectional marks, embeddings, overrides
+/// and isolates (U+061C, U+200E–U+200F, U+202A–U+202E, U+2066–U+2069), the zero-width
+/// characters and joiners (U+200B–U+200D, U+2060–U+2064, U+FEFF), the soft hyphen
+/// (U+00AD) and the Mongolian vowel separator (U+180E). A name shown to an operator
+/// ("controlled by …") must read as what it is: `alice\u{202E}ecila` shows as
+/// "aliceecila" reversed.
+pub fn is_format_char(c: char) -> bool {
+    matches!(
+        c,
+        '\u{00AD}'
+            | '\u{061C}'
+            | '\u{180E}'
+            | '\u{200B}'..='\u{200F}'
+            | '\u{202A}'..='\u{202E}'
+            | '\u{2060}'..='\u{2064}'
+            | '\u{2066}'..='\u{2069}'
+            | '\u{FEFF}'
+    )
+}
+
 /// Checks a name field: at most [`crate::limits::MAX_NAME_BYTES`] bytes of printable
-/// characters (no control characters).
+/// characters — no control character and no invisible format character
+/// ([`is_format_char`]).
+///
+/// # Example
+/// ```
+/// use zenarm_wire::codec::check_name;
+/// assert!(check_name("client", "alice").is_ok());
+/// assert!(check_name("client", "Zoë 3").is_ok());
+/// assert!(check_name("client", "alice\u{202E}ecila").is_err()); // a right-to-left override
+/// assert!(check_name("client", "al\u{200B}ice").is_err()); // a zero-width space
+/// assert!(check_name("client", "a\nb").is_err());
+/// ```
 pub fn check_name(field: &str, s: &str) -> Result<(), DecodeError> {
     use crate::limits::MAX_NAME_BYTES;
     if s.len() > MAX_NAME_BYTES {
@@ -229,6 +267,12 @@ pub fn check_name(field: &str, s: &str) -> Result<(), DecodeError> {
     }
     if s.chars().any(char::is_control) {
         return Err(DecodeError::invalid(field, "has a control character"));
+    }
+    if let Some(c) = s.chars().find(|c| is_format_char(*c)) {
+        return Err(DecodeError::invalid(
+            field,
+            format!("has an invisible format character (U+{:04X}) that reorders or hides the text", u32::from(c)),
+        ));
     }
     Ok(())
 }

@@ -20,6 +20,30 @@ use serde::de::{self, DeserializeSeed, Deserializer, EnumAccess, MapAccess, SeqA
 /// The words of the refusal; `decode` looks for them to name the place.
 pub(super) const POSITIONAL: &str = "an array where an object is expected (fields are named, never positional)";
 
+/// The words of a `null` refused where an optional field may be left out.
+pub(super) const NULL_REFUSED: &str =
+    "`null` where an optional field may be left out: leave the field out instead (`null` is not a value)";
+
+std::thread_local! {
+    /// Set while a request is decoded: its optional fields refuse `null` ([`Wrap`]).
+    static REFUSE_NULL: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Refuses `null` for optional fields while alive (on this thread: decoding is one call).
+pub(super) struct RefuseNull(bool);
+
+impl RefuseNull {
+    pub(super) fn set(on: bool) -> Self {
+        Self(REFUSE_NULL.with(|r| r.replace(on)))
+    }
+}
+
+impl Drop for RefuseNull {
+    fn drop(&mut self) {
+        REFUSE_NULL.with(|r| r.set(self.0));
+    }
+}
+
 /// A deserializer whose structs are objects only.
 pub(super) struct Strict<D>(pub D);
 
@@ -161,6 +185,10 @@ impl<'de, V: Visitor<'de>> Visitor<'de> for Wrap<V> {
     );
 
     fn visit_none<E: de::Error>(self) -> Result<Self::Value, E> {
+        // Only an optional field's `null` comes here (serde_json's `deserialize_option`).
+        if REFUSE_NULL.with(std::cell::Cell::get) {
+            return Err(E::custom(NULL_REFUSED));
+        }
         self.v.visit_none()
     }
 

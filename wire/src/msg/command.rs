@@ -144,7 +144,7 @@ macro_rules! verb_request {
             pub seq: Option<u64>,
             $($(#[$fm])* pub $f: $t,)*
         }
-        message!($name, crate::limits::MAX_REQUEST_BYTES, check_envelope_of);
+        message!(request $name, crate::limits::MAX_REQUEST_BYTES, check_envelope_of);
         impl Envelope for $name {
             fn lease(&self) -> Option<&str> {
                 self.lease.as_deref()

@@ -469,10 +469,10 @@ impl ErrorReply {
     }
 }
 
-message!(FkRequest, crate::limits::MAX_REQUEST_BYTES, check_fk);
+message!(request FkRequest, crate::limits::MAX_REQUEST_BYTES, check_fk);
 message!(FkReply);
-message!(IkRequest, crate::limits::MAX_REQUEST_BYTES, check_ik);
+message!(request IkRequest, crate::limits::MAX_REQUEST_BYTES, check_ik);
 message!(IkReply);
-message!(IkBatchRequest, MAX_MESSAGE_BYTES, check_batch);
+message!(request IkBatchRequest, MAX_MESSAGE_BYTES, check_batch);
 message!(IkBatchReply, MAX_MESSAGE_BYTES);
 message!(ErrorReply);

@@ -166,5 +166,5 @@ pub struct LeaseReply {
     pub ticket: Option<String>,
 }
 
-message!(LeaseRequest, crate::limits::MAX_REQUEST_BYTES, check_lease);
+message!(request LeaseRequest, crate::limits::MAX_REQUEST_BYTES, check_lease);
 message!(LeaseReply);

@@ -53,6 +53,29 @@ pub(crate) fn number_if_present<'de, D: serde::Deserializer<'de>>(d: D) -> Resul
 /// Implements [`crate::Message`] for message types: `message!(Type)`,
 /// `message!(Type, MAX_BYTES)` or `message!(Type, MAX_BYTES, validate_fn)`.
 macro_rules! message {
+    (request $t:ident, $max:expr) => {
+        impl $crate::codec::Message for $t {
+            const NAME: &'static str = stringify!($t);
+            const MAX_BYTES: usize = $max;
+            const REQUEST: bool = true;
+            fn version(&self) -> u32 {
+                self.v
+            }
+        }
+    };
+    (request $t:ident, $max:expr, $check:path) => {
+        impl $crate::codec::Message for $t {
+            const NAME: &'static str = stringify!($t);
+            const MAX_BYTES: usize = $max;
+            const REQUEST: bool = true;
+            fn version(&self) -> u32 {
+                self.v
+            }
+            fn validate(&self) -> Result<(), $crate::codec::DecodeError> {
+                $check(self)
+            }
+        }
+    };
     ($t:ident) => {
         impl $crate::codec::Message for $t {
             const NAME: &'static str = stringify!($t);

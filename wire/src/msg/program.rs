@@ -178,6 +178,6 @@ fn check_program(r: &ProgramRequest) -> Result<(), DecodeError> {
     Ok(())
 }
 
-message!(ProgramRequest, 2 * MAX_PROGRAM_BYTES + 4096, check_program);
+message!(request ProgramRequest, 2 * MAX_PROGRAM_BYTES + 4096, check_program);
 message!(ProgramReply, crate::limits::MAX_MESSAGE_BYTES);
 message!(ProgramStatusMsg);

@@ -55,5 +55,5 @@ impl Default for SimIoRequest {
     }
 }
 
-message!(SafetyIoMsg, 1024);
-message!(SimIoRequest, 1024);
+message!(request SafetyIoMsg, 1024);
+message!(request SimIoRequest, 1024);

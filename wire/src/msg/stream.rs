@@ -102,6 +102,6 @@ fn check_twist(m: &TwistMsg) -> Result<(), DecodeError> {
     Ok(())
 }
 
-message!(JointSetpointMsg, crate::limits::MAX_REQUEST_BYTES, check_joint_sp);
-message!(PoseSetpointMsg, crate::limits::MAX_REQUEST_BYTES, check_pose_sp);
-message!(TwistMsg, crate::limits::MAX_REQUEST_BYTES, check_twist);
+message!(request JointSetpointMsg, crate::limits::MAX_REQUEST_BYTES, check_joint_sp);
+message!(request PoseSetpointMsg, crate::limits::MAX_REQUEST_BYTES, check_pose_sp);
+message!(request TwistMsg, crate::limits::MAX_REQUEST_BYTES, check_twist);
