@@ -486,9 +486,12 @@ async fn keep_leases(app: App) {
             Ok(h) => h
                 .iter()
                 .filter(|(r, h)| {
-                    let at_rest = app
-                        .state(r)
-                        .is_none_or(|m| !matches!(m.state.group, GroupStateMsg::Moving | GroupStateMsg::Stopping));
+                    let at_rest = app.state(r).is_none_or(|m| {
+                        !matches!(
+                            m.state.group,
+                            GroupStateMsg::Moving | GroupStateMsg::Paused | GroupStateMsg::Stopping
+                        )
+                    });
                     h.control.is_lost() || (h.last_use.elapsed() > IDLE_RELEASE && at_rest)
                 })
                 .map(|(r, _)| r.clone())

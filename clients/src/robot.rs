@@ -160,6 +160,7 @@ pub(crate) fn group_name(g: GroupStateMsg) -> &'static str {
         GroupStateMsg::Standby => "standby",
         GroupStateMsg::Homing => "homing",
         GroupStateMsg::Moving => "moving",
+        GroupStateMsg::Paused => "paused",
         GroupStateMsg::Stopping => "stopping",
         GroupStateMsg::ErrorStop => "error-stop",
     }
@@ -247,9 +248,11 @@ pub async fn run(s: &zenoh::Session, robot: &str, cmd: Robot) -> Result<()> {
                 }
                 bail!("`stop` refused: {}", reply.message.unwrap_or_default());
             }
-            until(&w, "the stop", 5.0, |m| !matches!(m.state.group, GroupStateMsg::Moving | GroupStateMsg::Stopping))
-                .await
-                .ok();
+            until(&w, "the stop", 5.0, |m| {
+                !matches!(m.state.group, GroupStateMsg::Moving | GroupStateMsg::Paused | GroupStateMsg::Stopping)
+            })
+            .await
+            .ok();
             println!("stopped");
             Ok(())
         }

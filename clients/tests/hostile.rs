@@ -3,7 +3,7 @@
 //! the wire's types with extreme values, NaN as `null`, huge and tiny numbers, wrong
 //! types, unknown and foreign fields, positional arrays, empty payloads, 1 MB payloads,
 //! random bytes, forged and replayed signatures. Asserted, for each case: a typed answer
-//! within a bound (queries) or a counted drop (publications); the node alive; no motion of
+//! within a bound with a code the protocol gives that case ([`expected`]) (queries) or a counted drop (publications); the node alive; no motion of
 //! the robot its holder keeps at rest; the controller process's peak RSS below
 //! [`RSS_BOUND_MB`]; and the holder's own requests still answered within their usual
 //! latency while it runs. Seeded; bounded in count and time. `ZENARM_HOSTILE_CASES` sets
@@ -69,8 +69,44 @@ fn junk(r: &mut fastrand::Rng, depth: u32) -> serde_json::Value {
     }
 }
 
+/// How a generated case was made from a valid sample: what its expected answer follows from.
+#[derive(Debug, Clone)]
+enum Made {
+    /// One of [`structural`]'s fixed payloads.
+    Structural,
+    /// `{}`: every field left out.
+    EmptyObject,
+    /// The field replaced by an extreme (`fits`: the extreme has the type the valid value has).
+    Replaced { field: String, fits: bool },
+    /// The field left out.
+    Removed { field: String },
+    /// A field added (`own`: the sample already had it, so nothing changed).
+    Added { own: bool },
+    /// The values as a positional array.
+    Positional,
+    /// `"v": 1`.
+    OldVersion,
+    /// [`junk`].
+    Junk,
+    /// The valid sample itself.
+    Valid,
+}
+
+fn same_type(a: &serde_json::Value, b: &serde_json::Value) -> bool {
+    use serde_json::Value::*;
+    matches!(
+        (a, b),
+        (Null, Null)
+            | (Bool(_), Bool(_))
+            | (Number(_), Number(_))
+            | (String(_), String(_))
+            | (Array(_), Array(_))
+            | (Object(_), Object(_))
+    )
+}
+
 /// Every field of `valid` replaced, one at a time, by each extreme; and fields added.
-fn mutations(valid: &serde_json::Value) -> Vec<serde_json::Value> {
+fn mutations(valid: &serde_json::Value) -> Vec<(Made, serde_json::Value)> {
     use serde_json::json;
     let extremes = [
         json!(null),
@@ -90,28 +126,93 @@ fn mutations(valid: &serde_json::Value) -> Vec<serde_json::Value> {
     ];
     let mut out = Vec::new();
     if let serde_json::Value::Object(m) = valid {
-        for k in m.keys() {
+        for (k, was) in m {
             for e in &extremes {
                 let mut c = m.clone();
                 c.insert(k.clone(), e.clone());
-                out.push(serde_json::Value::Object(c));
+                out.push((Made::Replaced { field: k.clone(), fits: same_type(was, e) }, serde_json::Value::Object(c)));
             }
             let mut c = m.clone();
             c.remove(k);
-            out.push(serde_json::Value::Object(c));
+            out.push((Made::Removed { field: k.clone() }, serde_json::Value::Object(c)));
         }
         for foreign in ["on", "target", "speed_fraction", "pose", "solver", "lease", "turbo"] {
             let mut c = m.clone();
+            let own = c.contains_key(foreign);
             c.entry(foreign.to_string()).or_insert(json!(1));
-            out.push(serde_json::Value::Object(c));
+            out.push((Made::Added { own }, serde_json::Value::Object(c)));
         }
         // Positional: the same values as an array.
-        out.push(serde_json::Value::Array(m.values().cloned().collect()));
+        out.push((Made::Positional, serde_json::Value::Array(m.values().cloned().collect())));
         let mut c = m.clone();
         c.insert("v".into(), json!(1));
-        out.push(serde_json::Value::Object(c));
+        out.push((Made::OldVersion, serde_json::Value::Object(c)));
     }
     out
+}
+
+/// The codes a hostile session (no secret of the lease, its tags missing or forged) may get
+/// for a case, from docs/protocol.md: decoding first (`too-large`, `malformed`,
+/// `wrong-version`, `invalid-value`), then the lease (`no-lease`, `not-holder`,
+/// `bad-signature`, `replayed`). A signed verb never gets past the signature — never `ok`,
+/// `refused`, `busy` or `internal` — and nothing here may be `busy` or `internal`.
+fn expected(key: &str, made: &Made, len: usize) -> &'static [&'static str] {
+    use zenarm_wire::limits::{MAX_MESSAGE_BYTES, MAX_REQUEST_BYTES};
+    const DECODE: &[&str] = &["malformed", "wrong-version", "invalid-value", "too-large"];
+    let kin = key.starts_with("kin/");
+    // The size is checked before anything is parsed: a program and a batch may be larger.
+    let bound = if key == "cmd/program" || key.ends_with("/ik_batch") { MAX_MESSAGE_BYTES } else { MAX_REQUEST_BYTES };
+    if len > bound {
+        return &["too-large"];
+    }
+    let signed = key.starts_with("cmd/") && !matches!(key, "cmd/stop" | "cmd/program" | "cmd/lease");
+    // What a sample that decodes gets.
+    let decoded: &[&str] = match key {
+        "cmd/stop" | "io/sim" => &["ok"],
+        "cmd/program" => &["ok"],
+        "cmd/lease" => &["not-holder", "bad-signature"],
+        _ if kin => &["ok"],
+        _ => &["bad-signature"],
+    };
+    match made {
+        Made::Structural | Made::Positional => &["malformed"],
+        // A request may leave out `v`; a verb without fields of its own then decodes, and its
+        // (missing) lease is not the holder's.
+        Made::EmptyObject if matches!(key, "cmd/home" | "cmd/reset" | "cmd/pause" | "cmd/resume" | "cmd/abort") => {
+            &["not-holder"]
+        }
+        Made::EmptyObject if matches!(key, "cmd/stop" | "io/sim") => &["ok"],
+        Made::EmptyObject => &["malformed"],
+        Made::OldVersion => &["wrong-version"],
+        Made::Valid | Made::Added { own: true } => decoded,
+        Made::Removed { field } if field == "v" => decoded,
+        Made::Added { own: false } => &["malformed"],
+        Made::Replaced { field, .. } if field == "v" => &["malformed", "wrong-version"],
+        Made::Replaced { field, .. } | Made::Removed { field } if field == "lease" || field == "seq" => {
+            if signed {
+                &["malformed", "invalid-value", "too-large", "no-lease", "not-holder", "bad-signature"]
+            } else {
+                &["malformed", "invalid-value", "too-large", "no-lease", "not-holder", "bad-signature", "replayed"]
+            }
+        }
+        Made::Replaced { fits: false, .. } => &["malformed"],
+        // A value of the right type: in range (then as valid) or not.
+        Made::Replaced { fits: true, .. } | Made::Removed { .. } => match key {
+            "cmd/stop" | "io/sim" => &["ok", "malformed", "invalid-value", "too-large"],
+            // Without `check_only` a program is a run: the holder's alone.
+            "cmd/program" => &["ok", "check-failed", "malformed", "invalid-value", "too-large", "not-holder"],
+            "cmd/lease" => &["malformed", "invalid-value", "too-large", "no-lease", "not-holder", "bad-signature"],
+            _ if kin => &["ok", "malformed", "invalid-value", "too-large"],
+            _ => &["malformed", "invalid-value", "too-large", "bad-signature"],
+        },
+        Made::Junk => {
+            if signed || key == "cmd/lease" {
+                &["malformed", "wrong-version", "invalid-value", "too-large", "no-lease", "not-holder", "bad-signature"]
+            } else {
+                DECODE
+            }
+        }
+    }
 }
 
 /// The fixed payloads every key gets.
@@ -304,22 +405,31 @@ fn hostile_peers_get_typed_answers_and_change_nothing() {
         let mut answers: BTreeMap<String, BTreeMap<Answer, usize>> = BTreeMap::new();
         let mut worst = Duration::ZERO;
         let mut total = 0usize;
+        let mut unexpected: Vec<String> = Vec::new();
         let started = Instant::now();
         let forged = zenarm_wire::auth::Secret::from_bytes([0x42; 16]);
         let n = cases_per_key();
         for (key, valid) in valid_samples(&lease) {
             let full = format!("zenarm/rx60/{key}");
-            let mut payloads: Vec<Vec<u8>> = structural(&mut r);
-            payloads.extend(mutations(&valid).into_iter().map(|m| serde_json::to_vec(&m).unwrap()));
+            let mut payloads: Vec<(Made, Vec<u8>)> = structural(&mut r)
+                .into_iter()
+                .map(|p| (if p == b"{}" { Made::EmptyObject } else { Made::Structural }, p))
+                .collect();
+            payloads.extend(mutations(&valid).into_iter().map(|(k, m)| (k, serde_json::to_vec(&m).unwrap())));
             for _ in 0..n {
-                payloads.push(serde_json::to_vec(&junk(&mut r, 0)).unwrap());
+                payloads.push((Made::Junk, serde_json::to_vec(&junk(&mut r, 0)).unwrap()));
             }
-            payloads.push(serde_json::to_vec(&valid).unwrap());
-            for p in payloads {
+            payloads.push((Made::Valid, serde_json::to_vec(&valid).unwrap()));
+            for (made, p) in payloads {
                 // Unsigned, and signed with a secret that is not the lease's.
                 for tag in [None, Some(forged.sign(&full, &p).into_bytes())] {
                     let (a, t) = ask(&hostile, &full, p.clone(), tag).await;
-                    assert_ne!(a, Answer::Silent, "{key}: no answer to {}", String::from_utf8_lossy(&p[..p.len().min(200)]));
+                    let shown = String::from_utf8_lossy(&p[..p.len().min(200)]).into_owned();
+                    let Answer::Code(code) = &a else { panic!("{key}: no answer to {shown}") };
+                    let allowed = expected(&key, &made, p.len());
+                    if !allowed.contains(&code.as_str()) {
+                        unexpected.push(format!("{key} {made:?}: `{code}`, expected one of {allowed:?}, to {shown:.120}"));
+                    }
                     assert!(t.as_secs_f64() < ANSWER_BOUND_S, "{key}: {t:?}");
                     worst = worst.max(t);
                     *answers.entry(key.clone()).or_default().entry(a).or_default() += 1;
@@ -328,6 +438,7 @@ fn hostile_peers_get_typed_answers_and_change_nothing() {
             }
             assert!(started.elapsed() < Duration::from_secs(600), "the suite is bounded in time");
         }
+        assert!(unexpected.is_empty(), "{} answers not the protocol's:\n{}", unexpected.len(), unexpected.join("\n"));
         // A replay of the holder's own signed command: refused.
         let own = CommandRequest::new(Some(&lease), Some(ctl.next_seq()), Command::Reset).encode().unwrap();
         let tag = ctl.sign(&keys::cmd("rx60", "reset"), &own);
@@ -362,7 +473,7 @@ fn hostile_peers_get_typed_answers_and_change_nothing() {
         for (key, valid) in publications(&lease) {
             let full = format!("zenarm/rx60/{key}");
             let mut payloads = structural(&mut r);
-            payloads.extend(mutations(&valid).into_iter().map(|m| serde_json::to_vec(&m).unwrap()));
+            payloads.extend(mutations(&valid).into_iter().map(|(_, m)| serde_json::to_vec(&m).unwrap()));
             payloads.push(serde_json::to_vec(&valid).unwrap());
             for p in payloads {
                 for tag in [None, Some(forged.sign(&full, &p).into_bytes())] {

@@ -362,6 +362,7 @@ def run(driver):
     click(driver, "prog-pause")
     wait_for("paused", lambda: driver.execute_script("return window.zenarmPendant.programState") == "paused", 5,
              lambda: f"message {text(driver, 'message')!r}, status {text(driver, 'prog-status')!r}")
+    wait_for("the group shown paused (the servos hold still on the path)", lambda: text(driver, "group") == "paused", 5)
     held = driver.execute_script("return window.zenarmPendant.programLine")
     highlighted = driver.execute_script("const li = document.querySelector('#prog-lines li.current'); return li ? Number(li.dataset.line) : null")
     time.sleep(1.0)

@@ -258,7 +258,7 @@ async fn pause_holds_on_the_path_resume_finishes_and_abort_ends_on_the_path() {
     for _ in 0..4 {
         let t1 = s1["time_ns"].as_u64().expect("time");
         let s2 = wait(&r.st, 5.0, |s| s["time_ns"].as_u64().is_some_and(|t| t >= t1 + 300_000_000)).await;
-        assert_eq!(s2["group"], "moving", "held by the feed hold, not stopped");
+        assert_eq!(s2["group"], "paused", "held by the feed hold, not stopped");
         let (q1, q2) = (joints(&s1), joints(&s2));
         moves.push(q1.iter().zip(&q2).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max));
         if moves.last().is_some_and(|m| *m < 5e-5) {

@@ -153,7 +153,12 @@ pub(crate) fn state_msg(
         holder,
         state: ControllerStateMsg {
             time_ns: s.time_ns,
-            group: group(s.group),
+            // A path held by a feed hold is still `Moving` in the core (its motion goes on at
+            // feed 0); the wire says `paused`, which is what the person watching needs.
+            group: match group(s.group) {
+                GroupStateMsg::Moving if pipeline.held => GroupStateMsg::Paused,
+                g => g,
+            },
             axes: s.axes.map(axis),
             mode: mode(s.mode),
             inputs: inputs(&s.inputs),

@@ -22,6 +22,9 @@ pub enum GroupStateMsg {
     Homing,
     /// Moving.
     Moving,
+    /// A path (`move_linear` or a program) held by a feed hold (`pause`): the servos hold
+    /// still on the path; `resume` continues it, `abort` or `stop` ends it.
+    Paused,
     /// A stop ramp is running.
     Stopping,
     /// A category 0/1 stop ended with the drives off; reset needed.
