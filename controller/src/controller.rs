@@ -61,6 +61,31 @@ struct ActiveStop {
     /// It began with the arm holding still in standby: a category 2 stop then keeps the
     /// held position (nothing moved, so nothing is redefined).
     from_rest: bool,
+    /// Each joint's deceleration on the ramp (rad/s²): proportional to its speed when the
+    /// stop began, so that every joint reaches rest in the same time (see
+    /// [`path_synchronous_decelerations`]).
+    decel: [f64; AXES],
+}
+
+/// The decelerations of a path-synchronous stop ramp. With T = maxᵢ |vᵢ| / aᵢ (the time
+/// the slowest-to-stop joint needs at its quick-stop rate aᵢ), joint i decelerates at
+/// |vᵢ| / T ≤ aᵢ: every joint reaches rest at T, and v(t) = (1 − t/T) v(0) keeps the
+/// direction of the joint velocity, so the arm stops on the tangent of the path it was
+/// following in joint space (off the path only by its curvature over the stopping
+/// distance). The stop takes the same time T as ramping each joint at its own quick-stop
+/// rate, which would turn that direction as the quicker joints stop first. A joint at
+/// rest keeps its quick-stop rate (it has nothing to ramp).
+pub(crate) fn path_synchronous_decelerations(v: &[f64; AXES], quick_stop: &[f64; AXES]) -> [f64; AXES] {
+    let t = v.iter().zip(quick_stop).map(|(v, a)| v.abs() / a).fold(0.0, f64::max);
+    let mut out = *quick_stop;
+    if t > 0.0 && t.is_finite() {
+        for i in 0..AXES {
+            if v[i] != 0.0 {
+                out[i] = (v[i].abs() / t).min(quick_stop[i]);
+            }
+        }
+    }
+    out
 }
 
 /// Everything a client may want to know, each cycle.
@@ -640,7 +665,8 @@ impl<D: Drive> Controller<D> {
             self.latched = Some(cause);
         }
         let from_rest = self.group == GroupState::Standby && matches!(self.motion, Motion::Hold);
-        self.stop = Some(ActiveStop { cause, category, since_ns: now_ns, power_cut: false, from_rest });
+        let decel = path_synchronous_decelerations(&self.v, &self.aqs);
+        self.stop = Some(ActiveStop { cause, category, since_ns: now_ns, power_cut: false, from_rest, decel });
         self.motion = Motion::Hold;
         self.group = GroupState::Stopping;
         if category == StopCategory::Cat0 {
@@ -801,11 +827,12 @@ impl<D: Drive> Controller<D> {
         self.v = v;
     }
 
-    /// The stop ramp: every joint decelerates at its quick-stop rate.
-    fn ramp_down(&mut self, dt: f64) -> bool {
+    /// The stop ramp: every joint decelerates at its rate of the ramp (at most its
+    /// quick-stop rate; [`path_synchronous_decelerations`]).
+    fn ramp_down(&mut self, decel: &[f64; AXES], dt: f64) -> bool {
         let mut stopped = true;
         for i in 0..AXES {
-            let dv = self.aqs[i] * dt;
+            let dv = decel[i] * dt;
             let v = self.v[i];
             self.v[i] = if v > dv {
                 v - dv
@@ -878,7 +905,7 @@ impl<D: Drive> Controller<D> {
         }
         // 3.–4. Reference and interpolation, or the stop ramp.
         if let Some(s) = self.stop {
-            let stopped = self.ramp_down(dt);
+            let stopped = self.ramp_down(&s.decel, dt);
             let since = now_ns.saturating_sub(s.since_ns) as f64 * 1e-9;
             match s.category {
                 StopCategory::Cat0 => {}
