@@ -91,7 +91,12 @@ fn robot_name(s: &str) -> std::result::Result<String, String> {
 #[command(
     name = "zenarm",
     version,
-    about = "zenarm — an open controller for 6-axis arms (simulated Stäubli RX60 by default)"
+    about = "zenarm — an open controller for 6-axis arms (simulated Stäubli RX60 by default)",
+    after_help = "Exit status (every command): 0 done; 1 the command failed — refused by the controller, \
+an unreachable pose, a program's check, a run aborted or stopped, no controller or node answering, a \
+file that does not load; 2 the command line is wrong — an unknown command or flag, a value that does not \
+parse, the wrong number of values; 74 standard output could not be written (a full disk); 141 standard \
+output was closed (a pipe's reader left). docs/protocol.md, \"From the command line\"."
 )]
 pub(crate) struct Cli {
     #[command(subcommand)]

@@ -56,8 +56,9 @@ pub struct CircleResult {
     pub height_error_max_mm: f64,
     /// Duration of the circle (s).
     pub duration_s: f64,
-    /// The longest time between two of this client's set-points (ms; 20 when it kept its
-    /// pace): a client starved by its own machine shows here, not in the controller.
+    /// The longest time between two of this client's set-points, or from its last one to
+    /// its `stop` (ms; 20 when it kept its pace): a client starved by its own machine shows
+    /// here, not in the controller.
     pub max_send_gap_ms: f64,
 }
 
@@ -212,8 +213,25 @@ pub(crate) async fn circle_for(
             }
         }
         let duration_s = t0.elapsed().as_secs_f64();
-        must(&c, Command::Stop).await?;
-        until(&w, "the stop", 3.0, |m| m.state.group == GroupStateMsg::Standby).await?;
+        // The stream ends with `stop`, which must reach the controller within the stream's
+        // watchdog of the last set-point: that interval is this client's gap too.
+        let end_gap = sent_at.map_or(Duration::ZERO, |t| t.elapsed());
+        max_gap = max_gap.max(end_gap);
+        let asked = Instant::now();
+        let ended = async {
+            must(&c, Command::Stop).await?;
+            until(&w, "the stop", 3.0, |m| m.state.group == GroupStateMsg::Standby).await
+        }
+        .await;
+        if let Err(e) = ended {
+            bail!(
+                "{e} (this client's longest gap between set-points so far: {:.0} ms; from its last set-point to \
+                 sending `stop`: {:.0} ms; `stop` answered and the arm still after {:.0} ms)",
+                max_gap.as_secs_f64() * 1e3,
+                end_gap.as_secs_f64() * 1e3,
+                asked.elapsed().as_secs_f64() * 1e3
+            );
+        }
         let mut r = stats(&tcp, duration_s, cen)?;
         r.max_send_gap_ms = max_gap.as_secs_f64() * 1e3;
         Ok(r)

@@ -46,7 +46,13 @@ fn mm(v: &nalgebra::Vector3<f64>) -> [f64; 3] {
 pub(crate) fn fk(robot: &RobotArgs, joints: &[f64], rad: bool, json: bool) -> Result<()> {
     let m = robot.load()?;
     if joints.len() != m.dof() {
-        bail!("{} has {} joints but {} values were given", m.name(), m.dof(), joints.len());
+        return Err(crate::out::Usage(format!(
+            "{} has {} joints but {} values were given",
+            m.name(),
+            m.dof(),
+            joints.len()
+        ))
+        .into());
     }
     let q: Vec<f64> = if rad { joints.to_vec() } else { joints.iter().map(|d| d.to_radians()).collect() };
     let flange = m.fk(&q)?;
@@ -191,7 +197,15 @@ pub(crate) fn ik(
     }
     let cur: Vec<f64> = match current {
         Some(c) if c.len() == m.dof() => c.iter().map(|d| d.to_radians()).collect(),
-        Some(c) => bail!("--current has {} values but {} has {} joints", c.len(), m.name(), m.dof()),
+        Some(c) => {
+            return Err(crate::out::Usage(format!(
+                "--current has {} values but {} has {} joints",
+                c.len(),
+                m.name(),
+                m.dof()
+            ))
+            .into());
+        }
         None => vec![0.0; m.dof()],
     };
     let [x, y, z, r, p, yaw] = [pose[0], pose[1], pose[2], pose[3], pose[4], pose[5]];

@@ -95,7 +95,11 @@ fn main() -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("Error: {e:#}");
-            std::process::ExitCode::FAILURE
+            if e.downcast_ref::<out::Usage>().is_some() {
+                std::process::ExitCode::from(out::USAGE_STATUS)
+            } else {
+                std::process::ExitCode::FAILURE
+            }
         }
     }
 }

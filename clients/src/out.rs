@@ -5,6 +5,24 @@
 
 use std::io::Write;
 
+/// Exit status of a command line that is wrong — an unknown flag, a value that does not
+/// parse, the wrong number of values (clap's own status for its errors, and the same for
+/// the counts checked once the robot is known).
+pub const USAGE_STATUS: u8 = 2;
+
+/// An error in the command line itself (exit status [`USAGE_STATUS`]): the same mistake
+/// gets the same status in every command.
+#[derive(Debug)]
+pub struct Usage(pub String);
+
+impl std::fmt::Display for Usage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Usage {}
+
 /// Exit status after a write to a closed pipe (128 + SIGPIPE, as a shell reports it).
 pub const BROKEN_PIPE_STATUS: i32 = 141;
 

@@ -1288,3 +1288,26 @@ fn a_full_or_closed_stdout_ends_quietly_with_a_non_zero_status() {
     assert_eq!(o.status.code(), Some(141), "{}", stderr(&o));
     assert!(stderr(&o).is_empty(), "quietly: {}", stderr(&o));
 }
+
+/// The exit-status table of the README: the same mistake, the same status, in every
+/// command — a wrong number of values is a usage error (2) whether clap counts them (`ik`)
+/// or the robot's model does (`fk`, `--current`); a refusal of the math is 1.
+#[test]
+fn the_same_mistake_has_the_same_exit_status_in_every_command() {
+    let code = |args: &[&str]| zenarm(args).status.code();
+    assert_eq!(code(&["fk", "0", "30", "60", "0", "45", "0"]), Some(0));
+    assert_eq!(code(&["fk", "0", "30", "60", "0", "45"]), Some(2), "fk with five joints");
+    assert_eq!(code(&["ik", "374", "49", "320", "180", "0"]), Some(2), "ik with five pose values");
+    assert_eq!(code(&["ik", "374", "49", "320", "180", "0", "0", "--current", "0,30,90"]), Some(2), "--current short");
+    assert_eq!(code(&["fk", "--no-such-flag", "0"]), Some(2));
+    assert_eq!(code(&["fk", "0", "x", "60", "0", "45", "0"]), Some(2), "a value that does not parse");
+    assert_eq!(code(&["ik", "2000", "0", "0", "180", "0", "0"]), Some(1), "an unreachable pose");
+    assert_eq!(code(&["ik", "--robot", "ur5e", "--", "2000", "0", "0", "180", "0", "0"]), Some(1));
+    // A pose too far for the arithmetic is infinitely far on every arm, not "0.000 mm".
+    for robot in ["ur5e", "kr6r700"] {
+        let o = zenarm(&["ik", "--robot", robot, "--", "1e300", "0", "0", "180", "0", "0"]);
+        assert_eq!(o.status.code(), Some(1));
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        assert!(err.contains("inf mm"), "{robot}: {err}");
+    }
+}

@@ -214,6 +214,17 @@ impl<D: Drive> Controller<D> {
             soft_min[i] = j.limits.min + margin;
             soft_max[i] = j.limits.max - margin;
             vmax[i] = j.limits.max_speed;
+            if !vmax[i].is_finite() {
+                return Err(ConfigError::Invalid {
+                    field: "model".into(),
+                    message: format!(
+                        "joint {} (`{}`) has no speed limit (a URDF continuous joint without `<limit>`): \
+                         give its `<limit velocity>` in the URDF or its `max_speed_deg_s` in a model file",
+                        i + 1,
+                        j.name
+                    ),
+                });
+            }
             if soft_min[i] >= soft_max[i] {
                 return Err(ConfigError::Invalid {
                     field: "soft_limit_margin_deg".into(),

@@ -555,3 +555,21 @@ fn a_fault_that_persists_is_one_stop_not_one_per_cycle() {
     assert_eq!(r.c.stop_log().skip(before).count(), 3);
     assert_eq!(r.snap().group, GroupState::ErrorStop);
 }
+
+/// A model whose joint has no speed limit (a URDF continuous joint without `<limit>`,
+/// valid for the kinematics) is refused by the controller, naming the joint.
+#[test]
+fn a_joint_without_a_speed_limit_is_refused_by_the_controller() {
+    let urdf = include_str!("../../models/rx60.urdf")
+        .replace(r#"<joint name="J6" type="revolute">"#, r#"<joint name="J6" type="continuous">"#)
+        .replace(
+            r#"<limit lower="-4.712388980385" upper="4.712388980385" effort="100" velocity="12.217304763960"/>"#,
+            "",
+        );
+    let model = zenarm_kinematics::RobotModel::from_urdf_str(&urdf, None).unwrap();
+    let Err(e) = zenarm_controller::sim::arm(model, cfg(), START_JOINTS) else {
+        panic!("a joint without a speed limit was driven")
+    };
+    let words = e.to_string();
+    assert!(words.contains("joint 6 (`J6`) has no speed limit"), "{words}");
+}

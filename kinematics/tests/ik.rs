@@ -131,7 +131,12 @@ fn wrist_singularity_returns_the_full_set_continuously() {
     let current = [0.31, 0.41, 1.1, 1.0, 0.01, 0.2];
     let r = solver.solve(&target, &current, &IkOptions::default());
     assert_eq!(r.status, IkStatus::Exact);
-    assert_eq!(r.solutions.len(), 8, "rs-opw-kinematics returns 6 here");
+    // At θ5 = 0 the wrist's two branches are one family (θ4 + θ6 fixed): its member
+    // nearest the current joints is the same joint vector for both, listed once — so the
+    // singular arm solution gives one, the other three arm solutions (θ5 ≠ 0 there) two
+    // each: 7 distinct solutions (before, the singular one was listed twice;
+    // rs-opw-kinematics returns 6 here).
+    assert_eq!(r.solutions.len(), 7, "{r:?}");
     for s in &r.solutions {
         let (dp, dr) = pose_distance(&m.fk(&s.joints).unwrap(), &target);
         assert!(dp <= 1e-10 && dr <= 1e-9, "{s:?}");
@@ -163,7 +168,10 @@ fn near_wrist_singularity_is_exact() {
     for t5 in [1e-13, 1e-11, 1e-9, 1e-7, 1e-5, -1e-6] {
         let q = [0.3, 0.4, 1.1, 0.7, t5, -0.2];
         let r = solver.solve(&m.fk(&q).unwrap(), &q, &IkOptions::default());
-        assert_eq!(r.solutions.len(), 8);
+        // Below `WRIST_SINGULAR_EPS` the wrist is solved as exactly singular (within
+        // |θ5| of the pose): one member of the family for that arm solution.
+        let want = if t5.abs() < zenarm_kinematics::ik::analytic::WRIST_SINGULAR_EPS { 7 } else { 8 };
+        assert_eq!(r.solutions.len(), want, "θ5 = {t5}: {r:?}");
         let target = m.fk(&q).unwrap();
         for s in &r.solutions {
             let (dp, dr) = pose_distance(&m.fk(&s.joints).unwrap(), &target);

@@ -226,6 +226,34 @@ fn malformed_urdf_is_a_typed_error() {
     assert_eq!(RobotModel::from_urdf_str(RX60_URDF, Some("link_3")).unwrap().dof(), 3);
 }
 
+/// The URDF specification lets a continuous joint leave out `<limit>`: the model loads,
+/// the joint's range is unbounded and its speed not given (+∞); FK is the same as with the
+/// limit given.
+#[test]
+fn a_continuous_joint_without_a_limit_is_valid_urdf() {
+    let text =
+        RX60_URDF.replace(r#"<joint name="J6" type="revolute">"#, r#"<joint name="J6" type="continuous">"#).replace(
+            r#"<limit lower="-4.712388980385" upper="4.712388980385" effort="100" velocity="12.217304763960"/>"#,
+            "",
+        );
+    assert_eq!(text.matches("<limit").count() + 1, RX60_URDF.matches("<limit").count(), "the test removed J6's limit");
+    let m = RobotModel::from_urdf_str(&text, None).unwrap();
+    let j6 = &m.joints()[5];
+    assert!(j6.limits.min == f64::NEG_INFINITY && j6.limits.max == f64::INFINITY, "{j6:?}");
+    assert_eq!(j6.limits.max_speed, f64::INFINITY);
+    let full = RobotModel::from_urdf_str(RX60_URDF, None).unwrap();
+    let q = [0.1, 0.2, 0.3, 0.4, 0.5, 7.0];
+    let (dp, dr) = zenarm_kinematics::transform::pose_distance(&m.fk(&q).unwrap(), &full.fk(&q).unwrap());
+    assert!(dp < 1e-15 && dr < 1e-15);
+    // A revolute joint still needs its limit (the specification requires it).
+    let revolute = RX60_URDF.replacen(
+        r#"<limit lower="-4.712388980385" upper="4.712388980385" effort="100" velocity="12.217304763960"/>"#,
+        "",
+        1,
+    );
+    assert!(matches!(RobotModel::from_urdf_str(&revolute, None), Err(KinematicsError::Urdf { .. })));
+}
+
 #[test]
 fn rpy_of_model_frames_is_urdf_convention() {
     // URDF rpy: R = R_z(y) R_y(p) R_x(r) — check one origin with all three angles.

@@ -388,33 +388,153 @@ pub(crate) fn checked_solutions(
     out
 }
 
-/// The result of a closed-form solve from its checked solutions: `Exact` when the best
-/// residuals are within tolerance (and the target was not moved to the workspace's border,
-/// `approximate`), else `Approximate`; the chosen solution by [`choose`], and
-/// `NoAdmissible` when exact solutions exist but none may be chosen.
+/// Joint vectors closer than this (rad, in every joint) are the same solution: a branch
+/// that two routes of a closed form reach (both roots of a subproblem at its border, both
+/// wrist branches at θ5 = 0, the clamped branches of an unreachable target).
+pub const SAME_SOLUTION_RAD: f64 = 1e-9;
+
+/// Drops every solution that repeats an earlier one (within [`SAME_SOLUTION_RAD`] in each
+/// joint), keeping the first.
+pub(crate) fn dedup_solutions(solutions: &mut Vec<IkSolution>) {
+    let mut k = 0;
+    while k < solutions.len() {
+        let dup = solutions[..k].iter().any(|s| {
+            s.joints.len() == solutions[k].joints.len()
+                && s.joints.iter().zip(solutions[k].joints.iter()).all(|(a, b)| (a - b).abs() <= SAME_SOLUTION_RAD)
+        });
+        if dup {
+            solutions.remove(k);
+        } else {
+            k += 1;
+        }
+    }
+}
+
+/// The result of a closed-form solve from its checked solutions, repeated ones dropped.
+/// The status is the **chosen** solution's: `Exact` when its residuals are within the
+/// tolerances (and the target was not moved to the workspace's border), else
+/// `Approximate` with its residuals. Reachable target: the chosen one by [`choose`] among
+/// the solutions within tolerance (a branch that missed, near a singularity, is listed
+/// with its residuals but chosen only when no branch is within tolerance), `NoAdmissible`
+/// when some are within tolerance but none may be chosen. Target moved to the border
+/// (`approximate`, `nearest_reachable`): the admissible solution with the least position
+/// error, then orientation error, then joint distance — the status then says what that
+/// one misses by.
 pub(crate) fn closed_form_result(
     solver: &'static str,
-    solutions: Vec<IkSolution>,
+    mut solutions: Vec<IkSolution>,
     approximate: bool,
     current: &[f64],
     current_config: Option<Configuration>,
     o: &IkOptions,
 ) -> IkResult {
-    let best = solutions.iter().map(|s| s.position_error).fold(f64::INFINITY, f64::min);
-    let best_rot = solutions.iter().map(|s| s.orientation_error).fold(f64::INFINITY, f64::min);
-    let status = if solutions.is_empty() {
-        IkStatus::Unreachable { distance: 0.0 }
-    } else if approximate || best > o.position_tolerance || best_rot > o.orientation_tolerance {
-        IkStatus::Approximate { position_error: best, orientation_error: best_rot }
-    } else {
-        IkStatus::Exact
+    dedup_solutions(&mut solutions);
+    if solutions.is_empty() {
+        return IkResult {
+            solver,
+            solutions,
+            chosen: None,
+            status: IkStatus::Unreachable { distance: 0.0 },
+            iterations: 0,
+        };
+    }
+    let exact =
+        |s: &IkSolution| s.position_error <= o.position_tolerance && s.orientation_error <= o.orientation_tolerance;
+    let approximate_of = |s: &IkSolution| IkStatus::Approximate {
+        position_error: s.position_error,
+        orientation_error: s.orientation_error,
     };
-    let (chosen, status) = match choose(&solutions, current, current_config, o) {
-        Ok(k) => (Some(k), status),
-        Err(rej) if matches!(status, IkStatus::Exact) => (None, IkStatus::NoAdmissible(rej)),
-        Err(_) => (None, status),
-    };
-    IkResult { solver, solutions, chosen, status, iterations: 0 }
+    if approximate {
+        return match choose_least_error(&solutions, current, current_config, o) {
+            Ok(k) => {
+                let status = approximate_of(&solutions[k]);
+                IkResult { solver, solutions, chosen: Some(k), status, iterations: 0 }
+            }
+            Err(_) => {
+                let best = least_error(solutions.iter());
+                IkResult { solver, solutions, chosen: None, status: best, iterations: 0 }
+            }
+        };
+    }
+    if solutions.iter().any(exact) {
+        // Choose among the exact ones only.
+        return match choose_among(&solutions, current, current_config, o, exact) {
+            Ok(k) => IkResult { solver, solutions, chosen: Some(k), status: IkStatus::Exact, iterations: 0 },
+            Err(rej) => {
+                IkResult { solver, solutions, chosen: None, status: IkStatus::NoAdmissible(rej), iterations: 0 }
+            }
+        };
+    }
+    // Reachable, but no branch within tolerance: the one that misses least.
+    match choose_least_error(&solutions, current, current_config, o) {
+        Ok(k) => {
+            let status = approximate_of(&solutions[k]);
+            IkResult { solver, solutions, chosen: Some(k), status, iterations: 0 }
+        }
+        Err(_) => {
+            let best = least_error(solutions.iter());
+            IkResult { solver, solutions, chosen: None, status: best, iterations: 0 }
+        }
+    }
+}
+
+/// `Approximate` with the least position error of `solutions` (then orientation).
+fn least_error<'a>(solutions: impl Iterator<Item = &'a IkSolution>) -> IkStatus {
+    let mut best = (f64::INFINITY, f64::INFINITY);
+    for s in solutions {
+        if (s.position_error, s.orientation_error) < best {
+            best = (s.position_error, s.orientation_error);
+        }
+    }
+    IkStatus::Approximate { position_error: best.0, orientation_error: best.1 }
+}
+
+/// The admissible solution (within limits; of the same configuration with
+/// `keep_configuration`) with the least position error, then orientation error, then
+/// weighted joint distance to `current`. Errors within 1e-12 of each other count as equal.
+pub(crate) fn choose_least_error(
+    solutions: &[IkSolution],
+    current: &[f64],
+    current_config: Option<Configuration>,
+    o: &IkOptions,
+) -> Result<usize, Rejection> {
+    let w = |i: usize| o.weights.as_ref().and_then(|w| w.get(i).copied()).unwrap_or(1.0);
+    let mut best: Option<(usize, f64, f64, f64)> = None;
+    let mut any_in_limits = false;
+    for (k, s) in solutions.iter().enumerate() {
+        if !s.within_limits {
+            continue;
+        }
+        any_in_limits = true;
+        if o.keep_configuration {
+            if let (Some(a), Some(b)) = (current_config, s.configuration) {
+                if a != b {
+                    continue;
+                }
+            }
+        }
+        let d: f64 = s.joints.iter().zip(current).enumerate().map(|(i, (q, c))| w(i) * (q - c) * (q - c)).sum();
+        let better = match best {
+            None => true,
+            Some((_, bp, bo, bd)) => {
+                if (s.position_error - bp).abs() > 1e-12 {
+                    s.position_error < bp
+                } else if (s.orientation_error - bo).abs() > 1e-12 {
+                    s.orientation_error < bo
+                } else {
+                    d < bd
+                }
+            }
+        };
+        if better {
+            best = Some((k, s.position_error, s.orientation_error, d));
+        }
+    }
+    match best {
+        Some((k, ..)) => Ok(k),
+        None if any_in_limits => Err(Rejection::Configuration),
+        None => Err(Rejection::JointLimits),
+    }
 }
 
 /// Chooses among solutions: within limits, same configuration when asked, nearest in
@@ -425,12 +545,23 @@ pub(crate) fn choose(
     current_config: Option<Configuration>,
     o: &IkOptions,
 ) -> Result<usize, Rejection> {
+    choose_among(solutions, current, current_config, o, |_| true)
+}
+
+/// [`choose`] among the solutions that `candidate` accepts (the others are not looked at).
+pub(crate) fn choose_among(
+    solutions: &[IkSolution],
+    current: &[f64],
+    current_config: Option<Configuration>,
+    o: &IkOptions,
+    candidate: impl Fn(&IkSolution) -> bool,
+) -> Result<usize, Rejection> {
     // A weight not given (a list shorter than the chain) counts 1.
     let w = |i: usize| o.weights.as_ref().and_then(|w| w.get(i).copied()).unwrap_or(1.0);
     let mut best: Option<(usize, f64)> = None;
     let mut any_in_limits = false;
     for (k, s) in solutions.iter().enumerate() {
-        if !s.within_limits {
+        if !s.within_limits || !candidate(s) {
             continue;
         }
         any_in_limits = true;

@@ -12,8 +12,18 @@
 //!    and 6, so at c_T = T T₀⁻¹ c in the target): ω₂(θ1)·(c_T − r₁) = ω₂·(c − r₁);
 //! 2. **θ5 — subproblem 4** on directions: with R_r = Rot(ω₁,θ1)ᵀ R R₀ᵀ = R₂₃₄R₅R₆,
 //!    ω₂ᵀ Rot(ω₅,θ5) ω₆ = ω₂ᵀ R_r ω₆;
-//! 3. **θ6 — subproblem 1**: Rot(ω₆,θ6) R_rᵀω₂ = Rot(ω₅,−θ5) ω₂ (free when both lie on
-//!    axis 6: the wrist singularity, where the current θ6 is kept);
+//!    Near the wrist singularity (θ5 → 0: axis 6 parallel to axes 2–4) the arccos of
+//!    subproblem 4 keeps θ5 only to √ε ≈ 1.5e-8 rad; it is taken from the half angle
+//!    instead, with 1 − d = e²/(1 + d), e = ‖(R_r ω₆)⊥ω₂‖ ([`sp4_unit`]), to the last digit;
+//! 3. **θ6 — subproblem 1**: Rot(ω₆,θ6) R_rᵀω₂ = Rot(ω₅,−θ5) ω₂. As θ5 → 0 both vectors
+//!    approach axis 6 and θ6 is fixed by their parts ⟂ ω₆, of length e: an error ε/e. At
+//!    θ5 = 0 it is free — four parallel axes, a one-parameter family of solutions — and
+//!    near it almost free: moving θ6 by Δ (θ₂₃₄ following in step 4, θ2, θ3 in step 5) keeps
+//!    the position exact and turns the flange by at most e·|Δ|. So when the θ6 of this step
+//!    (or, at the singularity, the current θ6) leaves the point of step 5 out of the
+//!    forearm's reach, θ6 is moved to the nearest one that brings it within reach, as far
+//!    as e·|Δ| stays within a quarter of the orientation tolerance (`section 10` of
+//!    docs/kinematics.md);
 //! 4. **θ2 + σ₃θ3 + σ₄θ4 — subproblem 1** about ω₂: R₂₃₄ = R_r R₆ᵀ R₅ᵀ;
 //! 5. **θ3 — subproblem 3, θ2 — subproblem 1**: a point r₄ of axis 4 is moved only by
 //!    joints 2 and 3: e^{[𝒮₂]θ2}e^{[𝒮₃]θ3} r₄ = x with
@@ -22,7 +32,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::subproblems::{Angle, perp, rotate_sc, sp1_angle, sp3, sp4};
+use super::subproblems::{Angle, Sp3, perp, rotate_sc, sp1_angle, sp3, sp4, sp4_unit};
 use super::{
     Configuration, Elbow, IkOptions, IkResult, IkSolver, IkStatus, Shoulder, Wrist, checked_solutions,
     closed_form_result, validate,
@@ -160,7 +170,10 @@ impl ThreeParallel {
     /// The raw solutions for the flange target; the flag says whether some branch reached
     /// the target (else all are the clamped nearest ones), the distance estimates how far
     /// the arm falls short when none does.
-    fn raw(&self, flange: &Pose, current: &[f64], all: &mut [RawSolution; 8]) -> (usize, bool, f64) {
+    ///
+    /// `wrist_budget`: the flange's turn (rad) that moving θ6 near the wrist singularity may
+    /// cost (step 3).
+    fn raw(&self, flange: &Pose, current: &[f64], wrist_budget: f64, all: &mut [RawSolution; 8]) -> (usize, bool, f64) {
         let w = &self.w;
         // R R₀ᵀ and T T₀⁻¹, once per solve.
         let rt0 = flange.rotation.matrix() * self.r0.transpose();
@@ -184,9 +197,11 @@ impl ThreeParallel {
                 if v.dot(&w[0].cross(&rotate_sc(&w[0], sc1, &w[1]))) < 0.0 { Shoulder::Front } else { Shoulder::Back };
             // 2. θ5 from R_r = Rot(ω₁,θ1)ᵀ R R₀ᵀ.
             let rr = self.rot(0, sc1).transpose() * rt0;
-            let d5 = w[1].dot(&(rr * w[5]));
+            let y = rr * w[5];
+            let d5 = w[1].dot(&y);
+            let e5 = (y - w[1] * d5).norm();
             let u = rr.transpose() * w[1];
-            let s5 = sp4(&w[1], &w[4], &w[5], d5);
+            let s5 = sp4_unit(&w[1], &w[4], &w[5], d5, e5);
             let t5s = if s5.degenerate {
                 [(current[4], current[4].sin_cos()); 2]
             } else {
@@ -205,17 +220,19 @@ impl ThreeParallel {
                 let target6 = rotate_sc(&w[4], (-sc5.0, sc5.1), &w[1]);
                 let a6 = sp1_angle(&w[5], &u, &target6, WRIST_EPS)
                     .unwrap_or(Angle { theta: current[5], sc: current[5].sin_cos() });
-                // 4. θ2 + σ₃θ3 + σ₄θ4 about ω₂: R₂₃₄ = R_r R₆ᵀ R₅ᵀ.
-                let r234 = rr * self.rot(5, a6.sc).transpose() * self.rot(4, sc5).transpose();
-                let u2 = self.n12;
-                let sum = sp1_angle(&w[1], &u2, &(r234 * u2), 1e-15).unwrap_or(Angle::ZERO);
-                // 5. The point of axis 4 moved by joints 2 and 3 only.
-                let x1 = self.turn(4, (-sc5.0, sc5.1), &self.r4);
-                let x2 = self.turn(5, (-a6.sc.0, a6.sc.1), &x1);
-                let x3 = tt0.transform_point(&x2.into()).coords;
-                let x4 = self.turn(0, (-sc1.0, sc1.1), &x3);
-                let delta = (x4 - self.r[1]).norm();
-                let Some(s3) = sp3(&w[2], &self.r[2], &self.r4, &self.r[1], delta) else { continue };
+                let mut b = self.branch(&tt0, &rr, sc1, sc5, a6);
+                let within = |b: &Branch| b.s3.is_some_and(|s3| s3.clamped <= super::analytic::SP3_CLAMP_EPS);
+                if !within(&b) && !s1.clamped {
+                    // Near the wrist singularity: the nearest θ6 that reaches, within the
+                    // orientation budget e·|Δ| (step 3 above).
+                    let limit =
+                        if e5 > 0.0 { (wrist_budget / e5).min(std::f64::consts::PI) } else { std::f64::consts::PI };
+                    if let Some(t6) = self.reaching_theta6(&tt0, &rr, sc1, sc5, a6.theta, limit) {
+                        b = self.branch(&tt0, &rr, sc1, sc5, Angle { theta: t6, sc: t6.sin_cos() });
+                    }
+                }
+                let Branch { sum, x4, s3, a6 } = b;
+                let Some(s3) = s3 else { continue };
                 let reaches = s3.clamped <= super::analytic::SP3_CLAMP_EPS && !s1.clamped;
                 if !reaches {
                     let planar = perp(&(x4 - self.r[1]), &w[1]).norm();
@@ -251,6 +268,80 @@ impl ThreeParallel {
     }
 }
 
+/// Steps 4 and 5 of one branch for a given θ6: θ₂₃₄, the point of axis 4 that joints 2
+/// and 3 must reach, and subproblem 3 for θ3 (none when its geometry degenerates).
+struct Branch {
+    sum: Angle,
+    x4: Vector3<f64>,
+    s3: Option<Sp3>,
+    a6: Angle,
+}
+
+impl ThreeParallel {
+    fn branch(&self, tt0: &Pose, rr: &Matrix3<f64>, sc1: (f64, f64), sc5: (f64, f64), a6: Angle) -> Branch {
+        let w = &self.w;
+        // 4. θ2 + σ₃θ3 + σ₄θ4 about ω₂: R₂₃₄ = R_r R₆ᵀ R₅ᵀ.
+        let r234 = rr * self.rot(5, a6.sc).transpose() * self.rot(4, sc5).transpose();
+        let u2 = self.n12;
+        let sum = sp1_angle(&w[1], &u2, &(r234 * u2), 1e-15).unwrap_or(Angle::ZERO);
+        // 5. The point of axis 4 moved by joints 2 and 3 only.
+        let x1 = self.turn(4, (-sc5.0, sc5.1), &self.r4);
+        let x2 = self.turn(5, (-a6.sc.0, a6.sc.1), &x1);
+        let x3 = tt0.transform_point(&x2.into()).coords;
+        let x4 = self.turn(0, (-sc1.0, sc1.1), &x3);
+        let delta = (x4 - self.r[1]).norm();
+        let s3 = sp3(&w[2], &self.r[2], &self.r4, &self.r[1], delta);
+        Branch { sum, x4, s3, a6 }
+    }
+
+    /// The θ6 nearest `from` (within ±`limit`) for which the point of step 5 is within the
+    /// forearm's reach: a scan outward in steps of 1°, then bisection to 1e-13 rad of the
+    /// border, and half a step inside it where that still reaches. `None` if no θ6 does.
+    fn reaching_theta6(
+        &self,
+        tt0: &Pose,
+        rr: &Matrix3<f64>,
+        sc1: (f64, f64),
+        sc5: (f64, f64),
+        from: f64,
+        limit: f64,
+    ) -> Option<f64> {
+        let reaches = |t: f64| {
+            self.branch(tt0, rr, sc1, sc5, Angle { theta: t, sc: t.sin_cos() })
+                .s3
+                .is_some_and(|s| s.clamped <= super::analytic::SP3_CLAMP_EPS)
+        };
+        let step = 1f64.to_radians();
+        let n = (limit / step).ceil() as usize;
+        for k in 1..=n {
+            let off = (k as f64 * step).min(limit);
+            let prev = ((k - 1) as f64 * step).min(limit);
+            for sign in [1.0, -1.0] {
+                let t = from + sign * off;
+                if !reaches(t) {
+                    continue;
+                }
+                // Bisect between the last angle out of reach and this one.
+                let (mut out, mut inside) = (from + sign * prev, t);
+                for _ in 0..60 {
+                    let mid = 0.5 * (out + inside);
+                    if reaches(mid) {
+                        inside = mid;
+                    } else {
+                        out = mid;
+                    }
+                    if (inside - out).abs() < 1e-13 {
+                        break;
+                    }
+                }
+                let deeper = inside + sign * (0.5 * step).min(limit - (inside - from).abs()).max(0.0);
+                return Some(if reaches(deeper) { deeper } else { inside });
+            }
+        }
+        None
+    }
+}
+
 impl IkSolver for ThreeParallel {
     fn name(&self) -> &'static str {
         "analytic"
@@ -271,13 +362,15 @@ impl IkSolver for ThreeParallel {
         };
         let blank = Configuration { shoulder: Shoulder::Front, elbow: Elbow::Up, wrist: Wrist::NoFlip };
         let mut raw = [([0.0; 6], [(0.0, 1.0); 6], blank, false); 8];
-        let (n, reaches, short) = self.raw(&flange, current, &mut raw);
+        let (n, reaches, short) = self.raw(&flange, current, 0.25 * o.orientation_tolerance, &mut raw);
         if !reaches && !o.nearest_reachable {
             return IkResult {
                 solver: self.name(),
                 solutions: vec![],
                 chosen: None,
-                status: IkStatus::Unreachable { distance: if short.is_finite() { short } else { 0.0 } },
+                // At least this far; a target too far for the arithmetic is infinitely far,
+                // as the spherical-wrist closed form says it.
+                status: IkStatus::Unreachable { distance: if short.is_nan() { f64::INFINITY } else { short } },
                 iterations: 0,
             };
         }

@@ -186,9 +186,77 @@ pub(crate) fn sp4(h: &Vector3<f64>, k: &Vector3<f64>, p: &Vector3<f64>, d: f64) 
     Sp4 { angles: [phi - c, phi + c], sc, degenerate: false, clamped, deficit: excess.max(0.0) }
 }
 
+/// Subproblem 4 for unit `h` and `p` near the extremes ±1 of hᵀRot(k, θ)p, where the
+/// arccos of [`sp4`] loses half the digits: given also e = ‖y − (hᵀy)h‖ of the unit vector
+/// y whose h-component is d (so 1 − d² = e², computed without cancellation).
+///
+/// # Math
+/// With hᵀRot(k,θ)p = C + ρ cos(θ − φ) (as in [`sp4`]) the roots are θ = φ ± δ. Near the
+/// top, ρ(1 − cos δ) = C + ρ − d = (1 − d) + (C + ρ − 1) and 1 − d = e²/(1 + d); near the
+/// bottom, ρ(1 + cos δ) = d − C + ρ = (1 + d) − (1 + C − ρ) with 1 + d = e²/(1 − d). Then
+/// δ = 2 arcsin √(gap / 2ρ) (top) or π − 2 arcsin √(gap / 2ρ) (bottom), precise to the last
+/// digit as δ → 0: at the wrist singularity of a three-parallel-axes arm θ5 → 0, and
+/// arccos(1 − θ²/2) would give θ only to √ε ≈ 1.5e-8 rad. Away from ±1 it is [`sp4`].
+pub(crate) fn sp4_unit(h: &Vector3<f64>, k: &Vector3<f64>, p: &Vector3<f64>, d: f64, e: f64) -> Sp4 {
+    let (hk, kp) = (h.dot(k), k.dot(p));
+    let a = h.dot(p) - hk * kp;
+    let b = h.dot(&k.cross(p));
+    let cc = hk * kp;
+    let rho = a.hypot(b);
+    let (top, bottom) = (cc + rho, cc - rho);
+    let near_top = d >= cc && (top - 1.0).abs() < 1e-9;
+    let near_bottom = d < cc && (bottom + 1.0).abs() < 1e-9;
+    if rho < 1e-12 || !(near_top || near_bottom) {
+        return sp4(h, k, p, d);
+    }
+    let gap = if near_top { e * e / (1.0 + d) + (top - 1.0) } else { e * e / (1.0 - d) - (1.0 + bottom) };
+    let clamped = -gap > 1e-12 * rho.max(1.0);
+    let s = (gap.max(0.0) / (2.0 * rho)).sqrt().min(1.0);
+    let half = s.asin();
+    let (sd, cd) = (2.0 * s * (1.0 - s * s).max(0.0).sqrt(), 1.0 - 2.0 * s * s);
+    let (delta, sc_delta) =
+        if near_top { (2.0 * half, (sd, cd)) } else { (std::f64::consts::PI - 2.0 * half, (sd, -cd)) };
+    let phi = b.atan2(a);
+    let sc = minus_plus((b / rho, a / rho), sc_delta);
+    Sp4 { angles: [phi - delta, phi + delta], sc, degenerate: false, clamped, deficit: (-gap).max(0.0) }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Near the extreme (θ → 0 of a perpendicular pair) the precise form recovers the
+    /// angle to the last digit, where the arccos of `sp4` is off by up to √ε.
+    #[test]
+    fn sp4_unit_keeps_every_digit_near_the_extreme() {
+        let (h, k, p) = (Vector3::z(), Vector3::x(), Vector3::z());
+        for t in [0.0, 1e-15, 1e-12, 1e-9, 3e-8, 1e-6, 1e-3, 0.5, 3.0] {
+            for sign in [1.0, -1.0] {
+                let y = rotate(&k, sign * t, &p);
+                let (d, e) = (h.dot(&y), (y - h * h.dot(&y)).norm());
+                let s = sp4_unit(&h, &k, &p, d, e);
+                let best =
+                    s.angles.iter().map(|a| crate::rotation::wrap_angle(a - sign * t).abs()).fold(f64::MAX, f64::min);
+                assert!(best <= 1e-15 + 1e-15 * t, "θ = {}: off by {best}", sign * t);
+                for (a, sc) in s.angles.iter().zip(s.sc) {
+                    assert!((sc.0 - a.sin()).abs() < 1e-15 && (sc.1 - a.cos()).abs() < 1e-15);
+                }
+            }
+        }
+        // The plain form loses digits there (what the precise one is for).
+        let y = rotate(&k, 1e-9, &p);
+        let plain = sp4(&h, &k, &p, h.dot(&y));
+        assert!(plain.angles.iter().map(|a| (a.abs() - 1e-9).abs()).fold(f64::MAX, f64::min) > 1e-10);
+        // Near the bottom (θ → π).
+        let y = rotate(&k, std::f64::consts::PI - 1e-9, &p);
+        let s = sp4_unit(&h, &k, &p, h.dot(&y), (y - h * h.dot(&y)).norm());
+        let best = s
+            .angles
+            .iter()
+            .map(|a| crate::rotation::wrap_angle(a - (std::f64::consts::PI - 1e-9)).abs())
+            .fold(f64::MAX, f64::min);
+        assert!(best < 1e-15, "{best}");
+    }
 
     #[test]
     fn sp1_recovers_a_rotation() {

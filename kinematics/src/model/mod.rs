@@ -91,7 +91,8 @@ impl RobotModel {
     /// Builds and validates a model.
     ///
     /// Checks: one joint per chain link, every number finite (limits may be
-    /// ±∞ for continuous joints), `min < max`, `max_speed > 0`, unit joint axes
+    /// ±∞ for continuous joints), `min < max`, `max_speed > 0` (+∞ when not given: a URDF
+    /// continuous joint without `<limit>`), unit joint axes
     /// for POE chains, and that the joint kinds agree with the chain.
     ///
     /// # Example
@@ -121,10 +122,12 @@ impl RobotModel {
                     message: format!("need min < max, got min = {}, max = {}", l.min, l.max),
                 });
             }
-            if !(l.max_speed.is_finite() && l.max_speed > 0.0) {
+            // +∞: not given (a URDF continuous joint may leave out its `<limit>`); the
+            // kinematics need no speed, a controller refuses such a model.
+            if l.max_speed.is_nan() || l.max_speed <= 0.0 {
                 return Err(KinematicsError::InvalidModel {
                     field: format!("joints[{i}] ({}).max_speed", j.name),
-                    message: format!("must be finite and > 0, got {}", l.max_speed),
+                    message: format!("must be > 0, got {}", l.max_speed),
                 });
             }
         }

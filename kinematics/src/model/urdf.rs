@@ -110,14 +110,14 @@ impl RobotModel {
             let continuous = j.joint_type == urdf_rs::JointType::Continuous;
             let (min, max) =
                 if continuous { (f64::NEG_INFINITY, f64::INFINITY) } else { (j.limit.lower, j.limit.upper) };
-            if !(j.limit.velocity.is_finite() && j.limit.velocity > 0.0) {
+            // The URDF specification makes `<limit>` optional for a continuous joint only
+            // (urdf-rs then reads velocity 0): its speed is then not given (+∞), which the
+            // kinematics accept and a controller refuses, naming the joint.
+            let max_speed = if continuous && j.limit.velocity == 0.0 { f64::INFINITY } else { j.limit.velocity };
+            if max_speed.is_nan() || max_speed <= 0.0 {
                 return Err(err(format!("joint `{}`: limit/@velocity must be > 0", j.name)));
             }
-            joints.push(Joint {
-                name: j.name.clone(),
-                kind,
-                limits: JointLimits { min, max, max_speed: j.limit.velocity },
-            });
+            joints.push(Joint { name: j.name.clone(), kind, limits: JointLimits { min, max, max_speed } });
         }
         if screws.is_empty() {
             return Err(err(format!("no moving joint between the root and `{tip}`")));
