@@ -51,6 +51,7 @@ fn the_circle_back_to_back_beside_two_cpu_hogs_makes_no_controller_side_stop() {
     let _hogs: Vec<Killed> =
         (0..2).map(|_| Killed(Command::new("yes").stdout(Stdio::null()).spawn().expect("yes"))).collect();
     let (mut circles, mut done) = (0, 0);
+    let mut failed: Vec<String> = Vec::new();
     let mut by_cause: BTreeMap<String, usize> = BTreeMap::new();
     let mut controller_side = Vec::new();
     let (mut worst_radius, mut worst_gap) = (0.0f64, 0.0f64);
@@ -79,6 +80,8 @@ fn the_circle_back_to_back_beside_two_cpu_hogs_makes_no_controller_side_stop() {
         worst_gap = worst_gap.max(gap);
         if o.status.success() {
             done += 1;
+        } else {
+            failed.push(format!("circle {circles}: {}", err.trim().lines().last().unwrap_or("(no message)")));
         }
         // Every new stop in the controller's log, by cause.
         let st = state(&ep);
@@ -101,7 +104,7 @@ fn the_circle_back_to_back_beside_two_cpu_hogs_makes_no_controller_side_stop() {
         }
     }
     eprintln!(
-        "soak {secs} s, up {}, two CPU hogs: {done} of {circles} circles completed, radius error max {worst_radius:.3} mm, the client's longest gap {worst_gap:.0} ms; stops by cause {by_cause:?}",
+        "soak {secs} s, up {}, two CPU hogs: {done} of {circles} circles completed, radius error max {worst_radius:.3} mm, the client's longest gap {worst_gap:.0} ms; stops by cause {by_cause:?}; circles that failed: {failed:#?}",
         if realtime { "real-time" } else { "--no-realtime" }
     );
     assert!(circles >= 3, "the soak ran ({circles} circles)");

@@ -498,43 +498,32 @@ pub(crate) fn choose_least_error(
     current_config: Option<Configuration>,
     o: &IkOptions,
 ) -> Result<usize, Rejection> {
-    let w = |i: usize| o.weights.as_ref().and_then(|w| w.get(i).copied()).unwrap_or(1.0);
     let mut best: Option<(usize, f64, f64, f64)> = None;
-    let mut any_in_limits = false;
-    for (k, s) in solutions.iter().enumerate() {
-        if !s.within_limits {
-            continue;
-        }
-        any_in_limits = true;
-        if o.keep_configuration {
-            if let (Some(a), Some(b)) = (current_config, s.configuration) {
-                if a != b {
-                    continue;
+    visit_admissible(
+        solutions,
+        current,
+        current_config,
+        o,
+        |_| true,
+        |k, s, d| {
+            let better = match best {
+                None => true,
+                Some((_, bp, bo, bd)) => {
+                    if (s.position_error - bp).abs() > 1e-12 {
+                        s.position_error < bp
+                    } else if (s.orientation_error - bo).abs() > 1e-12 {
+                        s.orientation_error < bo
+                    } else {
+                        d < bd
+                    }
                 }
+            };
+            if better {
+                best = Some((k, s.position_error, s.orientation_error, d));
             }
-        }
-        let d: f64 = s.joints.iter().zip(current).enumerate().map(|(i, (q, c))| w(i) * (q - c) * (q - c)).sum();
-        let better = match best {
-            None => true,
-            Some((_, bp, bo, bd)) => {
-                if (s.position_error - bp).abs() > 1e-12 {
-                    s.position_error < bp
-                } else if (s.orientation_error - bo).abs() > 1e-12 {
-                    s.orientation_error < bo
-                } else {
-                    d < bd
-                }
-            }
-        };
-        if better {
-            best = Some((k, s.position_error, s.orientation_error, d));
-        }
-    }
-    match best {
-        Some((k, ..)) => Ok(k),
-        None if any_in_limits => Err(Rejection::Configuration),
-        None => Err(Rejection::JointLimits),
-    }
+        },
+    )?;
+    best.map(|(k, ..)| k).ok_or(Rejection::Configuration)
 }
 
 /// Chooses among solutions: within limits, same configuration when asked, nearest in
@@ -556,10 +545,29 @@ pub(crate) fn choose_among(
     o: &IkOptions,
     candidate: impl Fn(&IkSolution) -> bool,
 ) -> Result<usize, Rejection> {
-    // A weight not given (a list shorter than the chain) counts 1.
-    let w = |i: usize| o.weights.as_ref().and_then(|w| w.get(i).copied()).unwrap_or(1.0);
     let mut best: Option<(usize, f64)> = None;
-    let mut any_in_limits = false;
+    visit_admissible(solutions, current, current_config, o, candidate, |k, _, d| {
+        if best.is_none_or(|(_, bd)| d < bd) {
+            best = Some((k, d));
+        }
+    })?;
+    best.map(|(k, _)| k).ok_or(Rejection::Configuration)
+}
+
+/// Calls `visit(index, solution, distance)` for every admissible solution — within limits,
+/// accepted by `candidate`, of the current configuration with `keep_configuration` — with
+/// its weighted joint distance Σ wᵢ (qᵢ − cᵢ)² to `current` (a weight not given counts 1).
+/// None admissible: why (`JointLimits` when none is within limits, else `Configuration`).
+fn visit_admissible(
+    solutions: &[IkSolution],
+    current: &[f64],
+    current_config: Option<Configuration>,
+    o: &IkOptions,
+    candidate: impl Fn(&IkSolution) -> bool,
+    mut visit: impl FnMut(usize, &IkSolution, f64),
+) -> Result<(), Rejection> {
+    let w = |i: usize| o.weights.as_ref().and_then(|w| w.get(i).copied()).unwrap_or(1.0);
+    let (mut any_in_limits, mut any) = (false, false);
     for (k, s) in solutions.iter().enumerate() {
         if !s.within_limits || !candidate(s) {
             continue;
@@ -572,14 +580,13 @@ pub(crate) fn choose_among(
                 }
             }
         }
+        any = true;
         let d: f64 = s.joints.iter().zip(current).enumerate().map(|(i, (q, c))| w(i) * (q - c) * (q - c)).sum();
-        if best.is_none_or(|(_, bd)| d < bd) {
-            best = Some((k, d));
-        }
+        visit(k, s, d);
     }
-    match best {
-        Some((k, _)) => Ok(k),
-        None if any_in_limits => Err(Rejection::Configuration),
-        None => Err(Rejection::JointLimits),
+    match (any, any_in_limits) {
+        (true, _) => Ok(()),
+        (false, true) => Err(Rejection::Configuration),
+        (false, false) => Err(Rejection::JointLimits),
     }
 }
