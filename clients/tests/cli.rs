@@ -49,6 +49,8 @@ fn readme_commands_run() {
                     | &"safety-io"
                     | &"router"
                     | &"cell"
+                    | &"io"
+                    | &"certs"
             )
         ) || (args.first() == Some(&"run") && !args.contains(&"--offline"))
         {
@@ -59,7 +61,9 @@ fn readme_commands_run() {
             // `recordings_are_read_by_an_independent_reader_survive_sigkill_and_replay`; the pendant:
             // `clients/tests/pendant.rs`; the safety I/O:
             // `a_safety_io_process_is_the_heartbeat_and_its_death_stops_the_robot`; the router
-            // and the cell: `clients/tests/replicas.rs`, `clients/tests/cell.rs`).
+            // and the cell: `clients/tests/replicas.rs`, `clients/tests/cell.rs`; `io`, which
+            // needs a running `up`: `robot_commands_drive_the_robot_and_say_what_to_do_next`;
+            // `certs`, which writes files: `secure_deployment_over_tls_refuses_a_session_without_the_ca`).
             n += 1;
             continue;
         }
