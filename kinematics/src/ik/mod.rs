@@ -444,20 +444,8 @@ pub(crate) fn closed_form_result(
         position_error: s.position_error,
         orientation_error: s.orientation_error,
     };
-    if approximate {
-        return match choose_least_error(&solutions, current, current_config, o) {
-            Ok(k) => {
-                let status = approximate_of(&solutions[k]);
-                IkResult { solver, solutions, chosen: Some(k), status, iterations: 0 }
-            }
-            Err(_) => {
-                let best = least_error(solutions.iter());
-                IkResult { solver, solutions, chosen: None, status: best, iterations: 0 }
-            }
-        };
-    }
-    if solutions.iter().any(exact) {
-        // Choose among the exact ones only.
+    // Reachable with a branch within tolerance: choose among the exact ones only.
+    if !approximate && solutions.iter().any(exact) {
         return match choose_among(&solutions, current, current_config, o, exact) {
             Ok(k) => IkResult { solver, solutions, chosen: Some(k), status: IkStatus::Exact, iterations: 0 },
             Err(rej) => {
@@ -465,17 +453,13 @@ pub(crate) fn closed_form_result(
             }
         };
     }
-    // Reachable, but no branch within tolerance: the one that misses least.
-    match choose_least_error(&solutions, current, current_config, o) {
-        Ok(k) => {
-            let status = approximate_of(&solutions[k]);
-            IkResult { solver, solutions, chosen: Some(k), status, iterations: 0 }
-        }
-        Err(_) => {
-            let best = least_error(solutions.iter());
-            IkResult { solver, solutions, chosen: None, status: best, iterations: 0 }
-        }
-    }
+    // Moved to the border (`nearest_reachable`), or no branch within tolerance: the one
+    // that misses least, with its residuals.
+    let (chosen, status) = match choose_least_error(&solutions, current, current_config, o) {
+        Ok(k) => (Some(k), approximate_of(&solutions[k])),
+        Err(_) => (None, least_error(solutions.iter())),
+    };
+    IkResult { solver, solutions, chosen, status, iterations: 0 }
 }
 
 /// `Approximate` with the least position error of `solutions` (then orientation).
