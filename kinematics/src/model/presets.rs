@@ -211,11 +211,15 @@ pub fn abb_irb2400_10() -> RobotModel {
 /// set rs-opw-kinematics ships as `fanuc_m10ia`): a1 = 150, a2 = −200, b = 0, c1 = 450,
 /// c2 = 600, c3 = 640, c4 = 100 mm, offsets −90° on J3 and 180° on J6, signs
 /// (+, +, −, −, −, −). Joint values are ROS-Industrial's, in which J3 is the controller's
-/// J3 + J2 (Fanuc's J2/J3 interaction) and the flange is the `tool0` frame. Ranges and
-/// speeds of that package's URDF, after *FANUC Robot M-10iA Mechanical Unit Operator's
-/// Manual* B-82754EN/09 (rad, rad/s): J1 ±3.14 at 3.67, J2 −1.57…2.79 at 3.32, J3
-/// −3.14…4.61 at 3.67, J4 and J5 ±3.31 at 6.98, J6 ±6.28 at 10.47.
-#[allow(clippy::approx_constant)] // the published limits are 3.14 and 6.28 rad, not π and 2π
+/// J3 + J2 (Fanuc's J2/J3 interaction) and the flange is the `tool0` frame.
+///
+/// Ranges and speeds in whole degrees from FANUC's *M-10iA* data sheet (J2 −90…+160°,
+/// J3 −180…+265°, J4 and J5 ±190°, J6 ±360°; 210, 190, 210, 400, 400, 600 °/s — the
+/// figures as quoted in issue 29; the sheet itself was not at hand to re-read). J1's range
+/// has no data-sheet figure here: ROS-Industrial's ±3.14 rad, read as ±180°. ROS-Industrial
+/// writes the others as rounded radians (±3.31 rad = ±189.65°, 3.67 rad/s = 210.28 °/s);
+/// like that package, the data sheet's J3 range is applied to its J3. Sources side by
+/// side: `docs/kinematics.md`, section 11.
 pub fn fanuc_m10ia() -> RobotModel {
     let p = OpwParameters {
         a1: 0.150,
@@ -228,14 +232,13 @@ pub fn fanuc_m10ia() -> RobotModel {
         offsets: [0.0, 0.0, -H, 0.0, 0.0, std::f64::consts::PI],
         signs: [1.0, 1.0, -1.0, -1.0, -1.0, -1.0],
     };
-    let r = |lo: f64, hi: f64, v: f64| (lo.to_degrees(), hi.to_degrees(), v.to_degrees());
     let j = [
-        r(-3.14, 3.14, 3.67),
-        r(-1.57, 2.79, 3.32),
-        r(-3.14, 4.61, 3.67),
-        r(-3.31, 3.31, 6.98),
-        r(-3.31, 3.31, 6.98),
-        r(-6.28, 6.28, 10.47),
+        (-180.0, 180.0, 210.0),
+        (-90.0, 160.0, 190.0),
+        (-180.0, 265.0, 210.0),
+        (-190.0, 190.0, 400.0),
+        (-190.0, 190.0, 400.0),
+        (-360.0, 360.0, 600.0),
     ];
     opw("Fanuc M-10iA", &p, j)
 }
@@ -243,10 +246,16 @@ pub fn fanuc_m10ia() -> RobotModel {
 /// Stäubli TX2-60: the RX60's successor with the TX60 arm — b = 20 mm shoulder
 /// offset, c1 = 375 mm, upper arm c2 = 290 mm, forearm c3 = 310 mm, flange c4 = 70 mm
 /// (reach 670 mm), upright at zero like the RX60 (Stäubli's *TX2-60 data sheet*).
-/// Ranges: J1 ±180°, J2 ±127.5°, J3 ±142.5°, J4 ±270°, J5 −121°…+132.5°, J6 ±270°
-/// (data sheet). Speeds are the data sheet's nominal values as we read them (435, 410,
-/// 540, 995, 1065, 1445 °/s); not checked against a controller's machine data.
-/// rs-opw-kinematics has no TX2-60 set; the tests give it these parameters.
+///
+/// Ranges J1 ±180°, J2 ±127.5°, J3 ±142.5°, J4 ±270°, J5 −121°…+132.5°, J6 ±270°; speeds
+/// 435, 385, 500, 995, 1065, 1445 °/s. Two sources disagree and the data sheet was not at
+/// hand to settle it: the figures recorded from it when the preset was written (J3 ±142.5°,
+/// J2/J3 410/540 °/s) and ROS-Industrial's `staubli_tx2_60_support` (J3 ±152.5°, J2/J3
+/// 385/500 °/s, marked "nominal velocity limits"). Where they differ the preset takes the
+/// **more restrictive** figure of the two — a narrower range and a slower joint never let
+/// the controller command what the arm cannot do. Sources side by side:
+/// `docs/kinematics.md`, section 11. rs-opw-kinematics has no TX2-60 set; the tests give
+/// it these parameters.
 pub fn staubli_tx2_60() -> RobotModel {
     let p = OpwParameters {
         a1: 0.0,
@@ -261,8 +270,8 @@ pub fn staubli_tx2_60() -> RobotModel {
     };
     let j = [
         (-180.0, 180.0, 435.0),
-        (-127.5, 127.5, 410.0),
-        (-142.5, 142.5, 540.0),
+        (-127.5, 127.5, 385.0),
+        (-142.5, 142.5, 500.0),
         (-270.0, 270.0, 995.0),
         (-121.0, 132.5, 1065.0),
         (-270.0, 270.0, 1445.0),
