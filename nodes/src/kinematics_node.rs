@@ -35,6 +35,7 @@ use zenarm_wire::limits::MAX_BATCH_SOLVE_MS;
 
 use zenarm_kinematics::RobotModel;
 use zenarm_kinematics::ik::{IkSolver, analytic::AnalyticSolver, iterative::IterativeSolver};
+use zenarm_wire::codec::binary::{Binary, binary_encoding_of, decode_binary, encode_binary, is_binary};
 use zenarm_wire::codec::{DecodeError, Message, decode, encode, encoding_of};
 use zenarm_wire::keys::{self, KinService};
 use zenarm_wire::msg::*;
@@ -204,7 +205,17 @@ pub fn handle_ik_batch_within(
     bytes: &[u8],
     limit: Duration,
 ) -> Result<IkBatchReply, DecodeError> {
-    let r: IkBatchRequest = decode(bytes)?;
+    solve_batch(solver, decode(bytes)?, limit)
+}
+
+/// [`handle_ik_batch`] for a request in the binary layout (`zenarm_wire::codec::binary`);
+/// the caller answers in the same layout.
+pub fn handle_ik_batch_binary(solver: &dyn IkSolver, bytes: &[u8]) -> Result<IkBatchReply, DecodeError> {
+    solve_batch(solver, decode_binary(bytes)?, Duration::from_secs_f64(MAX_BATCH_SOLVE_MS * 1e-3))
+}
+
+/// Solves a decoded batch request within `limit` (see [`handle_ik_batch`]).
+fn solve_batch(solver: &dyn IkSolver, r: IkBatchRequest, limit: Duration) -> Result<IkBatchReply, DecodeError> {
     check_joints(solver.model(), &r.seed, "seed")?;
     check_options(solver.model(), &r.options)?;
     let targets = r
@@ -401,12 +412,37 @@ impl Work {
         pipeline: bool,
         f: impl FnOnce() -> Result<R, DecodeError> + Send + 'static,
     ) {
+        self.take_run(
+            q,
+            pipeline,
+            Box::new(move |q: &Query| match f() {
+                Ok(r) => reply_ok_wait(q, &r),
+                Err(e) => reply_code_wait(q, ErrorReply::from_decode(&e)),
+            }),
+        );
+    }
+
+    /// A batch request: answered in the binary layout when it came in it (its zenoh
+    /// encoding, [`is_binary`]), in JSON otherwise.
+    fn take_batch(&self, q: Query, pipeline: bool, solver: Arc<dyn IkSolver>) {
+        let bytes = payload(&q);
+        if !q.encoding().is_some_and(|e| is_binary(&e.to_string())) {
+            return self.take(q, pipeline, move || handle_ik_batch(solver.as_ref(), &bytes));
+        }
+        self.take_run(
+            q,
+            pipeline,
+            Box::new(move |q: &Query| match handle_ik_batch_binary(solver.as_ref(), &bytes) {
+                Ok(r) => reply_binary_wait(q, &r),
+                Err(e) => reply_code_wait(q, ErrorReply::from_decode(&e)),
+            }),
+        );
+    }
+
+    /// Queues `run` (solve and answer `q`), or answers `busy` at once.
+    fn take_run(&self, q: Query, pipeline: bool, run: Box<dyn FnOnce(&Query) + Send>) {
         let client = q.parameters().get("client").unwrap_or("").chars().take(64).collect::<String>();
         let bytes = q.payload().map_or(0, |p| p.len());
-        let run = Box::new(move |q: &Query| match f() {
-            Ok(r) => reply_ok_wait(q, &r),
-            Err(e) => reply_code_wait(q, ErrorReply::from_decode(&e)),
-        });
         match self.push(pipeline, Job { query: q, bytes, client, run }) {
             Ok(()) => {}
             Err(full) => {
@@ -442,6 +478,20 @@ fn reply_ok_wait<M: Message>(q: &Query, m: &M) {
     match encode(m) {
         Ok(b) => {
             if let Err(e) = q.reply(key, b).encoding(json_encoding::<M>()).wait() {
+                eprintln!("kinematics node: reply failed: {e}");
+            }
+        }
+        Err(e) => reply_code_wait(q, ErrorReply::new(ErrorCode::Internal, e.to_string())),
+    }
+}
+
+/// [`reply_ok_wait`] in the binary layout.
+fn reply_binary_wait<M: Binary>(q: &Query, m: &M) {
+    use zenoh::Wait;
+    let key = q.key_expr().clone();
+    match encode_binary(m) {
+        Ok(b) => {
+            if let Err(e) = q.reply(key, b).encoding(Encoding::from(binary_encoding_of::<M>())).wait() {
                 eprintln!("kinematics node: reply failed: {e}");
             }
         }
@@ -530,14 +580,12 @@ pub async fn run_as(
             }
             q = batch.recv_async() => {
                 let Ok(q) = q else { break };
-                let (s, bytes) = (solver.clone(), payload(&q));
-                work.take(q, false, move || handle_ik_batch(s.as_ref(), &bytes));
+                work.take_batch(q, false, solver.clone());
             }
             q = own.recv_async() => {
                 let Ok(q) = q else { break };
                 // The replica's own key: the controller's pipeline.
-                let (s, bytes) = (solver.clone(), payload(&q));
-                work.take(q, true, move || handle_ik_batch(s.as_ref(), &bytes));
+                work.take_batch(q, true, solver.clone());
             }
         }
     }

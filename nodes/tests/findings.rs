@@ -15,6 +15,7 @@ use std::time::{Duration, Instant};
 use common::*;
 use zenarm_kinematics::model::presets;
 use zenarm_nodes::kinematics_node::{self, SolverKind};
+use zenarm_wire::codec::binary::{decode_binary, encode_binary, is_binary};
 use zenarm_wire::codec::{decode, encode};
 use zenarm_wire::keys;
 use zenarm_wire::msg::*;
@@ -99,10 +100,14 @@ async fn a_wrong_answer_of_a_kinematics_node_stops_the_robot_on_its_path() {
     tokio::spawn(async move {
         while let Ok(q) = q.recv_async().await {
             let body = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
-            let replies = rs.get("zenarm/rx60/kin/analytic/ik_batch").payload(body).await.unwrap();
+            // Relayed in the encoding it was asked in (the pipeline asks in the binary layout).
+            let enc = q.encoding().cloned().unwrap_or_default();
+            let replies = rs.get("zenarm/rx60/kin/analytic/ik_batch").payload(body).encoding(enc).await.unwrap();
             if let Ok(r) = replies.recv_async().await {
                 let Ok(s) = r.result() else { continue };
-                let mut m: IkBatchReply = decode(&s.payload().to_bytes()).unwrap();
+                let bin = is_binary(&s.encoding().to_string());
+                let bytes = s.payload().to_bytes();
+                let mut m: IkBatchReply = if bin { decode_binary(&bytes).unwrap() } else { decode(&bytes).unwrap() };
                 if n.fetch_add(1, Ordering::Relaxed) > 0 {
                     // The first answer (the end of the line, asked before it starts) is true.
                     for it in &mut m.results {
@@ -111,7 +116,8 @@ async fn a_wrong_answer_of_a_kinematics_node_stops_the_robot_on_its_path() {
                         }
                     }
                 }
-                let _ = q.reply(q.key_expr().clone(), encode(&m).unwrap()).await;
+                let out = if bin { encode_binary(&m).unwrap() } else { encode(&m).unwrap() };
+                let _ = q.reply(q.key_expr().clone(), out).encoding(s.encoding().clone()).await;
             }
         }
     });
@@ -257,16 +263,21 @@ async fn a_replica_that_answers_wrongly_is_left_out_and_costs_no_motion() {
         while let Ok(q) = q.recv_async().await {
             n.fetch_add(1, Ordering::Relaxed);
             let body = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
-            let replies = rs.get("zenarm/rx60/kin/analytic/ik_batch").payload(body).await.unwrap();
+            // Relayed in the encoding it was asked in (the pipeline asks in the binary layout).
+            let enc = q.encoding().cloned().unwrap_or_default();
+            let replies = rs.get("zenarm/rx60/kin/analytic/ik_batch").payload(body).encoding(enc).await.unwrap();
             if let Ok(r) = replies.recv_async().await {
                 let Ok(s) = r.result() else { continue };
-                let mut m: IkBatchReply = decode(&s.payload().to_bytes()).unwrap();
+                let bin = is_binary(&s.encoding().to_string());
+                let bytes = s.payload().to_bytes();
+                let mut m: IkBatchReply = if bin { decode_binary(&bytes).unwrap() } else { decode(&bytes).unwrap() };
                 for it in &mut m.results {
                     if let Some(j) = &mut it.joints {
                         j[0] += 1e-6;
                     }
                 }
-                let _ = q.reply(q.key_expr().clone(), encode(&m).unwrap()).await;
+                let out = if bin { encode_binary(&m).unwrap() } else { encode(&m).unwrap() };
+                let _ = q.reply(q.key_expr().clone(), out).encoding(s.encoding().clone()).await;
             }
         }
     });

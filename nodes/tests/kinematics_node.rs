@@ -198,3 +198,73 @@ async fn malformed_requests_get_typed_error_replies_and_the_node_keeps_serving()
     assert!(e.message.contains("MAX_BATCH"), "{}", e.message);
     let _ = net.stop.send(true);
 }
+
+/// The binary batch (issue 29): a request in the binary layout, marked by its zenoh
+/// encoding, is answered in that layout and encoding, with the same results as the same
+/// request in JSON (answered in JSON: JSON clients keep working); a binary request that
+/// does not decode gets the typed JSON error, and the node keeps serving.
+#[tokio::test(flavor = "multi_thread")]
+async fn a_binary_batch_is_answered_in_binary_with_the_answers_of_its_json() {
+    use zenarm_wire::codec::binary::{binary_encoding_of, decode_binary, encode_binary, is_binary};
+    let net = start().await;
+    let m = presets::rx60();
+    let mut q = vec![0.0, 0.5, 1.5, 0.0, 0.8, 0.0];
+    let mut poses = Vec::new();
+    for _ in 0..300 {
+        q[0] += 0.002;
+        q[2] -= 0.001;
+        poses.push(PoseMsg::from_pose(&m.fk(&q).unwrap()));
+    }
+    // One pose far out of reach, answered for its nearest reachable point.
+    poses.push(PoseMsg { position_m: [3.0, 0.0, 0.5], quaternion_wxyz: [1.0, 0.0, 0.0, 0.0] });
+    let req = IkBatchRequest {
+        v: VERSION,
+        poses,
+        seed: vec![0.0, 0.5, 1.5, 0.0, 0.8, 0.0],
+        chain: true,
+        options: IkOptionsMsg { nearest_reachable: true, ..Default::default() },
+    };
+    let key = keys::kin("rx60", "analytic", KinService::IkBatch);
+    let bin = zenoh::bytes::Encoding::from(binary_encoding_of::<IkBatchRequest>());
+    let ask_as = |payload: Vec<u8>, enc: Option<zenoh::bytes::Encoding>| {
+        let (client, key) = (net.client.clone(), key.clone());
+        async move {
+            let mut g = client.get(&key).payload(payload).timeout(Duration::from_secs(5));
+            if let Some(e) = enc {
+                g = g.encoding(e);
+            }
+            let r = g.await.unwrap().recv_async().await.unwrap();
+            match r.result() {
+                Ok(s) => Ok((s.encoding().to_string(), s.payload().to_bytes().into_owned())),
+                Err(e) => Err((e.encoding().to_string(), e.payload().to_bytes().into_owned())),
+            }
+        }
+    };
+    let (enc, bytes) = ask_as(encode_binary(&req).unwrap(), Some(bin.clone())).await.unwrap();
+    assert!(is_binary(&enc), "answered as {enc}");
+    let b: IkBatchReply = decode_binary(&bytes).unwrap();
+    let (enc, bytes) = ask_as(encode(&req).unwrap(), None).await.unwrap();
+    assert!(enc.starts_with("application/json"), "answered as {enc}");
+    let j: IkBatchReply = decode(&bytes).unwrap();
+    assert_eq!(b.results, j.results);
+    assert_eq!(b.results.len(), 301);
+    assert!(b.results[..300].iter().all(|i| i.status == IkStatusMsg::Exact));
+    assert!(matches!(b.results[300].status, IkStatusMsg::Approximate { .. }), "{:?}", b.results[300]);
+    // JSON bytes sent as binary, a cut frame, a NaN: typed errors in JSON.
+    let mut cut = encode_binary(&req).unwrap();
+    cut.truncate(cut.len() - 3);
+    let mut nan = encode_binary(&req).unwrap();
+    nan[16 + 48..16 + 56].copy_from_slice(&f64::NAN.to_le_bytes());
+    for (payload, code) in
+        [(encode(&req).unwrap(), ErrorCode::Malformed), (cut, ErrorCode::Malformed), (nan, ErrorCode::InvalidValue)]
+    {
+        let (enc, bytes) = ask_as(payload, Some(bin.clone())).await.expect_err("an error reply");
+        assert!(enc.starts_with("application/json"), "{enc}");
+        let e: ErrorReply = decode(&bytes).unwrap();
+        assert_eq!(e.code, code, "{}", e.message);
+    }
+    // Still serving.
+    let (_, bytes) = ask_as(encode_binary(&req).unwrap(), Some(bin)).await.unwrap();
+    assert_eq!(decode_binary::<IkBatchReply>(&bytes).unwrap().results.len(), 301);
+    let _ = net.stop.send(true);
+}

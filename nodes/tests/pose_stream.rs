@@ -137,10 +137,15 @@ async fn a_stop_is_not_followed_by_motion_from_poses_solved_after_it() {
             tokio::spawn(async move {
                 let body = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
                 tokio::time::sleep(Duration::from_millis(40)).await;
-                let replies = rs.get("zenarm/rx60/kin/analytic/ik_batch").payload(body).await.unwrap();
+                // Relayed in the encoding it was asked in (the pipeline asks in the binary layout).
+                let enc = q.encoding().cloned().unwrap_or_default();
+                let replies = rs.get("zenarm/rx60/kin/analytic/ik_batch").payload(body).encoding(enc).await.unwrap();
                 if let Ok(r) = replies.recv_async().await {
                     if let Ok(s) = r.result() {
-                        let _ = q.reply(q.key_expr().clone(), s.payload().to_bytes().into_owned()).await;
+                        let _ = q
+                            .reply(q.key_expr().clone(), s.payload().to_bytes().into_owned())
+                            .encoding(s.encoding().clone())
+                            .await;
                     }
                 }
             });

@@ -14,7 +14,8 @@ use std::time::{Duration, Instant};
 
 use zenarm_controller::safety::StopCause;
 use zenarm_kinematics::Pose;
-use zenarm_wire::codec::{decode, encode};
+use zenarm_wire::codec::binary::{binary_encoding_of, decode_binary, encode_binary, is_binary};
+use zenarm_wire::codec::decode;
 use zenarm_wire::msg::*;
 use zenoh::Session;
 
@@ -94,10 +95,24 @@ pub(crate) async fn batch_within(
     req: &IkBatchRequest,
     timeout: Duration,
 ) -> Option<IkBatchReply> {
-    let payload = encode(req).ok()?;
-    let replies = session.get(key).payload(payload).timeout(timeout).await.ok()?;
+    let payload = encode_binary(req).ok()?;
+    let replies = session.get(key).payload(payload).encoding(batch_encoding()).timeout(timeout).await.ok()?;
     let r = tokio::time::timeout(timeout, replies.recv_async()).await.ok()?.ok()?;
-    decode(&r.result().ok()?.payload().to_bytes()).ok()
+    batch_reply(&r)
+}
+
+/// The encoding the pipeline asks its batches in: the binary layout
+/// (`zenarm_wire::codec::binary`; the node answers in it, and JSON only for errors).
+pub(crate) fn batch_encoding() -> zenoh::bytes::Encoding {
+    zenoh::bytes::Encoding::from(binary_encoding_of::<IkBatchRequest>())
+}
+
+/// A batch reply in whichever encoding it came (binary, or JSON from a node that answers
+/// in JSON); `None` for an error reply or one that does not decode.
+pub(crate) fn batch_reply(r: &zenoh::query::Reply) -> Option<IkBatchReply> {
+    let s = r.result().ok()?;
+    let bytes = s.payload().to_bytes();
+    if is_binary(&s.encoding().to_string()) { decode_binary(&bytes).ok() } else { decode(&bytes).ok() }
 }
 
 /// A chained, keep-configuration batch request from `seed`.
@@ -201,9 +216,22 @@ async fn produce(p: Producer, id: u64, targets: Arc<dyn PathSource>, seed0: [f64
                 (from, request(from, size(slowest), last))
             }
         };
-        let Ok((Some(r), asked, rtt)) = handle.await else {
-            fail(StopCause::IkPipelineWatchdog).await;
-            return;
+        let (r, asked, rtt) = match handle.await {
+            Ok((Some(r), asked, rtt)) => (r, asked, rtt),
+            other => {
+                if debug {
+                    let (n, took) = other.as_ref().map_or((0, Duration::ZERO), |(_, a, t)| (a.len(), *t));
+                    eprintln!(
+                        "pipeline: batch at {at}: {n} poses unanswered after {:.1} ms (budget {:.0} ms, {} failovers, {} rejections so far)",
+                        took.as_secs_f64() * 1e3,
+                        timeout.as_secs_f64() * 1e3,
+                        p.replicas.failovers.load(Ordering::Relaxed),
+                        p.replicas.rejections.load(Ordering::Relaxed),
+                    );
+                }
+                fail(StopCause::IkPipelineWatchdog).await;
+                return;
+            }
         };
         if ended() {
             return;

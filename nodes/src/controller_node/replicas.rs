@@ -28,7 +28,6 @@ use std::time::{Duration, Instant};
 
 use futures_util::StreamExt;
 use futures_util::stream::FuturesUnordered;
-use zenarm_wire::codec::{decode, encode};
 use zenarm_wire::keys;
 use zenarm_wire::msg::{IkBatchReply, IkBatchRequest, MAX_REPLICAS_LISTED, ReplicaStat};
 use zenoh::Session;
@@ -258,7 +257,7 @@ impl Replicas {
         order.rotate_left(self.next.fetch_add(1, Ordering::Relaxed) % n);
         let start = Instant::now();
         order = self.trusted_first(&solver, order, start);
-        let payload = encode(req).ok()?;
+        let payload = zenarm_wire::codec::binary::encode_binary(req).ok()?;
         let until = start + budget;
         let hedge = self.hedge(budget);
         let mut changed = self.changed.subscribe();
@@ -275,13 +274,19 @@ impl Replicas {
                 // to a frozen one is congested; the only replica's request waits in the queue
                 // as zenoh's requests do (Block), so a link that flaps within the look-ahead
                 // still delivers it.
-                let replies =
-                    session.get(&key).payload(payload).congestion_control(congestion).timeout(left).await.ok();
+                let replies = session
+                    .get(&key)
+                    .payload(payload)
+                    .encoding(super::pipeline::batch_encoding())
+                    .congestion_control(congestion)
+                    .timeout(left)
+                    .await
+                    .ok();
                 let reply = match replies {
                     Some(r) => tokio::time::timeout(left, r.recv_async()).await.ok().and_then(|r| r.ok()),
                     None => None,
                 };
-                let decoded = reply.and_then(|r| decode::<IkBatchReply>(&r.result().ok()?.payload().to_bytes()).ok());
+                let decoded = reply.as_ref().and_then(super::pipeline::batch_reply);
                 (who, decoded)
             });
         };

@@ -11,6 +11,7 @@
 //! - each message type has its own size limit ([`Message::MAX_BYTES`]) and bounds
 //!   ([`Message::validate`]), checked before the message is used.
 
+pub mod binary;
 mod finite;
 mod strict;
 
