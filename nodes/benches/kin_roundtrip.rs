@@ -15,11 +15,16 @@ use criterion::Criterion;
 use zenarm_kinematics::model::presets;
 use zenarm_nodes::kinematics_node::{self, SolverKind};
 use zenarm_nodes::net::{NetConfig, free_loopback_port};
+use zenarm_wire::codec::binary::{binary_encoding_of, decode_binary, encode_binary, is_binary};
 use zenarm_wire::codec::{decode, encode};
 use zenarm_wire::keys::{KinService, kin};
 use zenarm_wire::msg::*;
 
 const N: usize = 3000;
+
+/// Interleaved rounds of the batch comparison (in-process, JSON, binary): enough that a
+/// VM's bursts of stolen time do not decide the median.
+const ROUNDS: usize = 21;
 
 fn pct(v: &mut [f64], p: f64) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
@@ -124,38 +129,125 @@ async fn run(rt: &tokio::runtime::Runtime) {
         b50 / a50
     );
 
-    // Batch throughput: a 10 000-pose path in one request.
+    // Batch throughput: a 10 000-pose path in one request, in JSON and in the binary
+    // layout, interleaved with the same solves in-process (the ceiling).
     let mut qq = [0.0, 0.5, 1.5, 0.0, 0.8, 0.0];
-    let poses: Vec<PoseMsg> = (0..MAX_BATCH)
+    let targets: Vec<zenarm_kinematics::Pose> = (0..MAX_BATCH)
         .map(|_| {
             qq[0] += 0.0002;
             qq[2] -= 0.0001;
-            PoseMsg::from_pose(&m.fk(&qq).unwrap())
+            m.fk(&qq).unwrap()
         })
         .collect();
-    let batch = encode(&IkBatchRequest {
+    let seed = [0.0, 0.5, 1.5, 0.0, 0.8, 0.0];
+    let request = IkBatchRequest {
         v: VERSION,
-        poses,
-        seed: vec![0.0, 0.5, 1.5, 0.0, 0.8, 0.0],
+        poses: targets.iter().map(PoseMsg::from_pose).collect(),
+        seed: seed.to_vec(),
         chain: true,
         options: IkOptionsMsg::default(),
-    })
-    .unwrap();
+    };
     let key = kin("rx60", "analytic", KinService::IkBatch);
-    let mut rates = Vec::new();
-    for _ in 0..7 {
+    let bin = zenoh::bytes::Encoding::from(binary_encoding_of::<IkBatchRequest>());
+    let in_process = SolverKind::Analytic.build(presets::rx60()).unwrap();
+    let o = zenarm_kinematics::ik::IkOptions::default();
+    let (mut json_rates, mut bin_rates, mut local_rates) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut json_bytes, mut bin_bytes) = (0, 0);
+    for _ in 0..ROUNDS {
+        // In-process: the same chained solves, the same options, nothing encoded — on a
+        // thread of its own, as the node solves on its worker thread.
+        let rate = std::thread::scope(|sc| {
+            sc.spawn(|| {
+                let t0 = Instant::now();
+                let mut s = seed.to_vec();
+                let mut exact = 0;
+                for t in &targets {
+                    let r = in_process.solve(t, &s, &o);
+                    if let Some(j) = r.chosen_joints() {
+                        s = j.to_vec();
+                        exact += usize::from(matches!(r.status, zenarm_kinematics::ik::IkStatus::Exact));
+                    }
+                }
+                exact as f64 / t0.elapsed().as_secs_f64()
+            })
+            .join()
+            .unwrap()
+        });
+        local_rates.push(rate);
+        // JSON: encode, network, decode, solve, encode, network, decode.
         let t0 = Instant::now();
-        let replies = client.get(&key).payload(batch.clone()).timeout(Duration::from_secs(30)).await.unwrap();
+        let payload = encode(&request).unwrap();
+        json_bytes = payload.len();
+        let replies = client.get(&key).payload(payload).timeout(Duration::from_secs(30)).await.unwrap();
         let r = replies.recv_async().await.unwrap();
         let rep: IkBatchReply = decode(&r.result().unwrap().payload().to_bytes()).unwrap();
         let dt = t0.elapsed().as_secs_f64();
         assert!(rep.results.iter().all(|i| i.status == IkStatusMsg::Exact));
-        rates.push(rep.results.len() as f64 / dt);
+        json_rates.push(rep.results.len() as f64 / dt);
+        // Binary: the same, in the layout.
+        let t0 = Instant::now();
+        let payload = encode_binary(&request).unwrap();
+        bin_bytes = payload.len();
+        let replies =
+            client.get(&key).payload(payload).encoding(bin.clone()).timeout(Duration::from_secs(30)).await.unwrap();
+        let r = replies.recv_async().await.unwrap();
+        let s = r.result().unwrap();
+        assert!(is_binary(&s.encoding().to_string()));
+        let rep: IkBatchReply = decode_binary(&s.payload().to_bytes()).unwrap();
+        let dt = t0.elapsed().as_secs_f64();
+        assert!(rep.results.iter().all(|i| i.status == IkStatusMsg::Exact));
+        bin_rates.push(rep.results.len() as f64 / dt);
     }
-    let med = pct(&mut rates, 0.5);
+    let (lm, jm, bm) = (pct(&mut local_rates, 0.5), pct(&mut json_rates, 0.5), pct(&mut bin_rates, 0.5));
     println!(
-        "\nbatch IK: {MAX_BATCH} poses per request ({} kB), median of 7: {:.0} solutions/s end to end (encode, network, solve, reply, decode)",
-        batch.len() / 1024,
-        med
+        "\nbatch IK, {MAX_BATCH} chained poses per request, median of {ROUNDS} interleaved rounds (end to end: encode, network, solve, reply, decode)"
     );
+    println!("| path | request | solutions/s | ratio to in-process |");
+    println!("|---|---:|---:|---:|");
+    println!("| in-process (the same solver and solves) | — | {lm:.0} | 1.00 |");
+    println!("| through the node, JSON | {} kB | {jm:.0} | {:.2} |", json_bytes / 1024, jm / lm);
+    println!("| through the node, binary layout | {} kB | {bm:.0} | {:.2} |", bin_bytes / 1024, bm / lm);
+
+    // The codecs alone on the same request and its reply: JSON, CBOR (ciborium, a
+    // well-kept serde format) and the layout — encode + decode of both, median of 7.
+    let reply = handle_reply(&in_process, &request);
+    let mut times: [Vec<f64>; 3] = [Vec::new(), Vec::new(), Vec::new()];
+    let mut sizes = [0usize; 3];
+    for _ in 0..7 {
+        let t0 = Instant::now();
+        let (a, b) = (encode(&request).unwrap(), encode(&reply).unwrap());
+        let _: (IkBatchRequest, IkBatchReply) = (decode(&a).unwrap(), decode(&b).unwrap());
+        times[0].push(t0.elapsed().as_secs_f64() * 1e3);
+        sizes[0] = a.len() + b.len();
+        let t0 = Instant::now();
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        ciborium::into_writer(&request, &mut a).unwrap();
+        ciborium::into_writer(&reply, &mut b).unwrap();
+        let back: IkBatchRequest = ciborium::from_reader(&a[..]).unwrap();
+        let back_reply: IkBatchReply = ciborium::from_reader(&b[..]).unwrap();
+        times[1].push(t0.elapsed().as_secs_f64() * 1e3);
+        sizes[1] = a.len() + b.len();
+        assert_eq!(back.poses.len(), MAX_BATCH);
+        assert_eq!(back_reply.results.len(), MAX_BATCH);
+        let t0 = Instant::now();
+        let (a, b) = (encode_binary(&request).unwrap(), encode_binary(&reply).unwrap());
+        let _: (IkBatchRequest, IkBatchReply) = (decode_binary(&a).unwrap(), decode_binary(&b).unwrap());
+        times[2].push(t0.elapsed().as_secs_f64() * 1e3);
+        sizes[2] = a.len() + b.len();
+    }
+    println!("\ncodecs alone: encode + decode of the {MAX_BATCH}-pose request and its reply, median of 7");
+    println!("| codec | bytes (request + reply) | ms | µs per pose |");
+    println!("|---|---:|---:|---:|");
+    for (k, name) in ["JSON (serde_json, strict)", "CBOR (ciborium)", "binary layout"].iter().enumerate() {
+        let t = pct(&mut times[k], 0.5);
+        println!("| {name} | {} | {t:.2} | {:.3} |", sizes[k], t * 1e3 / MAX_BATCH as f64);
+    }
+}
+
+/// The node's answer to `request`, computed here (for the codec comparison).
+fn handle_reply(
+    solver: &std::sync::Arc<dyn zenarm_kinematics::ik::IkSolver>,
+    request: &IkBatchRequest,
+) -> IkBatchReply {
+    kinematics_node::handle_ik_batch(solver.as_ref(), &encode(request).unwrap()).unwrap()
 }

@@ -39,9 +39,8 @@ fn doc_rows() -> Vec<(Pair, String, String, String)> {
 #[test]
 fn every_scenario_meets_its_assertions_and_matches_the_docs() {
     // Every batch's round trip and every unanswered one in the report of a failure (the
-    // output of a passing test is not shown). Set before any thread of the test starts.
-    // SAFETY: no other thread of this test binary runs yet.
-    unsafe { std::env::set_var("ZENARM_DEBUG_PIPELINE", "1") };
+    // output of a passing test is not shown).
+    zenarm_nodes::controller_node::trace_batches(true);
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
     let rows = doc_rows();
     let mut failures = Vec::new();

@@ -295,7 +295,32 @@ pub const LIMIT_ROUNDOFF: f64 = 1e-9;
 /// `x` on joint range `l` allowing [`LIMIT_ROUNDOFF`]: the value to use (clamped onto the
 /// limit), or `None` when outside.
 fn within(l: &crate::model::JointLimits, x: f64) -> Option<f64> {
-    (x >= l.min - LIMIT_ROUNDOFF && x <= l.max + LIMIT_ROUNDOFF).then(|| x.clamp(l.min, l.max))
+    // Comparisons rather than `f64::clamp` (which also checks its bounds' order): the
+    // check runs for every joint of every solution.
+    if x < l.min - LIMIT_ROUNDOFF || x > l.max + LIMIT_ROUNDOFF || x.is_nan() {
+        None
+    } else if x < l.min {
+        Some(l.min)
+    } else if x > l.max {
+        Some(l.max)
+    } else {
+        Some(x)
+    }
+}
+
+/// `x` rounded to the nearest integer, half away from zero, as [`f64::round`] — by a cast,
+/// which is one instruction where `round` is a library call on baseline x86-64 (no
+/// SSE4.1); the profile of the closed form found it among its costs (`docs/performance.md`).
+/// For |x| ≥ 2⁵² (never a number of turns) `x` itself.
+#[inline]
+fn round_turns(x: f64) -> f64 {
+    if x.abs() >= 4_503_599_627_370_496.0 || !x.is_finite() {
+        return x;
+    }
+    let a = x.abs();
+    let t = a as i64 as f64; // truncated; a − t is exact below 2⁵²
+    let r = if a - t >= 0.5 { t + 1.0 } else { t };
+    r.copysign(x)
 }
 
 /// Moves each joint by whole turns to the value nearest `current` within its limits
@@ -313,7 +338,7 @@ pub(crate) fn nearest_turns(model: &RobotModel, q: &mut [f64], current: &[f64]) 
         }
         // The representative nearest to the current value…
         let diff = c - *v;
-        let base = if diff.abs() <= std::f64::consts::PI { *v } else { *v + (diff / TAU).round() * TAU };
+        let base = if diff.abs() <= std::f64::consts::PI { *v } else { *v + round_turns(diff / TAU) * TAU };
         if let Some(x) = within(&j.limits, base) {
             *v = x; // …is within limits: nothing nearer exists.
             continue;
@@ -572,5 +597,22 @@ fn visit_admissible(
         (true, _) => Ok(()),
         (false, true) => Err(Rejection::Configuration),
         (false, false) => Err(Rejection::JointLimits),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::round_turns;
+
+    #[test]
+    fn round_turns_is_f64_round() {
+        let mut rng = fastrand::Rng::with_seed(7);
+        let edges =
+            [0.0, -0.0, 0.5, -0.5, 1.5, -2.5, 0.49999999999999994, -0.49999999999999994, 2.0f64.powi(52), 1e300];
+        for x in edges.into_iter().chain((0..100_000).map(|_| (rng.f64() - 0.5) * 20.0)) {
+            let (a, b) = (round_turns(x), x.round());
+            assert!(a == b && a.is_sign_negative() == b.is_sign_negative(), "{x}: {a} vs {b}");
+        }
+        assert!(round_turns(f64::NAN).is_nan());
     }
 }

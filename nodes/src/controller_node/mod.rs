@@ -57,7 +57,7 @@ use zenarm_wire::keys;
 use zenarm_wire::msg::*;
 use zenoh::Session;
 
-pub use pipeline::{BATCH, MAX_BATCH};
+pub use pipeline::{BATCH, MAX_BATCH, trace_batches};
 
 use crate::NodeError;
 use control_loop::ControlLoop;

@@ -23,6 +23,15 @@ use super::control_loop::Pipe;
 use super::shared::Shared;
 use super::verify::Verifier;
 
+/// Prints each batch's size and round trip, and every batch left unanswered, to stderr —
+/// as `ZENARM_DEBUG_PIPELINE=1` does (`docs/network.md`); for a test that wants the trace
+/// in its report of a failure.
+pub fn trace_batches(on: bool) {
+    TRACE.store(on, Ordering::Relaxed);
+}
+
+static TRACE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
 /// Poses per batch IK request, at least.
 pub const BATCH: usize = 50;
 
@@ -167,7 +176,7 @@ async fn produce(p: Producer, id: u64, targets: Arc<dyn PathSource>, seed0: [f64
             (replicas.ask_checked(&session, &key, &req, timeout, &check).await, req.poses, sent.elapsed())
         })
     };
-    let debug = std::env::var_os("ZENARM_DEBUG_PIPELINE").is_some(); // once per motion
+    let debug = TRACE.load(Ordering::Relaxed) || std::env::var_os("ZENARM_DEBUG_PIPELINE").is_some(); // once per motion
     // A batch covers half the look-ahead, or two of the slowest recent round trips if that
     // is more, so that the loop does not run dry while the next one is on its way; the
     // look-ahead is the user's statement of the link's worst round trip (docs/network.md).

@@ -201,27 +201,50 @@ impl Reader<'_> {
         Ok(())
     }
 
-    /// A count, refused over `max` (`bound`) or over what `each` bytes per element leave.
+    /// A count, refused over `max` (`bound`) or over what `each` bytes per element leave
+    /// (`what` is formatted only for an error: a batch has thousands of counts).
     fn count(
         &mut self,
         n: usize,
         max: usize,
         bound: &'static str,
         each: usize,
-        what: &str,
+        what: &dyn Fn() -> String,
     ) -> Result<usize, DecodeError> {
         if n > max {
-            return Err(DecodeError::too_large(what, n, max, bound));
+            return Err(DecodeError::too_large(what(), n, max, bound));
         }
         if n.saturating_mul(each) > self.left() {
-            return Err(self.malformed(format!("{n} {what} need at least {} bytes, {} left", n * each, self.left())));
+            return Err(self.malformed(format!(
+                "{n} {} need at least {} bytes, {} left",
+                what(),
+                n * each,
+                self.left()
+            )));
         }
         Ok(n)
     }
 
-    fn joints(&mut self, n: usize, field: &str) -> Result<Vec<f64>, DecodeError> {
-        let n = self.count(n, MAX_JOINTS, "MAX_JOINTS", 8, &format!("`{field}` values"))?;
-        (0..n).map(|i| self.f64(&|| format!("{field}[{i}]"))).collect()
+    fn joints(&mut self, n: usize, field: &dyn Fn() -> String) -> Result<Vec<f64>, DecodeError> {
+        let n = self.count(n, MAX_JOINTS, "MAX_JOINTS", 8, &|| format!("`{}` values", field()))?;
+        let mut v = Vec::with_capacity(n);
+        self.floats(n, &mut v, &|i| format!("{}[{i}]", field()))?;
+        Ok(v)
+    }
+
+    /// `n` finite floats appended to `out` in one read (the count already checked against
+    /// the bytes left); `field(i)` names the `i`-th for an error.
+    fn floats(&mut self, n: usize, out: &mut Vec<f64>, field: &dyn Fn(usize) -> String) -> Result<(), DecodeError> {
+        let start = self.at;
+        let bytes = self.take(8 * n, "floats")?;
+        let before = out.len();
+        out.extend(bytes.chunks_exact(8).map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]])));
+        if let Some(i) = out[before..].iter().position(|x| !x.is_finite()) {
+            out.truncate(before);
+            self.at = start + 8 * i;
+            return Err(DecodeError::invalid(field(i), "must be a finite number (NaN and infinities are refused)"));
+        }
+        Ok(())
     }
 
     fn flag(&mut self, field: &str) -> Result<bool, DecodeError> {
@@ -236,7 +259,7 @@ impl Reader<'_> {
     }
 
     fn text(&mut self, n: usize, max: usize, bound: &'static str, field: &str) -> Result<String, DecodeError> {
-        let n = self.count(n, max, bound, 1, &format!("`{field}` bytes"))?;
+        let n = self.count(n, max, bound, 1, &|| format!("`{field}` bytes"))?;
         let s = self.take(n, field)?;
         match std::str::from_utf8(s) {
             Ok(t) => Ok(t.to_string()),
@@ -256,9 +279,9 @@ fn put_f64(out: &mut Vec<u8>, x: f64, field: &dyn Fn() -> String) -> Result<(), 
     Ok(())
 }
 
-fn put_len(out: &mut Vec<u8>, n: usize, max: usize, field: &str) -> Result<(), EncodeError> {
+fn put_len(out: &mut Vec<u8>, n: usize, max: usize, field: &dyn Fn() -> String) -> Result<(), EncodeError> {
     if n > max {
-        return Err(EncodeError::Serde(format!("`{field}` has {n} values, more than {max}")));
+        return Err(EncodeError::Serde(format!("`{}` has {n} values, more than {max}", field())));
     }
     out.push(n as u8);
     Ok(())
@@ -304,12 +327,12 @@ impl Binary for IkBatchRequest {
             }
         }
         out.push(flags);
-        put_len(out, self.seed.len(), MAX_JOINTS, "seed")?;
+        put_len(out, self.seed.len(), MAX_JOINTS, &|| "seed".into())?;
         for (i, x) in self.seed.iter().enumerate() {
             put_f64(out, *x, &|| format!("seed[{i}]"))?;
         }
         if let Some(w) = &o.weights {
-            put_len(out, w.len(), MAX_JOINTS, "options.weights")?;
+            put_len(out, w.len(), MAX_JOINTS, &|| "options.weights".into())?;
             for (i, x) in w.iter().enumerate() {
                 put_f64(out, *x, &|| format!("options.weights[{i}]"))?;
             }
@@ -355,10 +378,10 @@ impl Binary for IkBatchRequest {
             return Err(r.malformed("flag bit 7 is reserved (must be 0)".into()));
         }
         let seed_len = r.u8("seed (count)")? as usize;
-        let seed = r.joints(seed_len, "seed")?;
+        let seed = r.joints(seed_len, &|| "seed".into())?;
         let weights = if flags & WEIGHTS != 0 {
             let k = r.u8("options.weights (count)")? as usize;
-            Some(r.joints(k, "options.weights")?)
+            Some(r.joints(k, &|| "options.weights".into())?)
         } else {
             None
         };
@@ -369,21 +392,16 @@ impl Binary for IkBatchRequest {
         let orientation_tolerance_rad = opt(ORIENTATION_TOLERANCE, "options.orientation_tolerance_rad")?;
         let time_budget_ms = opt(TIME_BUDGET, "options.time_budget_ms")?;
         let restart = if flags & RESTART_SEED != 0 { Some(r.u64("options.seed")?) } else { None };
-        let n = r.count(n, MAX_BATCH, "MAX_BATCH", POSE_BYTES, "poses")?;
-        let mut poses = Vec::with_capacity(n);
-        for i in 0..n {
-            let mut p = [0.0; 7];
-            for (k, x) in p.iter_mut().enumerate() {
-                *x = r.f64(&|| {
-                    if k < 3 {
-                        format!("poses[{i}].position_m[{k}]")
-                    } else {
-                        format!("poses[{i}].quaternion_wxyz[{}]", k - 3)
-                    }
-                })?;
-            }
-            poses.push(PoseMsg { position_m: [p[0], p[1], p[2]], quaternion_wxyz: [p[3], p[4], p[5], p[6]] });
-        }
+        let n = r.count(n, MAX_BATCH, "MAX_BATCH", POSE_BYTES, &|| "poses".into())?;
+        let mut flat = Vec::with_capacity(7 * n);
+        r.floats(7 * n, &mut flat, &|k| {
+            let (i, k) = (k / 7, k % 7);
+            if k < 3 { format!("poses[{i}].position_m[{k}]") } else { format!("poses[{i}].quaternion_wxyz[{}]", k - 3) }
+        })?;
+        let poses = flat
+            .chunks_exact(7)
+            .map(|p| PoseMsg { position_m: [p[0], p[1], p[2]], quaternion_wxyz: [p[3], p[4], p[5], p[6]] })
+            .collect();
         Ok(Self {
             v,
             poses,
@@ -450,7 +468,7 @@ impl Binary for IkBatchReply {
             out.push(kind);
             match &item.joints {
                 None => out.push(NO_JOINTS),
-                Some(j) => put_len(out, j.len(), MAX_JOINTS, &format!("results[{i}].joints"))?,
+                Some(j) => put_len(out, j.len(), MAX_JOINTS, &|| format!("results[{i}].joints"))?,
             }
             match &item.status {
                 IkStatusMsg::Exact => {}
@@ -495,7 +513,7 @@ impl Binary for IkBatchReply {
         }
         let time_us = r.f64(&|| "time_us".into())?;
         let solver = r.text(solver_len, MAX_NAME_BYTES, "MAX_NAME_BYTES", "solver")?;
-        let n = r.count(n, MAX_BATCH, "MAX_BATCH", MIN_ITEM_BYTES, "results")?;
+        let n = r.count(n, MAX_BATCH, "MAX_BATCH", MIN_ITEM_BYTES, &|| "results".into())?;
         let mut results = Vec::with_capacity(n);
         for i in 0..n {
             let kind = r.u8("kind")?;
@@ -532,7 +550,7 @@ impl Binary for IkBatchReply {
             };
             let joints = match joints_len {
                 NO_JOINTS => None,
-                k => Some(r.joints(k as usize, &format!("results[{i}].joints"))?),
+                k => Some(r.joints(k as usize, &|| format!("results[{i}].joints"))?),
             };
             results.push(IkBatchItem { status, joints });
         }

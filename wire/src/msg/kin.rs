@@ -367,7 +367,10 @@ fn check_batch(r: &IkBatchRequest) -> Result<(), DecodeError> {
     }
     check_joints("seed", &r.seed)?;
     for (i, p) in r.poses.iter().enumerate() {
-        p.check(&format!("poses[{i}]"))?;
+        // The field's name is formatted only for the error (a batch has 10 000 poses).
+        if p.check("").is_err() {
+            p.check(&format!("poses[{i}]"))?;
+        }
     }
     r.options.check()
 }
