@@ -3,7 +3,9 @@
 //!
 //! - `zenarm/<robot>/kin/<solver>/fk`: [`FkRequest`] → [`FkReply`]
 //! - `zenarm/<robot>/kin/<solver>/ik`: [`IkRequest`] → [`IkReply`] (all solutions, chosen, status, time)
-//! - `zenarm/<robot>/kin/<solver>/ik_batch`: [`IkBatchRequest`] → [`IkBatchReply`]
+//! - `zenarm/<robot>/kin/<solver>/ik_batch`: [`IkBatchRequest`] → [`IkBatchReply`], in JSON
+//!   or — when the query's encoding asks for it — in the binary layout of
+//!   `zenarm_wire::codec::binary` (answered in the layout it was asked in)
 //! - liveliness token `zenarm/<robot>/alive/kin-<solver>`
 //!
 //! Several nodes with different solvers can run at once; a client asks one by name or

@@ -602,7 +602,71 @@ fn visit_admissible(
 
 #[cfg(test)]
 mod tests {
-    use super::round_turns;
+    use super::{LIMIT_ROUNDOFF, TAU, nearest_turns, round_turns, within};
+    use crate::model::{JointLimits, presets};
+
+    /// The rule of [`nearest_turns`] written the long way: every turn within two of the
+    /// representative nearest `c`, the nearest of those within limits, else the one that
+    /// violates the range least.
+    fn reference(l: &JointLimits, v: f64, c: f64) -> (f64, bool) {
+        let diff = c - v;
+        let base = if diff.abs() <= std::f64::consts::PI { v } else { v + (diff / TAU).round() * TAU };
+        let mut best: Option<f64> = None;
+        for k in -3..=3 {
+            if let Some(x) = within(l, base + k as f64 * TAU) {
+                if best.is_none_or(|b| (x - c).abs() < (b - c).abs()) {
+                    best = Some(x);
+                }
+            }
+        }
+        match best {
+            Some(b) => (b, true),
+            None => {
+                let outside = |x: f64| (l.min - x).max(x - l.max).max(0.0);
+                (
+                    (-2..=2)
+                        .map(|k| base + k as f64 * TAU)
+                        .fold(base, |b, x| if outside(x) < outside(b) { x } else { b }),
+                    false,
+                )
+            }
+        }
+    }
+
+    #[test]
+    fn nearest_turns_is_its_rule_written_the_long_way() {
+        let mut rng = fastrand::Rng::with_seed(11);
+        for name in presets::ALL {
+            let m = presets::by_name(name).unwrap();
+            for _ in 0..20_000 {
+                let mut q: Vec<f64> = (0..6).map(|_| (rng.f64() - 0.5) * 4.0 * std::f64::consts::PI).collect();
+                let c: Vec<f64> =
+                    m.joints().iter().map(|j| j.limits.min + rng.f64() * (j.limits.max - j.limits.min)).collect();
+                // Now and then exactly on a limit, or a round-off past it.
+                if rng.f64() < 0.1 {
+                    let j = rng.usize(0..6);
+                    q[j] = m.joints()[j].limits.max + LIMIT_ROUNDOFF * (rng.f64() - 0.5);
+                }
+                let before = q.clone();
+                let ok = nearest_turns(&m, &mut q, &c);
+                let mut all = true;
+                for i in 0..6 {
+                    let (want, fits) = reference(&m.joints()[i].limits, before[i], c[i]);
+                    all &= fits;
+                    assert!(
+                        (q[i] - want).abs() < 1e-12,
+                        "{name} J{}: {} from {} (current {}): {} vs {want}",
+                        i + 1,
+                        q[i],
+                        before[i],
+                        c[i],
+                        q[i]
+                    );
+                }
+                assert_eq!(ok, all, "{name}: {before:?}");
+            }
+        }
+    }
 
     #[test]
     fn round_turns_is_f64_round() {
