@@ -203,8 +203,8 @@ impl SphericalWrist {
                 let rd = rotate_sc(&w[2], sc3, &d0);
                 let elbow = self.elbow_of(&rd);
                 let p1 = self.r[2] + rd - self.shoulder;
-                let a2 =
-                    sp1_angle(&w[1], &p1, &wp, 1e-15).unwrap_or(Angle { theta: current[1], sc: current[1].sin_cos() });
+                let a2 = sp1_angle(&w[1], &p1, &wp, 1e-15)
+                    .unwrap_or_else(|| Angle { theta: current[1], sc: current[1].sin_cos() });
                 out[n] = Arm { q: [Angle { theta: t1, sc: sc1 }, a2, Angle { theta: t3, sc: sc3 }], shoulder, elbow };
                 n += 1;
             }

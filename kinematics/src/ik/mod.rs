@@ -295,17 +295,7 @@ pub const LIMIT_ROUNDOFF: f64 = 1e-9;
 /// `x` on joint range `l` allowing [`LIMIT_ROUNDOFF`]: the value to use (clamped onto the
 /// limit), or `None` when outside.
 fn within(l: &crate::model::JointLimits, x: f64) -> Option<f64> {
-    // Comparisons rather than `f64::clamp` (which also checks its bounds' order): the
-    // check runs for every joint of every solution.
-    if x < l.min - LIMIT_ROUNDOFF || x > l.max + LIMIT_ROUNDOFF || x.is_nan() {
-        None
-    } else if x < l.min {
-        Some(l.min)
-    } else if x > l.max {
-        Some(l.max)
-    } else {
-        Some(x)
-    }
+    (x >= l.min - LIMIT_ROUNDOFF && x <= l.max + LIMIT_ROUNDOFF).then(|| x.clamp(l.min, l.max))
 }
 
 /// `x` rounded to the nearest integer, half away from zero, as [`f64::round`] — by a cast,

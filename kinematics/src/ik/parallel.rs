@@ -63,6 +63,10 @@ pub(crate) struct ThreeParallel {
     upper_arm: Vector3<f64>,
     /// |L₂ ± L₃|: the reach of the planar two-link arm (axes 2, 3 to axis 4).
     reach: (f64, f64),
+    /// The distances from the point r₂ of axis 2 that subproblem 3 of step 5 can reach
+    /// (least, greatest): √(h² + (‖u′‖ ∓ ‖v′‖)²) with its own u′, v′ (⟂ ω₃) and axial
+    /// offset h = ω₃·(r₄ − r₂).
+    sp3_reach: (f64, f64),
     /// A unit vector ⟂ ω₂ (ω₁ × ω₂), turned by R₂₃₄ to find θ₂₃₄.
     n12: Vector3<f64>,
     /// [ωᵢ]× and its square, for Rodrigues' formula from (sin, cos).
@@ -126,6 +130,12 @@ impl ThreeParallel {
             sigma3: w[1].dot(&w[2]).signum(),
             sigma4: w[1].dot(&w[3]).signum(),
             reach: (l2.norm() + l3, (l2.norm() - l3).abs()),
+            sp3_reach: {
+                let nu = perp(&(r4 - r[2]), &w[2]).norm();
+                let nv = perp(&(r[1] - r[2]), &w[2]).norm();
+                let h = w[2].dot(&(r4 - r[1]));
+                ((h * h + (nu - nv) * (nu - nv)).sqrt(), (h * h + (nu + nv) * (nu + nv)).sqrt())
+            },
             upper_arm: l2,
             c56,
             r4,
@@ -219,7 +229,7 @@ impl ThreeParallel {
                 // 3. θ6: Rot(ω₆,θ6) R_rᵀω₂ = Rot(ω₅,−θ5) ω₂.
                 let target6 = rotate_sc(&w[4], (-sc5.0, sc5.1), &w[1]);
                 let a6 = sp1_angle(&w[5], &u, &target6, WRIST_EPS)
-                    .unwrap_or(Angle { theta: current[5], sc: current[5].sin_cos() });
+                    .unwrap_or_else(|| Angle { theta: current[5], sc: current[5].sin_cos() });
                 let mut b = self.branch(&tt0, &rr, sc1, sc5, a6);
                 let within = |b: &Branch| b.s3.is_some_and(|s3| s3.clamped <= super::analytic::SP3_CLAMP_EPS);
                 if !within(&b) && !s1.clamped {
@@ -227,7 +237,18 @@ impl ThreeParallel {
                     // orientation budget e·|Δ| (step 3 above).
                     let limit =
                         if e5 > 0.0 { (wrist_budget / e5).min(std::f64::consts::PI) } else { std::f64::consts::PI };
-                    if let Some(t6) = self.reaching_theta6(&tt0, &rr, sc1, sc5, a6.theta, limit) {
+                    // A turn of θ6 by at most `limit` moves the point of step 5 by at most
+                    // `limit`·(its distance from axis 6), and its distance δ from r₂ by no
+                    // more: a branch whose δ misses subproblem 3's reach by more cannot
+                    // reach — no search (the usual unreachable branch, far from the
+                    // singularity; the search is for the few within a few nm of reach).
+                    let lever = (self.turn(4, (-sc5.0, sc5.1), &self.r4) - self.r[5]).norm();
+                    let delta = (b.x4 - self.r[1]).norm();
+                    let short = (delta - self.sp3_reach.1).max(self.sp3_reach.0 - delta).max(0.0);
+                    let hopeless = short > limit * lever + 1e-12;
+                    if let Some(t6) =
+                        (!hopeless).then(|| self.reaching_theta6(&tt0, &rr, sc1, sc5, a6.theta, limit)).flatten()
+                    {
                         b = self.branch(&tt0, &rr, sc1, sc5, Angle { theta: t6, sc: t6.sin_cos() });
                     }
                 }
@@ -246,7 +267,7 @@ impl ThreeParallel {
                     let elbow = if self.upper_arm.cross(&f).dot(&w[2]) > 0.0 { Elbow::Up } else { Elbow::Down };
                     let p1 = self.r[2] + rd - self.r[1];
                     let a2 = sp1_angle(&w[1], &p1, &(x4 - self.r[1]), 1e-15)
-                        .unwrap_or(Angle { theta: current[1], sc: current[1].sin_cos() });
+                        .unwrap_or_else(|| Angle { theta: current[1], sc: current[1].sin_cos() });
                     let t4 = self.sigma4 * (sum.theta - a2.theta - self.sigma3 * t3);
                     // (sin, cos) of θ4 = σ₄(θ₂₃₄ − θ2 − σ₃θ3) by the angle-difference formulas.
                     let diff = |(sa, ca): (f64, f64), (sb, cb): (f64, f64)| (sa * cb - ca * sb, ca * cb + sa * sb);
