@@ -69,30 +69,23 @@ fn every_preset_figure_is_its_cited_sources_figure() {
 
 #[test]
 fn the_m10ia_takes_the_data_sheets_whole_degrees_and_the_tx2_60_the_more_restrictive_figures() {
-    // The figures of the finding, one by one (ROS-Industrial's rounded radians were
-    // ±179.91°, 210.28 °/s …; the TX2-60's J3 and J2/J3 speeds had the wider values).
+    // The rules of the finding, not the figures again: ROS-Industrial's rounded radians were
+    // ±179.91°, 210.28 °/s …, so every M-10iA figure in whole degrees is the data sheet's;
+    // where the TX2-60's two sources disagree, the narrower range and the slower joint.
     let deg = |name: &str, j: usize| {
         let l = presets::by_name(name).unwrap().joints()[j].limits;
-        (l.min.to_degrees(), l.max.to_degrees(), l.max_speed.to_degrees())
+        [l.min.to_degrees(), l.max.to_degrees(), l.max_speed.to_degrees()]
     };
-    let m10ia = [
-        (-180.0, 180.0, 210.0),
-        (-90.0, 160.0, 190.0),
-        (-180.0, 265.0, 210.0),
-        (-190.0, 190.0, 400.0),
-        (-190.0, 190.0, 400.0),
-        (-360.0, 360.0, 600.0),
-    ];
-    for (j, w) in m10ia.iter().enumerate() {
-        let g = deg("m10ia", j);
-        assert!(
-            (g.0 - w.0).abs() < 1e-9 && (g.1 - w.1).abs() < 1e-9 && (g.2 - w.2).abs() < 1e-9,
-            "M-10iA J{}: {g:?}",
-            j + 1
-        );
+    for j in 0..6 {
+        for x in deg("m10ia", j) {
+            assert!((x - x.round()).abs() < 1e-9, "M-10iA J{}: {x}° is not a whole degree", j + 1);
+        }
     }
-    let j2 = deg("tx2-60", 1);
-    let j3 = deg("tx2-60", 2);
-    assert!((j2.2 - 385.0).abs() < 1e-9 && (j3.2 - 500.0).abs() < 1e-9, "TX2-60 J2/J3 speeds {} / {}", j2.2, j3.2);
-    assert!((j3.1 - 142.5).abs() < 1e-9, "TX2-60 J3 range ±{}", j3.1);
+    // (recorded from the data sheet, ROS-Industrial's staubli_tx2_60_support)
+    let two_sources = [(1, 2, 410.0, 385.0), (2, 2, 540.0, 500.0), (2, 1, 142.5, 152.5)];
+    for (j, figure, recorded, ros) in two_sources {
+        let got = deg("tx2-60", j)[figure];
+        let restrictive = f64::min(recorded, ros);
+        assert!((got - restrictive).abs() < 1e-9, "TX2-60 J{}: {got}, the more restrictive is {restrictive}", j + 1);
+    }
 }

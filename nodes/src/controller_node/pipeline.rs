@@ -14,8 +14,6 @@ use std::time::{Duration, Instant};
 
 use zenarm_controller::safety::StopCause;
 use zenarm_kinematics::Pose;
-use zenarm_wire::codec::binary::{binary_encoding_of, decode_binary, encode_binary, is_binary};
-use zenarm_wire::codec::decode;
 use zenarm_wire::msg::*;
 use zenoh::Session;
 
@@ -95,33 +93,6 @@ pub(crate) async fn hand_over(pipe: &mpsc::SyncSender<Pipe>, mut m: Pipe) -> boo
             Err(mpsc::TrySendError::Disconnected(_)) => return false,
         }
     }
-}
-
-/// One batch request, answered within `timeout`: the reply, or `None`.
-pub(crate) async fn batch_within(
-    session: &Session,
-    key: &str,
-    req: &IkBatchRequest,
-    timeout: Duration,
-) -> Option<IkBatchReply> {
-    let payload = encode_binary(req).ok()?;
-    let replies = session.get(key).payload(payload).encoding(batch_encoding()).timeout(timeout).await.ok()?;
-    let r = tokio::time::timeout(timeout, replies.recv_async()).await.ok()?.ok()?;
-    batch_reply(&r)
-}
-
-/// The encoding the pipeline asks its batches in: the binary layout
-/// (`zenarm_wire::codec::binary`; the node answers in it, and JSON only for errors).
-pub(crate) fn batch_encoding() -> zenoh::bytes::Encoding {
-    zenoh::bytes::Encoding::from(binary_encoding_of::<IkBatchRequest>())
-}
-
-/// A batch reply in whichever encoding it came (binary, or JSON from a node that answers
-/// in JSON); `None` for an error reply or one that does not decode.
-pub(crate) fn batch_reply(r: &zenoh::query::Reply) -> Option<IkBatchReply> {
-    let s = r.result().ok()?;
-    let bytes = s.payload().to_bytes();
-    if is_binary(&s.encoding().to_string()) { decode_binary(&bytes).ok() } else { decode(&bytes).ok() }
 }
 
 /// A chained, keep-configuration batch request from `seed`.

@@ -28,6 +28,8 @@ use std::time::{Duration, Instant};
 
 use futures_util::StreamExt;
 use futures_util::stream::FuturesUnordered;
+use zenarm_wire::codec::binary::{binary_encoding_of, decode_binary, encode_binary, is_binary};
+use zenarm_wire::codec::decode;
 use zenarm_wire::keys;
 use zenarm_wire::msg::{IkBatchReply, IkBatchRequest, MAX_REPLICAS_LISTED, ReplicaStat};
 use zenoh::Session;
@@ -251,13 +253,13 @@ impl Replicas {
         let solver = keys::solver_of(key)?.to_string();
         let mut order = self.of(&solver);
         if order.is_empty() {
-            return super::pipeline::batch_within(session, key, req, budget).await;
+            return batch_within(session, key, req, budget).await;
         }
         let n = order.len();
         order.rotate_left(self.next.fetch_add(1, Ordering::Relaxed) % n);
         let start = Instant::now();
         order = self.trusted_first(&solver, order, start);
-        let payload = zenarm_wire::codec::binary::encode_binary(req).ok()?;
+        let payload = encode_binary(req).ok()?;
         let until = start + budget;
         let hedge = self.hedge(budget);
         let mut changed = self.changed.subscribe();
@@ -277,7 +279,7 @@ impl Replicas {
                 let replies = session
                     .get(&key)
                     .payload(payload)
-                    .encoding(super::pipeline::batch_encoding())
+                    .encoding(batch_encoding())
                     .congestion_control(congestion)
                     .timeout(left)
                     .await
@@ -286,7 +288,7 @@ impl Replicas {
                     Some(r) => tokio::time::timeout(left, r.recv_async()).await.ok().and_then(|r| r.ok()),
                     None => None,
                 };
-                let decoded = reply.as_ref().and_then(super::pipeline::batch_reply);
+                let decoded = reply.as_ref().and_then(batch_reply);
                 (who, decoded)
             });
         };
@@ -374,6 +376,31 @@ impl Replicas {
         asked.push(next.clone());
         true
     }
+}
+
+/// One batch request, answered within `timeout`: the reply, or `None`.
+async fn batch_within(session: &Session, key: &str, req: &IkBatchRequest, timeout: Duration) -> Option<IkBatchReply> {
+    let payload = encode_binary(req).ok()?;
+    let replies = session.get(key).payload(payload).encoding(batch_encoding()).timeout(timeout).await.ok()?;
+    let r = tokio::time::timeout(timeout, replies.recv_async()).await.ok()?.ok()?;
+    batch_reply(&r)
+}
+
+/// The encoding the pipeline asks its batches in: the binary layout
+/// (`zenarm_wire::codec::binary`; the node answers in it, and JSON only for errors),
+/// built once.
+fn batch_encoding() -> zenoh::bytes::Encoding {
+    static ENCODING: std::sync::LazyLock<zenoh::bytes::Encoding> =
+        std::sync::LazyLock::new(|| zenoh::bytes::Encoding::from(binary_encoding_of::<IkBatchRequest>()));
+    ENCODING.clone()
+}
+
+/// A batch reply in whichever encoding it came (binary, or JSON from a node that answers
+/// in JSON); `None` for an error reply or one that does not decode.
+fn batch_reply(r: &zenoh::query::Reply) -> Option<IkBatchReply> {
+    let s = r.result().ok()?;
+    let bytes = s.payload().to_bytes();
+    if is_binary(&s.encoding().to_string()) { decode_binary(&bytes).ok() } else { decode(&bytes).ok() }
 }
 
 #[cfg(test)]

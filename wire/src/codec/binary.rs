@@ -16,7 +16,7 @@
 
 use zenarm_kinematics::ik::{Rejection, TargetFrame};
 
-use super::{DecodeError, EncodeError, MAX_MESSAGE_BYTES, Message};
+use super::{DecodeError, EncodeError, Message};
 use crate::limits::{MAX_BATCH, MAX_JOINTS, MAX_NAME_BYTES};
 use crate::msg::{IkBatchItem, IkBatchReply, IkBatchRequest, IkOptionsMsg, IkStatusMsg, PoseMsg, VERSION};
 
@@ -105,11 +105,7 @@ pub fn encode_binary<M: Binary>(m: &M) -> Result<Vec<u8>, EncodeError> {
 /// assert!(matches!(decode_binary::<IkBatchRequest>(&b), Err(DecodeError::TooLarge { .. })));
 /// ```
 pub fn decode_binary<M: Binary>(bytes: &[u8]) -> Result<M, DecodeError> {
-    let max = M::MAX_BYTES.min(MAX_MESSAGE_BYTES);
-    if bytes.len() > max {
-        let bound = if max == MAX_MESSAGE_BYTES { "MAX_MESSAGE_BYTES" } else { "the message's MAX_BYTES" };
-        return Err(DecodeError::too_large(format!("a binary {} payload (bytes)", M::NAME), bytes.len(), max, bound));
-    }
+    super::check_size::<M>(bytes, "binary ")?;
     let mut r = Reader { b: bytes, at: 0, what: M::NAME };
     let m = M::read_le(&mut r)?;
     if r.at != bytes.len() {

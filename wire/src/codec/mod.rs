@@ -171,11 +171,7 @@ pub fn encode<M: Message>(m: &M) -> Result<Vec<u8>, EncodeError> {
 /// assert!(matches!(decode::<FkRequest>(br#"[2, [0,0,0,0,0,0]]"#), Err(DecodeError::Malformed { .. })));
 /// ```
 pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, DecodeError> {
-    let max = M::MAX_BYTES.min(MAX_MESSAGE_BYTES);
-    if bytes.len() > max {
-        let bound = if max == MAX_MESSAGE_BYTES { "MAX_MESSAGE_BYTES" } else { "the message's MAX_BYTES" };
-        return Err(DecodeError::too_large(format!("a {} payload (bytes)", M::NAME), bytes.len(), max, bound));
-    }
+    check_size::<M>(bytes, "")?;
     let malformed =
         |e: serde_json::Error| DecodeError::Malformed { message: e.to_string(), line: e.line(), column: e.column() };
     // One pass, objects only (`strict`); a request's optional fields refuse `null`.
@@ -191,6 +187,17 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, DecodeError> {
     }
     m.validate()?;
     Ok(m)
+}
+
+/// The payload's size against the message's bound, before it is read (`kind`: `""` for
+/// JSON, `"binary "` for the layout).
+pub(crate) fn check_size<M: Message>(bytes: &[u8], kind: &str) -> Result<(), DecodeError> {
+    let max = M::MAX_BYTES.min(MAX_MESSAGE_BYTES);
+    if bytes.len() > max {
+        let bound = if max == MAX_MESSAGE_BYTES { "MAX_MESSAGE_BYTES" } else { "the message's MAX_BYTES" };
+        return Err(DecodeError::too_large(format!("a {kind}{} payload (bytes)", M::NAME), bytes.len(), max, bound));
+    }
+    Ok(())
 }
 
 /// The path of the first array in `input` where `output` (the decoded message written
