@@ -281,6 +281,11 @@ struct Queues {
 /// The node's workers and their queues.
 struct Work {
     q: std::sync::Mutex<Queues>,
+    /// The pipeline's last binary batch and its encoded answer: a re-ask of the same batch
+    /// (the controller's, after a lost message: `replicas.rs`) is answered from it, not
+    /// solved again — so a slow node asked twice does not solve twice. One entry, at most
+    /// a request's and an answer's size.
+    last_pipeline: Arc<std::sync::Mutex<Option<(Vec<u8>, Vec<u8>)>>>,
     pipeline_ready: std::sync::Condvar,
     clients_ready: std::sync::Condvar,
 }
@@ -304,6 +309,7 @@ impl Work {
     fn start(client_threads: usize) -> Result<Arc<Self>, NodeError> {
         let w = Arc::new(Self {
             q: std::sync::Mutex::new(Queues::default()),
+            last_pipeline: Arc::new(std::sync::Mutex::new(None)),
             pipeline_ready: std::sync::Condvar::new(),
             clients_ready: std::sync::Condvar::new(),
         });
@@ -431,12 +437,39 @@ impl Work {
         if !q.encoding().is_some_and(|e| is_binary(&e.to_string())) {
             return self.take(q, pipeline, move || handle_ik_batch(solver.as_ref(), &bytes));
         }
+        if !pipeline {
+            return self.take_run(
+                q,
+                pipeline,
+                Box::new(move |q: &Query| match handle_ik_batch_binary(solver.as_ref(), &bytes) {
+                    Ok(r) => reply_binary_wait(q, &r),
+                    Err(e) => reply_code_wait(q, ErrorReply::from_decode(&e)),
+                }),
+            );
+        }
+        let last = self.last_pipeline.clone();
         self.take_run(
             q,
             pipeline,
-            Box::new(move |q: &Query| match handle_ik_batch_binary(solver.as_ref(), &bytes) {
-                Ok(r) => reply_binary_wait(q, &r),
-                Err(e) => reply_code_wait(q, ErrorReply::from_decode(&e)),
+            Box::new(move |q: &Query| {
+                let known =
+                    last.lock().ok().and_then(|l| l.as_ref().filter(|(r, _)| *r == bytes).map(|(_, a)| a.clone()));
+                if let Some(answer) = known {
+                    return reply_bytes_wait(q, answer, Encoding::from(binary_encoding_of::<IkBatchReply>()));
+                }
+                let r = match handle_ik_batch_binary(solver.as_ref(), &bytes) {
+                    Ok(r) => r,
+                    Err(e) => return reply_code_wait(q, ErrorReply::from_decode(&e)),
+                };
+                match encode_binary(&r) {
+                    Ok(answer) => {
+                        if let Ok(mut l) = last.lock() {
+                            *l = Some((bytes, answer.clone()));
+                        }
+                        reply_bytes_wait(q, answer, Encoding::from(binary_encoding_of::<IkBatchReply>()));
+                    }
+                    Err(e) => reply_code_wait(q, ErrorReply::new(ErrorCode::Internal, e.to_string())),
+                }
             }),
         );
     }
@@ -498,6 +531,14 @@ fn reply_binary_wait<M: Binary>(q: &Query, m: &M) {
             }
         }
         Err(e) => reply_code_wait(q, ErrorReply::new(ErrorCode::Internal, e.to_string())),
+    }
+}
+
+/// [`reply_ok_wait`] with an answer already encoded.
+fn reply_bytes_wait(q: &Query, bytes: Vec<u8>, encoding: Encoding) {
+    use zenoh::Wait;
+    if let Err(e) = q.reply(q.key_expr().clone(), bytes).encoding(encoding).wait() {
+        eprintln!("kinematics node: reply failed: {e}");
     }
 }
 

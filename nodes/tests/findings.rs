@@ -310,3 +310,73 @@ async fn a_replica_that_answers_wrongly_is_left_out_and_costs_no_motion() {
     // At most once per SUSPECT_FOR (2 s) of the lines, and once more at their start.
     assert!(rogue_asked as f64 <= secs / 2.0 + 2.0, "the wrong replica was asked {rogue_asked} times in {secs:.1} s");
 }
+
+/// The network suite's lost batch (issue 27): a batch request of the only replica that is
+/// never answered — lost on its way, or its answer lost — stopped the robot
+/// (`ik-pipeline-watchdog`) though the replica answered every other batch in a
+/// millisecond. Now, with no other replica to hedge to, the batch is asked again of the
+/// same one a hedge delay later; the lines complete. The only kinematics node here is one
+/// that loses every third batch of the pipeline (holds the query unanswered).
+#[tokio::test(flavor = "multi_thread")]
+async fn a_lost_batch_of_the_only_replica_is_asked_again_and_costs_no_motion() {
+    let (node, ep) = listening_session().await;
+    let _c = spawn_controller(&node, None);
+    let lossy = client_of(&ep).await;
+    let _token = lossy.liveliness().declare_token(keys::kin_alive("rx60", "analytic", "lossy")).await.unwrap();
+    let q = lossy.declare_queryable("zenarm/rx60/kin/analytic/**").await.unwrap();
+    let batches = Arc::new(AtomicUsize::new(0));
+    let lost = Arc::new(AtomicUsize::new(0));
+    let (b, l) = (batches.clone(), lost.clone());
+    tokio::spawn(async move {
+        let solver = SolverKind::Analytic.build(presets::rx60()).unwrap();
+        let mut held = Vec::new(); // lost: kept, so that not even zenoh's final answer goes
+        while let Ok(q) = q.recv_async().await {
+            let key = q.key_expr().as_str().to_string();
+            let body = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+            let reply = |m: Vec<u8>, enc: zenoh::bytes::Encoding| q.reply(q.key_expr().clone(), m).encoding(enc);
+            let json = zenoh::bytes::Encoding::APPLICATION_JSON;
+            if key.ends_with("/ik_batch/lossy") {
+                if b.fetch_add(1, Ordering::Relaxed) % 3 == 2 {
+                    l.fetch_add(1, Ordering::Relaxed);
+                    held.push(q);
+                    continue;
+                }
+                let r = kinematics_node::handle_ik_batch_binary(solver.as_ref(), &body).unwrap();
+                let enc =
+                    zenoh::bytes::Encoding::from(zenarm_wire::codec::binary::binary_encoding_of::<IkBatchReply>());
+                reply(encode_binary(&r).unwrap(), enc).await.unwrap();
+            } else if key.ends_with("/fk") {
+                let r = kinematics_node::handle_fk(solver.as_ref(), &body).unwrap();
+                reply(encode(&r).unwrap(), json).await.unwrap();
+            } else if key.ends_with("/ik") {
+                let r = kinematics_node::handle_ik(solver.as_ref(), &body).unwrap();
+                reply(encode(&r).unwrap(), json).await.unwrap();
+            } else if key.ends_with("/ik_batch") {
+                let r = kinematics_node::handle_ik_batch(solver.as_ref(), &body).unwrap();
+                reply(encode(&r).unwrap(), json).await.unwrap();
+            }
+        }
+    });
+    let c = client_of(&ep).await;
+    let (st, _history) = watch_state(&c).await;
+    wait_msg(&st, 5.0, |m| !m.safety.io_silent && m.replicas.len() == 1).await;
+    let ctl = acquire(&c, "op").await.unwrap();
+    let s0 = power_and_home(&ctl, &st).await;
+    let start = presets::rx60().fk(&joints(&s0)).unwrap();
+    for i in 0..4 {
+        let mut target = start;
+        target.translation.vector.y += if i % 2 == 0 { 0.05 } else { 0.0 };
+        let r = command(&ctl, Command::MoveLinear { pose: PoseMsg::from_pose(&target), speed_mm_s: 100.0 }).await;
+        assert!(r.ok, "line {i}: {r:?}");
+        wait(&st, 2.0, |s| s["group"] == "moving" || s["latched"].is_object()).await;
+        let s = wait(&st, 5.0, |s| s["group"] != "moving").await;
+        assert_eq!(s["group"], "standby", "line {i} ended with {}", s["latched"]);
+    }
+    let m = st.borrow().clone().unwrap();
+    let (asked, lost) = (batches.load(Ordering::Relaxed), lost.load(Ordering::Relaxed));
+    let reasks = m.pipeline.map_or(0, |p| p.reasks);
+    eprintln!("4 lines: {asked} batches asked of the replica, {lost} lost, {reasks} re-asks");
+    assert!(m.stops.is_empty(), "{:?}", m.stops);
+    assert!(lost >= 2, "the replica lost {lost} of {asked} batches: the test did not test");
+    assert!(reasks as usize >= lost, "{reasks} re-asks for {lost} lost batches");
+}

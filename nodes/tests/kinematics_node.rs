@@ -268,3 +268,107 @@ async fn a_binary_batch_is_answered_in_binary_with_the_answers_of_its_json() {
     assert_eq!(decode_binary::<IkBatchReply>(&bytes).unwrap().results.len(), 301);
     let _ = net.stop.send(true);
 }
+
+/// A solver that counts its solves (the one it wraps does the work).
+struct Counting(std::sync::Arc<dyn zenarm_kinematics::ik::IkSolver>, std::sync::atomic::AtomicUsize);
+
+impl zenarm_kinematics::ik::IkSolver for Counting {
+    fn name(&self) -> &'static str {
+        self.0.name()
+    }
+    fn model(&self) -> &zenarm_kinematics::RobotModel {
+        self.0.model()
+    }
+    fn solve(
+        &self,
+        target: &zenarm_kinematics::Pose,
+        current: &[f64],
+        options: &zenarm_kinematics::ik::IkOptions,
+    ) -> zenarm_kinematics::ik::IkResult {
+        self.1.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        self.0.solve(target, current, options)
+    }
+}
+
+/// The controller asks a batch again when its answer is late (`replicas.rs`, the re-ask):
+/// the replica answers a repeat of the pipeline's last batch from its last answer, the same
+/// bytes, without solving it again — a slow node asked twice does not do the work twice.
+/// Only the last batch is kept: another one in between is solved as before.
+#[tokio::test(flavor = "multi_thread")]
+async fn a_repeated_pipeline_batch_is_answered_again_without_a_second_solve() {
+    use std::sync::atomic::Ordering;
+    use zenarm_wire::codec::binary::{binary_encoding_of, decode_binary, encode_binary};
+    let port = free_loopback_port().unwrap();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let node = zenoh::open(
+        NetConfig { listen: vec![endpoint.clone()], connect: vec![], config_file: None }.to_zenoh().unwrap(),
+    )
+    .await
+    .unwrap();
+    let counting = std::sync::Arc::new(Counting(
+        SolverKind::Analytic.build(presets::rx60()).unwrap(),
+        std::sync::atomic::AtomicUsize::new(0),
+    ));
+    let (stop, mut rx) = tokio::sync::watch::channel(false);
+    let solver: std::sync::Arc<dyn zenarm_kinematics::ik::IkSolver> = counting.clone();
+    tokio::spawn(async move {
+        kinematics_node::run_as(node, "rx60", solver, "r1", async move {
+            let _ = rx.changed().await;
+        })
+        .await
+        .unwrap();
+    });
+    let client = zenoh::open(NetConfig::connect_to(endpoint).to_zenoh().unwrap()).await.unwrap();
+    let m = presets::rx60();
+    let batch = |from: f64| {
+        let mut q = vec![from, 0.5, 1.5, 0.0, 0.8, 0.0];
+        let poses = (0..40)
+            .map(|_| {
+                q[0] += 0.002;
+                PoseMsg::from_pose(&m.fk(&q).unwrap())
+            })
+            .collect();
+        let seed = vec![from, 0.5, 1.5, 0.0, 0.8, 0.0];
+        IkBatchRequest {
+            v: VERSION,
+            poses,
+            seed,
+            chain: true,
+            options: IkOptionsMsg { keep_configuration: true, ..Default::default() },
+        }
+    };
+    let key = keys::kin_replica("rx60", "analytic", "r1");
+    let bin = zenoh::bytes::Encoding::from(binary_encoding_of::<IkBatchRequest>());
+    let ask = |req: &IkBatchRequest| {
+        let (client, key, bin, payload) = (client.clone(), key.clone(), bin.clone(), encode_binary(req).unwrap());
+        async move {
+            for _ in 0..100 {
+                let replies = client
+                    .get(&key)
+                    .payload(payload.clone())
+                    .encoding(bin.clone())
+                    .timeout(Duration::from_secs(5))
+                    .await;
+                if let Ok(r) = replies.unwrap().recv_async().await {
+                    return r.result().unwrap().payload().to_bytes().into_owned();
+                }
+                tokio::time::sleep(Duration::from_millis(20)).await; // the node not up yet
+            }
+            panic!("no answer from the replica");
+        }
+    };
+    let (a, b) = (batch(0.0), batch(0.3));
+    let solves = || counting.1.load(Ordering::Relaxed);
+    let first = ask(&a).await;
+    assert_eq!(solves(), 40);
+    // The same bytes, its solve time too (a solve again would have its own).
+    assert!(ask(&a).await == first, "a repeat is answered with the same bytes");
+    assert_eq!(solves(), 40, "a repeat of the last batch is not solved again");
+    let results = |bytes: &[u8]| decode_binary::<IkBatchReply>(bytes).unwrap().results;
+    let other = ask(&b).await;
+    assert_ne!(results(&other), results(&first));
+    assert_eq!(solves(), 80);
+    assert_eq!(results(&ask(&a).await), results(&first), "solved again, the same solutions");
+    assert_eq!(solves(), 120, "only the last batch is kept");
+    let _ = stop.send(true);
+}

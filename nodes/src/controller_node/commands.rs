@@ -332,6 +332,7 @@ impl Node {
             ik_rtt_us: self.shared.ik_rtt_us.load(Ordering::Relaxed),
             rejected: self.shared.rejected.load(Ordering::Relaxed),
             failovers: self.replicas.failovers.load(Ordering::Relaxed) as u64,
+            reasks: self.replicas.reasks.load(Ordering::Relaxed) as u64,
             failover_max_us: self.replicas.failover_max_us.load(Ordering::Relaxed),
             last_failover_us: self.replicas.last_failover_us.load(Ordering::Relaxed),
             replicas: self.replicas.of(&self.solver_name()).len() as u64,

@@ -202,10 +202,11 @@ async fn produce(p: Producer, id: u64, targets: Arc<dyn PathSource>, seed0: [f64
                 if debug {
                     let (n, took) = other.as_ref().map_or((0, Duration::ZERO), |(_, a, t)| (a.len(), *t));
                     eprintln!(
-                        "pipeline: batch at {at}: {n} poses unanswered after {:.1} ms (budget {:.0} ms, {} failovers, {} rejections so far)",
+                        "pipeline: batch at {at}: {n} poses unanswered after {:.1} ms (budget {:.0} ms, {} failovers, {} re-asks, {} rejections so far)",
                         took.as_secs_f64() * 1e3,
                         timeout.as_secs_f64() * 1e3,
                         p.replicas.failovers.load(Ordering::Relaxed),
+                        p.replicas.reasks.load(Ordering::Relaxed),
                         p.replicas.rejections.load(Ordering::Relaxed),
                     );
                 }

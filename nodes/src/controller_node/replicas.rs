@@ -18,6 +18,16 @@
 //! for [`SUSPECT_FOR`] — and the batch goes to the next replica at once. A wrong-answering
 //! peer so costs one extra round trip every 2 s, not the motion; only when every replica's
 //! answer fails does the caller get one that fails, and stop.
+//!
+//! A request or its answer can also be lost without a trace — a best-effort link (zenoh
+//! over UDP) loses datagrams, and the network suite saw, in two of a dozen CI runs, one
+//! batch of a healed TCP link go unanswered among batches answered in 1–2 ms. When no replica is
+//! left to hedge to, the batch is therefore **asked again** of a live one already asked (the
+//! first), one hedge delay later, at most [`MAX_REASKS`] times a batch: a lost message then
+//! costs a hedge delay instead of the motion. A re-ask is the same idempotent request; a
+//! duplicate answer is dropped. The first send's answer is a round trip even after a re-ask,
+//! so that a replica that is slow rather than lossy raises the hedge delay instead of
+//! being asked everything twice.
 //! Without any replica token (nodes older than replicas) the solver's shared key is asked,
 //! as before.
 
@@ -48,6 +58,12 @@ const RTTS: usize = 8;
 /// until zenoh's lease on its link runs out, 10 s by default — costs one hedge delay every
 /// this long instead of one in every few batches. Its next first answer clears it.
 pub const SUSPECT_FOR: Duration = Duration::from_secs(2);
+
+/// A batch is asked again of a replica already asked at most this many times (see the
+/// module's words): a link that is down for the whole budget delivers at most this many
+/// duplicates when it comes back (the node answers a duplicate of the batch it has just
+/// solved from its last answer, `kinematics_node`, without solving it again).
+pub const MAX_REASKS: usize = 1;
 
 /// At most this many replicas (of every solver together) are followed: a token is a
 /// declaration anyone on the network may make, and each followed replica is kept and may
@@ -96,6 +112,8 @@ pub(crate) struct Replicas {
     answered: Mutex<BTreeMap<(String, String), u64>>,
     /// Batches answered by a replica other than the first one asked (failovers).
     pub failovers: AtomicUsize,
+    /// Batches asked again of a replica already asked (a lost request or answer).
+    pub reasks: AtomicUsize,
     /// The longest first-send-to-answer of a failed-over batch (µs).
     pub failover_max_us: AtomicU64,
     /// The same for the latest failed-over batch (µs).
@@ -117,6 +135,7 @@ impl Replicas {
             rejections: AtomicUsize::new(0),
             answered: Mutex::new(BTreeMap::new()),
             failovers: AtomicUsize::new(0),
+            reasks: AtomicUsize::new(0),
             failover_max_us: AtomicU64::new(0),
             last_failover_us: AtomicU64::new(0),
         }
@@ -266,7 +285,10 @@ impl Replicas {
         let mut pending = FuturesUnordered::new();
         let mut asked: Vec<String> = Vec::new();
         let congestion = if n > 1 { CongestionControl::Drop } else { CongestionControl::Block };
+        // Each send is numbered: only the first send's answer is a round trip.
+        let sends = AtomicUsize::new(0);
         let launch = |instance: &str, pending: &mut FuturesUnordered<_>| {
+            let nth = sends.fetch_add(1, Ordering::Relaxed);
             let (session, key, payload) =
                 (session.clone(), keys::kin_replica(&self.robot, &solver, instance), payload.clone());
             let left = until.saturating_duration_since(Instant::now());
@@ -289,7 +311,7 @@ impl Replicas {
                     None => None,
                 };
                 let decoded = reply.as_ref().and_then(batch_reply);
-                (who, decoded)
+                (who, nth, decoded)
             });
         };
         launch(&order[0], &mut pending);
@@ -298,10 +320,15 @@ impl Replicas {
         let mut exhausted = false;
         // The last answer that failed the check (returned when no replica does better).
         let mut failed: Option<IkBatchReply> = None;
+        // Times this batch was asked again of a replica already asked.
+        let mut reasks = 0usize;
         loop {
-            let next_at = if exhausted { until } else { (start + hedge * asked.len() as u32).min(until) };
+            // With nobody new to ask, the next hedge re-asks one asked already (a lost
+            // message), while re-asks are left and one of them is live.
+            let can_reask = reasks < MAX_REASKS && asked.iter().any(|a| self.is_live(&solver, a));
+            let next_at = if exhausted && !can_reask { until } else { (start + hedge * asked.len() as u32).min(until) };
             tokio::select! {
-                Some((who, r)) = pending.next() => {
+                Some((who, nth, r)) = pending.next() => {
                     if let Some(r) = r.filter(|r| {
                         let ok = check(r);
                         if !ok {
@@ -319,11 +346,14 @@ impl Replicas {
                         for a in asked.iter().take_while(|a| a.as_str() != who.as_str()) {
                             self.suspect(&solver, a, Instant::now());
                         }
-                        if who == asked[0] {
-                            // Only a first replica's answer is a round trip; a failed-over
-                            // batch's includes the wait for the one that did not answer.
+                        if nth == 0 {
+                            // Only the first send's answer is a round trip; a failed-over
+                            // or re-asked batch's includes the wait for the one that did not
+                            // answer (a slow replica whose first answer wins after a re-ask
+                            // is so still measured, and its hedge delay grows with it).
                             self.note_rtt(took);
-                        } else {
+                        }
+                        if who != asked[0] {
                             self.failovers.fetch_add(1, Ordering::Relaxed);
                             let us = took.as_micros() as u64;
                             self.failover_max_us.fetch_max(us, Ordering::Relaxed);
@@ -344,6 +374,14 @@ impl Replicas {
                         return failed;
                     }
                     exhausted = !self.ask_next(&order, &mut asked, &solver, &mut pending, &launch);
+                    if exhausted && can_reask {
+                        if let Some(again) = asked.iter().find(|a| self.is_live(&solver, a)).cloned() {
+                            launch(&again, &mut pending);
+                            asked.push(again); // the next hedge one delay later
+                            reasks += 1;
+                            self.reasks.fetch_add(1, Ordering::Relaxed);
+                        }
+                    }
                 }
                 Ok(()) = changed.changed() => {
                     // A replica came or went. One that appeared is asked when the batch has

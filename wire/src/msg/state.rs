@@ -372,6 +372,10 @@ pub struct PipelineStats {
     /// The same for the latest failed-over batch (µs).
     #[serde(default)]
     pub last_failover_us: u64,
+    /// Batches asked again of a replica already asked, with no other to hedge to (a
+    /// request or answer lost on the way) since start.
+    #[serde(default)]
+    pub reasks: u64,
     /// Live kinematics replicas of the selected solver.
     #[serde(default)]
     pub replicas: u64,
