@@ -35,6 +35,7 @@
 //! assert!(flange.translation.vector.norm() < 1.0);
 //! ```
 
+mod atan;
 pub mod error;
 pub mod fk;
 pub mod ik;

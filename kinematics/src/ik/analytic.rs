@@ -175,7 +175,7 @@ impl SphericalWrist {
         let t1s = if rho < 1e-12 {
             [current[0], current[0] + std::f64::consts::PI]
         } else {
-            let phi = b.atan2(a);
+            let phi = crate::atan::atan2(b, a);
             let c = (self.d_w2 / rho).clamp(-1.0, 1.0).acos();
             [phi - c, phi + c]
         };

@@ -48,7 +48,7 @@ impl Angle {
     #[inline]
     pub(crate) fn atan2(y: f64, x: f64) -> Self {
         let n = (x * x + y * y).sqrt();
-        if n > 0.0 { Self { theta: y.atan2(x), sc: (y / n, x / n) } } else { Self::ZERO }
+        if n > 0.0 { Self { theta: crate::atan::atan2(y, x), sc: (y / n, x / n) } } else { Self::ZERO }
     }
 
     pub(crate) const ZERO: Self = Self { theta: 0.0, sc: (0.0, 1.0) };
@@ -177,7 +177,7 @@ pub(crate) fn sp4(h: &Vector3<f64>, k: &Vector3<f64>, p: &Vector3<f64>, d: f64) 
     if rho < 1e-12 {
         return Sp4 { angles: [0.0, 0.0], sc: [(0.0, 1.0); 2], degenerate: true, clamped: false, deficit: 0.0 };
     }
-    let phi = b.atan2(a);
+    let phi = crate::atan::atan2(b, a);
     let excess = dd.abs() - rho;
     let clamped = excess > 1e-12 * rho.max(1.0);
     let ca = (dd / rho).clamp(-1.0, 1.0);
@@ -216,7 +216,7 @@ pub(crate) fn sp4_unit(h: &Vector3<f64>, k: &Vector3<f64>, p: &Vector3<f64>, d: 
     let (sd, cd) = (2.0 * s * (1.0 - s * s).max(0.0).sqrt(), 1.0 - 2.0 * s * s);
     let (delta, sc_delta) =
         if near_top { (2.0 * half, (sd, cd)) } else { (std::f64::consts::PI - 2.0 * half, (sd, -cd)) };
-    let phi = b.atan2(a);
+    let phi = crate::atan::atan2(b, a);
     let sc = minus_plus((b / rho, a / rho), sc_delta);
     Sp4 { angles: [phi - delta, phi + delta], sc, degenerate: false, clamped, deficit: (-gap).max(0.0) }
 }
