@@ -328,6 +328,9 @@ pub(crate) fn nearest_turns(model: &RobotModel, q: &mut [f64], current: &[f64]) 
         }
         // The representative nearest to the current value…
         let diff = c - *v;
+        if diff.abs() <= std::f64::consts::PI && *v >= j.limits.min && *v <= j.limits.max {
+            continue; // …is itself, strictly within limits (the usual case): unchanged.
+        }
         let base = if diff.abs() <= std::f64::consts::PI { *v } else { *v + round_turns(diff / TAU) * TAU };
         if let Some(x) = within(&j.limits, base) {
             *v = x; // …is within limits: nothing nearer exists.

@@ -158,7 +158,138 @@ pub(crate) struct PoeC {
 pub(crate) enum Compiled {
     Dh(Vec<DhC>),
     Mdh(Vec<DhC>),
-    Poe(Vec<PoeC>, Vec<Pose>),
+    /// The screws, the link frames at zero, and the same chain as DH links between a fixed
+    /// first and last transform ([`PoeAsDh`]) for the flange's hot path when it exists.
+    Poe(Vec<PoeC>, Vec<Pose>, Option<Box<PoeAsDh>>),
+}
+
+/// A revolute POE chain as standard DH links between two fixed transforms:
+/// e^{[𝒮₁]q₁}⋯e^{[𝒮ₙ]qₙ}M = F₀ · A₁(q₁)⋯Aₙ(qₙ) · L, with F₀ a frame whose z is axis 1,
+/// Aᵢ = R_z(qᵢ + θᵢ⁰) T_z(dᵢ) T_x(aᵢ) R_x(αᵢ) (the last with d = a = α = θ⁰ = 0) and
+/// L = Fₙ(0)⁻¹ M. Built from the axes at the zero configuration by the common normals
+/// of consecutive axes (the DH construction, Spong, Hutchinson & Vidyasagar §3.2), it is
+/// the same function of q: a joint turns about the same line by the same angle. It walks
+/// like a DH chain — two columns per rotation, right angles as swaps — where the screw
+/// form multiplies a full Rodrigues matrix per joint (the profile of the OPW closed form
+/// found its FK check at 1.5× the DH arms'). Twists within [`RIGHT_ANGLE_SNAP`] of a
+/// multiple of π/2 are taken as that multiple (axes meant parallel or perpendicular whose
+/// home pose, a rotation by a right angle in floating point, left 1e-17 in them).
+#[derive(Debug, Clone)]
+pub(crate) struct PoeAsDh {
+    first: Pose,
+    links: Vec<DhC>,
+    last: Pose,
+}
+
+/// Twists (rad) this close to a multiple of π/2 are snapped to it in [`PoeAsDh`].
+const RIGHT_ANGLE_SNAP: f64 = 1e-12;
+
+impl PoeAsDh {
+    /// The DH form of revolute screws `screws` with flange `m` at zero; `None` for a chain
+    /// with a prismatic joint, or when the form does not reproduce the screws' FK within
+    /// 1e-12 at a few test configurations (a guard, not an expected case).
+    fn new(screws: &[PoeC], m: &Pose) -> Option<Self> {
+        if screws.is_empty() || screws.iter().any(|j| j.prismatic) {
+            return None;
+        }
+        // Axis i at zero: direction ωᵢ through the point ωᵢ × vᵢ (v = −ω × q).
+        let axis = |j: &PoeC| (j.screw.omega, j.screw.omega.cross(&j.screw.v));
+        let unit = |v: Vector3<f64>| v / v.norm();
+        let snap = |a: f64| {
+            let h = std::f64::consts::FRAC_PI_2;
+            let k = (a / h).round();
+            if (a - k * h).abs() < RIGHT_ANGLE_SNAP { k * h } else { a }
+        };
+        // F₀: on axis 1, z along it, x any perpendicular.
+        let (z0, o0) = axis(&screws[0]);
+        let e = if z0.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+        let x0 = unit(e - z0 * z0.dot(&e));
+        let mut frames = vec![(x0, z0, o0)];
+        for j in &screws[1..] {
+            let (xp, zp, op) = *frames.last()?;
+            let (z, q) = axis(j);
+            let n = zp.cross(&z);
+            let (x, o) = if n.norm() > 1e-12 {
+                // The common normal: x along zₚ × z, o where it meets axis i.
+                let x = unit(n);
+                // o = q + t z on axis i with (o − oₚ) ⟂ … : solve oₚ + s zₚ + u x = q + t z.
+                let w = q - op;
+                let m2 = nalgebra::Matrix3::from_columns(&[zp, x, -z]);
+                let stu = m2.try_inverse()? * w;
+                (x, q + z * stu[2])
+            } else {
+                // Parallel: the perpendicular through oₚ (d = 0); coincident: x kept.
+                let w = q - op;
+                let perp = w - zp * w.dot(&zp);
+                if perp.norm() > 1e-12 { (unit(perp), op + perp) } else { (xp, op) }
+            };
+            frames.push((x, z, o));
+        }
+        let mut links = Vec::with_capacity(screws.len());
+        for k in 1..frames.len() {
+            let ((xp, zp, op), (x, z, o)) = (frames[k - 1], frames[k]);
+            let yp = zp.cross(&xp);
+            let theta0 = x.dot(&yp).atan2(x.dot(&xp));
+            let d = (o - op).dot(&zp);
+            let a = (o - op).dot(&x);
+            let alpha = snap(zp.cross(&z).dot(&x).atan2(zp.dot(&z)));
+            links.push(DhC::new(false, d, a, alpha, snap(theta0)));
+        }
+        links.push(DhC::new(false, 0.0, 0.0, 0.0, 0.0));
+        let frame = |(x, z, o): (Vector3<f64>, Vector3<f64>, Vector3<f64>)| {
+            pose(Matrix3::from_columns(&[x, z.cross(&x), z]), o)
+        };
+        let first = frame(frames[0]);
+        let last = frame(*frames.last()?).inverse() * m;
+        let me = Self { first, links, last };
+        // The guard: the same FK as the screws at a few configurations.
+        let n = screws.len();
+        for t in [0.0, 0.7, -1.9, 2.6] {
+            let q: Vec<f64> = (0..n).map(|i| t * (1.0 + i as f64 * 0.37)).collect();
+            let (mut rt, mut pt) = (Matrix3::identity(), Vector3::zeros());
+            for (j, &qi) in screws.iter().zip(&q) {
+                let (r, p) = poe_exp(j, qi);
+                mul_right(&mut rt, &mut pt, &r, &p);
+            }
+            let want = pose(rt * m.rotation.matrix(), pt + rt * m.translation.vector);
+            let mut f = Frame::of(&Pose::identity());
+            me.advance(&mut f, &q, 0..n, |_, qi, off, _, _| (qi + off).sin_cos());
+            let got = me.finish(f);
+            let (dp, dr) = crate::transform::pose_distance(&got, &want);
+            if !(dp < 1e-12 && dr < 1e-12) {
+                return None;
+            }
+        }
+        Some(me)
+    }
+
+    /// Links `range` (F₀ first when the range starts at 0).
+    #[inline(always)]
+    fn advance(
+        &self,
+        f: &mut Frame,
+        q: &[f64],
+        range: std::ops::Range<usize>,
+        trig: impl Fn(usize, f64, f64, f64, f64) -> (f64, f64),
+    ) {
+        if range.start == 0 {
+            f.mul_right(self.first.rotation.matrix(), &self.first.translation.vector);
+        }
+        let o = range.start;
+        for (k, (l, &qi)) in self.links[range.clone()].iter().zip(&q[range]).enumerate() {
+            let (st, ct) = trig(o + k, qi, l.off, l.so, l.co);
+            f.rot_z(st, ct);
+            f.p += f.z * l.d + f.x * l.a;
+            f.rot_x(l);
+        }
+    }
+
+    /// The flange: L on the right.
+    #[inline(always)]
+    fn finish(&self, mut f: Frame) -> Pose {
+        f.mul_right(self.last.rotation.matrix(), &self.last.translation.vector);
+        f.pose()
+    }
 }
 
 fn finite(field: String, vals: &[f64]) -> Result<()> {
@@ -214,7 +345,9 @@ impl Compiled {
                     let k2 = k * k;
                     out.push(PoeC { prismatic: pr, screw: *s, k, k2, kv: k * s.v, k2v: k2 * s.v });
                 }
-                Compiled::Poe(out, p.link_homes.clone())
+                let m = p.link_homes.last().copied().unwrap_or_else(Pose::identity);
+                let fast = PoeAsDh::new(&out, &m).map(Box::new);
+                Compiled::Poe(out, p.link_homes.clone(), fast)
             }
         })
     }
@@ -297,7 +430,7 @@ pub(crate) fn walk(
             }
             pose(rt, pt)
         }
-        Compiled::Poe(joints, homes) => {
+        Compiled::Poe(joints, homes, _) => {
             for (i, (j, &qi)) in joints.iter().zip(q).enumerate() {
                 // 𝒮ᵢ in the start frame: Ad_{start·e^{[𝒮₁]q₁}⋯e^{[𝒮ᵢ₋₁]qᵢ₋₁}} 𝒮ᵢ (Lynch & Park eq. 5.11).
                 let w = rt * j.screw.omega;
@@ -452,7 +585,8 @@ fn advance(
                 f.p += f.z * d;
             }
         }
-        Compiled::Poe(joints, _) => {
+        Compiled::Poe(_, _, Some(dh)) => dh.advance(f, q, range, trig),
+        Compiled::Poe(joints, _, None) => {
             let o = range.start;
             for (k, (j, &qi)) in joints[range.clone()].iter().zip(&q[range]).enumerate() {
                 let i = o + k;
@@ -474,10 +608,56 @@ fn advance(
 /// The pose of an evaluated frame (POE chains end with the home flange M).
 #[inline(always)]
 fn finish(c: &Compiled, mut f: Frame) -> Pose {
-    if let Compiled::Poe(_, homes) = c {
+    if let Compiled::Poe(_, _, Some(dh)) = c {
+        return dh.finish(f);
+    }
+    if let Compiled::Poe(_, homes, None) = c {
         if let Some(m) = homes.last() {
             f.mul_right(m.rotation.matrix(), &m.translation.vector);
         }
     }
     f.pose()
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+    use crate::model::presets;
+
+    /// The DH form of a POE chain ([`PoeAsDh`]) is the same function of q as its screws:
+    /// the flange's hot path (which takes it) against the walk of the screws (which does
+    /// not), at 2 000 random configurations of each OPW preset, joints beyond ±π included.
+    #[test]
+    fn the_dh_form_of_each_opw_chain_is_its_screws_fk() {
+        let mut rng = fastrand::Rng::with_seed(3);
+        for name in presets::OPW_NAMES {
+            let m = presets::by_name(name).unwrap();
+            let c = &m.compiled;
+            assert!(matches!(c, Compiled::Poe(_, _, Some(_))), "{name}: no DH form");
+            let mut worst: (f64, f64) = (0.0, 0.0);
+            for _ in 0..2000 {
+                let q: Vec<f64> = (0..6).map(|_| (rng.f64() * 2.0 - 1.0) * 4.0).collect();
+                let fast = flange(c, m.base(), &q);
+                let screws = walk(c, m.base(), &q, |_, _| {}, |_, _| {});
+                let (dp, dr) = crate::transform::pose_distance(&fast, &screws);
+                worst = (worst.0.max(dp), worst.1.max(dr));
+            }
+            assert!(worst.0 < 1e-14 && worst.1 < 1e-14, "{name}: {worst:?}");
+        }
+    }
+
+    /// A chain the construction cannot take (a prismatic joint) keeps the screw walk.
+    #[test]
+    fn a_prismatic_joint_keeps_the_screw_walk() {
+        let j = |omega: Vector3<f64>, v: Vector3<f64>, prismatic: bool| {
+            let k = skew(&omega);
+            PoeC { prismatic, screw: Twist { omega, v }, k, k2: k * k, kv: k * v, k2v: k * k * v }
+        };
+        let revolute = j(Vector3::z(), Vector3::zeros(), false);
+        let slide = j(Vector3::zeros(), Vector3::x(), true);
+        assert!(PoeAsDh::new(&[revolute, revolute], &Pose::identity()).is_some());
+        assert!(PoeAsDh::new(&[revolute, slide], &Pose::identity()).is_none());
+    }
 }
