@@ -186,12 +186,52 @@ pub fn from_isometry(p: &Isometry3<f64>) -> Pose {
 /// assert!((dp - 0.1).abs() < 1e-15 && dr == 0.0);
 /// ```
 pub fn pose_distance(a: &Pose, b: &Pose) -> (f64, f64) {
+    let dp = (a.translation.vector - b.translation.vector).norm();
+    // Small angles (the usual case: the residual of a solution) from the difference of the
+    // matrices: ‖R_a − R_b‖²_F = 6 − 2 tr(R_aᵀR_b) = 4(1 − cos ϑ) = 8 sin²(ϑ/2), so with
+    // h = ‖R_a − R_b‖_F/√8, ϑ = 2 asin h = 2(h + h³/6 + 3h⁵/40 + …), the series exact to
+    // 5e-20 relative for h < 1e-3 — accurate near 0 (differences of nearly equal entries are
+    // exact), and a third of the product R_aᵀR_b's work.
+    let h = ((a.rotation.matrix() - b.rotation.matrix()).norm_squared() / 8.0).sqrt();
+    if h < 1e-3 {
+        let h2 = h * h;
+        return (dp, 2.0 * h * (1.0 + h2 * (1.0 / 6.0 + h2 * (3.0 / 40.0))));
+    }
     // ϑ = atan2(sin ϑ, cos ϑ) of R_aᵀR_b, sin from its skew part, cos from its trace: accurate
-    // near 0, where arccos of the trace (eq. 1.55) would lose half the digits.
+    // at every angle, where arccos of the trace (eq. 1.55) would lose half the digits near 0.
     let m = a.rotation.matrix().transpose() * b.rotation.matrix();
     let s = 0.5 * Vector3::new(m[(2, 1)] - m[(1, 2)], m[(0, 2)] - m[(2, 0)], m[(1, 0)] - m[(0, 1)]).norm();
     let c = 0.5 * (m.trace() - 1.0);
-    // Small angles (the usual case of a residual): ϑ = asin s = s + s³/6 + …, exact to 1e-13 for s < 1e-3.
-    let angle = if c > 0.0 && s < 1e-3 { s + s * s * s / 6.0 } else { s.atan2(c) };
-    ((a.translation.vector - b.translation.vector).norm(), angle)
+    (dp, s.atan2(c))
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::Rotation3;
+
+    use super::*;
+
+    /// The angle of R_aᵀR_b against the angle it was built with, R_b = R_a Rot(n, ϑ), at
+    /// every decade from 1e-14 to π (both of `pose_distance`'s formulas and their border,
+    /// h = 1e-3 at ϑ ≈ 2e-3): within 1e-12 relative, or 2e-15 rad where the rounding of
+    /// the matrices' entries (1e-16 each) is more than that.
+    #[test]
+    fn the_angle_is_the_one_built_at_every_decade() {
+        let mut rng = fastrand::Rng::with_seed(5);
+        for e in -14..=0 {
+            for _ in 0..200 {
+                let theta = (10f64.powi(e) * (1.0 + 2.0 * rng.f64())).min(std::f64::consts::PI);
+                let unit = |rng: &mut fastrand::Rng| {
+                    nalgebra::Unit::new_normalize(Vector3::new(rng.f64() - 0.5, rng.f64() - 0.5, rng.f64() - 0.5))
+                };
+                let ra = Rotation3::from_axis_angle(&unit(&mut rng), rng.f64() * 3.0);
+                let rb = ra * Rotation3::from_axis_angle(&unit(&mut rng), theta);
+                let (a, b) =
+                    (Pose::from_parts(Translation3::identity(), ra), Pose::from_parts(Translation3::identity(), rb));
+                let (_, got) = pose_distance(&a, &b);
+                let err = (got - theta).abs();
+                assert!(err <= 1e-12 * theta || err <= 2e-15, "ϑ = {theta:e}: got {got:e}");
+            }
+        }
+    }
 }

@@ -301,10 +301,12 @@ struct Branch {
 impl ThreeParallel {
     fn branch(&self, tt0: &Pose, rr: &Matrix3<f64>, sc1: (f64, f64), sc5: (f64, f64), a6: Angle) -> Branch {
         let w = &self.w;
-        // 4. θ2 + σ₃θ3 + σ₄θ4 about ω₂: R₂₃₄ = R_r R₆ᵀ R₅ᵀ.
-        let r234 = rr * self.rot(5, a6.sc).transpose() * self.rot(4, sc5).transpose();
+        // 4. θ2 + σ₃θ3 + σ₄θ4 about ω₂: R₂₃₄ = R_r R₆ᵀ R₅ᵀ, applied to u₂ only — two
+        //    vector rotations and one product instead of two matrix products.
         let u2 = self.n12;
-        let sum = sp1_angle(&w[1], &u2, &(r234 * u2), 1e-15).unwrap_or(Angle::ZERO);
+        let r5u = rotate_sc(&w[4], (-sc5.0, sc5.1), &u2);
+        let r234u = rr * rotate_sc(&w[5], (-a6.sc.0, a6.sc.1), &r5u);
+        let sum = sp1_angle(&w[1], &u2, &r234u, 1e-15).unwrap_or(Angle::ZERO);
         // 5. The point of axis 4 moved by joints 2 and 3 only.
         let x1 = self.turn(4, (-sc5.0, sc5.1), &self.r4);
         let x2 = self.turn(5, (-a6.sc.0, a6.sc.1), &x1);
