@@ -71,6 +71,8 @@ pub(crate) struct SphericalWrist {
     axis1_point: Vector3<f64>,
     n12: Vector3<f64>,
     d_w2: f64,
+    /// The flip's FK check is its twin's to the bit (`wrist_flip_is_exact`).
+    flips: bool,
 }
 
 impl SphericalWrist {
@@ -89,6 +91,7 @@ impl SphericalWrist {
         let k = w.map(|a| skew(&a));
         let basis = Matrix3::from_columns(&[w[4].cross(&w[3]), w[4], w[3]]);
         Ok(Self {
+            flips: crate::model::chain::wrist_flip_is_exact(&model.compiled),
             k2b: k[1] * basis,
             k22b: k[1] * k[1] * basis,
             basis,
@@ -433,8 +436,66 @@ impl IkSolver for SphericalWrist {
         let mut raw = [([0.0; 6], [(0.0, 1.0); 6], blank); 8];
         let n = self.raw(flange.rotation.matrix(), &wc, current, &mut raw);
         // The two wrist solutions of one arm solution share links 1–3 of the check.
-        let solutions = checked_solutions(&self.model, &flange, current, 3, raw[..n].iter().copied());
+        let solutions = checked_solutions(&self.model, &flange, current, 3, self.flips, raw[..n].iter().copied());
         let current_config = if o.keep_configuration { self.model.configuration(current).ok() } else { None };
         closed_form_result(self.name(), solutions, approximate, current, current_config, o)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+    use crate::model::presets;
+
+    /// The flip's residuals taken from its twin (`SphericalWrist::flips`) are those the full
+    /// FK check computes, to the bit: every spherical-wrist preset, 2 000 poses each, the
+    /// same solver with the sharing off as the reference. Near-singular wrists included
+    /// (θ5 down to 1e-9) and poses out of reach (approximate answers).
+    #[test]
+    fn a_flips_shared_residuals_are_its_own() {
+        let mut rng = fastrand::Rng::with_seed(13);
+        for name in ["rx60", "rx60l", "puma560", "kr6r700", "irb2400", "m10ia", "tx2-60"] {
+            let m = presets::by_name(name).unwrap();
+            let sharing = SphericalWrist::new(m.clone()).unwrap();
+            assert!(sharing.flips, "{name}: the flip's check is not its twin's");
+            let full = SphericalWrist { flips: false, ..sharing.clone() };
+            let o = IkOptions { nearest_reachable: true, ..IkOptions::default() };
+            for i in 0..2000 {
+                let mut q: Vec<f64> =
+                    m.joints().iter().map(|j| j.limits.min + rng.f64() * (j.limits.max - j.limits.min)).collect();
+                if i % 4 == 0 {
+                    q[4] = 10f64.powi(-(i % 9) - 1);
+                }
+                let mut t = m.fk(&q).unwrap();
+                if i % 5 == 0 {
+                    t.translation.vector *= 3.0;
+                }
+                let (a, b) = (sharing.solve(&t, &q, &o), full.solve(&t, &q, &o));
+                assert_eq!(a.solutions.len(), b.solutions.len(), "{name}");
+                for (x, y) in a.solutions.iter().zip(&b.solutions) {
+                    assert_eq!(x.position_error.to_bits(), y.position_error.to_bits(), "{name} {q:?}");
+                    assert_eq!(x.orientation_error.to_bits(), y.orientation_error.to_bits(), "{name} {q:?}");
+                }
+                assert_eq!(a.status, b.status);
+            }
+        }
+    }
+
+    /// A wrist whose links 4–5 put a length on a flipped axis (here a = 1 cm on link 4: no
+    /// longer spherical, the closed form refuses it, but the property is the chain's) is not
+    /// sign-symmetric: no sharing.
+    #[test]
+    fn a_wrist_with_a_length_between_its_axes_shares_nothing() {
+        use crate::model::chain::{Chain, wrist_flip_is_exact};
+        let m = presets::rx60();
+        let Chain::Dh(mut links) = m.chain().clone() else { panic!("the RX60 preset is DH") };
+        assert!(wrist_flip_is_exact(&m.compiled));
+        links[3].a = 0.01;
+        let bent =
+            RobotModel::new("bent", Chain::Dh(links.clone()), m.joints().to_vec(), *m.base(), *m.tool()).unwrap();
+        assert!(!wrist_flip_is_exact(&bent.compiled));
+        assert!(!wrist_flip_is_exact(&presets::ur5e().compiled), "the UR wrist is no flip pair");
     }
 }

@@ -365,19 +365,37 @@ pub(crate) fn nearest_turns(model: &RobotModel, q: &mut [f64], current: &[f64]) 
 /// already has, then moved by whole turns into the limits ([`nearest_turns`]). Links
 /// `0..shared` of the check are evaluated once for consecutive solutions whose first
 /// `shared` joints are the same (the wrist pair of one arm solution; the branches of one θ1).
+/// With `flips` (the model's [`crate::model::chain::wrist_flip_is_exact`]) a solution whose
+/// sines and cosines are its predecessor's with joints 4–6 flipped — (−s₄, −c₄),
+/// (−s₅, c₅), (−s₆, −c₆), the first three the same to the bit — takes its predecessor's
+/// residuals: its chain product is the same to the bit.
 pub(crate) fn checked_solutions(
     model: &RobotModel,
     flange: &Pose,
     current: &[f64],
     shared: usize,
+    flips: bool,
     raw: impl Iterator<Item = ([f64; 6], [(f64, f64); 6], Configuration)>,
 ) -> Vec<IkSolution> {
     use crate::model::chain::{Partial, advance_sc, finish_partial, start_at};
     let c = &model.compiled;
     let mut prefix: Option<([f64; 6], Partial)> = None;
     let mut out = Vec::with_capacity(8);
+    // The previous solution's sines and cosines and residuals.
+    type Twin = ([(f64, f64); 6], (f64, f64));
+    let mut twin: Option<Twin> = None;
+    let bits = |(s, c): (f64, f64)| (s.to_bits(), c.to_bits());
+    let flip_of = |a: &[(f64, f64); 6], b: &[(f64, f64); 6]| {
+        (0..3).all(|i| bits(a[i]) == bits(b[i]))
+            && bits(b[3]) == bits((-a[3].0, -a[3].1))
+            && bits(b[4]) == bits((-a[4].0, a[4].1))
+            && bits(b[5]) == bits((-a[5].0, -a[5].1))
+    };
     for (mut q, sc, configuration) in raw {
-        let (position_error, orientation_error) = if q.iter().all(|v| v.is_finite()) {
+        let shared_residuals = twin.filter(|(t, _)| flips && flip_of(t, &sc)).map(|(_, r)| r);
+        let (position_error, orientation_error) = if let Some(r) = shared_residuals {
+            r
+        } else if q.iter().all(|v| v.is_finite()) {
             if prefix.as_ref().is_none_or(|(k, _)| k[..shared] != q[..shared]) {
                 let mut p = start_at(model.base());
                 advance_sc(c, &mut p, &q, &sc, 0..shared);
@@ -394,6 +412,10 @@ pub(crate) fn checked_solutions(
         } else {
             (f64::INFINITY, f64::INFINITY)
         };
+        // A flip's twin is the solution before it; a flip is nobody's twin.
+        if flips {
+            twin = if shared_residuals.is_some() { None } else { Some((sc, (position_error, orientation_error))) };
+        }
         let within_limits = nearest_turns(model, &mut q, current);
         out.push(IkSolution {
             joints: Joints::from_slice(&q),

@@ -400,7 +400,7 @@ impl IkSolver for ThreeParallel {
         // Where some branch reaches, the clamped ones are not solutions; the solutions of
         // one θ1 (they come in a row) share link 1 of the check.
         let kept = raw[..n].iter().filter(|r| r.3 || !reaches).map(|&(q, sc, c, _)| (q, sc, c));
-        let solutions = checked_solutions(&self.model, &flange, current, 1, kept);
+        let solutions = checked_solutions(&self.model, &flange, current, 1, false, kept);
         // The generic configuration measure needs a spherical wrist: on this family the
         // current joints are named by the same three signs as the solutions.
         let current_config = if o.keep_configuration { self.configuration_of(current) } else { None };

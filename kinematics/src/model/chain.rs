@@ -99,7 +99,26 @@ enum Twist90 {
     Zero,
     PlusHalf,
     MinusHalf,
+    /// α = ±π (an axis reversed: both y and z turn over).
+    Half,
     General,
+}
+
+/// (sin x, cos x), exact for the multiples of π/2 (sin π is 1.2e-16 otherwise): a DH
+/// offset or twist of a right angle as a sign, not as a rounding.
+fn exact_sin_cos(x: f64) -> (f64, f64) {
+    let h = std::f64::consts::FRAC_PI_2;
+    let k = (x / h).round();
+    if k * h == x && k.abs() <= 8.0 {
+        match (k as i64).rem_euclid(4) {
+            0 => (0.0, 1.0),
+            1 => (1.0, 0.0),
+            2 => (0.0, -1.0),
+            _ => (-1.0, 0.0),
+        }
+    } else {
+        x.sin_cos()
+    }
 }
 
 /// A DH link with cos α, sin α precomputed.
@@ -127,6 +146,8 @@ impl DhC {
             Twist90::PlusHalf
         } else if alpha == -h {
             Twist90::MinusHalf
+        } else if alpha.abs() == std::f64::consts::PI {
+            Twist90::Half
         } else {
             Twist90::General
         };
@@ -135,9 +156,10 @@ impl DhC {
             Twist90::Zero => (0.0, 1.0),
             Twist90::PlusHalf => (1.0, 0.0),
             Twist90::MinusHalf => (-1.0, 0.0),
+            Twist90::Half => (0.0, -1.0),
             Twist90::General => (sa, ca),
         };
-        let (so, co) = off.sin_cos();
+        let (so, co) = exact_sin_cos(off);
         Self { prismatic, kind, d, a, ca, sa, off, so, co }
     }
 }
@@ -173,7 +195,8 @@ pub(crate) enum Compiled {
 /// form multiplies a full Rodrigues matrix per joint (the profile of the OPW closed form
 /// found its FK check at 1.5× the DH arms'). Twists within [`RIGHT_ANGLE_SNAP`] of a
 /// multiple of π/2 are taken as that multiple (axes meant parallel or perpendicular whose
-/// home pose, a rotation by a right angle in floating point, left 1e-17 in them).
+/// home pose, a rotation by a right angle in floating point, left 1e-17 in them), lengths
+/// below [`LENGTH_SNAP`] as 0.
 #[derive(Debug, Clone)]
 pub(crate) struct PoeAsDh {
     first: Pose,
@@ -183,6 +206,10 @@ pub(crate) struct PoeAsDh {
 
 /// Twists (rad) this close to a multiple of π/2 are snapped to it in [`PoeAsDh`].
 const RIGHT_ANGLE_SNAP: f64 = 1e-12;
+
+/// Link lengths (m) below this are taken as 0 in [`PoeAsDh`]: the rounding residue of the
+/// distance between axes that intersect (a spherical wrist's), a femtometre.
+const LENGTH_SNAP: f64 = 1e-15;
 
 impl PoeAsDh {
     /// The DH form of revolute screws `screws` with flange `m` at zero; `None` for a chain
@@ -230,8 +257,9 @@ impl PoeAsDh {
             let ((xp, zp, op), (x, z, o)) = (frames[k - 1], frames[k]);
             let yp = zp.cross(&xp);
             let theta0 = x.dot(&yp).atan2(x.dot(&xp));
-            let d = (o - op).dot(&zp);
-            let a = (o - op).dot(&x);
+            let metre = |v: f64| if v.abs() < LENGTH_SNAP { 0.0 } else { v };
+            let d = metre((o - op).dot(&zp));
+            let a = metre((o - op).dot(&x));
             let alpha = snap(zp.cross(&z).dot(&x).atan2(zp.dot(&z)));
             links.push(DhC::new(false, d, a, alpha, snap(theta0)));
         }
@@ -502,6 +530,10 @@ impl Frame {
                 self.z = self.y;
                 self.y = y;
             }
+            Twist90::Half => {
+                self.y = -self.y;
+                self.z = -self.z;
+            }
             Twist90::General => {
                 let y = self.y * l.ca + self.z * l.sa;
                 self.z = self.z * l.ca - self.y * l.sa;
@@ -543,6 +575,46 @@ pub(crate) fn advance_sc(c: &Compiled, p: &mut Partial, q: &[f64], sc: &[(f64, f
         let (s, c) = sc[i];
         (s * co + c * so, c * co - s * so)
     });
+}
+
+/// Whether the wrist flip's chain product is its twin's **to the bit**: with the sines and
+/// cosines of joints 4–6 replaced by (−s₄, −c₄), (−s₅, c₅), (−s₆, −c₆) — those of
+/// (θ4 + π, −θ5, θ6 + π) — every product and sum of links 4–6 is its twin's or its twin's
+/// negated (IEEE negation is exact and commutes with rounding), so the flange comes out the
+/// same, when links 4 and 5 put no length on a negated axis (a spherical wrist's zeros) and
+/// twist by exact right angles. Decided for a 6-joint chain by evaluating both at 64
+/// random configurations from random start frames: any product that is not sign-symmetric
+/// differs at almost every one. The closed form then takes a flip's residuals from its twin
+/// ([`crate::ik`]'s `checked_solutions`, which also checks each pair's sines and cosines).
+pub(crate) fn wrist_flip_is_exact(c: &Compiled) -> bool {
+    let n = match c {
+        Compiled::Dh(l) | Compiled::Mdh(l) => l.len(),
+        Compiled::Poe(j, _, _) => j.len(),
+    };
+    if n != 6 {
+        return false;
+    }
+    let mut rng = fastrand::Rng::with_seed(0x5EED_F11F);
+    let mut angle = || (rng.f64() * 2.0 - 1.0) * std::f64::consts::PI;
+    (0..64).all(|_| {
+        let start = Pose::from_parts(
+            Translation3::new(angle(), angle(), angle()),
+            Rotation3::from_euler_angles(angle(), angle(), angle()),
+        );
+        let q: [f64; 6] = std::array::from_fn(|_| angle());
+        let sc = q.map(f64::sin_cos);
+        let mut flipped = sc;
+        flipped[3] = (-sc[3].0, -sc[3].1);
+        flipped[4] = (-sc[4].0, sc[4].1);
+        flipped[5] = (-sc[5].0, -sc[5].1);
+        let mut shared = start_at(&start);
+        advance_sc(c, &mut shared, &q, &sc, 0..3);
+        let (mut a, mut b) = (shared.clone(), shared);
+        advance_sc(c, &mut a, &q, &sc, 3..6);
+        advance_sc(c, &mut b, &q, &flipped, 3..6);
+        let (a, b) = (finish_partial(c, a), finish_partial(c, b));
+        a.rotation.matrix() == b.rotation.matrix() && a.translation.vector == b.translation.vector
+    })
 }
 
 /// The flange pose of a fully advanced evaluation.
