@@ -278,6 +278,9 @@ struct Queues {
     closed: bool,
 }
 
+/// A pipeline batch's request bytes and its encoded answer.
+type LastBatch = (Vec<u8>, Vec<u8>);
+
 /// The node's workers and their queues.
 struct Work {
     q: std::sync::Mutex<Queues>,
@@ -285,7 +288,7 @@ struct Work {
     /// (the controller's, after a lost message: `replicas.rs`) is answered from it, not
     /// solved again — so a slow node asked twice does not solve twice. One entry, at most
     /// a request's and an answer's size.
-    last_pipeline: Arc<std::sync::Mutex<Option<(Vec<u8>, Vec<u8>)>>>,
+    last_pipeline: Arc<std::sync::Mutex<Option<LastBatch>>>,
     pipeline_ready: std::sync::Condvar,
     clients_ready: std::sync::Condvar,
 }
