@@ -571,9 +571,11 @@ pub(crate) fn start_at(start: &Pose) -> Partial {
 #[inline]
 pub(crate) fn advance_sc(c: &Compiled, p: &mut Partial, q: &[f64], sc: &[(f64, f64)], range: std::ops::Range<usize>) {
     // sin(q + θ₀) = sin q cos θ₀ + cos q sin θ₀, cos(q + θ₀) = cos q cos θ₀ − sin q sin θ₀.
-    advance(c, &mut p.0, q, range, |i, _, _, so, co| {
+    // Most links have no offset (θ₀ = 0: sin θ₀ = 0, cos θ₀ = 1 exactly): the sum is then
+    // (s, c) itself, to the bit, without its four products.
+    advance(c, &mut p.0, q, range, |i, _, off, so, co| {
         let (s, c) = sc[i];
-        (s * co + c * so, c * co - s * so)
+        if off == 0.0 { (s, c) } else { (s * co + c * so, c * co - s * so) }
     });
 }
 
