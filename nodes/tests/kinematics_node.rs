@@ -372,3 +372,117 @@ async fn a_repeated_pipeline_batch_is_answered_again_without_a_second_solve() {
     assert_eq!(solves(), 120, "only the last batch is kept");
     let _ = stop.send(true);
 }
+
+/// The binary batch from a careless or hostile peer, through zenoh (the codec alone is
+/// fuzzed in `wire/tests/binary.rs`): 1 200 frames made from a valid one — a byte
+/// overwritten, the frame cut, a byte inserted, counts and lengths set to their extremes —
+/// to the solver's shared key and to a replica's own key (the pipeline's worker). Every
+/// one is answered within 5 s: a typed error (JSON, a code of the protocol) or a reply
+/// that decodes (a mutation can leave a valid frame); never `internal`, never silence;
+/// and the node answers a valid batch exactly as before, on both keys. Bounded: 1 200
+/// requests, one at a time, 120 s at most.
+#[tokio::test(flavor = "multi_thread")]
+async fn fuzzed_binary_batches_get_typed_answers_and_the_node_keeps_serving() {
+    use zenarm_wire::codec::binary::{binary_encoding_of, decode_binary, encode_binary, is_binary};
+    let port = free_loopback_port().unwrap();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let node = zenoh::open(
+        NetConfig { listen: vec![endpoint.clone()], connect: vec![], config_file: None }.to_zenoh().unwrap(),
+    )
+    .await
+    .unwrap();
+    let (stop, mut rx) = tokio::sync::watch::channel(false);
+    let solver = SolverKind::Analytic.build(presets::rx60()).unwrap();
+    tokio::spawn(async move {
+        kinematics_node::run_as(node, "rx60", solver, "f1", async move {
+            let _ = rx.changed().await;
+        })
+        .await
+        .unwrap();
+    });
+    let client = zenoh::open(NetConfig::connect_to(endpoint).to_zenoh().unwrap()).await.unwrap();
+    let m = presets::rx60();
+    let mut q = vec![0.0, 0.5, 1.5, 0.0, 0.8, 0.0];
+    let poses = (0..20)
+        .map(|_| {
+            q[0] += 0.003;
+            PoseMsg::from_pose(&m.fk(&q).unwrap())
+        })
+        .collect();
+    let req = IkBatchRequest {
+        v: VERSION,
+        poses,
+        seed: vec![0.0, 0.5, 1.5, 0.0, 0.8, 0.0],
+        chain: true,
+        options: IkOptionsMsg { keep_configuration: true, ..Default::default() },
+    };
+    let valid = encode_binary(&req).unwrap();
+    let bin = zenoh::bytes::Encoding::from(binary_encoding_of::<IkBatchRequest>());
+    let keys = [keys::kin("rx60", "analytic", KinService::IkBatch), keys::kin_replica("rx60", "analytic", "f1")];
+    // One request: Ok(reply bytes) or Err(error code); panics on silence.
+    let ask = |key: String, payload: Vec<u8>| {
+        let (client, bin) = (client.clone(), bin.clone());
+        async move {
+            for attempt in 0..100 {
+                let replies =
+                    client.get(&key).payload(payload.clone()).encoding(bin.clone()).timeout(Duration::from_secs(5));
+                if let Ok(r) = replies.await.unwrap().recv_async().await {
+                    return match r.result() {
+                        Ok(s) => {
+                            assert!(is_binary(&s.encoding().to_string()), "a reply in {}", s.encoding());
+                            Ok(s.payload().to_bytes().into_owned())
+                        }
+                        Err(e) => Err(decode::<ErrorReply>(&e.payload().to_bytes()).unwrap().code),
+                    };
+                }
+                // Silence is allowed only before the node is up (the first request).
+                assert!(attempt < 99, "no answer on {key}");
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+            unreachable!()
+        }
+    };
+    let reference = decode_binary::<IkBatchReply>(&ask(keys[0].clone(), valid.clone()).await.unwrap()).unwrap();
+    let mut rng = fastrand::Rng::with_seed(29);
+    let started = std::time::Instant::now();
+    let (mut errors, mut replies) = (std::collections::BTreeMap::new(), 0usize);
+    for i in 0..1200 {
+        let mut f = valid.clone();
+        match i % 5 {
+            0 => {
+                let k = rng.usize(0..f.len());
+                f[k] = rng.u8(..);
+            }
+            1 => f.truncate(rng.usize(0..f.len())),
+            2 => f.insert(rng.usize(0..f.len()), rng.u8(..)),
+            3 => {
+                // A count or length field (the header's first 16 bytes) at an extreme.
+                let k = 4 * rng.usize(1..4);
+                f[k..k + 4].copy_from_slice(&[u32::MAX, 0, 1 << 31, 7][rng.usize(0..4)].to_le_bytes());
+            }
+            _ => {
+                let k = rng.usize(0..f.len());
+                f.truncate(k);
+                f.extend((0..rng.usize(0..64)).map(|_| rng.u8(..)));
+            }
+        }
+        match ask(keys[i % 2].clone(), f).await {
+            Ok(bytes) => {
+                decode_binary::<IkBatchReply>(&bytes).unwrap();
+                replies += 1;
+            }
+            Err(code) => {
+                assert_ne!(code, ErrorCode::Internal, "frame {i}");
+                *errors.entry(code.as_str()).or_insert(0usize) += 1;
+            }
+        }
+        assert!(started.elapsed() < Duration::from_secs(120), "bounded in time");
+    }
+    eprintln!("1 200 fuzzed binary batches: {replies} valid replies, errors {errors:?}");
+    assert!(errors.values().sum::<usize>() > 600, "the mutations were mostly refused: {errors:?}");
+    for key in &keys {
+        let after = decode_binary::<IkBatchReply>(&ask(key.clone(), valid.clone()).await.unwrap()).unwrap();
+        assert_eq!(after.results, reference.results, "{key}: still serving, the same answers");
+    }
+    let _ = stop.send(true);
+}
