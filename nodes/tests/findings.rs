@@ -286,18 +286,8 @@ async fn a_replica_that_answers_wrongly_is_left_out_and_costs_no_motion() {
     wait_msg(&st, 5.0, |m| !m.safety.io_silent && m.replicas.len() >= 2).await;
     let ctl = acquire(&c, "op").await.unwrap();
     let s0 = power_and_home(&ctl, &st).await;
-    let m = presets::rx60();
-    let start = m.fk(&joints(&s0)).unwrap();
     let t0 = std::time::Instant::now();
-    for i in 0..6 {
-        let mut target = start;
-        target.translation.vector.y += if i % 2 == 0 { 0.05 } else { 0.0 };
-        let r = command(&ctl, Command::MoveLinear { pose: PoseMsg::from_pose(&target), speed_mm_s: 100.0 }).await;
-        assert!(r.ok, "line {i}: {r:?}");
-        wait(&st, 2.0, |s| s["group"] == "moving" || s["latched"].is_object()).await;
-        let s = wait(&st, 5.0, |s| s["group"] != "moving").await;
-        assert_eq!(s["group"], "standby", "line {i} ended with {}", s["latched"]);
-    }
+    lines_back_and_forth(&ctl, &st, &s0, 6).await;
     let secs = t0.elapsed().as_secs_f64();
     let m = st.borrow().clone().unwrap();
     let rogue_asked = asked.load(Ordering::Relaxed);
@@ -362,16 +352,7 @@ async fn a_lost_batch_of_the_only_replica_is_asked_again_and_costs_no_motion() {
     wait_msg(&st, 5.0, |m| !m.safety.io_silent && m.replicas.len() == 1).await;
     let ctl = acquire(&c, "op").await.unwrap();
     let s0 = power_and_home(&ctl, &st).await;
-    let start = presets::rx60().fk(&joints(&s0)).unwrap();
-    for i in 0..4 {
-        let mut target = start;
-        target.translation.vector.y += if i % 2 == 0 { 0.05 } else { 0.0 };
-        let r = command(&ctl, Command::MoveLinear { pose: PoseMsg::from_pose(&target), speed_mm_s: 100.0 }).await;
-        assert!(r.ok, "line {i}: {r:?}");
-        wait(&st, 2.0, |s| s["group"] == "moving" || s["latched"].is_object()).await;
-        let s = wait(&st, 5.0, |s| s["group"] != "moving").await;
-        assert_eq!(s["group"], "standby", "line {i} ended with {}", s["latched"]);
-    }
+    lines_back_and_forth(&ctl, &st, &s0, 4).await;
     let m = st.borrow().clone().unwrap();
     let (asked, lost) = (batches.load(Ordering::Relaxed), lost.load(Ordering::Relaxed));
     let reasks = m.pipeline.map_or(0, |p| p.reasks);
@@ -379,4 +360,19 @@ async fn a_lost_batch_of_the_only_replica_is_asked_again_and_costs_no_motion() {
     assert!(m.stops.is_empty(), "{:?}", m.stops);
     assert!(lost >= 2, "the replica lost {lost} of {asked} batches: the test did not test");
     assert!(reasks as usize >= lost, "{reasks} re-asks for {lost} lost batches");
+}
+
+/// `n` 50 mm lines at 100 mm/s along y from the homed state `s0` and back, each to its end
+/// in standby (no stop).
+async fn lines_back_and_forth(ctl: &zenarm_client::Control, st: &StateRx, s0: &serde_json::Value, n: usize) {
+    let start = presets::rx60().fk(&joints(s0)).unwrap();
+    for i in 0..n {
+        let mut target = start;
+        target.translation.vector.y += if i % 2 == 0 { 0.05 } else { 0.0 };
+        let r = command(ctl, Command::MoveLinear { pose: PoseMsg::from_pose(&target), speed_mm_s: 100.0 }).await;
+        assert!(r.ok, "line {i}: {r:?}");
+        wait(st, 2.0, |s| s["group"] == "moving" || s["latched"].is_object()).await;
+        let s = wait(st, 5.0, |s| s["group"] != "moving").await;
+        assert_eq!(s["group"], "standby", "line {i} ended with {}", s["latched"]);
+    }
 }

@@ -269,6 +269,54 @@ async fn a_binary_batch_is_answered_in_binary_with_the_answers_of_its_json() {
     let _ = net.stop.send(true);
 }
 
+/// A kinematics node as the replica `instance` of its solver on a free loopback port, and
+/// a client connected to it once the replica's token is seen; send `true` to stop it.
+async fn replica(
+    solver: std::sync::Arc<dyn zenarm_kinematics::ik::IkSolver>,
+    instance: &'static str,
+) -> (zenoh::Session, tokio::sync::watch::Sender<bool>) {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port().unwrap());
+    let node = zenoh::open(
+        NetConfig { listen: vec![endpoint.clone()], connect: vec![], config_file: None }.to_zenoh().unwrap(),
+    )
+    .await
+    .unwrap();
+    let (stop, mut rx) = tokio::sync::watch::channel(false);
+    let token = keys::kin_alive("rx60", solver.name(), instance);
+    tokio::spawn(async move {
+        kinematics_node::run_as(node, "rx60", solver, instance, async move {
+            let _ = rx.changed().await;
+        })
+        .await
+        .unwrap();
+    });
+    let client = zenoh::open(NetConfig::connect_to(endpoint).to_zenoh().unwrap()).await.unwrap();
+    for _ in 0..100 {
+        let replies = client.liveliness().get(&token).await.unwrap();
+        if replies.recv_async().await.is_ok_and(|r| r.result().is_ok()) {
+            return (client, stop);
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    panic!("the replica {instance} did not come up");
+}
+
+/// One binary batch request to `key`: the reply (binary, its bytes) or the error reply;
+/// panics on silence.
+async fn ask_binary(client: &zenoh::Session, key: &str, payload: Vec<u8>) -> Result<Vec<u8>, ErrorReply> {
+    use zenarm_wire::codec::binary::{binary_encoding_of, is_binary};
+    let bin = zenoh::bytes::Encoding::from(binary_encoding_of::<IkBatchRequest>());
+    let replies = client.get(key).payload(payload).encoding(bin).timeout(Duration::from_secs(5)).await.unwrap();
+    let r = replies.recv_async().await.unwrap_or_else(|_| panic!("no answer on {key}"));
+    match r.result() {
+        Ok(s) => {
+            assert!(is_binary(&s.encoding().to_string()), "a reply in {}", s.encoding());
+            Ok(s.payload().to_bytes().into_owned())
+        }
+        Err(e) => Err(decode::<ErrorReply>(&e.payload().to_bytes()).unwrap()),
+    }
+}
+
 /// A solver that counts its solves (the one it wraps does the work).
 struct Counting(std::sync::Arc<dyn zenarm_kinematics::ik::IkSolver>, std::sync::atomic::AtomicUsize);
 
@@ -297,28 +345,12 @@ impl zenarm_kinematics::ik::IkSolver for Counting {
 #[tokio::test(flavor = "multi_thread")]
 async fn a_repeated_pipeline_batch_is_answered_again_without_a_second_solve() {
     use std::sync::atomic::Ordering;
-    use zenarm_wire::codec::binary::{binary_encoding_of, decode_binary, encode_binary};
-    let port = free_loopback_port().unwrap();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    let node = zenoh::open(
-        NetConfig { listen: vec![endpoint.clone()], connect: vec![], config_file: None }.to_zenoh().unwrap(),
-    )
-    .await
-    .unwrap();
+    use zenarm_wire::codec::binary::{decode_binary, encode_binary};
     let counting = std::sync::Arc::new(Counting(
         SolverKind::Analytic.build(presets::rx60()).unwrap(),
         std::sync::atomic::AtomicUsize::new(0),
     ));
-    let (stop, mut rx) = tokio::sync::watch::channel(false);
-    let solver: std::sync::Arc<dyn zenarm_kinematics::ik::IkSolver> = counting.clone();
-    tokio::spawn(async move {
-        kinematics_node::run_as(node, "rx60", solver, "r1", async move {
-            let _ = rx.changed().await;
-        })
-        .await
-        .unwrap();
-    });
-    let client = zenoh::open(NetConfig::connect_to(endpoint).to_zenoh().unwrap()).await.unwrap();
+    let (client, stop) = replica(counting.clone(), "r1").await;
     let m = presets::rx60();
     let batch = |from: f64| {
         let mut q = vec![from, 0.5, 1.5, 0.0, 0.8, 0.0];
@@ -338,24 +370,9 @@ async fn a_repeated_pipeline_batch_is_answered_again_without_a_second_solve() {
         }
     };
     let key = keys::kin_replica("rx60", "analytic", "r1");
-    let bin = zenoh::bytes::Encoding::from(binary_encoding_of::<IkBatchRequest>());
     let ask = |req: &IkBatchRequest| {
-        let (client, key, bin, payload) = (client.clone(), key.clone(), bin.clone(), encode_binary(req).unwrap());
-        async move {
-            for _ in 0..100 {
-                let replies = client
-                    .get(&key)
-                    .payload(payload.clone())
-                    .encoding(bin.clone())
-                    .timeout(Duration::from_secs(5))
-                    .await;
-                if let Ok(r) = replies.unwrap().recv_async().await {
-                    return r.result().unwrap().payload().to_bytes().into_owned();
-                }
-                tokio::time::sleep(Duration::from_millis(20)).await; // the node not up yet
-            }
-            panic!("no answer from the replica");
-        }
+        let (client, key, payload) = (client.clone(), key.clone(), encode_binary(req).unwrap());
+        async move { ask_binary(&client, &key, payload).await.unwrap() }
     };
     let (a, b) = (batch(0.0), batch(0.3));
     let solves = || counting.1.load(Ordering::Relaxed);
@@ -383,24 +400,8 @@ async fn a_repeated_pipeline_batch_is_answered_again_without_a_second_solve() {
 /// requests, one at a time, 120 s at most.
 #[tokio::test(flavor = "multi_thread")]
 async fn fuzzed_binary_batches_get_typed_answers_and_the_node_keeps_serving() {
-    use zenarm_wire::codec::binary::{binary_encoding_of, decode_binary, encode_binary, is_binary};
-    let port = free_loopback_port().unwrap();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    let node = zenoh::open(
-        NetConfig { listen: vec![endpoint.clone()], connect: vec![], config_file: None }.to_zenoh().unwrap(),
-    )
-    .await
-    .unwrap();
-    let (stop, mut rx) = tokio::sync::watch::channel(false);
-    let solver = SolverKind::Analytic.build(presets::rx60()).unwrap();
-    tokio::spawn(async move {
-        kinematics_node::run_as(node, "rx60", solver, "f1", async move {
-            let _ = rx.changed().await;
-        })
-        .await
-        .unwrap();
-    });
-    let client = zenoh::open(NetConfig::connect_to(endpoint).to_zenoh().unwrap()).await.unwrap();
+    use zenarm_wire::codec::binary::{decode_binary, encode_binary};
+    let (client, stop) = replica(SolverKind::Analytic.build(presets::rx60()).unwrap(), "f1").await;
     let m = presets::rx60();
     let mut q = vec![0.0, 0.5, 1.5, 0.0, 0.8, 0.0];
     let poses = (0..20)
@@ -417,30 +418,10 @@ async fn fuzzed_binary_batches_get_typed_answers_and_the_node_keeps_serving() {
         options: IkOptionsMsg { keep_configuration: true, ..Default::default() },
     };
     let valid = encode_binary(&req).unwrap();
-    let bin = zenoh::bytes::Encoding::from(binary_encoding_of::<IkBatchRequest>());
     let keys = [keys::kin("rx60", "analytic", KinService::IkBatch), keys::kin_replica("rx60", "analytic", "f1")];
-    // One request: Ok(reply bytes) or Err(error code); panics on silence.
     let ask = |key: String, payload: Vec<u8>| {
-        let (client, bin) = (client.clone(), bin.clone());
-        async move {
-            for attempt in 0..100 {
-                let replies =
-                    client.get(&key).payload(payload.clone()).encoding(bin.clone()).timeout(Duration::from_secs(5));
-                if let Ok(r) = replies.await.unwrap().recv_async().await {
-                    return match r.result() {
-                        Ok(s) => {
-                            assert!(is_binary(&s.encoding().to_string()), "a reply in {}", s.encoding());
-                            Ok(s.payload().to_bytes().into_owned())
-                        }
-                        Err(e) => Err(decode::<ErrorReply>(&e.payload().to_bytes()).unwrap().code),
-                    };
-                }
-                // Silence is allowed only before the node is up (the first request).
-                assert!(attempt < 99, "no answer on {key}");
-                tokio::time::sleep(Duration::from_millis(20)).await;
-            }
-            unreachable!()
-        }
+        let client = client.clone();
+        async move { ask_binary(&client, &key, payload).await.map_err(|e| e.code) }
     };
     let reference = decode_binary::<IkBatchReply>(&ask(keys[0].clone(), valid.clone()).await.unwrap()).unwrap();
     let mut rng = fastrand::Rng::with_seed(29);
