@@ -185,14 +185,39 @@ impl Control {
 
     /// One joint set-point of the stream (`stream/joints`).
     pub async fn put_joints(&self, q: &[f64]) -> Result<(), Refusal> {
-        let m =
-            JointSetpointMsg { v: VERSION, lease: self.inner.lease.clone(), seq: self.next_seq(), joints: q.to_vec() };
+        self.joint_setpoint(q, false).await
+    }
+
+    /// The last joint set-point of the stream: the controller reaches it and holds it,
+    /// back in standby — the stream ends without a stop, however late the next message.
+    pub async fn put_last_joints(&self, q: &[f64]) -> Result<(), Refusal> {
+        self.joint_setpoint(q, true).await
+    }
+
+    async fn joint_setpoint(&self, q: &[f64], end: bool) -> Result<(), Refusal> {
+        let m = JointSetpointMsg {
+            v: VERSION,
+            lease: self.inner.lease.clone(),
+            seq: self.next_seq(),
+            joints: q.to_vec(),
+            end,
+        };
         self.publish(keys::stream_joints(&self.inner.robot), &m).await
     }
 
     /// One flange pose of the Cartesian stream (`stream/pose`).
     pub async fn put_pose(&self, pose: PoseMsg) -> Result<(), Refusal> {
-        let m = PoseSetpointMsg { v: VERSION, lease: self.inner.lease.clone(), seq: self.next_seq(), pose };
+        self.pose_setpoint(pose, false).await
+    }
+
+    /// The last pose of the Cartesian stream: once its solution is delivered the
+    /// controller holds it, back in standby — the stream ends without a stop.
+    pub async fn put_last_pose(&self, pose: PoseMsg) -> Result<(), Refusal> {
+        self.pose_setpoint(pose, true).await
+    }
+
+    async fn pose_setpoint(&self, pose: PoseMsg, end: bool) -> Result<(), Refusal> {
+        let m = PoseSetpointMsg { v: VERSION, lease: self.inner.lease.clone(), seq: self.next_seq(), pose, end };
         self.publish(keys::stream_pose(&self.inner.robot), &m).await
     }
 

@@ -251,14 +251,22 @@ class Client:
         payload = json.dumps(self._signed(message)).encode()
         self.session.put(key, payload, encoding=_encoding(name), attachment=self._sign(key, payload))
 
-    def stream_pose(self, position_m, quaternion_wxyz):
-        """One flange pose of a Cartesian stream (solved by the controller's kinematics node)."""
+    def stream_pose(self, position_m, quaternion_wxyz, last=False):
+        """One flange pose of a Cartesian stream (solved by the controller's kinematics node);
+        `last=True` ends the stream on it: held in standby, without a stop."""
         pose = {"position_m": list(position_m), "quaternion_wxyz": list(quaternion_wxyz)}
-        self._publish("stream/pose", {"pose": pose}, "PoseSetpointMsg")
+        msg = {"pose": pose}
+        if last:
+            msg["end"] = True
+        self._publish("stream/pose", msg, "PoseSetpointMsg")
 
-    def stream_joints(self, joints_rad):
-        """One set-point of a joint stream."""
-        self._publish("stream/joints", {"joints": list(joints_rad)}, "JointSetpointMsg")
+    def stream_joints(self, joints_rad, last=False):
+        """One set-point of a joint stream; `last=True` ends the stream on it: held in
+        standby, without a stop."""
+        msg = {"joints": list(joints_rad)}
+        if last:
+            msg["end"] = True
+        self._publish("stream/joints", msg, "JointSetpointMsg")
 
     # ---- the simulated safety I/O ---------------------------------------------------------
 

@@ -196,7 +196,10 @@ pub(crate) async fn circle_for(
         let (mut sent_at, mut max_gap): (Option<Instant>, Duration) = (None, Duration::ZERO);
         for i in 0..=POINTS {
             tick.tick().await;
-            c.put_pose(PoseMsg::from_pose(&at(i % POINTS))).await.map_err(|e| anyhow!("{e}"))?;
+            let pose = PoseMsg::from_pose(&at(i % POINTS));
+            // The last pose ends the stream: held in standby, no stop to send in time.
+            if i == POINTS { c.put_last_pose(pose).await } else { c.put_pose(pose).await }
+                .map_err(|e| anyhow!("{e}"))?;
             let now = Instant::now();
             if let Some(t) = sent_at {
                 max_gap = max_gap.max(now - t);
@@ -213,22 +216,13 @@ pub(crate) async fn circle_for(
             }
         }
         let duration_s = t0.elapsed().as_secs_f64();
-        // The stream ends with `stop`, which must reach the controller within the stream's
-        // watchdog of the last set-point: that interval is this client's gap too.
-        let end_gap = sent_at.map_or(Duration::ZERO, |t| t.elapsed());
-        max_gap = max_gap.max(end_gap);
+        // The last pose said so: the controller holds it, back in standby by itself.
         let asked = Instant::now();
-        let ended = async {
-            must(&c, Command::Stop).await?;
-            until(&w, "the stop", 3.0, |m| m.state.group == GroupStateMsg::Standby).await
-        }
-        .await;
-        if let Err(e) = ended {
+        if let Err(e) = until(&w, "the end of the stream", 3.0, |m| m.state.group == GroupStateMsg::Standby).await {
             bail!(
-                "{e} (this client's longest gap between set-points so far: {:.0} ms; from its last set-point to \
-                 sending `stop`: {:.0} ms; `stop` answered and the arm still after {:.0} ms)",
+                "{e} (this client's longest gap between set-points: {:.0} ms; from its last pose to a standby \
+                 arm: {:.0} ms)",
                 max_gap.as_secs_f64() * 1e3,
-                end_gap.as_secs_f64() * 1e3,
                 asked.elapsed().as_secs_f64() * 1e3
             );
         }

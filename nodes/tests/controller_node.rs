@@ -164,7 +164,7 @@ async fn joint_stream_from_the_holder_moves_and_its_silence_stops() {
         let mut q = q0.clone();
         q[0] += 0.01 * seq as f64;
         for lease in ["0123456789abcdef", a.lease()] {
-            let m = JointSetpointMsg { v: VERSION, lease: lease.into(), seq, joints: q.clone() };
+            let m = JointSetpointMsg { v: VERSION, lease: lease.into(), seq, joints: q.clone(), end: false };
             r.client.put(key, encode(&m).unwrap()).await.unwrap(); // no signature
             let forged = zenarm_wire::auth::Secret::from_bytes([7; 16]).sign(key, &encode(&m).unwrap());
             r.client.put(key, encode(&m).unwrap()).attachment(forged.into_bytes()).await.unwrap();
@@ -184,5 +184,43 @@ async fn joint_stream_from_the_holder_moves_and_its_silence_stops() {
     let q1 = s["joints"][0].as_f64().unwrap();
     assert!(q1 - q0[0] > 0.15, "J1 followed the stream ({} rad)", q1 - q0[0]);
     assert!(s["powered"].as_array().unwrap().iter().all(|p| p == true), "power kept");
+    let _ = r.stop.send(true);
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_joint_stream_ended_by_its_last_set_point_is_held_without_a_stop() {
+    let r = start().await;
+    let a = acquire_ttl(&r.client, "erin", 3000.0).await.unwrap();
+    assert!(command(&a, Command::Power { on: true }).await.ok);
+    r.wait(|s| s["group"] == "standby", 3.0).await;
+    assert!(command(&a, Command::Home).await.ok);
+    let s0 = r.wait(|s| s["homed"] == true && s["group"] == "standby", 5.0).await;
+    let q0 = joints(&s0);
+    // Two streams, each 0.1 rad of J2 at 50 Hz ending on a set-point that says so, each
+    // followed by silence of four watchdogs: held in standby, nothing latched or logged.
+    let mut last = q0.clone();
+    for stream in 0..2 {
+        for k in 1..=25u64 {
+            let mut q = last.clone();
+            q[1] += 0.004;
+            if k == 25 {
+                a.put_last_joints(&q).await.unwrap();
+            } else {
+                a.put_joints(&q).await.unwrap();
+            }
+            last = q;
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        tokio::time::sleep(Duration::from_millis(400)).await;
+        // The held reference is the last set-point; the joints settle on it.
+        let m = wait_msg(&r.state, 2.0, |m| {
+            json(m)["group"] == "standby"
+                && (m.state.reference[1] - last[1]).abs() < 1e-9
+                && (m.state.joints[1] - last[1]).abs() < 1e-4
+        })
+        .await;
+        assert!(m.state.latched.is_none(), "stream {stream}: {:?}", m.state.latched);
+        assert!(m.stops.is_empty(), "stream {stream}: {:?}", m.stops);
+    }
     let _ = r.stop.send(true);
 }

@@ -17,7 +17,7 @@ use zenarm_wire::msg::*;
 
 /// A stranger's pose: a lease id of its own (or the holder's), signed with a secret of its own.
 async fn send_forged(c: &zenoh::Session, lease: &str, seq: u64, p: &Pose) {
-    let m = PoseSetpointMsg { v: VERSION, lease: lease.into(), seq, pose: PoseMsg::from_pose(p) };
+    let m = PoseSetpointMsg { v: VERSION, lease: lease.into(), seq, pose: PoseMsg::from_pose(p), end: false };
     let b = encode(&m).unwrap();
     let tag = zenarm_wire::auth::Secret::from_bytes([3; 16]).sign("zenarm/rx60/stream/pose", &b);
     c.put("zenarm/rx60/stream/pose", b).attachment(tag.into_bytes()).await.unwrap();
@@ -182,5 +182,44 @@ async fn a_stop_is_not_followed_by_motion_from_poses_solved_after_it() {
     let q_stop = joints(&stopped);
     let drift = h[n0..].iter().flat_map(|q| q.iter().zip(&q_stop).map(|(a, b)| (a - b).abs())).fold(0.0, f64::max);
     assert!(drift < 1e-4, "joints moved by {drift} rad after the stop");
+    let _ = cstop.send(true);
+}
+
+/// A stream that ends on a pose saying so is held there in standby — however long the
+/// silence after it, no watchdog and no stop — and the next pose starts a new stream.
+#[tokio::test(flavor = "multi_thread")]
+async fn a_pose_stream_ended_by_its_last_pose_is_held_without_a_stop() {
+    let (node, ep) = listening_session().await;
+    let cstop = spawn_controller(&node, None);
+    let _kin = spawn_kin(&node);
+    let client = client_of(&ep).await;
+    let (st, _) = watch_state(&client).await;
+    wait_msg(&st, 5.0, |m| !m.safety.io_silent).await;
+    let ctl = acquire(&client, "streamer").await.unwrap();
+    let s0 = power_and_home(&ctl, &st).await;
+    let m = presets::rx60();
+    let mut here = m.fk(&joints(&s0)).unwrap();
+    for stream in 0..2 {
+        // 10 mm down in 50 poses at 10 ms, the last one the end.
+        let mut p = here;
+        for i in 1..=50 {
+            p = Pose::from_parts(
+                Translation3::from(here.translation.vector + Vector3::new(0.0, 0.0, -0.0002 * i as f64)),
+                here.rotation,
+            );
+            let msg = PoseMsg::from_pose(&p);
+            if i == 50 { ctl.put_last_pose(msg).await } else { ctl.put_pose(msg).await }.unwrap();
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+        tokio::time::sleep(Duration::from_millis(400)).await;
+        let goal = p.translation.vector;
+        let held = wait_msg(&st, 2.0, |s| {
+            s.state.group == GroupStateMsg::Standby && (Vector3::from(s.state.tcp_m) - goal).norm() < 0.05e-3
+        })
+        .await;
+        assert!(held.state.latched.is_none(), "stream {stream}: {:?}", held.state.latched);
+        assert!(held.stops.is_empty(), "stream {stream}: {:?}", held.stops);
+        here = p;
+    }
     let _ = cstop.send(true);
 }

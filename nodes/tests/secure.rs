@@ -162,7 +162,7 @@ async fn every_role_may_do_what_the_table_says_and_nothing_else() {
     let stop_req = CommandRequest::new(None, None, Command::Stop).encode().unwrap();
     assert!(try_raw(&viewer, "stop", stop_req, None, 1.0).await.is_none());
     viewer.put("zenarm/rx60/io/safety", encode(&estop).unwrap()).await.unwrap();
-    let joints = JointSetpointMsg { v: VERSION, lease: lease.clone(), seq: 1 << 50, joints: vec![0.1; 6] };
+    let joints = JointSetpointMsg { v: VERSION, lease: lease.clone(), seq: 1 << 50, joints: vec![0.1; 6], end: false };
     let b = encode(&joints).unwrap();
     let t = ctl.sign("zenarm/rx60/stream/joints", &b);
     viewer.put("zenarm/rx60/stream/joints", b).attachment(t.into_bytes()).await.unwrap();

@@ -52,11 +52,12 @@ def main():
         t0 = time.monotonic()
         for k in range(POINTS + 1):
             a = 2.0 * math.pi * k / POINTS
-            c.stream_pose((CENTRE[0] + RADIUS * math.cos(a), CENTRE[1] + RADIUS * math.sin(a), CENTRE[2]), DOWN)
+            # The last pose ends the stream: the controller holds it, back in standby.
+            c.stream_pose((CENTRE[0] + RADIUS * math.cos(a), CENTRE[1] + RADIUS * math.sin(a), CENTRE[2]), DOWN,
+                          last=k == POINTS)
             samples.append(c.state()["state"]["joints"])
             time.sleep(max(0.0, t0 + (k + 1) * PERIOD - time.monotonic()))
-        c.stop()
-        end = c.wait(lambda s: s["group"] in ("standby", "error-stop"), 3, "the stop")
+        end = c.wait(lambda s: s["group"] in ("standby", "error-stop"), 3, "the end of the stream")
         if end.get("latched"):
             raise ZenarmError("stopped", f"the circle stopped: {end['latched']}")
         # The radius error of what the robot did, from its joints through the node's FK.

@@ -22,7 +22,7 @@ use zenoh::Session;
 use zenoh::query::Query;
 use zenoh::sample::Sample;
 
-use super::control_loop::{Answer, Cmd, Pipe, Refused, Request};
+use super::control_loop::{Answer, Cmd, Pipe, Refused, Request, StreamPoint};
 use super::inbox::{Arrived, Counters};
 use super::lease::{Channel, Lease, Refuse};
 use super::pipeline::{Producer, batch_request, start_path};
@@ -31,11 +31,13 @@ use super::verify::Verifier;
 use super::{SolverName, linear, program, publish, teleop};
 use crate::NodeError;
 
-/// A pose of the Cartesian stream: the halt count at its arrival, the arrival, the pose.
+/// A pose of the Cartesian stream: the halt count at its arrival, the arrival, the pose,
+/// and whether it is the stream's last.
 pub(crate) struct PoseIn {
     pub halts: u64,
     pub at_ns: u64,
     pub pose: Pose,
+    pub end: bool,
 }
 
 /// Poses of the Cartesian stream queued for IK, at most.
@@ -58,7 +60,7 @@ pub(crate) struct Parts {
     pub shared: Arc<Shared>,
     pub control: mpsc::SyncSender<Request>,
     pub pipe: mpsc::SyncSender<Pipe>,
-    pub stream: mpsc::SyncSender<(u64, [f64; 6])>,
+    pub stream: mpsc::SyncSender<StreamPoint>,
     pub lookahead: usize,
     pub counters: Arc<Counters>,
     /// The control lease (shared with the inbox, which routes the holder's signed commands
@@ -77,7 +79,7 @@ pub(crate) struct Node {
     /// The control thread's command queue.
     control: Mutex<mpsc::SyncSender<Request>>,
     pub pipe: mpsc::SyncSender<Pipe>,
-    stream: mpsc::SyncSender<(u64, [f64; 6])>,
+    stream: mpsc::SyncSender<StreamPoint>,
     pub lookahead: usize,
     /// The control period (s).
     pub dt: f64,
@@ -247,14 +249,14 @@ impl Node {
     }
 
     /// The joint stream into the control loop (the Cartesian stream's solutions).
-    pub fn stream_sender(&self) -> &mpsc::SyncSender<(u64, [f64; 6])> {
+    pub fn stream_sender(&self) -> &mpsc::SyncSender<StreamPoint> {
         &self.stream
     }
 
     /// A joint set-point into the client joint stream (the joint jog's), counted against
     /// the halts as `stream/joints` set-points are; dropped when the stream is full.
     pub fn joint_setpoint_in(&self, halts: u64, q: [f64; 6]) {
-        let _ = self.stream.try_send((halts, q));
+        let _ = self.stream.try_send(StreamPoint { halts, q, end: false });
     }
 
     /// A sender of poses into the Cartesian stream (the jog loop's).
@@ -598,7 +600,7 @@ impl Node {
             return;
         }
         let Ok(q) = <[f64; 6]>::try_from(m.joints.as_slice()) else { return self.malformed() };
-        if self.stream.try_send((self.shared.halts(), q)).is_err() {
+        if self.stream.try_send(StreamPoint { halts: self.shared.halts(), q, end: m.end }).is_err() {
             self.counters.full.fetch_add(1, Ordering::Relaxed);
         }
     }
@@ -612,7 +614,7 @@ impl Node {
             return;
         }
         let Ok(pose) = m.pose.to_pose() else { return self.malformed() };
-        if self.pose_tx.try_send(PoseIn { halts: self.shared.halts(), at_ns: a.at_ns, pose }).is_err() {
+        if self.pose_tx.try_send(PoseIn { halts: self.shared.halts(), at_ns: a.at_ns, pose, end: m.end }).is_err() {
             self.counters.full.fetch_add(1, Ordering::Relaxed);
         }
     }

@@ -38,6 +38,16 @@ pub(crate) enum Cmd {
     Abort,
 }
 
+/// A joint set-point of the client stream for the control thread: the halt count at its
+/// arrival (set-points from before the latest halt are dropped), the joints, and whether it
+/// is the stream's last (held in standby, without a stop, once it is the target).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct StreamPoint {
+    pub halts: u64,
+    pub q: [f64; 6],
+    pub end: bool,
+}
+
 /// The control thread's refusal of a command: its reply code and words.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct Refused {
@@ -103,7 +113,7 @@ pub(crate) struct ControlLoop<D: Drive> {
     shared: Arc<Shared>,
     commands: mpsc::Receiver<Request>,
     pipe: mpsc::Receiver<Pipe>,
-    stream: mpsc::Receiver<(u64, [f64; 6])>,
+    stream: mpsc::Receiver<StreamPoint>,
     feed: FeedHold,
     active: Option<u64>,
     stats: PipelineStats,
@@ -131,7 +141,7 @@ impl<D: Drive> ControlLoop<D> {
         shared: Arc<Shared>,
         commands: mpsc::Receiver<Request>,
         pipe: mpsc::Receiver<Pipe>,
-        stream: mpsc::Receiver<(u64, [f64; 6])>,
+        stream: mpsc::Receiver<StreamPoint>,
     ) -> Self {
         let cfg = c.config();
         let period = cfg.period_ns;
@@ -208,15 +218,18 @@ impl<D: Drive> ControlLoop<D> {
             }
         }
         // The client's joint stream: the newest set-point of this cycle, if any (those that
-        // arrived before the latest halt are dropped).
+        // arrived before the latest halt are dropped); the stream's last is held at once, its
+        // target reached by the interpolation in standby.
         let mut newest = None;
-        while let Ok((h, q)) = self.stream.try_recv() {
-            if h == self.halts {
-                newest = Some(q);
+        while let Ok(p) = self.stream.try_recv() {
+            if p.halts == self.halts {
+                newest = Some(p);
             }
         }
-        if let Some(q) = newest {
-            let _ = self.c.stream_setpoint(&q, None, SetpointSource::Client, t);
+        if let Some(p) = newest {
+            if self.c.stream_setpoint(&p.q, None, SetpointSource::Client, t).is_ok() && p.end {
+                let _ = self.c.finish_stream(SetpointSource::Client);
+            }
         }
         self.pipeline(t);
         self.c.step(t);
@@ -410,7 +423,7 @@ mod tests {
         shared: Arc<Shared>,
         cmd: mpsc::Sender<Request>,
         _pipe: mpsc::SyncSender<Pipe>,
-        _stream: mpsc::SyncSender<(u64, [f64; 6])>,
+        _stream: mpsc::SyncSender<StreamPoint>,
         t: u64,
     }
 

@@ -152,7 +152,7 @@ pub async fn run_with(
     let (pipe_tx, pipe_rx) = mpsc::sync_channel::<control_loop::Pipe>(lookahead);
     // Client joint set-points: bounded; the control thread takes the newest each cycle.
     // Each carries the halt count at its arrival (see `Shared::halts`).
-    let (stream_tx, stream_rx) = mpsc::sync_channel::<(u64, [f64; 6])>(64);
+    let (stream_tx, stream_rx) = mpsc::sync_channel::<control_loop::StreamPoint>(64);
     let period = cfg.period_ns;
     let channels = (shared.clone(), rx, pipe_rx, stream_rx);
     let control = match drives {
@@ -270,7 +270,7 @@ type Channels = (
     Arc<Shared>,
     mpsc::Receiver<control_loop::Request>,
     mpsc::Receiver<control_loop::Pipe>,
-    mpsc::Receiver<(u64, [f64; 6])>,
+    mpsc::Receiver<control_loop::StreamPoint>,
 );
 
 /// Starts the fixed-rate control thread around `core`; with a fieldbus's `lock`, its grid

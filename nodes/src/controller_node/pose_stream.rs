@@ -21,6 +21,7 @@ use zenarm_wire::keys;
 use zenarm_wire::msg::*;
 
 use super::commands::{Node, PoseIn};
+use super::control_loop::StreamPoint;
 use super::pipeline::{BATCH, batch_request};
 
 /// Runs the Cartesian stream until its queue closes.
@@ -115,12 +116,16 @@ pub(crate) async fn run(node: Arc<Node>, mut rx: tokio::sync::mpsc::Receiver<Pos
             let asked = PoseMsg::from_pose(&p.pose).to_pose().unwrap_or(p.pose);
             match node.verifier.check(&asked, j, &prev, dt) {
                 Ok(q) => {
-                    if node.stream_sender().try_send((halts, q)).is_err() {
+                    if node.stream_sender().try_send(StreamPoint { halts, q, end: p.end }).is_err() {
                         break;
                     }
                     (prev, prev_at) = (q, Some(p.at_ns));
                     last = Some((q, p.at_ns));
                     delivered = Some(Instant::now());
+                    if p.end {
+                        // Held in standby: what follows is a new stream, from the joints.
+                        (last, delivered) = (None, None);
+                    }
                 }
                 Err(check) => {
                     node.shared.rejected.fetch_add(1, Ordering::Relaxed);

@@ -144,7 +144,7 @@ pub(crate) async fn run(node: Arc<Node>) {
         let halts = node.shared.halts();
         match next {
             Jog::Cartesian(pose, _) => {
-                if poses.send(PoseIn { halts, at_ns: now, pose }).await.is_err() {
+                if poses.send(PoseIn { halts, at_ns: now, pose, end: false }).await.is_err() {
                     break;
                 }
             }

@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{PoseMsg, message, v_default};
+use super::{PoseMsg, is_false, message, v_default};
 use crate::auth::valid_lease_id;
 use crate::codec::{DecodeError, check_joints};
 use crate::limits::{MAX_JOG_JOINT_RAD_S, MAX_TWIST_M_S, MAX_TWIST_RAD_S};
@@ -25,6 +25,11 @@ pub struct JointSetpointMsg {
     pub seq: u64,
     /// Joint set-point (rad).
     pub joints: Vec<f64>,
+    /// The last set-point of the stream: the controller reaches it and holds it, back in
+    /// standby without a stop (no `setpoint-watchdog` when the stream then falls silent).
+    /// Left out: `false`.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub end: bool,
 }
 
 fn check_joint_sp(m: &JointSetpointMsg) -> Result<(), DecodeError> {
@@ -46,6 +51,11 @@ pub struct PoseSetpointMsg {
     pub seq: u64,
     /// Flange pose in the base frame.
     pub pose: PoseMsg,
+    /// The last pose of the stream: once its solution is delivered the controller holds it,
+    /// back in standby without a stop (no watchdog when the stream then falls silent).
+    /// Left out: `false`.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub end: bool,
 }
 
 fn check_pose_sp(m: &PoseSetpointMsg) -> Result<(), DecodeError> {
