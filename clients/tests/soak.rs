@@ -89,7 +89,7 @@ fn the_circle_back_to_back_beside_two_cpu_hogs_makes_no_controller_side_stop() {
         for s in stops.iter().skip(seen) {
             let cause = s["cause"]["cause"].as_str().unwrap_or("?").to_string();
             if cause == "user-stop" {
-                continue; // the demo's own stop at the end of its circle
+                continue; // a user's stop is never a defect
             }
             let starved_client = cause == "setpoint-watchdog" && gap >= STREAM_WATCHDOG_MS;
             let key = if starved_client { format!("{cause} (client starved: {gap:.0} ms)") } else { cause.clone() };
