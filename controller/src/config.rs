@@ -5,8 +5,26 @@
 
 use serde::{Deserialize, Serialize};
 
+use thiserror::Error;
+
 use crate::AXES;
-use crate::error::ConfigError;
+
+/// A configuration error names the field.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum ConfigError {
+    /// The TOML text does not parse (the message names the field and position).
+    #[error("controller config: {0}")]
+    Parse(String),
+    /// A field has a value that cannot work.
+    #[error("controller config: `{field}`: {message}")]
+    Invalid {
+        /// The field path.
+        field: String,
+        /// What is wrong.
+        message: String,
+    },
+}
 
 /// An axis-aligned box in the world frame (mm), the thesis's `WS_MAIN_DEF`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -91,19 +91,4 @@ pub enum CommandError {
     },
 }
 
-/// A configuration error names the field.
-#[derive(Debug, Clone, PartialEq, Error)]
-#[non_exhaustive]
-pub enum ConfigError {
-    /// The TOML text does not parse (the message names the field and position).
-    #[error("controller config: {0}")]
-    Parse(String),
-    /// A field has a value that cannot work.
-    #[error("controller config: `{field}`: {message}")]
-    Invalid {
-        /// The field path.
-        field: String,
-        /// What is wrong.
-        message: String,
-    },
-}
+pub use crate::config::ConfigError;

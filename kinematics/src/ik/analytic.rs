@@ -42,10 +42,7 @@ use crate::workspace::{Region, Workspace};
 /// then changes the orientation by at most this angle).
 pub const WRIST_SINGULAR_EPS: f64 = 1e-12;
 
-/// How far (in the cosine of subproblem 3) a shoulder branch of an OPW arm may miss the
-/// arm's reach and still count as a solution: round-off at the stretched or folded arm,
-/// where the clamp is what makes the border reachable at all.
-pub const SP3_CLAMP_EPS: f64 = 1e-10;
+pub use super::subproblems::SP3_CLAMP_EPS;
 
 /// The closed form of an arm with a spherical wrist (RX60 class, OPW arms).
 #[derive(Debug, Clone)]

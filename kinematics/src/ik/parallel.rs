@@ -231,7 +231,7 @@ impl ThreeParallel {
                 let a6 = sp1_angle(&w[5], &u, &target6, WRIST_EPS)
                     .unwrap_or_else(|| Angle { theta: current[5], sc: current[5].sin_cos() });
                 let mut b = self.branch(&tt0, &rr, sc1, sc5, a6);
-                let within = |b: &Branch| b.s3.is_some_and(|s3| s3.clamped <= super::analytic::SP3_CLAMP_EPS);
+                let within = |b: &Branch| b.s3.is_some_and(|s3| s3.clamped <= super::subproblems::SP3_CLAMP_EPS);
                 if !within(&b) && !s1.clamped {
                     // Near the wrist singularity: the nearest θ6 that reaches, within the
                     // orientation budget e·|Δ| (step 3 above).
@@ -254,7 +254,7 @@ impl ThreeParallel {
                 }
                 let Branch { sum, x4, s3, a6 } = b;
                 let Some(s3) = s3 else { continue };
-                let reaches = s3.clamped <= super::analytic::SP3_CLAMP_EPS && !s1.clamped;
+                let reaches = s3.clamped <= super::subproblems::SP3_CLAMP_EPS && !s1.clamped;
                 if !reaches {
                     let planar = perp(&(x4 - self.r[1]), &w[1]).norm();
                     let short = (planar - self.reach.0).max(self.reach.1 - planar).max(0.0) + s1.deficit;
@@ -332,7 +332,7 @@ impl ThreeParallel {
         let reaches = |t: f64| {
             self.branch(tt0, rr, sc1, sc5, Angle { theta: t, sc: t.sin_cos() })
                 .s3
-                .is_some_and(|s| s.clamped <= super::analytic::SP3_CLAMP_EPS)
+                .is_some_and(|s| s.clamped <= super::subproblems::SP3_CLAMP_EPS)
         };
         let step = 1f64.to_radians();
         let n = (limit / step).ceil() as usize;

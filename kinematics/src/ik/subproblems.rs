@@ -64,6 +64,11 @@ pub(crate) fn sp1_angle(w: &Vector3<f64>, u: &Vector3<f64>, v: &Vector3<f64>, ep
     Some(Angle::atan2(w.dot(&up.cross(&vp)), up.dot(&vp)))
 }
 
+/// How far (in the cosine of subproblem 3) a shoulder branch of an arm may miss the
+/// arm's reach and still count as a solution: round-off at the stretched or folded arm,
+/// where the clamp is what makes the border reachable at all.
+pub const SP3_CLAMP_EPS: f64 = 1e-10;
+
 /// Result of subproblem 3: two angles, and by how much the distance had to be clamped
 /// (0 when the distance is reachable).
 #[derive(Debug, Clone, Copy)]

@@ -2,7 +2,7 @@
 
 use nalgebra::{Matrix3, Rotation3, Translation3, Vector3};
 
-use super::{Joint, JointKind};
+use super::joint::{Joint, JointKind};
 use crate::error::{KinematicsError, Result};
 use crate::rotation::skew;
 use crate::screw::Twist;

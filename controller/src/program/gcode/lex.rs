@@ -1,7 +1,7 @@
 //! The lexer: one line of a program → its words, comments removed; every error with its
 //! line and column.
 
-use super::*;
+use super::ast::*;
 
 /// Splits one line into words (comments removed). `line` is 1-based.
 pub fn lex(text: &str, line: usize) -> Result<Vec<Word>, ProgramError> {

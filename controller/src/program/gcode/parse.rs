@@ -1,7 +1,7 @@
 //! The parser: the words of one line → the block's commands, under the modal state
 //! (motion mode, plane, an open spline); a word in the wrong block says what it is for.
 
-use super::*;
+use super::ast::*;
 
 /// Motion modes (modal group 1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -6,10 +6,13 @@ use nalgebra::{Rotation3, Translation3, Vector3};
 use zenarm_kinematics::rotation::{EulerZyx, euler_zyx_to_rotation, rot_y, rot_z, rotation_to_euler_zyx};
 use zenarm_kinematics::{Pose, RobotModel};
 
-use super::*;
+use super::types::*;
 use crate::AXES;
 use crate::program::gcode::{Block, Boundary, CartWords, Command, Plane};
 use crate::program::path::{End, Geometry, Spline};
+
+/// Most points of one spline (G801 … G802): the fit is O(n), its arc-length table 64 n.
+pub const MAX_SPLINE_POINTS: usize = 10_000;
 
 pub(super) fn rad_of_deg(v: f64) -> f64 {
     v.to_radians()

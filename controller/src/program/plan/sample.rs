@@ -7,7 +7,7 @@ use zenarm_kinematics::singularity::{SingularityKind, SingularityThresholds};
 use zenarm_kinematics::{Pose, RobotModel};
 
 use super::interpret::{Seg, St, inside, mm};
-use super::*;
+use super::types::*;
 use crate::AXES;
 use crate::motion::JointMove;
 use crate::program::path::slerp;
@@ -20,8 +20,6 @@ pub const MAX_PLAN_SAMPLES: usize = 600_000;
 /// check): 1 000 000 bound the check's work (~2 s of closed-form IK) and memory.
 pub const MAX_PATH_SAMPLES: usize = 1_000_000;
 
-/// Most points of one spline (G801 … G802): the fit is O(n), its arc-length table 64 n.
-pub const MAX_SPLINE_POINTS: usize = 10_000;
 
 /// What a plan may still take.
 pub(super) struct Budget {
