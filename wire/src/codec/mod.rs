@@ -310,3 +310,61 @@ pub fn check_range(field: &str, v: f64, lo: f64, hi: f64, lo_open: bool, bound: 
     }
     Ok(())
 }
+
+/// Implements [`Message`] for message types (used by the files of [`crate::msg`]): `message!(Type)`,
+/// `message!(Type, MAX_BYTES)` or `message!(Type, MAX_BYTES, validate_fn)`.
+macro_rules! message {
+    (request $t:ident, $max:expr) => {
+        impl $crate::codec::Message for $t {
+            const NAME: &'static str = stringify!($t);
+            const MAX_BYTES: usize = $max;
+            const REQUEST: bool = true;
+            fn version(&self) -> u32 {
+                self.v
+            }
+        }
+    };
+    (request $t:ident, $max:expr, $check:path) => {
+        impl $crate::codec::Message for $t {
+            const NAME: &'static str = stringify!($t);
+            const MAX_BYTES: usize = $max;
+            const REQUEST: bool = true;
+            fn version(&self) -> u32 {
+                self.v
+            }
+            fn validate(&self) -> Result<(), $crate::codec::DecodeError> {
+                $check(self)
+            }
+        }
+    };
+    ($t:ident) => {
+        impl $crate::codec::Message for $t {
+            const NAME: &'static str = stringify!($t);
+            fn version(&self) -> u32 {
+                self.v
+            }
+        }
+    };
+    ($t:ident, $max:expr) => {
+        impl $crate::codec::Message for $t {
+            const NAME: &'static str = stringify!($t);
+            const MAX_BYTES: usize = $max;
+            fn version(&self) -> u32 {
+                self.v
+            }
+        }
+    };
+    ($t:ident, $max:expr, $check:path) => {
+        impl $crate::codec::Message for $t {
+            const NAME: &'static str = stringify!($t);
+            const MAX_BYTES: usize = $max;
+            fn version(&self) -> u32 {
+                self.v
+            }
+            fn validate(&self) -> Result<(), $crate::codec::DecodeError> {
+                $check(self)
+            }
+        }
+    };
+}
+pub(crate) use message;

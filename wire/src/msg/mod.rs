@@ -14,6 +14,7 @@
 //! | [`program`] | `cmd/program`, `program` | program requests, replies and status |
 //! | [`events`] | `events`, `bridge/udp/status` | [`EventMsg`], [`BridgeStatusMsg`] |
 
+mod common;
 pub mod command;
 pub mod events;
 pub mod kin;
@@ -34,82 +35,7 @@ pub use safety::*;
 pub use state::*;
 pub use stream::*;
 
-/// The version of every message defined here (2: lease ids and signatures, typed state).
-pub const VERSION: u32 = 2;
-
 pub use crate::limits::MAX_BATCH;
-
-pub(crate) fn v_default() -> u32 {
-    VERSION
-}
-
-/// For `skip_serializing_if`: a flag left out when it is not set.
-#[allow(clippy::trivially_copy_pass_by_ref)] // serde passes a reference
-pub(crate) fn is_false(b: &bool) -> bool {
-    !*b
-}
-
-/// An optional number which, when present, must be a number: `null` is refused. serde_json
-/// writes a NaN or an infinity as `null`; read as "not given", a NaN speed would move the
-/// robot at the default speed. Fields using it are left out when `None`.
-pub(crate) fn number_if_present<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
-    <f64 as serde::Deserialize>::deserialize(d).map(Some)
-}
-
-/// Implements [`crate::Message`] for message types: `message!(Type)`,
-/// `message!(Type, MAX_BYTES)` or `message!(Type, MAX_BYTES, validate_fn)`.
-macro_rules! message {
-    (request $t:ident, $max:expr) => {
-        impl $crate::codec::Message for $t {
-            const NAME: &'static str = stringify!($t);
-            const MAX_BYTES: usize = $max;
-            const REQUEST: bool = true;
-            fn version(&self) -> u32 {
-                self.v
-            }
-        }
-    };
-    (request $t:ident, $max:expr, $check:path) => {
-        impl $crate::codec::Message for $t {
-            const NAME: &'static str = stringify!($t);
-            const MAX_BYTES: usize = $max;
-            const REQUEST: bool = true;
-            fn version(&self) -> u32 {
-                self.v
-            }
-            fn validate(&self) -> Result<(), $crate::codec::DecodeError> {
-                $check(self)
-            }
-        }
-    };
-    ($t:ident) => {
-        impl $crate::codec::Message for $t {
-            const NAME: &'static str = stringify!($t);
-            fn version(&self) -> u32 {
-                self.v
-            }
-        }
-    };
-    ($t:ident, $max:expr) => {
-        impl $crate::codec::Message for $t {
-            const NAME: &'static str = stringify!($t);
-            const MAX_BYTES: usize = $max;
-            fn version(&self) -> u32 {
-                self.v
-            }
-        }
-    };
-    ($t:ident, $max:expr, $check:path) => {
-        impl $crate::codec::Message for $t {
-            const NAME: &'static str = stringify!($t);
-            const MAX_BYTES: usize = $max;
-            fn version(&self) -> u32 {
-                self.v
-            }
-            fn validate(&self) -> Result<(), $crate::codec::DecodeError> {
-                $check(self)
-            }
-        }
-    };
-}
-pub(crate) use message;
+pub use common::VERSION;
+pub(crate) use crate::codec::message;
+pub(crate) use common::{is_false, number_if_present, v_default};
