@@ -6,8 +6,8 @@ use std::sync::{Arc, Mutex, MutexGuard};
 
 use zenarm_controller::drive::{BrakeState, Drive, DriveFault, DriveStatus, ResetProgress};
 
-use crate::cycle::Progress;
-use crate::master::{BusFault, Master};
+use crate::bus::{BusFault, Progress};
+use crate::master::Master;
 
 /// Bits of the digital inputs (0x60FD, manufacturer-specific 16–31) that report the
 /// holding brake on drives that use this convention (the emulated drive's): lifted,

@@ -11,132 +11,9 @@ use std::time::{Duration, Instant};
 
 use ethercrab::{Command, MainDevice, RegisterAddress, SubDeviceState};
 
+use crate::bus::*;
 use crate::link::socket::thread_cpu_ns;
-use crate::master::{
-    BusFault, CYCLE_WAIT, IN_LEN, MAX_LOST_FRAMES, Master, PDU_TIMEOUT, PHASE_GAIN, RECOVERY_CYCLES, sync0_lock,
-};
-
-/// Reads of a SubDevice's AL status code (one per cycle) before its fault is latched
-/// without one: one lost frame must not leave a fault unlatched.
-pub const STATUS_ATTEMPTS: u32 = 3;
-
-/// During a reset's wait for OP, a SubDevice still out of it is asked again (AL error
-/// acknowledged, OP requested) every this many cycles; in the other cycles its AL status
-/// code is read (for the refusal's words).
-pub const ACK_EVERY: u32 = 20;
-
-/// One drive's process data and master-side state.
-#[derive(Debug, Clone, Copy, Default)]
-pub(crate) struct AxisData {
-    /// Power wanted.
-    pub power: bool,
-    /// Motor velocity command (rad/s).
-    pub velocity: f64,
-    /// Fault reset wanted (a rising edge of controlword bit 7 is sent).
-    pub reset: bool,
-    reset_phase: bool,
-    pub(crate) target: f64,
-    tracking: bool,
-    /// Statusword.
-    pub statusword: u16,
-    /// Error code (0x603F).
-    pub error_code: u16,
-    /// Digital inputs (0x60FD).
-    pub digital_inputs: u32,
-    last_raw: Option<i32>,
-    /// Unwrapped position actual value (increments).
-    pub position: i64,
-    /// Inputs received at least once.
-    pub valid: bool,
-}
-
-impl AxisData {
-    /// Operation enabled (statusword xxxx xxxx x01x 0111).
-    pub fn enabled(&self) -> bool {
-        self.statusword & 0x6F == 0x27
-    }
-
-    /// The fault bit.
-    pub fn faulted(&self) -> bool {
-        self.statusword & 0x08 != 0
-    }
-
-    /// The controlword for this cycle, after the CiA 402 device control state machine, with
-    /// the power the bus allows (`power`: wanted, and no bus fault in the way).
-    pub(crate) fn controlword(&mut self, power: bool) -> u16 {
-        if self.faulted() {
-            if self.reset {
-                // A rising edge of bit 7: 0x00, then 0x80.
-                self.reset_phase = !self.reset_phase;
-                return if self.reset_phase { 0x0000 } else { 0x0080 };
-            }
-            return 0x0000;
-        }
-        self.reset = false;
-        if !power {
-            return 0x0006; // shutdown: power stage off, ready to switch on
-        }
-        match self.statusword & 0x6F {
-            0x21 => 0x0007,        // ready to switch on → switch on
-            0x23 | 0x27 => 0x000F, // switched on → enable operation; keep it
-            _ => 0x0006,           // switch-on disabled (or quick stop) → shutdown first
-        }
-    }
-}
-
-/// A SubDevice seen outside OP in the cycle frame, whose AL status code is being read.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) struct Naming {
-    /// Its place on the bus (from 0).
-    pub index: usize,
-    /// Reads asked so far.
-    pub attempts: u32,
-}
-
-/// Where a reset stands.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Recovery {
-    /// None asked, or the last one done.
-    Idle,
-    /// AL errors acknowledged and OP requested, one SubDevice per cycle, from `next`.
-    Acknowledge {
-        /// The next SubDevice to look at.
-        next: usize,
-    },
-    /// Process data (power off) until every SubDevice reports OP.
-    WaitOp {
-        /// Cycles so far (at most [`RECOVERY_CYCLES`]).
-        cycles: u32,
-        /// The AL status code last read of the first SubDevice not in OP.
-        code: u16,
-    },
-    /// Fault-reset edges to every faulted drive until none is.
-    ResetDrives {
-        /// Cycles so far (at most [`RECOVERY_CYCLES`]).
-        cycles: u32,
-    },
-    /// The last reset failed: the bus fault it left (`None`: the bus is up, a drive's
-    /// fault persists).
-    Failed(Option<BusFault>),
-}
-
-impl Recovery {
-    /// A reset is in progress.
-    pub fn running(&self) -> bool {
-        matches!(self, Recovery::Acknowledge { .. } | Recovery::WaitOp { .. } | Recovery::ResetDrives { .. })
-    }
-}
-
-/// How a reset stands for one drive ([`Master::reset_progress`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Progress {
-    /// Nothing of it is in the way any more.
-    Cleared,
-    /// Still running.
-    Pending,
-    /// Failed on this drive (its status says why).
-    Refused,
-}
+use crate::master::Master;
 
 /// The datagram a cycle sends beside its process data.
 #[derive(Debug, Clone, Copy)]
@@ -196,8 +73,8 @@ impl Master {
         let rt = t.elapsed().as_secs_f64() * 1e6;
         self.stats.cycles += 1;
         self.stats.last_round_trip_us = rt;
-        if self.stats.round_trips_us.len() >= crate::master::ROUND_TRIPS_KEPT {
-            self.stats.round_trips_us.drain(..crate::master::ROUND_TRIPS_KEPT / 2);
+        if self.stats.round_trips_us.len() >= ROUND_TRIPS_KEPT {
+            self.stats.round_trips_us.drain(..ROUND_TRIPS_KEPT / 2);
         }
         self.stats.round_trips_us.push(rt);
         self.monitor.cycles.store(self.stats.cycles, Ordering::Relaxed);

@@ -28,41 +28,26 @@
 //! | module | what |
 //! |---|---|
 //! | [`link`] | the frames on the wire, on the calling thread (no slot of ethercrab's PDU loop can leak) |
-//! | `master` | bring-up to OP, the MainDevice's state, the bus's counters |
+//! | `bus` | the bus's terms without I/O: bounds, timings, options, faults, counters, the phase lock, each drive's data |
+//! | `master` | bring-up to OP and the MainDevice's state |
 //! | `cycle` | one process-data cycle, naming a faulted SubDevice, the reset — one bounded step per cycle |
 //! | `axis` | one drive behind the `Drive` trait; brake feedback |
 
 mod axis;
+mod bus;
 mod cycle;
+mod error;
 pub mod link;
 mod master;
 
 pub use axis::{BrakeFeedback, DI_BRAKE_ENGAGED, DI_BRAKE_RELEASED, EcAxis};
-pub use cycle::{Progress, Recovery, STATUS_ATTEMPTS};
-pub use link::Wire;
-pub use master::{
-    ATTEMPT_TIMEOUT, BRINGUP_TIMEOUT, BusFault, BusMonitor, BusReport, CycleStats, MAX_LOST_FRAMES, Master, Mode,
-    Options, RECOVERY_CYCLES, SubDeviceInfo, scan, scan_on,
+pub use bus::{
+    ATTEMPT_TIMEOUT, BRINGUP_TIMEOUT, BusFault, BusMonitor, BusReport, CycleStats, MAX_LOST_FRAMES, Mode, Options,
+    Progress, RECOVERY_CYCLES, Recovery, STATUS_ATTEMPTS, SubDeviceInfo,
 };
-
-/// Errors bringing the bus up.
-#[derive(Debug, thiserror::Error)]
-pub enum EthercatError {
-    /// The network interface could not be opened.
-    #[error("EtherCAT interface {interface}: {reason}")]
-    Interface {
-        /// The interface.
-        interface: String,
-        /// Why.
-        reason: String,
-    },
-    /// The MainDevice failed (discovery, a state transition, a mailbox transfer).
-    #[error("EtherCAT: {0}")]
-    Bus(String),
-    /// The bus does not hold what the robot needs.
-    #[error("EtherCAT: {0}")]
-    Config(String),
-}
+pub use error::EthercatError;
+pub use link::Wire;
+pub use master::{Master, scan, scan_on};
 
 /// The `--drives` argument: `sim` (the default) or
 /// `ethercat:<interface>[,csp|,csv][,brake=<feedback>[:<feedback>…]]`.

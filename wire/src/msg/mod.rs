@@ -14,8 +14,8 @@
 //! | [`program`] | `cmd/program`, `program` | program requests, replies and status |
 //! | [`events`] | `events`, `bridge/udp/status` | [`EventMsg`], [`BridgeStatusMsg`] |
 
-mod common;
 pub mod command;
+mod common;
 pub mod events;
 pub mod kin;
 pub mod lease;
@@ -35,7 +35,7 @@ pub use safety::*;
 pub use state::*;
 pub use stream::*;
 
+pub(crate) use crate::codec::message;
 pub use crate::limits::MAX_BATCH;
 pub use common::VERSION;
-pub(crate) use crate::codec::message;
 pub(crate) use common::{is_false, number_if_present, v_default};

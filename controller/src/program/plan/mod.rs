@@ -24,9 +24,9 @@ mod interpret;
 mod sample;
 mod types;
 
+pub use interpret::MAX_SPLINE_POINTS;
 use interpret::{St, interpret};
 use sample::{Budget, Out, run_segment};
-pub use interpret::MAX_SPLINE_POINTS;
 pub use sample::{MAX_PATH_SAMPLES, MAX_PLAN_SAMPLES};
 pub use types::*;
 

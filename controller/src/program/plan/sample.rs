@@ -20,7 +20,6 @@ pub const MAX_PLAN_SAMPLES: usize = 600_000;
 /// check): 1 000 000 bound the check's work (~2 s of closed-form IK) and memory.
 pub const MAX_PATH_SAMPLES: usize = 1_000_000;
 
-
 /// What a plan may still take.
 pub(super) struct Budget {
     pub(super) samples_left: usize,
