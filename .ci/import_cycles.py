@@ -57,7 +57,7 @@ def strip(text):
 def drop_test_modules(code):
     """The code without `#[cfg(test)] mod name { … }` blocks."""
     while True:
-        m = re.search(r"#\[cfg\(test\)\]\s*(pub(\([^)]*\))?\s+)?mod\s+\w+\s*\{", code)
+        m = re.search(r"#\[cfg\(test\)\]\s*(#\[[^\]]*\]\s*)*(pub(\([^)]*\))?\s+)?mod\s+\w+\s*\{", code)
         if not m:
             return code
         depth, i = 1, m.end()

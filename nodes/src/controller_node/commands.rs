@@ -1,131 +1,28 @@
-//! The node's side of every message: the typed verbs (decoded once by the wire), the lease,
-//! the streams, and the state publication. Commands for the core go to the control thread
-//! in the order they came; what takes longer than a cycle (planning a line or a program,
-//! waiting for the core's answer) runs in a task of its own, so the dispatcher never waits.
-//!
-//! Over 500 lines because it is one dispatcher: each verb's few lines beside the others, so a
-//! newcomer adds a verb in one place (the planners and checks it calls live in their own modules).
+//! The verbs: `cmd/lease` and every `cmd/<verb>` (decoded once by the wire), routed to the
+//! control thread in the order they came, to the node itself (`select_solver`), to a line
+//! ([`super::linear`]) or a program ([`super::program`]). What takes longer than a cycle
+//! (planning a line or a program, waiting for the core's answer) runs in a task of its own,
+//! so the dispatcher never waits. The context they act on is [`super::context`]; the
+//! streams are [`super::streams`].
 
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, mpsc};
-use std::time::{Duration, Instant};
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::Instant;
 
-use zenarm_controller::config::ControllerConfig;
 use zenarm_controller::group::GroupState;
 use zenarm_controller::program::Reach;
 use zenarm_controller::safety::Mode;
-use zenarm_kinematics::{Pose, RobotModel};
-use zenarm_wire::codec::{Message, decode, encode};
+use zenarm_wire::codec::decode;
 use zenarm_wire::keys;
 use zenarm_wire::msg::*;
-use zenoh::Session;
 use zenoh::query::Query;
-use zenoh::sample::Sample;
 
-use super::control_loop::{Answer, Cmd, Pipe, Refused, Request, StreamPoint};
-use super::inbox::{Arrived, Counters};
-use super::lease::{Channel, Lease, Refuse};
-use super::pipeline::{Producer, batch_request, start_path};
-use super::shared::{Shared, now_ns};
-use super::verify::Verifier;
-use super::{SolverName, linear, program, publish, teleop};
-use crate::NodeError;
-
-/// A pose of the Cartesian stream: the halt count at its arrival, the arrival, the pose,
-/// and whether it is the stream's last.
-pub(crate) struct PoseIn {
-    pub halts: u64,
-    pub at_ns: u64,
-    pub pose: Pose,
-    pub end: bool,
-}
-
-/// Poses of the Cartesian stream queued for IK, at most.
-pub const POSE_QUEUE: usize = 256;
-
-/// How long the node waits for the control thread's answer to a command.
-pub const CONTROL_ANSWER: Duration = Duration::from_secs(1);
-/// How long it waits for a reset's: the drives may take up to the core's
-/// `RESET_TIMEOUT_NS` to clear (fieldbus cycles), then the core refuses it.
-pub const RESET_ANSWER: Duration =
-    Duration::from_nanos(zenarm_controller::controller::RESET_TIMEOUT_NS + 1_000_000_000);
-
-/// What [`Node::new`] is made of.
-pub(crate) struct Parts {
-    pub model: RobotModel,
-    pub replicas: Arc<super::replicas::Replicas>,
-    pub session: Session,
-    pub robot: String,
-    pub cfg: ControllerConfig,
-    pub shared: Arc<Shared>,
-    pub control: mpsc::SyncSender<Request>,
-    pub pipe: mpsc::SyncSender<Pipe>,
-    pub stream: mpsc::SyncSender<StreamPoint>,
-    pub lookahead: usize,
-    pub counters: Arc<Counters>,
-    /// The control lease (shared with the inbox, which routes the holder's signed commands
-    /// to a queue of their own).
-    pub lease: Arc<Mutex<Lease>>,
-}
-
-/// Everything the node's tasks share.
-pub(crate) struct Node {
-    /// The kinematics replicas the pipeline asks (and fails over between).
-    pub replicas: Arc<super::replicas::Replicas>,
-    pub session: Session,
-    pub robot: String,
-    pub cfg: ControllerConfig,
-    pub shared: Arc<Shared>,
-    /// The control thread's command queue.
-    control: Mutex<mpsc::SyncSender<Request>>,
-    pub pipe: mpsc::SyncSender<Pipe>,
-    stream: mpsc::SyncSender<StreamPoint>,
-    pub lookahead: usize,
-    /// The control period (s).
-    pub dt: f64,
-    pub model: RobotModel,
-    /// The arm's closed-form family, or why it has none ([`closed_form_of`]).
-    pub closed_form: Result<&'static str, String>,
-    pub verifier: Arc<Verifier>,
-    pub solver: SolverName,
-    pub lease: Arc<Mutex<Lease>>,
-    /// The holder's motion (a line or a program) is being planned.
-    pub planning: AtomicBool,
-    /// Somebody's `check_only` program is being checked (without control).
-    pub checking: AtomicBool,
-    motion_id: AtomicU64,
-    pose_tx: tokio::sync::mpsc::Sender<PoseIn>,
-    pose_rx: Mutex<Option<tokio::sync::mpsc::Receiver<PoseIn>>>,
-    pub twist: Mutex<Option<teleop::Twist>>,
-    pub running: Mutex<Option<program::Running>>,
-    events_key: String,
-    counters: Arc<Counters>,
-}
-
-fn payload_of(q: &Query) -> Vec<u8> {
-    q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default()
-}
-
-fn tag_of(q: &Query) -> Option<Vec<u8>> {
-    q.attachment().map(|a| a.to_bytes().into_owned())
-}
-
-/// Answers `q` with `m` (an encoding failure is answered as an internal error).
-pub(crate) async fn reply<M: Message>(q: &Query, m: &M) {
-    let bytes = match encode(m) {
-        Ok(b) => b,
-        Err(e) => {
-            let r = CommandReply::err(ReplyCode::Internal, format!("the reply could not be encoded: {e}"));
-            match encode(&r) {
-                Ok(b) => b,
-                Err(_) => return,
-            }
-        }
-    };
-    if let Err(e) = q.reply(q.key_expr().clone(), bytes).encoding(zenarm_client::ask::encoding::<M>()).await {
-        eprintln!("controller node: reply failed: {e}");
-    }
-}
+use super::context::{CONTROL_ANSWER, Node, RESET_ANSWER, payload_of, reply, tag_of};
+use super::control_loop::Cmd;
+use super::inbox::Arrived;
+use super::lease::Refuse;
+use super::pipeline::{batch_request, start_path};
+use super::{linear, program};
 
 /// Where a decoded verb goes: the control thread, the node itself, or a refusal.
 #[derive(Debug, PartialEq)]
@@ -143,12 +40,6 @@ pub(crate) enum Routed {
     },
     /// Refused before it reaches anything.
     Refused(CommandReply),
-}
-
-/// The closed-form family of the controller's arm, or why it has none — found once, when
-/// the node starts (`select_solver` reports it, it does not rebuild a solver per request).
-pub(crate) fn closed_form_of(model: &RobotModel) -> Result<&'static str, String> {
-    zenarm_kinematics::ik::analytic::AnalyticSolver::new(model.clone()).map(|s| s.family()).map_err(|e| e.to_string())
 }
 
 /// What `select_solver` says about `solver`: for `analytic`, the closed-form family
@@ -211,142 +102,6 @@ fn refusal(e: &Refuse) -> CommandReply {
 }
 
 impl Node {
-    pub fn new(p: Parts) -> Result<Arc<Self>, NodeError> {
-        let model = p.model;
-        let (pose_tx, pose_rx) = tokio::sync::mpsc::channel(POSE_QUEUE);
-        let dt = p.cfg.period_ns as f64 * 1e-9;
-        Ok(Arc::new(Self {
-            replicas: p.replicas,
-            events_key: keys::events(&p.robot),
-            session: p.session,
-            robot: p.robot,
-            cfg: p.cfg,
-            shared: p.shared,
-            control: Mutex::new(p.control),
-            pipe: p.pipe,
-            stream: p.stream,
-            lookahead: p.lookahead,
-            dt,
-            verifier: Arc::new(Verifier::new(model.clone())),
-            closed_form: closed_form_of(&model),
-            model,
-            solver: Arc::new(Mutex::new("analytic".to_string())),
-            lease: p.lease,
-            planning: AtomicBool::new(false),
-            checking: AtomicBool::new(false),
-            motion_id: AtomicU64::new(0),
-            pose_tx,
-            pose_rx: Mutex::new(Some(pose_rx)),
-            twist: Mutex::new(None),
-            running: Mutex::new(None),
-            counters: p.counters,
-        }))
-    }
-
-    /// The Cartesian stream's queue (once).
-    pub fn take_pose_rx(&self) -> Result<tokio::sync::mpsc::Receiver<PoseIn>, NodeError> {
-        self.pose_rx.lock().ok().and_then(|mut g| g.take()).ok_or_else(|| NodeError::Zenoh("pose queue taken".into()))
-    }
-
-    /// The joint stream into the control loop (the Cartesian stream's solutions).
-    pub fn stream_sender(&self) -> &mpsc::SyncSender<StreamPoint> {
-        &self.stream
-    }
-
-    /// A joint set-point into the client joint stream (the joint jog's), counted against
-    /// the halts as `stream/joints` set-points are; dropped when the stream is full.
-    pub fn joint_setpoint_in(&self, halts: u64, q: [f64; 6]) {
-        let _ = self.stream.try_send(StreamPoint { halts, q, end: false });
-    }
-
-    /// A sender of poses into the Cartesian stream (the jog loop's).
-    pub fn pose_sender(&self) -> tokio::sync::mpsc::Sender<PoseIn> {
-        self.pose_tx.clone()
-    }
-
-    /// The selected solver's name.
-    pub fn solver_name(&self) -> String {
-        self.solver.lock().map(|s| s.clone()).unwrap_or_else(|_| "analytic".into())
-    }
-
-    /// The next motion id (lines and programs share the count).
-    pub fn next_motion_id(&self) -> u64 {
-        self.motion_id.fetch_add(1, Ordering::AcqRel) + 1
-    }
-
-    /// A producer for the pipeline on the selected solver's batch key.
-    pub fn producer(&self, key: &str) -> Producer {
-        Producer {
-            replicas: self.replicas.clone(),
-            session: self.session.clone(),
-            key: key.to_string(),
-            shared: self.shared.clone(),
-            pipe: self.pipe.clone(),
-            verifier: self.verifier.clone(),
-            lookahead: self.lookahead,
-            dt: self.dt,
-        }
-    }
-
-    /// Sends a command that arrived at `at_ns` to the control thread (in order); its answer
-    /// arrives on the receiver. `None` when the control thread's queue is full
-    /// ([`super::control_loop::CONTROL_QUEUE`]): the command is not sent (answer `busy`).
-    pub fn send(&self, cmd: Cmd, at_ns: u64) -> Option<tokio::sync::oneshot::Receiver<Answer>> {
-        let (tx, rx) = tokio::sync::oneshot::channel();
-        let c = self.control.lock().ok()?;
-        c.try_send(Request { cmd, at_ns, reply: tx }).ok()?;
-        Some(rx)
-    }
-
-    /// Sends a command nobody waits for (dropped when the queue is full).
-    pub fn fire(&self, cmd: Cmd) {
-        let _ = self.send(cmd, super::shared::now_ns());
-    }
-
-    /// Waits for the control thread's answer at most `wait`.
-    pub async fn answer_within(rx: tokio::sync::oneshot::Receiver<Answer>, wait: Duration) -> Answer {
-        match tokio::time::timeout(wait, rx).await {
-            Ok(Ok(r)) => r,
-            Ok(Err(_)) => Err(Refused { code: ReplyCode::Internal, message: "the control thread has stopped".into() }),
-            Err(_) => Err(Refused { code: ReplyCode::Internal, message: "the control thread did not answer".into() }),
-        }
-    }
-
-    /// Answers a command and publishes it as an event (`events`): what was asked, and the answer.
-    pub async fn answer(&self, verb: &str, q: &Query, r: &CommandReply) {
-        reply(q, r).await;
-        self.event(verb, r.ok, r.code.clone(), r.message.clone()).await;
-    }
-
-    /// Publishes an event.
-    pub async fn event(&self, verb: &str, ok: bool, code: Option<String>, message: Option<String>) {
-        let ev = EventMsg { v: VERSION, verb: verb.to_string(), ok, code, message };
-        if let Ok(b) = encode(&ev) {
-            let _ = self.session.put(&self.events_key, b).encoding(zenarm_client::ask::encoding::<EventMsg>()).await;
-        }
-    }
-
-    /// The state message now.
-    pub fn state_msg(&self) -> Option<StateMsg> {
-        let (s, stops, pipeline) = self.shared.snapshot.lock().ok()?.clone()?;
-        let holder = self.lease.lock().ok()?.holder_name(now_ns());
-        let pipeline = PipelineStats {
-            ik_rtt_us: self.shared.ik_rtt_us.load(Ordering::Relaxed),
-            rejected: self.shared.rejected.load(Ordering::Relaxed),
-            failovers: self.replicas.failovers.load(Ordering::Relaxed) as u64,
-            reasks: self.replicas.reasks.load(Ordering::Relaxed) as u64,
-            failover_max_us: self.replicas.failover_max_us.load(Ordering::Relaxed),
-            last_failover_us: self.replicas.last_failover_us.load(Ordering::Relaxed),
-            replicas: self.replicas.of(&self.solver_name()).len() as u64,
-            ..pipeline
-        };
-        let mut m = publish::state_msg(&s, &stops, pipeline, holder);
-        m.inbox = Some(self.counters.snapshot());
-        m.replicas = self.replicas.stats();
-        m.fieldbus = self.shared.fieldbus.get().map(|b| publish::fieldbus(&b.report()));
-        Some(m)
-    }
-
     /// `cmd/lease`.
     pub async fn lease(self: &Arc<Self>, a: Arrived<Query>) {
         let q = a.item;
@@ -572,76 +327,14 @@ impl Node {
         }
         CommandReply::ok()
     }
-
-    fn stream_auth(&self, ch: Channel, lease: &str, seq: u64, s: &Sample, bytes: &[u8], at_ns: u64) -> bool {
-        let tag = s.attachment().map(|a| a.to_bytes().into_owned());
-        let ok = match self.lease.lock() {
-            Ok(mut l) => {
-                l.authorize_stream(ch, lease, seq, (s.key_expr().as_str(), bytes, tag.as_deref()), at_ns).is_ok()
-            }
-            Err(_) => false,
-        };
-        if !ok {
-            self.counters.refused.fetch_add(1, Ordering::Relaxed);
-        }
-        ok
-    }
-
-    fn malformed(&self) {
-        self.counters.malformed.fetch_add(1, Ordering::Relaxed);
-    }
-
-    /// `stream/joints`: the holder's set-points, in order, of the right length.
-    pub fn joint_setpoint(&self, a: Arrived<Sample>) {
-        let s = a.item;
-        let bytes = s.payload().to_bytes();
-        let Ok(m) = decode::<JointSetpointMsg>(&bytes) else { return self.malformed() };
-        if !self.stream_auth(Channel::Joints, &m.lease, m.seq, &s, &bytes, a.at_ns) {
-            return;
-        }
-        let Ok(q) = <[f64; 6]>::try_from(m.joints.as_slice()) else { return self.malformed() };
-        if self.stream.try_send(StreamPoint { halts: self.shared.halts(), q, end: m.end }).is_err() {
-            self.counters.full.fetch_add(1, Ordering::Relaxed);
-        }
-    }
-
-    /// `stream/pose`: the holder's flange poses, to the Cartesian stream's IK.
-    pub fn pose_setpoint(&self, a: Arrived<Sample>) {
-        let s = a.item;
-        let bytes = s.payload().to_bytes();
-        let Ok(m) = decode::<PoseSetpointMsg>(&bytes) else { return self.malformed() };
-        if !self.stream_auth(Channel::Pose, &m.lease, m.seq, &s, &bytes, a.at_ns) {
-            return;
-        }
-        let Ok(pose) = m.pose.to_pose() else { return self.malformed() };
-        if self.pose_tx.try_send(PoseIn { halts: self.shared.halts(), at_ns: a.at_ns, pose, end: m.end }).is_err() {
-            self.counters.full.fetch_add(1, Ordering::Relaxed);
-        }
-    }
-
-    /// `teleop/twist`: the holder's twist, for the jog loop.
-    pub fn twist(&self, a: Arrived<Sample>) {
-        let s = a.item;
-        let bytes = s.payload().to_bytes();
-        let Ok(m) = decode::<TwistMsg>(&bytes) else { return self.malformed() };
-        if !self.stream_auth(Channel::Twist, &m.lease, m.seq, &s, &bytes, a.at_ns) {
-            return;
-        }
-        if let Ok(mut g) = self.twist.lock() {
-            *g = Some(teleop::Twist {
-                linear: nalgebra::Vector3::from(m.linear_m_s),
-                angular: nalgebra::Vector3::from(m.angular_rad_s),
-                joints: m.joints_rad_s,
-                at_ns: a.at_ns,
-            });
-        }
-    }
 }
 
 #[cfg(test)]
 #[allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code
 mod tests {
     use super::*;
+    use crate::controller_node::context::closed_form_of;
+    use zenarm_kinematics::RobotModel;
 
     /// The bytes a client sends for `verb`, decoded as the node decodes them, then routed.
     fn routed(verb: &str, json: &str) -> Result<Routed, CommandDecodeError> {

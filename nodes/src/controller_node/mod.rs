@@ -31,6 +31,7 @@
 //! | [`teleop`] | twists integrated into the Cartesian stream |
 
 mod commands;
+mod context;
 pub(crate) mod control_loop;
 mod inbox;
 pub mod lease;
@@ -40,7 +41,9 @@ mod pose_stream;
 mod program;
 mod publish;
 mod replicas;
+mod running;
 mod shared;
+mod streams;
 mod teleop;
 pub mod verify;
 
@@ -181,7 +184,7 @@ pub async fn run_with(
         None => None,
     };
     let replicas = replicas::Replicas::watch(&session, &robot).await?;
-    let node = commands::Node::new(commands::Parts {
+    let node = context::Node::new(context::Parts {
         model,
         replicas,
         session: session.clone(),
@@ -339,6 +342,3 @@ pub fn ethercat_core(
         .map_err(|e| NodeError::Model(e.to_string()))?;
     Ok((core, monitor))
 }
-
-/// The solver the controller asks (`select_solver`).
-pub(crate) type SolverName = Arc<Mutex<String>>;

@@ -20,7 +20,7 @@ use zenarm_controller::safety::StopCause;
 use zenarm_wire::keys;
 use zenarm_wire::msg::*;
 
-use super::commands::{Node, PoseIn};
+use super::context::{Node, PoseIn};
 use super::control_loop::StreamPoint;
 use super::pipeline::{BATCH, batch_request};
 

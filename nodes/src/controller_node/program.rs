@@ -19,21 +19,9 @@ use zenarm_wire::keys;
 use zenarm_wire::msg::*;
 use zenoh::Session;
 
-use super::commands::Node;
+use super::context::Node;
 use super::pipeline::{PathPoint, PathSource, batch_request, start_path};
-
-/// The program being run (or the last one), for its status.
-pub(crate) struct Running {
-    name: String,
-    plan: Arc<Plan>,
-    /// Ideal flange positions of the Cartesian samples (None for joint moves and dwells).
-    flange: Vec<Option<Vector3<f64>>>,
-    id: u64,
-    started_ns: Option<u64>,
-    max_dev_mm: f64,
-    pub aborted: bool,
-    done: Option<ProgramStatusMsg>,
-}
+use super::running::Running;
 
 /// The IK of the planner's check, asked of a kinematics node (from a blocking thread).
 struct RemoteIk {

@@ -15,26 +15,16 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use nalgebra::{Rotation3, Translation3, Vector3};
+use nalgebra::{Rotation3, Translation3};
 use zenarm_controller::group::GroupState;
 use zenarm_controller::safety::Mode;
 use zenarm_kinematics::Pose;
 use zenarm_kinematics::ik::analytic::AnalyticSolver;
 use zenarm_kinematics::ik::{IkOptions, IkSolver, IkStatus};
 
-use super::commands::{Node, PoseIn};
+use super::context::{Node, PoseIn, Twist};
 use super::control_loop::Cmd;
 use super::shared::now_ns;
-
-/// The latest twist and when it came (monotonic ns).
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct Twist {
-    pub linear: Vector3<f64>,
-    pub angular: Vector3<f64>,
-    /// A joint jog's joint velocities (rad/s) instead of a Cartesian twist.
-    pub joints: Option<[f64; 6]>,
-    pub at_ns: u64,
-}
 
 impl Twist {
     fn moving(&self) -> bool {
