@@ -90,7 +90,7 @@ pub(crate) async fn must(c: &Control, command: Command) -> Result<()> {
 
 /// Waits for `what`; a latched stop or the timeout is an error.
 pub(crate) async fn until(w: &StateWatch, what: &str, secs: f64, pred: impl Fn(&StateMsg) -> bool) -> Result<StateMsg> {
-    w.until(what, crate::bounded_secs(secs), pred).await.map_err(|e| anyhow!(e))
+    w.until(what, crate::deadline::bounded_secs(secs), pred).await.map_err(|e| anyhow!(e))
 }
 
 /// The first state message (5 s at most).

@@ -16,6 +16,8 @@
 //! | [`netem_cmd`] | `netem`: the impairment proxy |
 //! | [`sim`] | `sim`: the circle through the controller core alone |
 //! | [`out`] | standard output that ends quietly on a closed pipe or a full disk |
+//! | [`session`] | a command's zenoh session, from `--connect` or `--zenoh-config` |
+//! | [`deadline`] | waits and deadlines bounded whatever number they are given |
 
 // Every `println!`/`print!` of this crate writes through `out`: never a panic on a closed
 // pipe or a full disk (declared before the modules, so that they see it).
@@ -37,6 +39,7 @@ macro_rules! print {
 mod cell;
 mod certs;
 mod cli;
+mod deadline;
 mod demo;
 mod jog;
 mod kin_cmd;
@@ -47,42 +50,14 @@ mod program;
 mod record;
 mod robot;
 mod serve;
+mod session;
 mod sim;
 
 use anyhow::Result;
 use clap::Parser;
 
 use cli::{BridgeCommand, Cli, Command, ConnectArgs, DemoCommand, OnOff};
-
-/// `secs` seconds for a deadline or a wait, where the number may come from a file, a reply or
-/// a user: beyond a year (or not finite) it is a year — `Instant + Duration` would panic on
-/// an overflow, and `Duration::from_secs_f64` on a NaN.
-pub(crate) fn bounded_secs(secs: f64) -> std::time::Duration {
-    const YEAR_S: f64 = 365.0 * 86_400.0;
-    if secs.is_nan() || secs >= YEAR_S {
-        std::time::Duration::from_secs_f64(YEAR_S)
-    } else {
-        std::time::Duration::from_secs_f64(secs.max(0.0))
-    }
-}
-
-/// Runs `f` with a zenoh session opened from `--connect` or `--zenoh-config` (the client
-/// library's configuration), then closes the session.
-pub(crate) fn with_session<F, Fut>(at: ConnectArgs, f: F) -> Result<()>
-where
-    F: FnOnce(zenoh::Session) -> Fut,
-    Fut: std::future::Future<Output = Result<()>>,
-{
-    let net = zenarm_client::NetConfig::client(at.connect.as_deref(), at.zenoh_config.as_deref());
-    let tls = at.tls.get();
-    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
-    rt.block_on(async move {
-        let s = net.open_with(tls.as_ref()).await?;
-        let r = f(s.clone()).await;
-        let _ = s.close().await;
-        r
-    })
-}
+use session::with_session;
 
 fn robot_command(at: ConnectArgs, cmd: robot::Robot) -> Result<()> {
     let robot = at.robot.clone();

@@ -285,7 +285,7 @@ async fn execute(s: &zenoh::Session, c: &Control, robot: &str, name: &str, text:
     });
     let mut last_line = 0;
     let mut aborting = false;
-    let deadline = tokio::time::Instant::now() + crate::bounded_secs(r.duration_s * 20.0 + 600.0);
+    let deadline = tokio::time::Instant::now() + crate::deadline::bounded_secs(r.duration_s * 20.0 + 600.0);
     let end = loop {
         tokio::select! {
             _ = tokio::time::sleep_until(deadline) => bail!("{name}: no end reported in time"),

@@ -234,7 +234,7 @@ pub async fn record(
     let mut w = Writer::create(path, robot)?;
     let sub = s.declare_subscriber(format!("zenarm/{robot}/**")).await.map_err(|e| anyhow!("zenoh: {e}"))?;
     let prefix = format!("zenarm/{robot}/");
-    let until = seconds.map(|x| tokio::time::Instant::now() + crate::bounded_secs(x));
+    let until = seconds.map(|x| tokio::time::Instant::now() + crate::deadline::bounded_secs(x));
     eprintln!("recording zenarm/{robot} into {} (Ctrl-C ends it)", path.display());
     tokio::pin!(stop);
     loop {
@@ -350,7 +350,7 @@ pub async fn replay(s: &zenoh::Session, path: &Path, robot: &str, speed: f64) ->
             continue;
         }
         let t = *t0.get_or_insert(m.log_time);
-        let at = start + crate::bounded_secs((m.log_time.saturating_sub(t)) as f64 * 1e-9 / speed);
+        let at = start + crate::deadline::bounded_secs((m.log_time.saturating_sub(t)) as f64 * 1e-9 / speed);
         tokio::select! {
             _ = tokio::signal::ctrl_c() => break,
             _ = tokio::time::sleep_until(at) => {}

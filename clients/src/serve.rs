@@ -307,7 +307,7 @@ fn controller_ended(r: Result<Result<(), zenarm_nodes::NodeError>, tokio::task::
 /// `zenarm demo circle`.
 pub(crate) fn demo_circle(at: ConnectArgs, json: bool) -> Result<()> {
     let robot = at.robot.clone();
-    crate::with_session(at, move |s| async move {
+    crate::session::with_session(at, move |s| async move {
         let r = demo::circle(&s, &robot, !json).await?;
         demo::print(&r, json);
         Ok(())
@@ -317,7 +317,7 @@ pub(crate) fn demo_circle(at: ConnectArgs, json: bool) -> Result<()> {
 /// `zenarm demo legacy-circle`.
 pub(crate) fn legacy_circle(udp: std::net::SocketAddr, at: ConnectArgs, json: bool) -> Result<()> {
     let robot = at.robot.clone();
-    crate::with_session(at, move |s| async move {
+    crate::session::with_session(at, move |s| async move {
         let r = demo::legacy_circle(&s, &robot, udp, !json).await?;
         demo::print(&r, json);
         Ok(())
@@ -327,7 +327,7 @@ pub(crate) fn legacy_circle(udp: std::net::SocketAddr, at: ConnectArgs, json: bo
 /// `zenarm bridge udp`.
 pub(crate) fn bridge_udp(udp: &UdpArgs, at: ConnectArgs) -> Result<()> {
     let cfg = udp.config(&at.robot)?;
-    crate::with_session(at, move |s| async move {
+    crate::session::with_session(at, move |s| async move {
         let robot = cfg.robot.clone();
         let bound = zenarm_bridge::node::bind(cfg).await?;
         println!("legacy UDP bridge on {} → zenarm/{robot} (docs/bridge.md); Ctrl-C stops", bound.local_addr()?);
@@ -343,7 +343,7 @@ pub(crate) fn bridge_udp(udp: &UdpArgs, at: ConnectArgs) -> Result<()> {
 /// `zenarm safety-io`: the simulated safety I/O alone.
 pub(crate) fn safety_io(at: ConnectArgs) -> Result<()> {
     let robot = at.robot.clone();
-    crate::with_session(at, move |s| async move {
+    crate::session::with_session(at, move |s| async move {
         println!(
             "simulated safety I/O: zenarm/{robot}/io/safety every 20 ms, all clear; change it through zenarm/{robot}/io/sim (Ctrl-C stops)"
         );
@@ -363,7 +363,7 @@ pub(crate) fn pendant(
     at: ConnectArgs,
 ) -> Result<()> {
     let robot = at.robot.clone();
-    crate::with_session(at, move |s| async move {
+    crate::session::with_session(at, move |s| async move {
         let bound = pendant::bind(addr).await?.allow_hosts(hosts).programs_dir(programs);
         println!("pendant: http://{}/ (Ctrl-C stops)", bound.local_addr()?);
         bound

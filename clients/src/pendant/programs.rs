@@ -22,7 +22,9 @@ use zenarm_wire::keys;
 use zenarm_wire::limits::{MAX_NAME_BYTES, MAX_PROGRAM_BYTES};
 use zenarm_wire::msg::*;
 
-use super::{App, PROGRAM_BODY_LIMIT, Post, Reply};
+use super::app::{App, Reply, sim_io};
+use super::view::in_buttons;
+use super::guard::{PROGRAM_BODY_LIMIT, Post};
 
 /// The programs directory unless `--pendant-programs` says otherwise.
 pub const DEFAULT_PROGRAMS_DIR: &str = "programs";
@@ -162,7 +164,7 @@ async fn run_or_check(app: &App, robot: &str, p: ProgramBody) -> Result<(StatusC
     };
     let message = match (r.ok, r.message.clone()) {
         (true, m) => m.unwrap_or_else(|| "done".into()),
-        (false, m) => super::in_buttons(&m.unwrap_or_else(|| "refused".into())),
+        (false, m) => in_buttons(&m.unwrap_or_else(|| "refused".into())),
     };
     let status = if r.ok { StatusCode::OK } else { StatusCode::CONFLICT };
     Ok((
@@ -200,7 +202,7 @@ pub(super) async fn enable(State(app): State<App>, Post { robot, body: e }: Post
 
 async fn set_enabling(app: &App, robot: &str, held: bool) -> Result<(), Reply> {
     let enabling = Some(if held { EnablingMsg::Enabled } else { EnablingMsg::Released });
-    super::sim_io(app, robot, &SimIoRequest { enabling, ..Default::default() }).await
+    sim_io(app, robot, &SimIoRequest { enabling, ..Default::default() }).await
 }
 
 /// Releases every enabling device whose page stopped repeating it.
