@@ -231,7 +231,36 @@ def circles(edges):
     return out
 
 
+def self_test():
+    """The check can fail: a circle through `use super::` and `crate::` paths is found, a
+    re-export and a test module's `use super::*` are not circles."""
+    import tempfile
+
+    cases = {
+        "circle": ({"lib.rs": "mod a;\nmod b;\n", "a.rs": "use crate::b::B;\npub struct A;\n",
+                    "b.rs": "pub struct B(crate::a::A);\n"}, 1),
+        "child uses parent": ({"lib.rs": "mod m;\n", "m/mod.rs": "mod c;\npub use c::C;\npub struct P;\n",
+                               "m/c.rs": "use super::P;\npub struct C(P);\n"}, 1),
+        "re-export only": ({"lib.rs": "mod m;\npub use m::*;\n", "m/mod.rs": "mod c;\nmod t;\npub use c::*;\npub use t::T;\n",
+                            "m/t.rs": "pub struct T;\n", "m/c.rs": "use super::T;\npub struct C(T);\n"}, 0),
+        "test module": ({"lib.rs": "mod a;\npub use a::A;\n",
+                         "a.rs": "pub struct A;\n#[cfg(test)]\n#[allow(dead_code)]\nmod tests {\n    use super::*;\n    use crate::A;\n}\n"}, 0),
+    }
+    for name, (files, want) in cases.items():
+        with tempfile.TemporaryDirectory() as d:
+            for f, text in files.items():
+                os.makedirs(os.path.dirname(os.path.join(d, "src", f)), exist_ok=True)
+                open(os.path.join(d, "src", f), "w").write(text)
+            got = len(circles(Crate(modules_of(os.path.join(d, "src"))).edges()))
+            if got != want:
+                print(f"import_cycles.py self-test `{name}`: {got} circles, expected {want}")
+                return False
+    return True
+
+
 def main():
+    if not self_test():
+        return 2
     args = [a for a in sys.argv[1:] if a != "--why"]
     root = args[0] if args else "."
     found, crates = 0, 0
