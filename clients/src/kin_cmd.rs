@@ -304,13 +304,27 @@ pub(crate) fn robots() -> Result<()> {
     Ok(())
 }
 
+/// The SubDevices answering on `interface`.
+#[cfg(feature = "ethercat")]
+fn scan(interface: &str) -> Result<Vec<zenarm_ethercat::SubDeviceInfo>> {
+    zenarm_ethercat::scan(interface).map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+/// Without the EtherCAT master: a clear refusal.
+#[cfg(not(feature = "ethercat"))]
+fn scan(interface: &str) -> Result<Vec<zenarm_ethercat::SubDeviceInfo>> {
+    anyhow::bail!(
+        "{interface}: this build has no EtherCAT master (build zenarm with the `ethercat` feature, on by default)"
+    )
+}
+
 /// `zenarm drives ethercat:<interface>`: the SubDevices on the bus.
 pub(crate) fn drives(spec: &zenarm_ethercat::DriveSpec, json: bool) -> Result<()> {
     let zenarm_ethercat::DriveSpec::Ethercat { interface, .. } = spec else {
         println!("simulated drives: nothing to discover (use ethercat:<interface>)");
         return Ok(());
     };
-    let found = zenarm_ethercat::scan(interface).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let found = scan(interface)?;
     if found.is_empty() {
         anyhow::bail!("no EtherCAT SubDevice answers on {interface} (check the cable and the interface)");
     }

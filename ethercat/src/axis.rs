@@ -6,61 +6,8 @@ use std::sync::{Arc, Mutex, MutexGuard};
 
 use zenarm_controller::drive::{BrakeState, Drive, DriveFault, DriveStatus, ResetProgress};
 
-use crate::bus::{BusFault, Progress};
+use crate::bus::{BrakeFeedback, BusFault, DI_BRAKE_ENGAGED, DI_BRAKE_RELEASED, Progress};
 use crate::master::Master;
-
-/// Bits of the digital inputs (0x60FD, manufacturer-specific 16–31) that report the
-/// holding brake on drives that use this convention (the emulated drive's): lifted,
-/// gripping ([`BrakeFeedback::StatusBits`]).
-pub const DI_BRAKE_RELEASED: u32 = 1 << 16;
-/// See [`DI_BRAKE_RELEASED`].
-pub const DI_BRAKE_ENGAGED: u32 = 1 << 17;
-
-/// Where the controller learns that a drive's holding brake is lifted (docs/ethercat.md,
-/// "Brakes"). CiA 402 has no standard object for it: most drives control their brake
-/// themselves and report nothing.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum BrakeFeedback {
-    /// The drive controls its brake (the CiA 402 default): lifted once operation has been
-    /// enabled for the configured release time (`drive.brake_release_ms`), closed
-    /// `drive.brake_engage_ms` after operation is disabled. Nothing is measured: the time
-    /// is the drive's data sheet's.
-    #[default]
-    Drive,
-    /// The drive reports it in 0x60FD bits 16 (lifted) and 17 (gripping),
-    /// ([`DI_BRAKE_RELEASED`], [`DI_BRAKE_ENGAGED`]); without either bit it is moving.
-    StatusBits,
-    /// A feedback contact on the drive's digital input `n` (0x60FD bit `n`, 16–31): set
-    /// when the brake is lifted.
-    Input(u8),
-}
-
-impl std::str::FromStr for BrakeFeedback {
-    type Err = String;
-
-    /// `drive`, `bits` or `input<n>` (16 ≤ n ≤ 31).
-    ///
-    /// # Example
-    /// ```
-    /// use zenarm_ethercat::BrakeFeedback;
-    /// assert_eq!("drive".parse::<BrakeFeedback>(), Ok(BrakeFeedback::Drive));
-    /// assert_eq!("bits".parse::<BrakeFeedback>(), Ok(BrakeFeedback::StatusBits));
-    /// assert_eq!("input20".parse::<BrakeFeedback>(), Ok(BrakeFeedback::Input(20)));
-    /// assert!("input3".parse::<BrakeFeedback>().is_err()); // bits 0–15 are CiA 402's own
-    /// ```
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "drive" => Ok(Self::Drive),
-            "bits" => Ok(Self::StatusBits),
-            _ => match s.strip_prefix("input").and_then(|n| n.parse::<u8>().ok()) {
-                Some(n) if (16..=31).contains(&n) => Ok(Self::Input(n)),
-                _ => Err(format!(
-                    "brake feedback `{s}`: expected `drive`, `bits` or `input<n>` with 16 ≤ n ≤ 31 (0x60FD's manufacturer bits)"
-                )),
-            },
-        }
-    }
-}
 
 /// Axis `k` of an EtherCAT bus.
 pub struct EcAxis {

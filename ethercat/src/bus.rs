@@ -1,7 +1,12 @@
 //! The bus's terms, without I/O: its bounds and timings, the process-data layout, the
 //! modes and options, a fault and its words, the counters a monitor reads, the SYNC0 phase
-//! lock's arithmetic, each drive's master-side data, and where a naming or a reset stands.
+//! lock's arithmetic, each drive's master-side data, where a naming or a reset stands, the
+//! link's counters and the brake feedback. Built without the `master` feature too (the
+//! nodes report a bus and parse `--drives` with it).
 //! [`crate::master`] brings the bus up with them, [`crate::cycle`] runs it.
+
+// Without the master, its bounds and per-drive data have no user in this crate.
+#![cfg_attr(not(feature = "master"), allow(dead_code))]
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicI64, AtomicU64, Ordering};
@@ -12,7 +17,7 @@ pub const MAX_SUBDEVICES: usize = 16;
 /// Most bytes of process data of the group.
 pub const MAX_PDI: usize = 512;
 /// Frame slots of the PDU loop (ethercrab's storage; a power of two).
-pub const MAX_FRAMES: usize = crate::link::SLOTS;
+pub const MAX_FRAMES: usize = SLOTS;
 
 /// A frame not answered within this time is lost (never resent: a resent buffer that a
 /// late answer has already filled would come back with its working counter counted twice).
@@ -180,7 +185,7 @@ pub struct BusMonitor {
     pub(crate) longest_loss: AtomicU64,
     pub(crate) last_round_trip_ns: AtomicU64,
     pub(crate) max_round_trip_ns: AtomicU64,
-    pub(crate) link: Arc<crate::link::LinkCounters>,
+    pub(crate) link: Arc<LinkCounters>,
     pub(crate) subdevices: AtomicU64,
     pub(crate) sync0_phase_ns: AtomicI64,
     pub(crate) trim_ns: AtomicI64,
@@ -386,4 +391,74 @@ pub enum Progress {
     Pending,
     /// Failed on this drive (its status says why).
     Refused,
+}
+
+/// Frame slots of the PDU loop the link serves (ethercrab's `PduStorage`, a power of two).
+pub const SLOTS: usize = 16;
+
+/// Counters of the link.
+#[derive(Debug, Default)]
+pub struct LinkCounters {
+    /// Frames sent.
+    pub sent: AtomicU64,
+    /// Frames received and taken.
+    pub received: AtomicU64,
+    /// Frames received and dropped: late answers (their frame given up), answers left from
+    /// an earlier run, foreign frames.
+    pub dropped: AtomicU64,
+    /// Sends the interface refused (the frame stays sendable and is tried again).
+    pub send_errors: AtomicU64,
+}
+
+/// Bits of the digital inputs (0x60FD, manufacturer-specific 16–31) that report the
+/// holding brake on drives that use this convention (the emulated drive's): lifted,
+/// gripping ([`BrakeFeedback::StatusBits`]).
+pub const DI_BRAKE_RELEASED: u32 = 1 << 16;
+/// See [`DI_BRAKE_RELEASED`].
+pub const DI_BRAKE_ENGAGED: u32 = 1 << 17;
+
+/// Where the controller learns that a drive's holding brake is lifted (docs/ethercat.md,
+/// "Brakes"). CiA 402 has no standard object for it: most drives control their brake
+/// themselves and report nothing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BrakeFeedback {
+    /// The drive controls its brake (the CiA 402 default): lifted once operation has been
+    /// enabled for the configured release time (`drive.brake_release_ms`), closed
+    /// `drive.brake_engage_ms` after operation is disabled. Nothing is measured: the time
+    /// is the drive's data sheet's.
+    #[default]
+    Drive,
+    /// The drive reports it in 0x60FD bits 16 (lifted) and 17 (gripping),
+    /// ([`DI_BRAKE_RELEASED`], [`DI_BRAKE_ENGAGED`]); without either bit it is moving.
+    StatusBits,
+    /// A feedback contact on the drive's digital input `n` (0x60FD bit `n`, 16–31): set
+    /// when the brake is lifted.
+    Input(u8),
+}
+
+impl std::str::FromStr for BrakeFeedback {
+    type Err = String;
+
+    /// `drive`, `bits` or `input<n>` (16 ≤ n ≤ 31).
+    ///
+    /// # Example
+    /// ```
+    /// use zenarm_ethercat::BrakeFeedback;
+    /// assert_eq!("drive".parse::<BrakeFeedback>(), Ok(BrakeFeedback::Drive));
+    /// assert_eq!("bits".parse::<BrakeFeedback>(), Ok(BrakeFeedback::StatusBits));
+    /// assert_eq!("input20".parse::<BrakeFeedback>(), Ok(BrakeFeedback::Input(20)));
+    /// assert!("input3".parse::<BrakeFeedback>().is_err()); // bits 0–15 are CiA 402's own
+    /// ```
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "drive" => Ok(Self::Drive),
+            "bits" => Ok(Self::StatusBits),
+            _ => match s.strip_prefix("input").and_then(|n| n.parse::<u8>().ok()) {
+                Some(n) if (16..=31).contains(&n) => Ok(Self::Input(n)),
+                _ => Err(format!(
+                    "brake feedback `{s}`: expected `drive`, `bits` or `input<n>` with 16 ≤ n ≤ 31 (0x60FD's manufacturer bits)"
+                )),
+            },
+        }
+    }
 }

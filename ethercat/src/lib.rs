@@ -33,20 +33,28 @@
 //! | `cycle` | one process-data cycle, naming a faulted SubDevice, the reset — one bounded step per cycle |
 //! | `axis` | one drive behind the `Drive` trait; brake feedback |
 
+#[cfg(feature = "master")]
 mod axis;
 mod bus;
+#[cfg(feature = "master")]
 mod cycle;
 mod error;
+#[cfg(feature = "master")]
 pub mod link;
+#[cfg(feature = "master")]
 mod master;
 
-pub use axis::{BrakeFeedback, DI_BRAKE_ENGAGED, DI_BRAKE_RELEASED, EcAxis};
+#[cfg(feature = "master")]
+pub use axis::EcAxis;
 pub use bus::{
-    ATTEMPT_TIMEOUT, BRINGUP_TIMEOUT, BusFault, BusMonitor, BusReport, CycleStats, MAX_LOST_FRAMES, Mode, Options,
-    Progress, RECOVERY_CYCLES, Recovery, STATUS_ATTEMPTS, SubDeviceInfo,
+    ATTEMPT_TIMEOUT, BRINGUP_TIMEOUT, BrakeFeedback, BusFault, BusMonitor, BusReport, CycleStats, DI_BRAKE_ENGAGED,
+    DI_BRAKE_RELEASED, LinkCounters, MAX_LOST_FRAMES, Mode, Options, Progress, RECOVERY_CYCLES, Recovery,
+    STATUS_ATTEMPTS, SubDeviceInfo,
 };
 pub use error::EthercatError;
+#[cfg(feature = "master")]
 pub use link::Wire;
+#[cfg(feature = "master")]
 pub use master::{Master, scan, scan_on};
 
 /// The `--drives` argument: `sim` (the default) or

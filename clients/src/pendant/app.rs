@@ -175,7 +175,6 @@ impl From<Refusal> for Reply {
     }
 }
 
-
 pub(super) async fn sim_io(app: &App, robot: &str, r: &SimIoRequest) -> Result<(), Reply> {
     crate::robot::sim_io(&app.0.session, robot, r).await.map(|_| ()).map_err(|e| Reply::silent(format!("{e:#}")))
 }

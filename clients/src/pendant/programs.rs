@@ -23,8 +23,8 @@ use zenarm_wire::limits::{MAX_NAME_BYTES, MAX_PROGRAM_BYTES};
 use zenarm_wire::msg::*;
 
 use super::app::{App, Reply, sim_io};
-use super::view::in_buttons;
 use super::guard::{PROGRAM_BODY_LIMIT, Post};
+use super::view::in_buttons;
 
 /// The programs directory unless `--pendant-programs` says otherwise.
 pub const DEFAULT_PROGRAMS_DIR: &str = "programs";

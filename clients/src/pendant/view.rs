@@ -8,7 +8,6 @@ use zenarm_kinematics::model::RobotModel;
 use zenarm_kinematics::rotation::rotation_to_rpy;
 use zenarm_wire::msg::*;
 
-
 /// What the page draws, for one robot at one instant.
 #[derive(Debug, Clone, Serialize)]
 pub struct View {

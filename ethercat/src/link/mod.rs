@@ -32,14 +32,13 @@ use std::future::Future;
 use std::io;
 use std::pin::pin;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::Ordering;
 use std::task::{Context, Poll, Waker};
 use std::time::{Duration, Instant};
 
 use ethercrab::{PduRx, PduTx};
 
-/// Frame slots of the PDU loop the link serves (ethercrab's `PduStorage`, a power of two).
-pub const SLOTS: usize = 16;
+pub use crate::bus::{LinkCounters, SLOTS};
 
 /// The longest a frame on the wire may be (Ethernet II with EtherCAT payload, no VLAN;
 /// longer frames are not EtherCAT and are dropped).
@@ -57,20 +56,6 @@ pub trait Wire: Send {
     /// Receives one frame into `buf`, waiting at most `timeout` for it (zero: only one
     /// already there); `None` when none came.
     fn recv(&mut self, buf: &mut [u8], timeout: Duration) -> io::Result<Option<usize>>;
-}
-
-/// Counters of the link.
-#[derive(Debug, Default)]
-pub struct LinkCounters {
-    /// Frames sent.
-    pub sent: AtomicU64,
-    /// Frames received and taken.
-    pub received: AtomicU64,
-    /// Frames received and dropped: late answers (their frame given up), answers left from
-    /// an earlier run, foreign frames.
-    pub dropped: AtomicU64,
-    /// Sends the interface refused (the frame stays sendable and is tried again).
-    pub send_errors: AtomicU64,
 }
 
 /// The MainDevice's end of the wire and of ethercrab's PDU loop.

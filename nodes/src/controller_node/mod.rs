@@ -163,6 +163,13 @@ pub async fn run_with(
             let core = sim::arm(model.clone(), cfg.clone(), start).map_err(|e| NodeError::Model(e.to_string()))?;
             spawn_control(core, channels, period, realtime, None)?
         }
+        #[cfg(not(feature = "ethercat"))]
+        zenarm_ethercat::DriveSpec::Ethercat { .. } => {
+            return Err(NodeError::Drives(
+                "this build has no EtherCAT master: build zenarm with the `ethercat` feature (on by default)".into(),
+            ));
+        }
+        #[cfg(feature = "ethercat")]
         zenarm_ethercat::DriveSpec::Ethercat { interface, mode, brakes } => {
             // The bring-up waits for the bus (at most BRINGUP_TIMEOUT): off the async workers.
             let (m, c) = (model.clone(), cfg.clone());
@@ -307,6 +314,7 @@ fn spawn_control<D: zenarm_controller::drive::Drive + Send + 'static>(
         .map_err(|e| NodeError::Zenoh(format!("control thread: {e}")))
 }
 
+#[cfg(feature = "ethercat")]
 /// A controller core on EtherCAT CiA 402 drives: the bus brought to OP on `interface`,
 /// the configuration's gears, encoder resolution and 5→6 coupling, each drive's brake
 /// feedback (`brakes`, [`zenarm_ethercat::BrakeFeedback`]); the arm stands at `start`, its
