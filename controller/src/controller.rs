@@ -88,7 +88,9 @@ pub(crate) fn path_synchronous_decelerations(v: &[f64; AXES], quick_stop: &[f64;
     out
 }
 
-/// Everything a client may want to know, each cycle.
+/// Everything a client may want to know, each cycle. Its one image on the wire is
+/// `zenarm_wire::msg::ControllerStateMsg`, made by one conversion in the controller node that
+/// names every field of both: a field added here does not compile until it is carried there.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Snapshot {
     /// Time of the cycle (ns).
@@ -103,7 +105,7 @@ pub struct Snapshot {
     pub inputs: SafetyInputs,
     /// All axes homed (positions known).
     pub homed: bool,
-    /// Actual joint angles (rad; zeros until homed).
+    /// Actual joint angles (rad; the homing reference — the start joints — until homed).
     pub joints: [f64; AXES],
     /// Commanded joint velocities (rad/s).
     pub velocities: [f64; AXES],
@@ -115,7 +117,7 @@ pub struct Snapshot {
     pub powered: [bool; AXES],
     /// Holding brakes.
     pub brakes: [BrakeState; AXES],
-    /// TCP position (m, world).
+    /// TCP position (m, world; zeros until homed).
     pub tcp_m: [f64; 3],
     /// TCP speed over the last [`SPEED_WINDOW`] cycles (m/s).
     pub tcp_speed_m_s: f64,

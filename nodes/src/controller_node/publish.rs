@@ -109,25 +109,45 @@ pub(crate) fn stop(c: &StopCause) -> StopMsg {
     }
 }
 
-/// The fieldbus's counters on the wire.
+/// The fieldbus's counters on the wire: the one conversion of the two shapes. Both are
+/// named field by field (no `..`), so a field added to either does not compile until this
+/// carries it — or says here why the wire leaves it out.
 pub(crate) fn fieldbus(r: &zenarm_ethercat::BusReport) -> FieldbusStats {
+    let zenarm_ethercat::BusReport {
+        subdevices,
+        cycles,
+        lost,
+        longest_loss,
+        frames_dropped,
+        round_trip_us,
+        max_round_trip_us,
+        sync0_phase_us,
+        link_cpu_us,
+        max_cycle_us,
+        // The cycle number of the longest cycle: for the controller's own log line, a
+        // count the state's reader cannot place in time.
+        max_cycle_at: _,
+        slow_cycles,
+    } = *r;
     FieldbusStats {
         kind: FieldbusKind::Ethercat,
-        subdevices: r.subdevices,
-        cycles: r.cycles,
-        lost: r.lost,
-        longest_loss: r.longest_loss,
-        frames_dropped: r.frames_dropped,
-        round_trip_us: r.round_trip_us,
-        max_round_trip_us: r.max_round_trip_us,
-        sync0_phase_us: r.sync0_phase_us,
-        link_cpu_us: r.link_cpu_us,
-        max_cycle_us: r.max_cycle_us,
-        slow_cycles: r.slow_cycles,
+        subdevices,
+        cycles,
+        lost,
+        longest_loss,
+        frames_dropped,
+        round_trip_us,
+        max_round_trip_us,
+        sync0_phase_us,
+        link_cpu_us,
+        max_cycle_us,
+        slow_cycles,
     }
 }
 
-/// The state message of a snapshot.
+/// The state message of a snapshot: the one conversion of [`Snapshot`] to
+/// [`ControllerStateMsg`]. Both are named field by field (no `..`), so a field added to
+/// either does not compile until this carries it.
 pub(crate) fn state_msg(
     s: &Snapshot,
     log: &[(u64, StopCause)],
@@ -135,10 +155,29 @@ pub(crate) fn state_msg(
     holder: Option<String>,
 ) -> StateMsg {
     let summary = s.safety_summary();
-    let mut interlocks: Vec<InterlockMsg> = zenarm_controller::safety::interlocks(&s.inputs, s.mode)
+    let Snapshot {
+        time_ns,
+        group: core_group,
+        axes,
+        mode: core_mode,
+        inputs: core_inputs,
+        homed,
+        joints,
+        velocities,
+        reference,
+        following_error,
+        powered,
+        brakes,
+        tcp_m,
+        tcp_speed_m_s,
+        stopping,
+        latched,
+        io_silent,
+    } = s;
+    let mut interlocks: Vec<InterlockMsg> = zenarm_controller::safety::interlocks(core_inputs, *core_mode)
         .map(|i| InterlockMsg { what: i.what.into(), next: i.next.into() })
         .collect();
-    if s.io_silent {
+    if *io_silent {
         interlocks.insert(
             0,
             InterlockMsg {
@@ -152,29 +191,29 @@ pub(crate) fn state_msg(
         v: VERSION,
         holder,
         state: ControllerStateMsg {
-            time_ns: s.time_ns,
+            time_ns: *time_ns,
             // A path held by a feed hold is still `Moving` in the core (its motion goes on at
             // feed 0); the wire says `paused`, which is what the person watching needs.
-            group: match group(s.group) {
+            group: match group(*core_group) {
                 GroupStateMsg::Moving if pipeline.held => GroupStateMsg::Paused,
                 g => g,
             },
-            axes: s.axes.map(axis),
-            mode: mode(s.mode),
-            inputs: inputs(&s.inputs),
-            homed: s.homed,
-            joints: s.joints,
-            velocities: s.velocities,
-            reference: s.reference,
-            following_error: s.following_error,
-            powered: s.powered,
-            brakes: s.brakes.map(brake),
-            tcp_m: s.tcp_m,
-            tcp_speed_m_s: s.tcp_speed_m_s,
-            stopping: s.stopping.as_ref().map(stop),
-            latched: s.latched.as_ref().map(stop),
+            axes: axes.map(axis),
+            mode: mode(*core_mode),
+            inputs: inputs(core_inputs),
+            homed: *homed,
+            joints: *joints,
+            velocities: *velocities,
+            reference: *reference,
+            following_error: *following_error,
+            powered: *powered,
+            brakes: brakes.map(brake),
+            tcp_m: *tcp_m,
+            tcp_speed_m_s: *tcp_speed_m_s,
+            stopping: stopping.as_ref().map(stop),
+            latched: latched.as_ref().map(stop),
         },
-        safety: SafetyMsg { level: summary.level.into(), text: summary.text, interlocks, io_silent: s.io_silent },
+        safety: SafetyMsg { level: summary.level.into(), text: summary.text, interlocks, io_silent: *io_silent },
         stops: log.iter().map(|(t, c)| StopEntry { time_ns: *t, cause: stop(c) }).collect(),
         pipeline: Some(pipeline),
         inbox: None,
