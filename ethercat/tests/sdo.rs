@@ -1,4 +1,4 @@
-//! The SDO checks the SOEM conformance test makes (`clients/tests/ethercat_soem.py`), made
+//! The SDO checks the SOEM conformance test makes (`clients/cli/tests/ethercat_soem.py`), made
 //! through ethercrab — zenarm's MainDevice — on the emulated line in this process: the
 //! identity and the device type read, a normal upload, and refused accesses answered with
 //! CiA 301's abort codes. Two masters, one set of answers.

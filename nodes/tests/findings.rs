@@ -1,7 +1,7 @@
 //! One test per finding of the hostile-peers review that needs live nodes (the others are
 //! beside the code they concern: `lease.rs`, `verify.rs`, `control_loop.rs`, the wire's
 //! codec tests, `controller/tests/plan_bounds.rs`, `bridge/tests/session.rs`, the pendant's
-//! and the command line's tests, `clients/tests/hostile.rs`). Each fails on the code before
+//! and the command line's tests, `clients/cli/tests/hostile.rs`). Each fails on the code before
 //! the fix.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // test code

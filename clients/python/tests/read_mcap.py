@@ -2,7 +2,7 @@
 each channel's message count and schema name, the time span, whether every message
 decodes as JSON, the verbs of the `events` channel, and — validated with the `jsonschema`
 package against the channel's own JSON schema — how many messages of each channel do not
-match it and which fields each schema names, and the file's metadata records. Used by `clients/tests/cli.rs`; by hand:
+match it and which fields each schema names, and the file's metadata records. Used by `clients/cli/tests/cli.rs`; by hand:
 python3 read_mcap.py FILE"""
 
 import json

@@ -1,6 +1,6 @@
 """Checks of the Python client against a running `zenarm up` (endpoint as argv[1]).
 
-Run by `clients/tests/cli.rs` in CI; by hand: python3 clients/python/tests/test_client.py tcp/127.0.0.1:7447
+Run by `clients/cli/tests/cli.rs` in CI; by hand: python3 clients/python/tests/test_client.py tcp/127.0.0.1:7447
 """
 
 import math

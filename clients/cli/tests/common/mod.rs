@@ -8,7 +8,7 @@ use std::process::{Command, Output};
 pub fn zenarm(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_zenarm"))
         .args(args)
-        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
         .output()
         .expect("the zenarm binary runs")
 }
@@ -36,7 +36,7 @@ impl Drop for Killed {
 /// `python3 <script> <args>` from the repository root; the Python client needs
 /// `eclipse-zenoh` (`clients/python/requirements.txt`, installed by `.ci/run`).
 pub fn python(script: &str, args: &[&str]) -> Output {
-    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
     Command::new("python3").current_dir(root).arg(script).args(args).output().expect("python3 runs")
 }
 

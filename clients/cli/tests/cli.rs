@@ -14,7 +14,7 @@ use common::{Killed, python, stderr, stdout, zenarm};
 /// Every `cargo run --release -p zenarm -- …` line of the README runs and succeeds.
 #[test]
 fn readme_commands_run() {
-    let readme = include_str!("../../README.md");
+    let readme = include_str!("../../../README.md");
     // The main job is `up --demo`: `up_demo_draws_the_circle_through_remote_ik` runs it.
     assert!(readme.contains("cargo run --release -p zenarm -- up --demo\n"), "the README's main command changed");
     let mut n = 0;
@@ -59,9 +59,9 @@ fn readme_commands_run() {
             // `secure_deployment_runs_as_separate_processes` run them (`run` without
             // `--offline`: `programs_are_checked_offline_and_run_against_up`; recordings:
             // `recordings_are_read_by_an_independent_reader_survive_sigkill_and_replay`; the pendant:
-            // `clients/tests/pendant.rs`; the safety I/O:
+            // `clients/cli/tests/pendant.rs`; the safety I/O:
             // `a_safety_io_process_is_the_heartbeat_and_its_death_stops_the_robot`; the router
-            // and the cell: `clients/tests/replicas.rs`, `clients/tests/cell.rs`; `io`, which
+            // and the cell: `clients/cli/tests/replicas.rs`, `clients/cli/tests/cell.rs`; `io`, which
             // needs a running `up`: `robot_commands_drive_the_robot_and_say_what_to_do_next`;
             // `certs`, which writes files: `secure_deployment_over_tls_refuses_a_session_without_the_ca`).
             n += 1;
@@ -603,7 +603,7 @@ fn secure_deployment_runs_as_separate_processes() {
     let _turn = common::one_controller_at_a_time();
     let dir = std::env::temp_dir().join(format!("zenarm-secure-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
-    let secure = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/secure");
+    let secure = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/secure");
     let (port, public) = (
         zenarm_nodes::net::free_loopback_port().expect("port"),
         zenarm_nodes::net::free_loopback_port().expect("port"),
@@ -677,7 +677,7 @@ fn secure_deployment_over_tls_refuses_a_session_without_the_ca() {
         let mode = std::fs::metadata(certs.join("server.key")).unwrap().permissions().mode();
         assert_eq!(mode & 0o077, 0, "a private key readable by others: {mode:o}");
     }
-    let secure = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/secure");
+    let secure = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/secure");
     let port = zenarm_nodes::net::free_loopback_port().expect("port");
     let dict = secure.join("users.txt");
     let write = |name: &str| {
@@ -923,7 +923,7 @@ fn programs_are_checked_offline_and_run_against_up() {
     let _turn = common::one_controller_at_a_time();
     let dir = std::env::temp_dir().join(format!("zenarm-programs-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
-    let examples = concat!(env!("CARGO_MANIFEST_DIR"), "/../programs/thesis-examples.ngc");
+    let examples = concat!(env!("CARGO_MANIFEST_DIR"), "/../../programs/thesis-examples.ngc");
     // Offline: the thesis's examples pass; a bad program is refused with file:line:col.
     let o = zenarm(&["run", "--check", "--offline", examples]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -942,7 +942,7 @@ fn programs_are_checked_offline_and_run_against_up() {
     let o = zenarm(&["run", "--check", "--offline", typo.to_str().expect("path")]);
     assert!(stderr(&o).contains("typo.ngc:1:12: syntax: `Y` appears twice"), "{}", stderr(&o));
     // Every problem of a program, like a compiler: a syntax error does not hide the rest.
-    let four = concat!(env!("CARGO_MANIFEST_DIR"), "/../programs/four-problems.ngc");
+    let four = concat!(env!("CARGO_MANIFEST_DIR"), "/../../programs/four-problems.ngc");
     let four_found = |o: &std::process::Output| {
         let e = stderr(o);
         for (at, kind) in
@@ -1265,7 +1265,7 @@ fn a_recording_after_earlier_stops_holds_only_its_own_and_every_message_matches_
 }
 
 fn examples_path() -> &'static str {
-    concat!(env!("CARGO_MANIFEST_DIR"), "/../programs/thesis-examples.ngc")
+    concat!(env!("CARGO_MANIFEST_DIR"), "/../../programs/thesis-examples.ngc")
 }
 
 /// Issue "CLI": a full or closed standard output (`> /dev/full`, a pipe whose reader is

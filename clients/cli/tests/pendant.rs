@@ -26,7 +26,7 @@ impl Up {
         let ep = format!("tcp/127.0.0.1:{port}");
         let mut child = Command::new(env!("CARGO_BIN_EXE_zenarm"))
             .args(["up", "--no-realtime", "--no-bridge", "--listen", &ep, "--pendant-addr", "127.0.0.1:0"])
-            .args(["--pendant-programs", concat!(env!("CARGO_MANIFEST_DIR"), "/../programs")])
+            .args(["--pendant-programs", concat!(env!("CARGO_MANIFEST_DIR"), "/../../programs")])
             .stdout(Stdio::piped())
             .spawn()
             .expect("spawn zenarm up");
@@ -192,7 +192,7 @@ fn the_pendant_api_refuses_bad_requests_and_changes_nothing() {
     assert!(st == 200 && p.contains("WS_MAIN_DEF"), "{p}");
     // A check through the page: every problem with its line, nothing moves.
     let text = serde_json::to_string(
-        &std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../programs/four-problems.ngc"))
+        &std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../programs/four-problems.ngc"))
             .expect("program"),
     )
     .expect("json");
@@ -357,7 +357,7 @@ fn the_pendant_works_in_a_real_browser() {
     let shot = std::env::temp_dir().join(format!("zenarm-pendant-{}.png", std::process::id()));
     let url = format!("http://{}/", up.http);
     let o = python(
-        "clients/tests/pendant_browser.py",
+        "clients/cli/tests/pendant_browser.py",
         &[&url, env!("CARGO_BIN_EXE_zenarm"), &up.ep, shot.to_str().expect("path")],
     );
     println!("{}", stdout(&o));

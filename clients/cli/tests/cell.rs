@@ -34,7 +34,7 @@ fn zenarm(args: &[&str]) -> std::process::Output {
 
 /// The shipped client configuration pointed at `ep`, written for the test.
 fn client_config(ep: &str, tag: &str) -> String {
-    let shipped = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/router/client.json5");
+    let shipped = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/router/client.json5");
     let text = std::fs::read_to_string(shipped).expect("config/router/client.json5");
     let dir = std::env::temp_dir().join(format!("zenarm-cell-test-{}-{tag}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("dir");
@@ -205,7 +205,7 @@ fn a_recorder_on_the_router_sees_every_clients_publications() {
         common::Killed(
             Command::new(env!("CARGO_BIN_EXE_zenarm"))
                 .args(args)
-                .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+                .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
                 .stdout(Stdio::null())
                 .spawn()
                 .expect("spawn"),

@@ -28,7 +28,10 @@ fn soem_agrees_with_the_emulated_drives() {
     };
     let has_pysoem = Command::new("python3").args(["-c", "import pysoem"]).status().is_ok_and(|s| s.success());
     if !has_pysoem {
-        return netns::skip(TEST, "pysoem is not installed (pip install -r clients/tests/requirements-ethercat.txt)");
+        return netns::skip(
+            TEST,
+            "pysoem is not installed (pip install -r clients/cli/tests/requirements-ethercat.txt)",
+        );
     }
     let [m, s] = setup.names.clone();
     let [vm, vs] = setup.links.clone();

@@ -245,7 +245,7 @@ mod tests {
 
     #[test]
     fn the_list_holds_the_shipped_programs_and_reads_them() {
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../programs");
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../programs");
         let names = list_dir(&dir);
         assert!(names.contains(&"four-problems.ngc".to_string()), "{names:?}");
         assert!(names.contains(&"thesis-examples.ngc".to_string()), "{names:?}");

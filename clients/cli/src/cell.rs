@@ -20,7 +20,7 @@ use crate::robot::{Seen, watch_states};
 
 /// The shipped client configuration (`config/router/client.json5`), pointed at the cell's
 /// router by replacing its default endpoint.
-const CLIENT_CONFIG: &str = include_str!("../../config/router/client.json5");
+const CLIENT_CONFIG: &str = include_str!("../../../config/router/client.json5");
 const SHIPPED_ROUTER: &str = "tcp/127.0.0.1:7447";
 
 /// The default cell: two RX60s and a Puma 560.

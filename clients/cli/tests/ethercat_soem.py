@@ -2,7 +2,7 @@
 CiA 402 drives: a master this project did not write, so that the emulator's readings of
 ETG.1000 and CiA 402 are checked by someone else's.
 
-Run by clients/tests/ethercat_soem.rs inside the MainDevice's network namespace:
+Run by clients/cli/tests/ethercat_soem.rs inside the MainDevice's network namespace:
     python3 ethercat_soem.py <interface>
 Each check is one JSON line on stdout ({"check": …, "ok": …, "detail": …}); a line
 `ask <command>` asks the test to pass <command> to the emulator (a fault, its clearing, its

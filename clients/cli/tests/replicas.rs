@@ -44,7 +44,7 @@ impl Net {
                 .expect("spawn the router"),
         );
         // The shipped client configuration, pointed at this router's port.
-        let shipped = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/router/client.json5");
+        let shipped = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/router/client.json5");
         let text = std::fs::read_to_string(shipped).expect("config/router/client.json5");
         assert!(text.contains("tcp/127.0.0.1:7447"), "the shipped client configuration names the default router");
         let dir = std::env::temp_dir().join(format!("zenarm-replicas-{}-{port}", std::process::id()));
