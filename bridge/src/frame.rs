@@ -1,4 +1,4 @@
-//! Frames of the legacy protocol (`reference/legacy-udp-protocol.md`, thesis Appendix A.1):
+//! Frames of the legacy protocol (`docs/bridge.md`, thesis Appendix A.1):
 //! bytes ⇄ typed datagrams, and the axis convention of the wire. No sockets here.
 //!
 //! | direction | size | content |

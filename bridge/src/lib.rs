@@ -1,6 +1,6 @@
 //! # zenarm-bridge
 //!
-//! The legacy UDP bridge (`reference/legacy-udp-protocol.md`, thesis 5.3, 8.1.5 and
+//! The legacy UDP bridge (`docs/bridge.md`, thesis 5.3, 8.1.5 and
 //! Appendix A.1): clients written for the thesis's controller run unchanged against the new
 //! one. Their datagrams become set-points on the controller's joint stream under a control
 //! lease. `docs/bridge.md` describes the protocol, the conventions and the safety rules.

@@ -7,7 +7,7 @@
 //!    │              │                           │                           │                     │ or the robot stopped
 //!    └──────────────┴───────────────────────────┴───────────────────────────┴─────────────────────┘ (release; stop if streaming)
 //! ```
-//! Safety rules (thesis 5.3, 8.1.5; `reference/legacy-udp-protocol.md`), each tested in
+//! Safety rules (thesis 5.3, 8.1.5; `docs/bridge.md`), each tested in
 //! `tests/session.rs`:
 //! 1. the session starts only after the client echoes the actual position (within
 //!    [`SessionConfig::echo_tolerance_mdeg`]);

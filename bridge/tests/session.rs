@@ -1,5 +1,5 @@
 //! The session state machine without sockets: every rule of `session.rs` and
-//! `reference/legacy-udp-protocol.md`, and a property test over random datagrams.
+//! `docs/bridge.md`, and a property test over random datagrams.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)] // test code
 

@@ -1,5 +1,5 @@
 //! The controller core: one control cycle per call of [`Controller::step`], driven by
-//! the time it is handed (DESIGN.md "The control cycle"):
+//! the time it is handed (`docs/controller.md`, "The cycle"):
 //! 1. read drives (fieldbus exchange, encoders, status);
 //! 2. safety supervisor: inputs, watchdogs, limits → stop category and cause;
 //! 3. motion source → θ_ref, θ̇_ff (hold, joint move, set-point stream);
@@ -804,7 +804,7 @@ impl<D: Drive> Controller<D> {
         Some(q)
     }
 
-    /// First-order interpolation with its bounds (thesis eq. 7.1, DESIGN.md step 4).
+    /// First-order interpolation with its bounds (thesis eq. 7.1, step 4 of the cycle).
     ///
     /// # Math
     /// θ̇ = k(θ_ref − θ) + θ̇_ff, then |θ̇| ≤ v_max·scale, |θ̇ − θ̇_prev| ≤ a_max·Δt, and towards a

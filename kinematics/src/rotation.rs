@@ -6,7 +6,7 @@
 //! representation is singular (gimbal lock, ϑ = 0, ϑ = π), where the angles are
 //! not unique and a documented convention picks one.
 //!
-//! Where the thesis prints a wrong formula (`reference/seed-errata.md`) the code
+//! Where the thesis prints a wrong formula (its errata, listed in `docs/kinematics-library.md`) the code
 //! follows the corrected one and the tests check the corrected entry:
 //! eq. 1.15 (R_y), 1.23 (r12), 1.32 (r21), 1.37/1.38 (ZYZ β < 0 branch),
 //! 1.59 (quaternion → matrix), 1.60/1.61 (matrix → quaternion), 1.55/1.56 (singular cases).

@@ -9,7 +9,7 @@
 //!
 //! # Stäubli RX60
 //! Geometry from the thesis's class `StaeubliRX60(290, 341, 49, 310)` and
-//! `reference/rx60.md` (manufacturer's manual D28045004E): d1 = 341 mm (base to
+//! the manufacturer's manual (Stäubli D28045004E): d1 = 341 mm (base to
 //! shoulder), d2 = 49 mm (shoulder offset along the axis-2 direction), a2 = 290 mm
 //! (upper arm), d4 = 310 mm (forearm to the wrist centre). The chain ends at the
 //! **wrist centre**, like the thesis's `DK` (no flange length: the real flange is
