@@ -38,7 +38,7 @@ use zenarm_wire::limits::MAX_BATCH_SOLVE_MS;
 use zenarm_kinematics::RobotModel;
 use zenarm_kinematics::ik::{IkSolver, analytic::AnalyticSolver, iterative::IterativeSolver};
 use zenarm_wire::codec::binary::{Binary, binary_encoding_of, decode_binary, encode_binary, is_binary};
-use zenarm_wire::codec::{DecodeError, Message, decode, encode, encoding_of};
+use zenarm_wire::codec::{DecodeError, Message, decode, encode};
 use zenarm_wire::keys::{self, KinService};
 use zenarm_wire::msg::*;
 use zenoh::Session;
@@ -104,17 +104,13 @@ pub fn workers() -> usize {
     client_workers() + 1
 }
 
-fn json_encoding<M: Message>() -> Encoding {
-    Encoding::from(encoding_of::<M>())
-}
-
 async fn reply_ok<M: Message>(q: &Query, m: &M) {
     let key = q.key_expr().clone();
     let b = match encode(m) {
         Ok(b) => b,
         Err(e) => return reply_code(q, ErrorReply::new(ErrorCode::Internal, e.to_string())).await,
     };
-    if let Err(e) = q.reply(key, b).encoding(json_encoding::<M>()).await {
+    if let Err(e) = q.reply(key, b).encoding(zenarm_client::ask::encoding::<M>()).await {
         eprintln!("kinematics node: reply failed: {e}");
     }
 }
@@ -125,7 +121,7 @@ async fn reply_error(q: &Query, e: &DecodeError) {
 
 async fn reply_code(q: &Query, m: ErrorReply) {
     let Ok(b) = encode(&m) else { return };
-    if let Err(e) = q.reply_err(b).encoding(json_encoding::<ErrorReply>()).await {
+    if let Err(e) = q.reply_err(b).encoding(zenarm_client::ask::encoding::<ErrorReply>()).await {
         eprintln!("kinematics node: error reply failed: {e}");
     }
 }
@@ -515,7 +511,7 @@ fn reply_ok_wait<M: Message>(q: &Query, m: &M) {
     let key = q.key_expr().clone();
     match encode(m) {
         Ok(b) => {
-            if let Err(e) = q.reply(key, b).encoding(json_encoding::<M>()).wait() {
+            if let Err(e) = q.reply(key, b).encoding(zenarm_client::ask::encoding::<M>()).wait() {
                 eprintln!("kinematics node: reply failed: {e}");
             }
         }
@@ -549,7 +545,7 @@ fn reply_bytes_wait(q: &Query, bytes: Vec<u8>, encoding: Encoding) {
 fn reply_code_wait(q: &Query, m: ErrorReply) {
     use zenoh::Wait;
     let Ok(b) = encode(&m) else { return };
-    if let Err(e) = q.reply_err(b).encoding(json_encoding::<ErrorReply>()).wait() {
+    if let Err(e) = q.reply_err(b).encoding(zenarm_client::ask::encoding::<ErrorReply>()).wait() {
         eprintln!("kinematics node: error reply failed: {e}");
     }
 }

@@ -1,8 +1,11 @@
 //! # zenarm-nodes
 //!
-//! The zenoh nodes of zenarm — thin shells: they decode a request with `zenarm-wire`,
-//! call the library, and encode the reply. Session, sockets and shutdown are handed in,
-//! so the tests run real zenoh sessions on loopback with free ports.
+//! The zenoh nodes of zenarm: the kinematics node (requests decoded with `zenarm-wire`, the
+//! library called, the replies encoded), the controller node around the controller core
+//! (its rooms without zenoh say so, `docs/architecture.md`) and the simulated safety I/O.
+//! Session, sockets and shutdown are handed in, so the tests run real zenoh sessions on
+//! loopback with free ports. The zenoh configuration and the messages' encodings are the
+//! client library's (`zenarm-client`), so that nodes and clients cannot differ in them.
 //!
 //! # Layout
 //! | module | what |

@@ -245,23 +245,23 @@ pub fn run(listen: &str, members: &[Member], o: Options) -> Result<()> {
             tokio::time::sleep(Duration::from_millis(100)).await;
         }
         if !json {
-            println!(
+            outln!(
                 "zenarm cell: a router on {listen}, {} robots, each a controller and a kinematics node:",
                 members.len()
             );
             for m in members {
-                println!("  zenarm/{} ({})", m.name, m.preset);
+                outln!("  zenarm/{} ({})", m.name, m.preset);
             }
-            println!("  clients: --zenoh-config {cfg_arg} (or config/router/client.json5 for the default endpoint)");
+            outln!("  clients: --zenoh-config {cfg_arg} (or config/router/client.json5 for the default endpoint)");
         }
         if !demo {
-            println!("  `zenarm status --all --zenoh-config {cfg_arg}` lists them; Ctrl-C stops the cell");
+            outln!("  `zenarm status --all --zenoh-config {cfg_arg}` lists them; Ctrl-C stops the cell");
             ended().await?;
             return Ok(());
         }
         let figures = circles(&session, members, &seen, router).await?;
         if json {
-            println!("{}", serde_json::to_string(&figures)?);
+            outln!("{}", serde_json::to_string(&figures)?);
         } else {
             print_figures(&figures);
         }
@@ -353,18 +353,18 @@ async fn circles(s: &zenoh::Session, members: &[Member], seen: &Seen, router: u3
 }
 
 fn print_figures(f: &CellFigures) {
-    println!(
+    outln!(
         "circles at the same time, {:.1} s; the router used {:.1} % of a core",
         f.wall_s,
         f.router_cpu_share * 100.0
     );
-    println!("  robot      preset    radius err max / mean (mm)  starved  IK round trip p50 / p99 (ms)");
+    outln!("  robot      preset    radius err max / mean (mm)  starved  IK round trip p50 / p99 (ms)");
     for r in &f.robots {
         let radius = match &r.circle {
             Some(c) => format!("{:>8.3} / {:<8.3}", c.radius_error_max_mm, c.radius_error_mean_mm),
             None => format!("{:<19}", "failed"),
         };
-        println!(
+        outln!(
             "  {:<10} {:<9} {radius}            {:>7}  {:>6.2} / {:.2} ({} samples)",
             r.robot,
             r.preset,
@@ -374,7 +374,7 @@ fn print_figures(f: &CellFigures) {
             r.ik_rtt_samples
         );
         if let Some(e) = &r.error {
-            println!("    {}: {e}", r.robot);
+            outln!("    {}: {e}", r.robot);
         }
     }
 }

@@ -73,11 +73,11 @@ pub(crate) fn write(dir: &Path, hosts: &[String], days: u32) -> Result<()> {
     put(dir, "server.key", &server_key.serialize_pem(), true)?;
     put(dir, "client.pem", &client_cert.pem(), false)?;
     put(dir, "client.key", &client_key.serialize_pem(), true)?;
-    println!(
+    outln!(
         "wrote {}: ca.pem (the deployment's CA), server.pem/.key (for {}), client.pem/.key (mutual TLS); {days} days",
         dir.display(),
         hosts.join(", ")
     );
-    println!("  keep ca.key off the robot cell's machines; give each machine ca.pem and its own pair");
+    outln!("  keep ca.key off the robot cell's machines; give each machine ca.pem and its own pair");
     Ok(())
 }

@@ -170,7 +170,7 @@ pub(crate) async fn circle_for(
     let result = async {
         let say = |m: &str| {
             if progress {
-                println!("  demo: {m}");
+                outln!("  demo: {m}");
             }
         };
         prepare(&c, &w, &first, &say).await?;
@@ -290,7 +290,7 @@ pub async fn legacy_circle(
     use zenarm_kinematics::ik::{IkOptions, IkSolver, IkStatus, analytic::AnalyticSolver};
     let say = |m: &str| {
         if progress {
-            println!("  demo: {m}");
+            outln!("  demo: {m}");
         }
     };
     let solver = AnalyticSolver::new(zenarm_kinematics::model::presets::rx60())?;
@@ -408,11 +408,15 @@ pub async fn legacy_circle(
 /// Prints a result.
 pub fn print(r: &CircleResult, json: bool) {
     if json {
-        println!("{}", serde_json::to_string(r).unwrap_or_default());
+        outln!("{}", serde_json::to_string(r).unwrap_or_default());
     } else {
-        println!(
+        outln!(
             "circle done: {} TCP samples in {:.1} s, radius error max {:.3} mm, mean {:.3} mm, height error max {:.3} mm",
-            r.samples, r.duration_s, r.radius_error_max_mm, r.radius_error_mean_mm, r.height_error_max_mm
+            r.samples,
+            r.duration_s,
+            r.radius_error_max_mm,
+            r.radius_error_mean_mm,
+            r.height_error_max_mm
         );
     }
 }

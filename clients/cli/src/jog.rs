@@ -107,7 +107,7 @@ pub async fn run(
         publish([0.0; 3], [0.0; 3]).await?;
         let m = until(&w, "the jog to end", 3.0, |m| m.state.group != GroupStateMsg::Moving).await?;
         let t = m.state.tcp_m;
-        println!("jogged; flange at ({:.1}, {:.1}, {:.1}) mm", t[0] * 1e3, t[1] * 1e3, t[2] * 1e3);
+        outln!("jogged; flange at ({:.1}, {:.1}, {:.1}) mm", t[0] * 1e3, t[1] * 1e3, t[2] * 1e3);
         Ok(())
     }
     .await;
@@ -139,7 +139,7 @@ where
     if !std::io::stdin().is_terminal() {
         bail!("jogging from the keyboard needs a terminal; give an axis instead, e.g. `zenarm jog x+ --seconds 1`");
     }
-    println!("jog: w/s ±x, a/d ±y, r/f ±z, j/l ±yaw, i/k ±pitch, u/o ±roll (hold the key); space stops, q quits");
+    outln!("jog: w/s ±x, a/d ±y, r/f ±z, j/l ±yaw, i/k ±pitch, u/o ±roll (hold the key); space stops, q quits");
     let _raw = Raw::new()?;
     let (ktx, mut krx) = tokio::sync::mpsc::channel::<u8>(16);
     std::thread::spawn(move || {

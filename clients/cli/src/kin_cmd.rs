@@ -87,32 +87,34 @@ pub(crate) fn fk(robot: &RobotArgs, joints: &[f64], rad: bool, json: bool) -> Re
         limit_violation: m.first_limit_violation(&q).map(|i| m.joints()[i].name.clone()),
     };
     if json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        outln!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
     }
-    println!("{} — {} pose", report.robot, if has_tool { "TCP (flange · tool)" } else { "flange" });
-    println!(
+    outln!("{} — {} pose", report.robot, if has_tool { "TCP (flange · tool)" } else { "flange" });
+    outln!(
         "  position   x {:9.3}  y {:9.3}  z {:9.3}  mm",
-        report.position_mm[0], report.position_mm[1], report.position_mm[2]
+        report.position_mm[0],
+        report.position_mm[1],
+        report.position_mm[2]
     );
-    println!("  rpy        r {:9.3}  p {:9.3}  y {:9.3}  deg", report.rpy_deg[0], report.rpy_deg[1], report.rpy_deg[2]);
+    outln!("  rpy        r {:9.3}  p {:9.3}  y {:9.3}  deg", report.rpy_deg[0], report.rpy_deg[1], report.rpy_deg[2]);
     let qn = report.quaternion_wxyz;
-    println!("  quaternion w {:.6}  x {:.6}  y {:.6}  z {:.6}", qn[0], qn[1], qn[2], qn[3]);
+    outln!("  quaternion w {:.6}  x {:.6}  y {:.6}  z {:.6}", qn[0], qn[1], qn[2], qn[3]);
     for row in report.rotation {
-        println!("  R          [{:9.6} {:9.6} {:9.6}]", row[0], row[1], row[2]);
+        outln!("  R          [{:9.6} {:9.6} {:9.6}]", row[0], row[1], row[2]);
     }
     if let Some(f) = report.flange_mm {
-        println!("  flange     x {:9.3}  y {:9.3}  z {:9.3}  mm", f[0], f[1], f[2]);
+        outln!("  flange     x {:9.3}  y {:9.3}  z {:9.3}  mm", f[0], f[1], f[2]);
     }
     if let Some(w) = report.wrist_centre_mm {
-        println!("  wrist centre {:9.3} {:9.3} {:9.3} mm", w[0], w[1], w[2]);
+        outln!("  wrist centre {:9.3} {:9.3} {:9.3} mm", w[0], w[1], w[2]);
     }
     if let Some(s) = &report.singularities {
         let kinds = if s.kinds.is_empty() { "none".to_string() } else { format!("{:?}", s.kinds) };
-        println!("  singular: {kinds} (wrist {:.4}, elbow {:.4}, shoulder {:.1} mm)", s.wrist, s.elbow, s.shoulder_mm);
+        outln!("  singular: {kinds} (wrist {:.4}, elbow {:.4}, shoulder {:.1} mm)", s.wrist, s.elbow, s.shoulder_mm);
     }
     if let Some(j) = &report.limit_violation {
-        println!("  warning: {j} is outside its limits");
+        outln!("  warning: {j} is outside its limits");
     }
     Ok(())
 }
@@ -140,20 +142,14 @@ pub(crate) fn workspace(robot: &RobotArgs, p: &[f64], json: bool) -> Result<()> 
         Region::Outside { distance } => ("outside".to_string(), distance * 1e3),
     };
     if json {
-        println!(
+        outln!(
             "{}",
             serde_json::json!({ "robot": m.name(), "point_mm": p, "region": name, "distance_mm": distance_mm })
         );
     } else if distance_mm > 0.0 {
-        println!(
-            "{}: ({}, {}, {}) mm is outside the workspace, {distance_mm:.3} mm from it",
-            m.name(),
-            p[0],
-            p[1],
-            p[2]
-        );
+        outln!("{}: ({}, {}, {}) mm is outside the workspace, {distance_mm:.3} mm from it", m.name(), p[0], p[1], p[2]);
     } else {
-        println!("{}: ({}, {}, {}) mm is {name}", m.name(), p[0], p[1], p[2]);
+        outln!("{}: ({}, {}, {}) mm is {name}", m.name(), p[0], p[1], p[2]);
     }
     Ok(())
 }
@@ -262,7 +258,7 @@ pub(crate) fn ik(
                 Some(f) => format!("{} ({f})", res.solver),
                 None => res.solver.to_string(),
             };
-            println!(
+            outln!(
                 "{}{} — solver {solver_name}: {status}, {} solution(s) in {micros:.1} µs{}",
                 m.name(),
                 if has_tool { " (TCP target)" } else { "" },
@@ -274,13 +270,13 @@ pub(crate) fn ik(
                 let q: Vec<String> = s.joints.iter().map(|v| format!("{:8.3}", v.to_degrees())).collect();
                 let cfg = s.configuration.map(|c| c.to_string()).unwrap_or_default();
                 let lim = if s.within_limits { "" } else { "  (outside limits)" };
-                println!("{mark} {cfg:18} {}{lim}", q.join(" "));
+                outln!("{mark} {cfg:18} {}{lim}", q.join(" "));
             }
         }
     }
     if json {
         let out = if reports.len() == 1 { reports.remove(0) } else { serde_json::Value::Array(reports) };
-        println!("{out}");
+        outln!("{out}");
     }
     if let Some(f) = failure {
         bail!("{f}");
@@ -290,7 +286,7 @@ pub(crate) fn ik(
 
 /// `zenarm model`: the robot as a TOML model file.
 pub(crate) fn model(robot: &RobotArgs) -> Result<()> {
-    print!("{}", robot.load()?.to_toml_string()?);
+    out!("{}", robot.load()?.to_toml_string()?);
     Ok(())
 }
 
@@ -298,7 +294,7 @@ pub(crate) fn model(robot: &RobotArgs) -> Result<()> {
 pub(crate) fn robots() -> Result<()> {
     for n in presets::ALL {
         if let Some(m) = presets::by_name(n) {
-            println!("{n:8} {}", m.name());
+            outln!("{n:8} {}", m.name());
         }
     }
     Ok(())
@@ -321,7 +317,7 @@ fn scan(interface: &str) -> Result<Vec<zenarm_ethercat::SubDeviceInfo>> {
 /// `zenarm drives ethercat:<interface>`: the SubDevices on the bus.
 pub(crate) fn drives(spec: &zenarm_ethercat::DriveSpec, json: bool) -> Result<()> {
     let zenarm_ethercat::DriveSpec::Ethercat { interface, .. } = spec else {
-        println!("simulated drives: nothing to discover (use ethercat:<interface>)");
+        outln!("simulated drives: nothing to discover (use ethercat:<interface>)");
         return Ok(());
     };
     let found = scan(interface)?;
@@ -335,9 +331,9 @@ pub(crate) fn drives(spec: &zenarm_ethercat::DriveSpec, json: bool) -> Result<()
                 "position": k + 1, "address": s.address, "name": s.name, "vendor_id": vendor,
                 "product_code": product, "revision": revision, "serial": serial, "state": s.state,
             });
-            println!("{v}");
+            outln!("{v}");
         } else {
-            println!(
+            outln!(
                 "{:2} {:#06x} {:32} vendor {vendor:#010x} product {product:#010x} rev {revision} serial {serial} {}",
                 k + 1,
                 s.address,

@@ -19,9 +19,12 @@
 //! | [`session`] | a command's zenoh session, from `--connect` or `--zenoh-config` |
 //! | [`deadline`] | waits and deadlines bounded whatever number they are given |
 
-// Every `println!`/`print!` of this crate writes through `out`: never a panic on a closed
-// pipe or a full disk (declared before the modules, so that they see it).
-macro_rules! println {
+#![warn(clippy::print_stdout)]
+
+// Standard output of this crate: `outln!` and `out!` write through `out` — never a panic on
+// a closed pipe or a full disk, where std's `println!` would panic (declared before the
+// modules, so that they see them; clippy's `print_stdout` keeps `println!` out).
+macro_rules! outln {
     () => {
         $crate::out::line(format_args!(""))
     };
@@ -30,7 +33,7 @@ macro_rules! println {
     };
 }
 
-macro_rules! print {
+macro_rules! out {
     ($($t:tt)*) => {
         $crate::out::text(format_args!($($t)*))
     };
@@ -121,9 +124,7 @@ fn run_cli() -> Result<()> {
             // configuration unless asked for by address.
             let secure_default = node.zenoh_config.is_some() && udp.udp_listen.is_none();
             if secure_default && !no_bridge {
-                println!(
-                    "legacy UDP bridge off under --zenoh-config (it has no authentication); --udp-listen starts it"
-                );
+                outln!("legacy UDP bridge off under --zenoh-config (it has no authentication); --udp-listen starts it");
             }
             // The pendant acts with the controller's own session, past zenoh's access
             // control: likewise only when asked for under a secure configuration.
@@ -131,7 +132,7 @@ fn run_cli() -> Result<()> {
                 (_, true) => None,
                 (Some(a), false) => Some(a),
                 (None, false) if node.zenoh_config.is_some() => {
-                    println!(
+                    outln!(
                         "browser pendant off under --zenoh-config (it has no authentication); --pendant-addr starts it"
                     );
                     None

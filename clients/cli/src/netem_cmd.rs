@@ -46,7 +46,7 @@ pub(crate) fn netem(protocol: ProtocolArg, a: &NetemArgs) -> Result<()> {
         ProtocolArg::Udp => (netem::udp(a.listen, a.upstream, imp)?, "udp"),
         ProtocolArg::Tcp => (netem::tcp(a.listen, a.upstream, imp)?, "tcp"),
     };
-    println!("zenarm netem {name}: {} → {} (Ctrl-C stops)", proxy.addr(), a.upstream);
+    outln!("zenarm netem {name}: {} → {} (Ctrl-C stops)", proxy.addr(), a.upstream);
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     rt.block_on(async {
         let mut tick = tokio::time::interval(std::time::Duration::from_secs(5));
@@ -56,7 +56,7 @@ pub(crate) fn netem(protocol: ProtocolArg, a: &NetemArgs) -> Result<()> {
                 _ = tick.tick() => {
                     use std::sync::atomic::Ordering::Relaxed;
                     let s = proxy.stats();
-                    println!(
+                    outln!(
                         "  delivered {}, dropped {}, stalled {}, longest queue {}",
                         s.delivered.load(Relaxed), s.dropped.load(Relaxed), s.stalled.load(Relaxed), s.max_queue.load(Relaxed)
                     );

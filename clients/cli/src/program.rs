@@ -118,13 +118,13 @@ pub fn check_offline(path: &Path, joints_deg: &[f64], t1: bool, solver: &str, js
                     "ok": true, "segments": p.segments, "duration_s": p.duration_s(),
                     "notes": p.notes,
                 });
-                println!("{v}");
+                outln!("{v}");
             } else {
                 for n in &p.notes {
                     show(&name, &text, n.line, n.col, "note", &n.message, None);
                 }
                 let len = p.segments.iter().fold(0.0, |a, s| a + s.length_mm);
-                println!(
+                outln!(
                     "{name}: the check passed — {} segments, {len:.1} mm of path, {:.2} s{}",
                     p.segments.len(),
                     p.duration_s(),
@@ -135,7 +135,7 @@ pub fn check_offline(path: &Path, joints_deg: &[f64], t1: bool, solver: &str, js
         }
         Err(problems) => {
             if json {
-                println!("{}", serde_json::json!({ "ok": false, "problems": problems }));
+                outln!("{}", serde_json::json!({ "ok": false, "problems": problems }));
             } else {
                 for p in &problems {
                     show(&name, &text, p.line, p.col, &kind(p.kind), &p.message, p.knock_on_of);
@@ -159,7 +159,7 @@ async fn ask(s: &zenoh::Session, robot: &str, req: &ProgramRequest) -> Result<Pr
 
 fn refused(name: &str, text: &str, r: &ProgramReply, json: bool) -> anyhow::Error {
     if json {
-        println!("{}", serde_json::to_string(r).unwrap_or_default());
+        outln!("{}", serde_json::to_string(r).unwrap_or_default());
     } else {
         for p in &r.problems {
             show(name, text, p.line, p.col, &p.kind, &p.message, p.knock_on_of);
@@ -226,14 +226,16 @@ pub async fn run(s: &zenoh::Session, robot: &str, path: &Path, check_only: bool,
             return Err(refused(&name, &text, &r, json));
         }
         if json {
-            println!("{}", serde_json::to_string(&r)?);
+            outln!("{}", serde_json::to_string(&r)?);
         } else {
             for n in &r.notes {
                 show(&name, &text, n.line, n.col, "note", &n.message, None);
             }
-            println!(
+            outln!(
                 "{name}: the check passed — {} segments, {:.1} mm of path, {:.2} s",
-                r.segments, r.length_mm, r.duration_s
+                r.segments,
+                r.length_mm,
+                r.duration_s
             );
         }
         return Ok(());
@@ -266,9 +268,11 @@ async fn execute(s: &zenoh::Session, c: &Control, robot: &str, name: &str, text:
         } else {
             "p, r, a on standard input, one per line: pause, resume, abort; Ctrl-C aborts"
         };
-        println!(
+        outln!(
             "{name}: checked, running — {} segments, {:.1} mm of path, {:.2} s ({keys})",
-            r.segments, r.length_mm, r.duration_s
+            r.segments,
+            r.length_mm,
+            r.duration_s
         );
     }
     // Commands from standard input, a terminal or a pipe: p, r, a (one per line).
@@ -318,10 +322,10 @@ async fn execute(s: &zenoh::Session, c: &Control, robot: &str, name: &str, text:
                 }
                 if !json {
                     if tty {
-                        print!("\r{}   ", bar(&p));
+                        out!("\r{}   ", bar(&p));
                         let _ = std::io::stdout().flush();
                     } else if p.line != last_line {
-                        println!("{}", bar(&p));
+                        outln!("{}", bar(&p));
                         last_line = p.line;
                     }
                 }
@@ -332,19 +336,25 @@ async fn execute(s: &zenoh::Session, c: &Control, robot: &str, name: &str, text:
         }
     };
     if json {
-        println!("{}", serde_json::to_string(&end)?);
+        outln!("{}", serde_json::to_string(&end)?);
     } else {
         if tty {
-            println!();
+            outln!();
         }
         match end.state {
-            ProgramStateMsg::Done => println!(
+            ProgramStateMsg::Done => outln!(
                 "{name}: done in {:.2} s, {} segments, max path deviation {:.3} mm",
-                end.elapsed_s, end.segments, end.max_path_dev_mm
+                end.elapsed_s,
+                end.segments,
+                end.max_path_dev_mm
             ),
-            ProgramStateMsg::Aborted => println!(
+            ProgramStateMsg::Aborted => outln!(
                 "{name}: aborted at line {} (segment {}/{}) after {:.2} s; stopped on the path, max path deviation {:.3} mm",
-                end.line, end.segment, end.segments, end.elapsed_s, end.max_path_dev_mm
+                end.line,
+                end.segment,
+                end.segments,
+                end.elapsed_s,
+                end.max_path_dev_mm
             ),
             _ => {}
         }

@@ -272,7 +272,7 @@ pub async fn record(
         }
     }
     let counts = w.finish()?;
-    println!("{}: {}", path.display(), summary(&counts));
+    outln!("{}: {}", path.display(), summary(&counts));
     Ok(())
 }
 
@@ -318,7 +318,7 @@ pub fn recover(broken: &Path, out: &Path) -> Result<()> {
     if counts.is_empty() {
         bail!("{}: no complete chunk to recover", broken.display());
     }
-    println!(
+    outln!(
         "{}: {} over {:.1} s{}",
         out.display(),
         summary(&counts),
@@ -358,6 +358,6 @@ pub async fn replay(s: &zenoh::Session, path: &Path, robot: &str, speed: f64) ->
         s.put(&key, m.data.to_vec()).encoding(encoding.clone()).await.map_err(|e| anyhow!("zenoh: {e}"))?;
         n += 1;
     }
-    println!("replayed {n} states of {} on {key}", path.display());
+    outln!("replayed {n} states of {} on {key}", path.display());
     Ok(())
 }

@@ -135,7 +135,7 @@ pub async fn status_all(s: &zenoh::Session, json: bool) -> Result<()> {
     tokio::time::sleep(ALL_LISTEN).await;
     let seen = seen.lock().map_err(|_| anyhow!("state lock"))?.clone();
     if json {
-        println!("{}", serde_json::to_string(&seen)?);
+        outln!("{}", serde_json::to_string(&seen)?);
         return Ok(());
     }
     if seen.is_empty() {
@@ -144,10 +144,10 @@ pub async fn status_all(s: &zenoh::Session, json: bool) -> Result<()> {
     for (robot, m) in &seen {
         let holder = m.holder.clone().unwrap_or_else(|| "nobody".into());
         let replicas = m.pipeline.map_or(0, |p| p.replicas);
-        println!("zenarm/{robot}: controlled by {holder}, {replicas} kinematics replica(s)\n  {}", describe(m));
+        outln!("zenarm/{robot}: controlled by {holder}, {replicas} kinematics replica(s)\n  {}", describe(m));
         for r in &m.replicas {
             let suspect = if r.suspect { " (suspect: let a batch go unanswered)" } else { "" };
-            println!("  kin-{}/{}: {} batches answered{suspect}", r.solver, r.instance, r.answered);
+            outln!("  kin-{}/{}: {} batches answered{suspect}", r.solver, r.instance, r.answered);
         }
     }
     Ok(())
@@ -193,16 +193,16 @@ pub async fn run(s: &zenoh::Session, robot: &str, cmd: Robot) -> Result<()> {
     match cmd {
         Robot::Status { once, json } => {
             if json {
-                println!("{}", serde_json::to_string(&first)?);
+                outln!("{}", serde_json::to_string(&first)?);
                 return Ok(());
             }
             let holder = first.holder.clone().unwrap_or_else(|| "nobody".into());
-            println!("zenarm/{robot}: controlled by {holder}");
+            outln!("zenarm/{robot}: controlled by {holder}");
             if let Some(f) = &first.fieldbus {
-                println!("{}", fieldbus_line(f));
+                outln!("{}", fieldbus_line(f));
             }
             if once {
-                println!("{}", describe(&first));
+                outln!("{}", describe(&first));
                 return Ok(());
             }
             // Live, updating in place, until Ctrl-C.
@@ -213,13 +213,13 @@ pub async fn run(s: &zenoh::Session, robot: &str, cmd: Robot) -> Result<()> {
                     _ = tick.tick() => {
                         if let Some(m) = w.latest() {
                             use std::io::Write;
-                            print!("\r{}   ", describe(&m));
+                            out!("\r{}   ", describe(&m));
                             let _ = std::io::stdout().flush();
                         }
                     }
                 }
             }
-            println!();
+            outln!();
             Ok(())
         }
         Robot::Stop => {
@@ -243,7 +243,7 @@ pub async fn run(s: &zenoh::Session, robot: &str, cmd: Robot) -> Result<()> {
                 // Nothing moving is not an error for the person who wanted it still.
                 let group = w.latest().map(|m| m.state.group);
                 if let Some(g @ (GroupStateMsg::Disabled | GroupStateMsg::Standby | GroupStateMsg::ErrorStop)) = group {
-                    println!("nothing is moving ({})", group_name(g));
+                    outln!("nothing is moving ({})", group_name(g));
                     return Ok(());
                 }
                 bail!("`stop` refused: {}", reply.message.unwrap_or_default());
@@ -253,12 +253,12 @@ pub async fn run(s: &zenoh::Session, robot: &str, cmd: Robot) -> Result<()> {
             })
             .await
             .ok();
-            println!("stopped");
+            outln!("stopped");
             Ok(())
         }
         Robot::Io(r) => {
             let m = sim_io(s, robot, &r).await?;
-            println!(
+            outln!(
                 "simulated inputs: enabling {:?}, door {}, light curtain {}",
                 m.enabling,
                 if m.door_closed { "closed" } else { "open" },
@@ -270,12 +270,12 @@ pub async fn run(s: &zenoh::Session, robot: &str, cmd: Robot) -> Result<()> {
             sim_io(s, robot, &SimIoRequest { estop_pressed: Some(!release), ..Default::default() }).await?;
             if release {
                 until(&w, "the emergency stop to be released", 3.0, |m| !m.state.inputs.estop_pressed).await.ok();
-                println!("emergency stop released; run `zenarm reset` to clear the stop");
+                outln!("emergency stop released; run `zenarm reset` to clear the stop");
             } else {
                 w.wait_for(Duration::from_secs(3), |m| m.state.inputs.estop_pressed)
                     .await
                     .ok_or_else(|| anyhow!("the controller did not report the emergency stop within 3 s"))?;
-                println!("emergency stop pressed; release it with `zenarm estop --release`, then `zenarm reset`");
+                outln!("emergency stop pressed; release it with `zenarm estop --release`, then `zenarm reset`");
             }
             Ok(())
         }
@@ -303,24 +303,24 @@ async fn command(c: &Control, w: &StateWatch, cmd: Robot) -> Result<()> {
             must(c, Command::Power { on }).await?;
             if on {
                 until(w, "power-on", 5.0, |m| m.state.group == G::Standby).await?;
-                println!("powered on; next: `zenarm home`");
+                outln!("powered on; next: `zenarm home`");
             } else {
                 until(w, "power-off", 5.0, |m| m.state.group == G::Disabled).await?;
-                println!("powered off");
+                outln!("powered off");
             }
         }
         Robot::Home => {
             must(c, Command::Home).await?;
             until(w, "homing", 30.0, |m| m.state.homed && m.state.group == G::Standby).await?;
-            println!("homed");
+            outln!("homed");
         }
         Robot::Mode(m) => {
             must(c, Command::Mode { mode: m }).await?;
-            println!("mode {}", mode_name(m));
+            outln!("mode {}", mode_name(m));
         }
         Robot::Reset => {
             must(c, Command::Reset).await?;
-            println!("reset");
+            outln!("reset");
         }
         Robot::MoveJ { joints, speed } => {
             if joints.len() != 6 {
@@ -373,7 +373,7 @@ async fn follow(c: &Control, w: &StateWatch) -> Result<()> {
                         .wait_for(Duration::from_secs(2), |m| m.state.velocities.iter().all(|x| x.abs() < 1e-3))
                         .await
                         .unwrap_or(m);
-                    println!("done: {}", describe(&settled));
+                    outln!("done: {}", describe(&settled));
                     return Ok(());
                 }
                 if std::time::Instant::now() > end {

@@ -52,7 +52,7 @@ pub(crate) fn serve(
         bridge
     } else {
         if bridge.is_some() {
-            println!("  no legacy UDP bridge: its protocol is the RX60's (docs/bridge.md)");
+            outln!("  no legacy UDP bridge: its protocol is the RX60's (docs/bridge.md)");
         }
         None
     };
@@ -166,7 +166,7 @@ pub(crate) fn serve(
             let at = bound.local_addr()?;
             pendant_url = Some(format!("http://{at}/"));
             if !at.ip().is_loopback() {
-                println!("  warning: the pendant has no authentication: anyone who reaches {at} can move the robot");
+                outln!("  warning: the pendant has no authentication: anyone who reaches {at} can move the robot");
             }
             let (s, mut prx, r, m) = (session.clone(), rx.clone(), robot.clone(), model.clone());
             tasks.push(tokio::spawn(async move {
@@ -192,42 +192,42 @@ pub(crate) fn serve(
             zenarm_ethercat::DriveSpec::Ethercat { interface, mode, .. } => format!("EtherCAT ({mode:?} on {interface})"),
         };
         if with_kinematics {
-            println!("zenarm up: {on} {} — controller node and kinematics nodes (analytic, jacobian)", model.name());
+            outln!("zenarm up: {on} {} — controller node and kinematics nodes (analytic, jacobian)", model.name());
         } else {
-            println!(
+            outln!(
                 "zenarm controller: {on} {} — start kinematics nodes with `zenarm kinematics --robot {preset}`",
                 model.name()
             );
         }
         match &zenoh_config {
-            Some(p) => println!("  zenoh configuration {}", p.display()),
+            Some(p) => outln!("  zenoh configuration {}", p.display()),
             None => {
                 // Under --tls every tcp/ endpoint is tls/ (the same address and port).
                 let shown = |v: &[String]| -> Vec<String> {
                     v.iter().map(|e| if tls.is_some() { e.replacen("tcp/", "tls/", 1) } else { e.clone() }).collect()
                 };
                 let (l, c) = (shown(&listen), shown(&connect));
-                println!("  zenoh listening on {l:?}, connecting to {c:?} (multicast scouting off)");
+                outln!("  zenoh listening on {l:?}, connecting to {c:?} (multicast scouting off)");
                 if let Some(ep) = l.first() {
                     let how = if tls.is_some() { " (with --tls and the deployment's certificates)" } else { "" };
-                    println!("  connect with endpoint {ep}{how}");
+                    outln!("  connect with endpoint {ep}{how}");
                 }
             }
         }
         if let Some(p) = &public {
-            println!("  read-only state, no credentials needed, on {:?}", p.listen);
+            outln!("  read-only state, no credentials needed, on {:?}", p.listen);
         }
         if let Some(a) = bridge_addr {
-            println!("  legacy UDP bridge on {a} (the thesis's protocol; docs/bridge.md)");
+            outln!("  legacy UDP bridge on {a} (the thesis's protocol; docs/bridge.md)");
         }
         if let Some(u) = &pendant_url {
-            println!("  pendant: {u} (open it in a browser; docs/pendant.md)");
+            outln!("  pendant: {u} (open it in a browser; docs/pendant.md)");
         }
         if !no_sim_safety_io {
-            println!("  simulated safety I/O on zenarm/{robot}/io/safety (change it through io/sim: `zenarm estop`, the pendant)");
+            outln!("  simulated safety I/O on zenarm/{robot}/io/safety (change it through io/sim: `zenarm estop`, the pendant)");
         }
-        println!("  state: zenarm/{robot}/state, commands: zenarm/{robot}/cmd/<verb>, control: zenarm/{robot}/cmd/lease,");
-        println!("  kinematics: zenarm/{robot}/kin/<solver>/{{fk,ik,ik_batch}} (docs/protocol.md); Ctrl-C stops");
+        outln!("  state: zenarm/{robot}/state, commands: zenarm/{robot}/cmd/<verb>, control: zenarm/{robot}/cmd/lease,");
+        outln!("  kinematics: zenarm/{robot}/kin/<solver>/{{fk,ik,ik_batch}} (docs/protocol.md); Ctrl-C stops");
         if run_demo {
             // A client session of its own, as any user's, connected over loopback.
             let client = match listen.first() {
@@ -235,21 +235,21 @@ pub(crate) fn serve(
                 None => bail!("--demo needs a --listen endpoint to connect to"),
             };
             let c = client.open_with(tls.as_ref()).await?;
-            println!("demo: the thesis's circle test over zenoh (IK on the kinematics node)");
+            outln!("demo: the thesis's circle test over zenoh (IK on the kinematics node)");
             match demo::circle_for(&c, &robot, circle, true).await {
                 Ok(r) => demo::print(&r, false),
                 Err(e) => eprintln!("demo failed: {e:#}"),
             }
             // The thesis's legacy client solves for the RX60 itself (its IK, its circle).
             if let (Some(a), true) = (bridge_addr, preset.eq_ignore_ascii_case("rx60")) {
-                println!("demo: the same circle as the thesis's legacy UDP client (Appendix A.1) through the bridge");
+                outln!("demo: the same circle as the thesis's legacy UDP client (Appendix A.1) through the bridge");
                 match demo::legacy_circle(&c, &robot, a, true).await {
                     Ok(r) => demo::print(&r, false),
                     Err(e) => eprintln!("legacy demo failed: {e:#}"),
                 }
             }
             let _ = c.close().await;
-            println!("still serving; Ctrl-C stops");
+            outln!("still serving; Ctrl-C stops");
         }
         // Until Ctrl-C — or the controller's end: a fatal error of the running controller
         // (its drives gone for good) ends every node and the process, with the cause.
@@ -330,7 +330,7 @@ pub(crate) fn bridge_udp(udp: &UdpArgs, at: ConnectArgs) -> Result<()> {
     crate::session::with_session(at, move |s| async move {
         let robot = cfg.robot.clone();
         let bound = zenarm_bridge::node::bind(cfg).await?;
-        println!("legacy UDP bridge on {} → zenarm/{robot} (docs/bridge.md); Ctrl-C stops", bound.local_addr()?);
+        outln!("legacy UDP bridge on {} → zenarm/{robot} (docs/bridge.md); Ctrl-C stops", bound.local_addr()?);
         bound
             .run(s, async {
                 let _ = tokio::signal::ctrl_c().await;
@@ -344,7 +344,7 @@ pub(crate) fn bridge_udp(udp: &UdpArgs, at: ConnectArgs) -> Result<()> {
 pub(crate) fn safety_io(at: ConnectArgs) -> Result<()> {
     let robot = at.robot.clone();
     crate::session::with_session(at, move |s| async move {
-        println!(
+        outln!(
             "simulated safety I/O: zenarm/{robot}/io/safety every 20 ms, all clear; change it through zenarm/{robot}/io/sim (Ctrl-C stops)"
         );
         zenarm_nodes::safety_io::run(s, &robot, zenarm_nodes::safety_io::all_clear(), async {
@@ -365,7 +365,7 @@ pub(crate) fn pendant(
     let robot = at.robot.clone();
     crate::session::with_session(at, move |s| async move {
         let bound = pendant::bind(addr).await?.allow_hosts(hosts).programs_dir(programs);
-        println!("pendant: http://{}/ (Ctrl-C stops)", bound.local_addr()?);
+        outln!("pendant: http://{}/ (Ctrl-C stops)", bound.local_addr()?);
         bound
             .run(s, &robot, presets::rx60(), async {
                 let _ = tokio::signal::ctrl_c().await;
@@ -436,15 +436,15 @@ pub(crate) fn kinematics_node(
         let session = net.open_with(tls.as_ref()).await?;
         let name = solver.name();
         match &zenoh_config {
-            Some(p) => println!("kinematics node `{name}`{family} for {key_name}, zenoh config {}", p.display()),
-            None => println!(
+            Some(p) => outln!("kinematics node `{name}`{family} for {key_name}, zenoh config {}", p.display()),
+            None => outln!(
                 "kinematics node `{name}`{family} for {key_name}: listening on {listen:?}, connecting to {connect:?}"
             ),
         }
-        println!("  replica `{instance}` (zenarm/{key_name}/alive/kin-{name}/{instance})");
-        println!("  ask zenarm/{key_name}/kin/{name}/ik (or kin/*/ik for every solver); Ctrl-C stops");
+        outln!("  replica `{instance}` (zenarm/{key_name}/alive/kin-{name}/{instance})");
+        outln!("  ask zenarm/{key_name}/kin/{name}/ik (or kin/*/ik for every solver); Ctrl-C stops");
         for (robot, _) in &more {
-            println!("  also serving zenarm/{robot}/kin/{name}/… (replica `{instance}`)");
+            outln!("  also serving zenarm/{robot}/kin/{name}/… (replica `{instance}`)");
         }
         // Every robot's services on the one session, until Ctrl-C ends them all.
         let (stop, stopped) = tokio::sync::watch::channel(false);
@@ -489,10 +489,10 @@ pub(crate) fn router(
         }
         let session = zenoh::open(c).await.map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
         match &zenoh_config {
-            Some(p) => println!("zenoh router {}, config {}", session.zid(), p.display()),
-            None => println!("zenoh router {} listening on {listen:?} (multicast scouting off)", session.zid()),
+            Some(p) => outln!("zenoh router {}, config {}", session.zid(), p.display()),
+            None => outln!("zenoh router {} listening on {listen:?} (multicast scouting off)", session.zid()),
         }
-        println!("  connect nodes and clients to it as zenoh clients (config/router/client.json5); Ctrl-C stops");
+        outln!("  connect nodes and clients to it as zenoh clients (config/router/client.json5); Ctrl-C stops");
         let _ = tokio::signal::ctrl_c().await;
         session.close().await.map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
         Ok(())

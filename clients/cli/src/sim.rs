@@ -130,7 +130,7 @@ pub fn run(json: bool) -> Result<()> {
         Ok((rt, tcp))
     });
     if !json {
-        println!("zenarm sim: simulated Stäubli RX60, controller at 1 kHz, the thesis's circle test (T1)");
+        outln!("zenarm sim: simulated Stäubli RX60, controller at 1 kHz, the thesis's circle test (T1)");
     }
     while !worker.is_finished() {
         std::thread::sleep(Duration::from_millis(200));
@@ -140,7 +140,7 @@ pub fn run(json: bool) -> Result<()> {
         if let Ok(g) = shared.lock() {
             let (s, p) = &*g;
             let q: Vec<String> = s.joints.iter().map(|v| format!("{:7.2}", v.to_degrees())).collect();
-            print!(
+            out!(
                 "\r{:<9} {:<9} joints° [{}]  TCP ({:6.1} {:6.1} {:6.1}) mm  {:5.1} mm/s   ",
                 format!("{p:?}"),
                 format!("{:?}", s.group),
@@ -167,20 +167,20 @@ pub fn run(json: bool) -> Result<()> {
     }
     let mean = sum / tcp.len().max(1) as f64;
     if json {
-        println!(
+        outln!(
             "{}",
             serde_json::json!({ "samples": tcp.len(), "radius_error_max_mm": worst * 1e3,
                 "radius_error_mean_mm": mean * 1e3, "height_error_max_mm": worst_z * 1e3, "realtime": rt })
         );
     } else {
-        println!(
+        outln!(
             "\ncircle done: {} TCP samples, radius error max {:.3} mm, mean {:.3} mm, height error max {:.3} mm",
             tcp.len(),
             worst * 1e3,
             mean * 1e3,
             worst_z * 1e3
         );
-        println!("loop: {rt}");
+        outln!("loop: {rt}");
     }
     Ok(())
 }
