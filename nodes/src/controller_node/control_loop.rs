@@ -3,6 +3,8 @@
 //! when a message arrived — the heartbeat is timed from arrival), the lease deadline, the
 //! commands, the client's joint stream, the remote-IK pipeline through the feed hold, the
 //! core's step, and the snapshot for the node.
+//!
+//! Pure: no zenoh — channels in, a snapshot out; unit-tested below on a simulated arm.
 
 use std::sync::Arc;
 use std::sync::atomic::Ordering;

@@ -2,6 +2,8 @@
 //! speed — trapezoidal along the line (1 m/s²), orientation by slerp — sampled once per
 //! control period *on demand* and streamed through the remote-IK pipeline. Its duration is
 //! bounded before anything is planned ([`MAX_MOTION_S`]).
+//!
+//! Pure: no zenoh — a line planned and sampled from poses and a period; unit-tested below.
 
 use std::sync::Arc;
 

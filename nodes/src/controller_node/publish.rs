@@ -1,5 +1,7 @@
 //! The state publication: the core's snapshot as the wire's typed [`StateMsg`], with the
 //! controller's own words for the safety state (`safety`), its stops and the pipeline.
+//!
+//! Pure: no zenoh — the core's types in, the wire's out; unit-tested below.
 
 use zenarm_controller::controller::Snapshot;
 use zenarm_controller::drive::BrakeState;

@@ -1,6 +1,8 @@
 //! What the control thread and the node's tasks share: the published snapshot, the safety
 //! inputs with their arrival, the lease deadline, and counters. The control thread only
 //! `try_lock`s and reads atomics: it never waits on the node.
+//!
+//! Pure: no zenoh — atomics and slots, used by the control thread and the tasks alike.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};

@@ -4,6 +4,8 @@
 //! previous set-point against the joint speeds. A kinematics node that answers wrong (a bug,
 //! a stale model, a hostile replier) stops the robot in a controlled way on its path
 //! instead of moving it (`rejected-solution`, naming the check and the node).
+//!
+//! Pure: no zenoh — a solution and the pose asked in, a verdict out; unit-tested below.
 
 use zenarm_controller::AXES;
 use zenarm_controller::safety::SolutionCheck;
