@@ -25,9 +25,12 @@
 //! 64-bit count: nₖ = nₖ₋₁ + (pₖ − pₖ₋₁ mod 2³²) read as a signed difference.
 
 //! # Layout
+//! Everything but `bus` needs the `master` feature (on by default): ethercrab and raw
+//! sockets, Linux only. Without it the crate holds the bus's terms alone.
+//!
 //! | module | what |
 //! |---|---|
-//! | [`link`] | the frames on the wire, on the calling thread (no slot of ethercrab's PDU loop can leak) |
+//! | `link` | the frames on the wire, on the calling thread (no slot of ethercrab's PDU loop can leak) |
 //! | `bus` | the bus's terms without I/O: bounds, timings, options, faults, counters, the phase lock, each drive's data |
 //! | `master` | bring-up to OP and the MainDevice's state |
 //! | `cycle` | one process-data cycle, naming a faulted SubDevice, the reset — one bounded step per cycle |

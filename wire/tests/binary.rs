@@ -176,6 +176,7 @@ fn counts_are_refused_over_their_bound_or_the_bytes_left_before_allocation() {
     b.extend_from_slice(&[1, 0, 0, 0]);
     let e = decode_binary::<IkBatchRequest>(&b).unwrap_err();
     assert!(matches!(&e, DecodeError::TooLarge { bound: "MAX_BATCH", .. }), "{e}");
+    assert!(e.to_string().contains("refused at byte 16"), "{e}"); // after the 16-byte header
     // Within the bound but more than the bytes left: malformed, saying where.
     let mut b = header(REQUEST_MAGIC, VERSION, 1000);
     b.extend_from_slice(&[1, 0, 0, 0]);

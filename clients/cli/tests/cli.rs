@@ -1041,6 +1041,11 @@ fn python_client_and_its_circle_run_against_up() {
     let o = python("clients/python/tests/test_client.py", &[&up.ep]);
     assert!(o.status.success(), "{}\n{}", stdout(&o), stderr(&o));
     assert!(stdout(&o).contains("python client: ok"));
+    // The binary batch layout as a second implementation, written from docs/protocol.md
+    // alone, reads it: hand-built frames, then every batch both ways against the node.
+    let o = python("clients/python/tests/test_binary_batch.py", &[&up.ep]);
+    assert!(o.status.success(), "{}\n{}", stdout(&o), stderr(&o));
+    assert!(stdout(&o).contains("binary batch: ok"), "{}", stdout(&o));
     let o = python("clients/python/examples/circle.py", &["--connect", &up.ep, "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_str(stdout(&o).trim()).expect("JSON result");

@@ -208,7 +208,13 @@ impl Reader<'_> {
         what: &dyn Fn() -> String,
     ) -> Result<usize, DecodeError> {
         if n > max {
-            return Err(DecodeError::too_large(what(), n, max, bound));
+            // Said where, as for a malformed frame: the byte the reading had reached.
+            return Err(DecodeError::too_large(
+                format!("{} (binary, refused at byte {})", what(), self.at),
+                n,
+                max,
+                bound,
+            ));
         }
         if n.saturating_mul(each) > self.left() {
             return Err(self.malformed(format!(
