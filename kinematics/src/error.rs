@@ -69,6 +69,12 @@ pub enum KinematicsError {
         /// What is wrong.
         message: String,
     },
+    /// Measurements that cannot register a tool or a frame (too few, degenerate, not finite).
+    #[error("registration: {message}")]
+    Registration {
+        /// What is wrong with the measurements, and what would do.
+        message: String,
+    },
     /// The model does not have the structure an algorithm needs
     /// (for example a spherical wrist).
     #[error("model structure: {message}")]

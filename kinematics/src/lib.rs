@@ -20,6 +20,7 @@
 //! | [`ik`] | inverse kinematics: the solver trait, closed-form and iterative solvers (thesis 4, 8) |
 //! | [`structure`] | detection of the articulated-arm-with-spherical-wrist class |
 //! | [`singularity`] | wrist / elbow / shoulder singularities with distances |
+//! | [`registration`] | the tool by pivoting, a frame from matched points (Kabsch, Horn), a user frame from three points |
 //! | [`workspace`] | the theoretical workspace of thesis fig. 8.1 |
 //! | [`error`] | the error type |
 //!
@@ -41,6 +42,7 @@ pub mod fk;
 pub mod ik;
 pub mod jacobian;
 pub mod model;
+pub mod registration;
 pub mod rotation;
 pub mod screw;
 pub mod singularity;

@@ -157,6 +157,12 @@ pub(crate) enum Command {
     },
     /// List the built-in robots.
     Robots,
+    /// Registration from measurements: the tool by pivoting, the robot's base in a cell, a
+    /// user frame from three points (docs/calibration.md).
+    Register {
+        #[command(subcommand)]
+        what: RegisterCommand,
+    },
     /// List the drives on a fieldbus: `zenarm drives ethercat:<interface>` discovers the
     /// EtherCAT SubDevices (name, identity, state) without configuring them.
     Drives {
@@ -763,4 +769,50 @@ impl RobotArgs {
 pub(crate) fn finite(s: &str) -> std::result::Result<f64, String> {
     let x: f64 = s.trim().parse().map_err(|e| format!("`{s}` is not a number ({e})"))?;
     if x.is_finite() { Ok(x) } else { Err(format!("`{s}` is not a finite number")) }
+}
+
+#[derive(Subcommand)]
+pub(crate) enum RegisterCommand {
+    /// The tool tip on the flange: joint readings (a CSV, one pose a line, degrees unless
+    /// --rad) with the tip held at one fixed point, at least 4 poses tilted about two axes.
+    Pivot {
+        #[command(flatten)]
+        robot: RobotArgs,
+        /// The joint readings.
+        file: PathBuf,
+        /// The readings are in radians.
+        #[arg(long)]
+        rad: bool,
+        /// Write the model with the registered tool to this TOML file.
+        #[arg(long)]
+        write_model: Option<PathBuf>,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The robot's base in a cell: points as the robot reports them and as the cell (a
+    /// tracker) measures them, `x y z x' y' z'` (mm) a line, at least 3 not on one line.
+    Base {
+        #[command(flatten)]
+        robot: RobotArgs,
+        /// The matched points.
+        file: PathBuf,
+        /// Write the model with the registered base to this TOML file.
+        #[arg(long)]
+        write_model: Option<PathBuf>,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// A user (work-object) frame from three taught points (mm): its origin, a point on its
+    /// x axis, a point in its xy plane.
+    Frame {
+        /// origin x y z, x-axis point x y z, plane point x y z (mm).
+        #[arg(value_parser = finite, allow_negative_numbers = true, num_args = 9, required = true,
+              value_names = ["OX", "OY", "OZ", "XX", "XY", "XZ", "PX", "PY", "PZ"])]
+        points_mm: Vec<f64>,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
 }

@@ -10,6 +10,7 @@
 //! | [`robot`] | `status`, `power`, `home`, `mode`, `reset`, `estop`, `move-j`, `move-l`, `stop` |
 //! | [`jog`] | `jog`: twists from an axis or the keyboard |
 //! | [`program`] | `run`: G-code programs, checked and run |
+//! | [`register`] | `register`: the tool by pivoting, the base in a cell, a user frame |
 //! | [`record`] | `record`, `recover`, `replay`: MCAP recordings |
 //! | [`demo`] | the thesis's circle over zenoh and as the legacy UDP client |
 //! | [`pendant`] | the browser pendant |
@@ -51,6 +52,7 @@ mod out;
 mod pendant;
 mod program;
 mod record;
+mod register;
 mod robot;
 mod serve;
 mod session;
@@ -107,6 +109,15 @@ fn run_cli() -> Result<()> {
         }
         Command::Model { robot } => kin_cmd::model(&robot),
         Command::Robots => kin_cmd::robots(),
+        Command::Register { what } => match what {
+            cli::RegisterCommand::Pivot { robot, file, rad, write_model, json } => {
+                register::pivot_cmd(&robot, &file, rad, write_model.as_ref(), json)
+            }
+            cli::RegisterCommand::Base { robot, file, write_model, json } => {
+                register::base_cmd(&robot, &file, write_model.as_ref(), json)
+            }
+            cli::RegisterCommand::Frame { points_mm, json } => register::frame_cmd(&points_mm, json),
+        },
         Command::Drives { spec, json } => kin_cmd::drives(&spec, json),
         Command::Sim { json } => sim::run(json),
         Command::Router { listen, zenoh_config, tls } => serve::router(listen, zenoh_config, tls.get()),

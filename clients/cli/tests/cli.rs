@@ -1320,3 +1320,107 @@ fn the_same_mistake_has_the_same_exit_status_in_every_command() {
         assert!(err.contains("inf mm"), "{robot}: {err}");
     }
 }
+
+#[test]
+fn register_finds_the_tool_the_base_and_a_user_frame_and_writes_a_model_fk_loads() {
+    use nalgebra::{Point3, Rotation3, Translation3, Vector3};
+    use zenarm_kinematics::Pose;
+    use zenarm_kinematics::ik::{IkOptions, IkSolver, analytic::AnalyticSolver};
+    use zenarm_kinematics::model::presets;
+    let dir = std::env::temp_dir().join(format!("zenarm-register-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    // Truth: a tip 20 mm off-axis and 150 mm out, held at one point in front of the RX60.
+    let (tip, point) = (Vector3::new(0.02, -0.01, 0.15), Vector3::new(0.45, 0.05, 0.05));
+    let m = presets::rx60();
+    let ik = AnalyticSolver::new(m.clone()).expect("closed form");
+    let down = Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+    let mut csv = String::from("# q1 … q6 (degrees), the tip on the point\n");
+    let mut first = Vec::new();
+    for (a, b) in [(0.0, 0.0), (0.4, 0.0), (-0.4, 0.0), (0.0, 0.4), (0.0, -0.4), (0.3, 0.3), (-0.3, 0.2), (0.2, -0.3)] {
+        let r = down * Rotation3::from_euler_angles(a, b, 0.3 * a);
+        let flange = Pose::from_parts(Translation3::from(point - r * tip), r);
+        let sol = ik.solve(&flange, &[0.0, 0.5, 1.5, 0.0, 0.8, 0.0], &IkOptions::default());
+        let q = sol.chosen.map(|k| sol.solutions[k].joints.to_vec()).expect("reachable pivot pose");
+        if first.is_empty() {
+            first = q.clone();
+        }
+        let deg: Vec<String> = q.iter().map(|v| format!("{:.9}", v.to_degrees())).collect();
+        csv.push_str(&deg.join(", "));
+        csv.push('\n');
+    }
+    let file = dir.join("pivot.csv");
+    std::fs::write(&file, &csv).expect("write");
+    let o = zenarm(&["register", "pivot", file.to_str().expect("path"), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(stdout(&o).trim()).expect("JSON");
+    let got = |k: &str, i: usize| v[k][i].as_f64().expect("number") * 1e-3;
+    for i in 0..3 {
+        assert!((got("tool_mm", i) - tip[i]).abs() < 1e-5, "{v}");
+        assert!((got("point_mm", i) - point[i]).abs() < 1e-5, "{v}");
+    }
+    assert!(v["rms_mm"].as_f64().expect("rms") < 1e-3, "{v}");
+    // The model with the tool: its TCP at the first pose is the point.
+    let model = dir.join("with-tool.toml");
+    let o =
+        zenarm(&["register", "pivot", file.to_str().expect("path"), "--write-model", model.to_str().expect("path")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("tool tip on the flange"), "{}", stdout(&o));
+    let q: Vec<String> = first.iter().map(|v| format!("{:.9}", v.to_degrees())).collect();
+    let mut args = vec!["fk", "--model", model.to_str().expect("path"), "--json"];
+    args.extend(q.iter().map(String::as_str));
+    let o = zenarm(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let f: serde_json::Value = serde_json::from_str(stdout(&o).trim()).expect("JSON");
+    assert_eq!(f["frame"], "tcp", "{f}");
+    for i in 0..3 {
+        assert!((f["position_mm"][i].as_f64().expect("mm") * 1e-3 - point[i]).abs() < 1e-5, "{f}");
+    }
+    // Bad measurements: said where, nothing written.
+    std::fs::write(&file, "0 30 60 0 45 0\n0 30 x1 0 45 0\n").expect("write");
+    let o = zenarm(&["register", "pivot", file.to_str().expect("path")]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("pivot.csv:2:6: `x1` is not a finite number"), "{}", stderr(&o));
+    std::fs::write(&file, "0 30 60 0 45\n").expect("write");
+    let o = zenarm(&["register", "pivot", file.to_str().expect("path")]);
+    assert!(stderr(&o).contains("pivot.csv:1: 5 numbers, 6 expected"), "{}", stderr(&o));
+    std::fs::write(&file, "0 30 60 0 45 0\n0 30 60 0 45 10\n0 30 60 0 45 20\n0 30 60 0 45 30\n").expect("write");
+    let o = zenarm(&["register", "pivot", file.to_str().expect("path")]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("do not fix the tip"), "{}", stderr(&o));
+    // The base in a cell: eight points the robot reports, measured in the cell frame.
+    let cell = Pose::from_parts(Translation3::new(1.2, -0.4, 0.75), Rotation3::from_euler_angles(0.01, -0.02, 1.3));
+    let mut pts = String::new();
+    for k in 0..8 {
+        let a = Vector3::new(0.3 + 0.05 * k as f64, 0.2 * ((k % 3) as f64 - 1.0), 0.1 * (k % 2) as f64 + 0.2);
+        let b = (cell * Point3::from(a)).coords;
+        pts.push_str(&format!(
+            "{} {} {}, {} {} {}\n",
+            a.x * 1e3,
+            a.y * 1e3,
+            a.z * 1e3,
+            b.x * 1e3,
+            b.y * 1e3,
+            b.z * 1e3
+        ));
+    }
+    let pfile = dir.join("base.csv");
+    std::fs::write(&pfile, pts).expect("write");
+    let o = zenarm(&["register", "base", pfile.to_str().expect("path"), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(stdout(&o).trim()).expect("JSON");
+    for (i, want) in cell.translation.vector.iter().enumerate() {
+        assert!((v["cell_from_robot"]["position_mm"][i].as_f64().expect("mm") * 1e-3 - want).abs() < 1e-9, "{v}");
+    }
+    assert!(v["max_mm"].as_f64().expect("max") < 1e-6, "{v}");
+    // A user frame: origin, +x, and the xy plane.
+    let o = zenarm(&["register", "frame", "500", "0", "100", "600", "0", "100", "500", "-50", "100", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(stdout(&o).trim()).expect("JSON");
+    assert_eq!(v["position_mm"], serde_json::json!([500.0, 0.0, 100.0]), "{v}");
+    // The plane point at −y turns the frame over: roll 180°.
+    assert!((v["rpy_deg"][0].as_f64().expect("roll").abs() - 180.0).abs() < 1e-9, "{v}");
+    let o = zenarm(&["register", "frame", "0", "0", "0", "100", "0", "0", "200", "0", "0"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("lies on the x axis"), "{}", stderr(&o));
+    let _ = std::fs::remove_dir_all(&dir);
+}
