@@ -92,8 +92,13 @@ fn a_pivot_that_cannot_fix_the_tip_is_refused_with_what_would_do() {
         .collect();
     let e = pivot(&about_z).unwrap_err();
     assert!(matches!(&e, KinematicsError::Registration { message } if message.contains("tilt the tool")), "{e}");
-    // Too few, and not finite.
+    // Too few, too many (MAX_REGISTRATION_MEASUREMENTS + 1, refused before the 3N × 6 matrix),
+    // and not finite.
     assert!(pivot(&about_z[..3]).unwrap_err().to_string().contains("at least 4"));
+    let many = vec![about_z[0]; zenarm_kinematics::registration::MAX_REGISTRATION_MEASUREMENTS + 1];
+    assert!(pivot(&many).unwrap_err().to_string().contains("MAX_REGISTRATION_MEASUREMENTS"));
+    let pts = vec![Vector3::zeros(); zenarm_kinematics::registration::MAX_REGISTRATION_MEASUREMENTS + 1];
+    assert!(rigid_fit(&pts, &pts).unwrap_err().to_string().contains("MAX_REGISTRATION_MEASUREMENTS"));
     let mut bad = about_z.clone();
     bad[2].translation.vector.x = f64::NAN;
     assert!(pivot(&bad).unwrap_err().to_string().contains("pose 3 is not finite"));

@@ -39,7 +39,8 @@ struct SingularityJson {
     kinds: Vec<zenarm_kinematics::singularity::SingularityKind>,
 }
 
-fn mm(v: &nalgebra::Vector3<f64>) -> [f64; 3] {
+/// A position in millimetres.
+pub(crate) fn mm(v: &nalgebra::Vector3<f64>) -> [f64; 3] {
     [v.x * 1e3, v.y * 1e3, v.z * 1e3]
 }
 

@@ -14,6 +14,7 @@ use zenarm_kinematics::registration::{MAX_REGISTRATION_MEASUREMENTS, frame_from_
 use zenarm_kinematics::rotation::{rotation_to_quaternion, rotation_to_rpy};
 
 use crate::cli::RobotArgs;
+use crate::kin_cmd::mm;
 
 /// Largest measurement file read (bytes): 10 000 lines of a dozen numbers fit with room.
 pub const MAX_MEASUREMENT_FILE_BYTES: u64 = 4 << 20;
@@ -21,11 +22,16 @@ pub const MAX_MEASUREMENT_FILE_BYTES: u64 = 4 << 20;
 /// The rows of numbers of a CSV file (commas or blanks between them; `#` starts a comment;
 /// blank lines skipped), each of `width` numbers; an error names the line and the column.
 fn rows(path: &Path, width: usize) -> Result<Vec<Vec<f64>>> {
-    let size = std::fs::metadata(path).with_context(|| format!("reading {}", path.display()))?.len();
-    if size > MAX_MEASUREMENT_FILE_BYTES {
-        bail!("{}: {size} bytes, at most {MAX_MEASUREMENT_FILE_BYTES} (MAX_MEASUREMENT_FILE_BYTES)", path.display());
+    // Read at most one byte past the bound: a file that grows while it is read is bounded too.
+    use std::io::Read as _;
+    let file = std::fs::File::open(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut text = String::new();
+    file.take(MAX_MEASUREMENT_FILE_BYTES + 1)
+        .read_to_string(&mut text)
+        .with_context(|| format!("reading {} (UTF-8 text)", path.display()))?;
+    if text.len() as u64 > MAX_MEASUREMENT_FILE_BYTES {
+        bail!("{}: over {MAX_MEASUREMENT_FILE_BYTES} bytes (MAX_MEASUREMENT_FILE_BYTES)", path.display());
     }
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let body = line.split('#').next().unwrap_or("");
@@ -62,10 +68,6 @@ fn rows(path: &Path, width: usize) -> Result<Vec<Vec<f64>>> {
         out.push(row);
     }
     Ok(out)
-}
-
-fn mm(v: &Vector3<f64>) -> [f64; 3] {
-    [v.x * 1e3, v.y * 1e3, v.z * 1e3]
 }
 
 #[derive(Serialize)]

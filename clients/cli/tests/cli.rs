@@ -1380,6 +1380,14 @@ fn register_finds_the_tool_the_base_and_a_user_frame_and_writes_a_model_fk_loads
     let o = zenarm(&["register", "pivot", file.to_str().expect("path")]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("pivot.csv:2:6: `x1` is not a finite number"), "{}", stderr(&o));
+    // One measurement past MAX_REGISTRATION_MEASUREMENTS: refused at its line; a file past
+    // MAX_MEASUREMENT_FILE_BYTES (4 MiB): refused by its size, before it is parsed.
+    std::fs::write(&file, "0 30 60 0 45 0\n".repeat(10_001)).expect("write");
+    let o = zenarm(&["register", "pivot", file.to_str().expect("path")]);
+    assert!(stderr(&o).contains("pivot.csv:10001: more than 10000 measurements"), "{}", stderr(&o));
+    std::fs::write(&file, "#".repeat((4 << 20) + 1)).expect("write");
+    let o = zenarm(&["register", "pivot", file.to_str().expect("path")]);
+    assert!(stderr(&o).contains("over 4194304 bytes (MAX_MEASUREMENT_FILE_BYTES)"), "{}", stderr(&o));
     std::fs::write(&file, "0 30 60 0 45\n").expect("write");
     let o = zenarm(&["register", "pivot", file.to_str().expect("path")]);
     assert!(stderr(&o).contains("pivot.csv:1: 5 numbers, 6 expected"), "{}", stderr(&o));
