@@ -284,6 +284,11 @@ class Client:
         m.update(message)
         return m
 
+    def _kin(self, solver, service):
+        """The selector of a kinematics service, naming this session as the client: a node
+        serves its clients' requests in turns (docs/protocol.md, "Kinematics")."""
+        return f"zenarm/{self.robot}/kin/{solver}/{service}?client={self.session.zid()}"
+
     def _ask(self, key, message, name, timeout=3.0, signed=False):
         payload = json.dumps(message).encode()
         extra = {"attachment": self._sign(key, payload)} if signed else {}
@@ -425,7 +430,7 @@ class Client:
 
     def fk(self, joints_rad, solver="analytic"):
         """Forward kinematics on the kinematics node: the FkReply."""
-        return self._ask(f"zenarm/{self.robot}/kin/{solver}/fk", {"v": VERSION, "joints": list(joints_rad)},
+        return self._ask(self._kin(solver, "fk"), {"v": VERSION, "joints": list(joints_rad)},
                          "FkRequest")
 
     def ik(self, position_m, quaternion_wxyz, current=None, solver="analytic"):
@@ -433,7 +438,7 @@ class Client:
         msg = {"v": VERSION, "pose": {"position_m": list(position_m), "quaternion_wxyz": list(quaternion_wxyz)}}
         if current is not None:
             msg["current"] = list(current)
-        return self._ask(f"zenarm/{self.robot}/kin/{solver}/ik", msg, "IkRequest")
+        return self._ask(self._kin(solver, "ik"), msg, "IkRequest")
 
     def ik_batch(self, poses, seed, solver="analytic", chain=False, options=None, binary=True, timeout=10.0,
                  sizes=False):
@@ -466,7 +471,7 @@ class Client:
     def _ask_ik_batch(self, solver, payload, binary, timeout=10.0):
         """Sends `payload` (bytes) on `kin/<solver>/ik_batch` as the binary layout or as JSON;
         returns (the reply as a dict, its payload's size)."""
-        key = f"zenarm/{self.robot}/kin/{solver}/ik_batch"
+        key = self._kin(solver, "ik_batch")
         encoding = zenoh.Encoding(BATCH_REQUEST_BINARY) if binary else _encoding("IkBatchRequest")
         for reply in self.session.get(key, payload=payload, encoding=encoding, timeout=timeout):
             sample = reply.ok if reply.ok is not None else reply.err

@@ -63,43 +63,6 @@ impl EcAxis {
         self.bus.lock().ok()
     }
 
-    /// The holding brake as this axis's feedback tells it.
-    fn brake_state(&self, powered: bool, di: u32) -> BrakeState {
-        let moving = if powered { BrakeState::Releasing } else { BrakeState::Engaging };
-        match self.brake {
-            BrakeFeedback::Drive => {
-                let t = self.enabled_for_s;
-                if t >= self.release_s {
-                    BrakeState::Released
-                } else if t > 0.0 {
-                    BrakeState::Releasing
-                } else if -t >= self.engage_s {
-                    BrakeState::Engaged
-                } else {
-                    BrakeState::Engaging
-                }
-            }
-            BrakeFeedback::StatusBits => {
-                if di & DI_BRAKE_RELEASED != 0 {
-                    BrakeState::Released
-                } else if di & DI_BRAKE_ENGAGED != 0 {
-                    BrakeState::Engaged
-                } else {
-                    moving
-                }
-            }
-            BrakeFeedback::Input(n) => {
-                if di & (1 << n) != 0 {
-                    BrakeState::Released
-                } else if powered {
-                    BrakeState::Releasing
-                } else {
-                    BrakeState::Engaged
-                }
-            }
-        }
-    }
-
     /// This axis's status from the bus's last cycle (`dt`: the cycle's length, s).
     fn read(&mut self, m: &Master, dt: f64) {
         let a = &m.axes[self.k];
@@ -111,7 +74,8 @@ impl EcAxis {
             (false, false) => self.enabled_for_s - dt,
             (false, true) => -dt,
         };
-        let brake = self.brake_state(powered, a.digital_inputs);
+        let brake =
+            brake_state(self.brake, self.enabled_for_s, (self.release_s, self.engage_s), powered, a.digital_inputs);
         let (fault, code) = match m.fault {
             Some(BusFault::FramesLost { count }) => (Some(DriveFault::FramesLost), count.min(0xFFFF) as u16),
             Some(BusFault::WorkingCounter { got, .. }) => (Some(DriveFault::WorkingCounter), got),
@@ -121,6 +85,54 @@ impl EcAxis {
             _ => (None, 0),
         };
         self.status = DriveStatus { powered, brake, fault, encoder: a.valid.then_some(a.position), code };
+    }
+}
+
+/// The holding brake as an axis's feedback tells it (docs/ethercat.md, "Brake feedback"):
+/// `enabled_for_s` is the time with operation enabled (negative: the time since it ended),
+/// `(release_s, engage_s)` the brake's configured times, `di` the drive's 0x60FD.
+fn brake_state(
+    brake: BrakeFeedback,
+    enabled_for_s: f64,
+    (release_s, engage_s): (f64, f64),
+    powered: bool,
+    di: u32,
+) -> BrakeState {
+    match brake {
+        // The drive controls its brake: released a release time after operation is
+        // enabled, engaged an engage time after it ends.
+        BrakeFeedback::Drive => {
+            let t = enabled_for_s;
+            if t >= release_s {
+                BrakeState::Released
+            } else if t > 0.0 {
+                BrakeState::Releasing
+            } else if -t >= engage_s {
+                BrakeState::Engaged
+            } else {
+                BrakeState::Engaging
+            }
+        }
+        BrakeFeedback::StatusBits => {
+            if di & DI_BRAKE_RELEASED != 0 {
+                BrakeState::Released
+            } else if di & DI_BRAKE_ENGAGED != 0 {
+                BrakeState::Engaged
+            } else if powered {
+                BrakeState::Releasing
+            } else {
+                BrakeState::Engaging
+            }
+        }
+        BrakeFeedback::Input(n) => {
+            if n < 32 && di & (1 << n) != 0 {
+                BrakeState::Released
+            } else if powered {
+                BrakeState::Releasing
+            } else {
+                BrakeState::Engaged
+            }
+        }
     }
 }
 
@@ -184,5 +196,49 @@ impl Drive for EcAxis {
         let m = self.lock()?;
         let a = &m.axes[self.k];
         a.valid.then(|| a.position as f64 * TAU / self.increments)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TIMES: (f64, f64) = (0.2, 0.1);
+
+    /// `drive` (the default): a drive that reports nothing of its brake is released once
+    /// operation has been enabled for the release time — so power-on works without the
+    /// 0x60FD bits — and engaged an engage time after it ends.
+    #[test]
+    fn a_drive_controlled_brake_follows_the_enabled_time() {
+        let b = |t: f64, powered: bool| brake_state(BrakeFeedback::Drive, t, TIMES, powered, 0);
+        assert_eq!(b(0.05, true), BrakeState::Releasing);
+        assert_eq!(b(0.2, true), BrakeState::Released);
+        assert_eq!(b(-0.05, false), BrakeState::Engaging);
+        assert_eq!(b(-0.1, false), BrakeState::Engaged);
+        // The drive's bits are not read in this mode.
+        assert_eq!(brake_state(BrakeFeedback::Drive, 0.05, TIMES, true, DI_BRAKE_RELEASED), BrakeState::Releasing);
+    }
+
+    /// `bits`: the drive's 0x60FD bits 16 (released) and 17 (engaged) decide; with neither
+    /// the brake is moving the way the power says — never taken as released.
+    #[test]
+    fn status_bits_decide_and_their_absence_is_never_released() {
+        let b = |powered: bool, di: u32| brake_state(BrakeFeedback::StatusBits, 10.0, TIMES, powered, di);
+        assert_eq!(b(true, DI_BRAKE_RELEASED), BrakeState::Released);
+        assert_eq!(b(false, DI_BRAKE_ENGAGED), BrakeState::Engaged);
+        assert_eq!(b(true, 0), BrakeState::Releasing, "enabled for 10 s, no bit: still not released");
+        assert_eq!(b(false, 0), BrakeState::Engaging);
+        assert_eq!(b(true, DI_BRAKE_RELEASED | DI_BRAKE_ENGAGED), BrakeState::Released);
+    }
+
+    /// `input<n>`: one digital input of 0x60FD (a brake relay's contact) says released;
+    /// other bits, the status bits included, do not.
+    #[test]
+    fn a_digital_input_says_released_and_nothing_else_does() {
+        let b = |powered: bool, di: u32| brake_state(BrakeFeedback::Input(20), 10.0, TIMES, powered, di);
+        assert_eq!(b(true, 1 << 20), BrakeState::Released);
+        assert_eq!(b(true, DI_BRAKE_RELEASED | (1 << 21)), BrakeState::Releasing);
+        assert_eq!(b(false, 0), BrakeState::Engaged);
+        assert_eq!(b(false, 1 << 20), BrakeState::Released, "the contact says released, powered or not");
     }
 }

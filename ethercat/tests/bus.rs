@@ -36,6 +36,9 @@ struct Rig {
     t: u64,
     last_start: Option<u64>,
     max_gap_ns: u64,
+    /// The longest of the commands' own calls (power, home, reset): they run on the control
+    /// thread between two cycles, so they count against its period too.
+    max_call_ns: u64,
     cycles: u64,
 }
 
@@ -59,7 +62,7 @@ impl Rig {
         let start = zenarm_kinematics::model::presets::ready("rx60").unwrap();
         let model = zenarm_kinematics::model::presets::rx60();
         let c = Controller::new(model, cfg.clone(), DriveSet::new(axes, &cfg.drive), start).unwrap();
-        Self { c, wire, monitor, t: 0, last_start: None, max_gap_ns: 0, cycles: 0 }
+        Self { c, wire, monitor, t: 0, last_start: None, max_gap_ns: 0, max_call_ns: 0, cycles: 0 }
     }
 
     /// Runs 1 kHz cycles on the wall clock until `done` (checked after each) or `max` cycles.
@@ -93,10 +96,18 @@ impl Rig {
         self.run_until(n, |_| false);
     }
 
+    /// A command's call on the controller, timed into [`Rig::max_call_ns`].
+    fn call<R>(&mut self, f: impl FnOnce(&mut Controller<EcAxis>, u64) -> R) -> R {
+        let (t, start) = (self.t, monotonic_ns());
+        let r = f(&mut self.c, t);
+        self.max_call_ns = self.max_call_ns.max(monotonic_ns() - start);
+        r
+    }
+
     fn standby(&mut self) {
         let t = self.t;
         self.c.set_safety_inputs(SafetyInputs::all_clear(), t);
-        self.c.power(true, t).unwrap();
+        self.call(|c, t| c.power(true, t)).unwrap();
         assert!(self.run_until(3000, |c| c.group_state() == GroupState::Standby), "{:?}", self.c.group_state());
     }
 
@@ -106,8 +117,7 @@ impl Rig {
 
     /// A reset, waited for over the cycles it takes: its outcome.
     fn reset(&mut self) -> Result<(), String> {
-        let t = self.t;
-        match self.c.reset(t) {
+        match self.call(|c, t| c.reset(t)) {
             Ok(ResetOutcome::Done) => Ok(()),
             Ok(ResetOutcome::Pending) => {
                 let mut out = None;
@@ -134,10 +144,9 @@ fn faults_are_named_resets_refused_then_done_and_the_cycles_never_stall() {
     eprintln!("test loop: {}", rt.describe());
     let mut r = Rig::new(6);
     r.standby();
-    let t = r.t;
-    r.c.home(t).unwrap();
+    r.call(|c, t| c.home(t)).unwrap();
     assert!(r.run_until(5000, |c| c.group_state() == GroupState::Standby));
-    r.max_gap_ns = 0;
+    (r.max_gap_ns, r.max_call_ns) = (0, 0);
 
     // 1. A drive fault on drive 3: its stop names drive 3 and the drive's code.
     r.wire.line().bus.escs[2].drive.inject = Some(0x7500);
@@ -174,8 +183,18 @@ fn faults_are_named_resets_refused_then_done_and_the_cycles_never_stall() {
     assert_eq!(r.c.group_state(), GroupState::Standby);
 
     let gap_ms = r.max_gap_ns as f64 * 1e-6;
-    eprintln!("{} cycles through three faults, their naming and five resets: longest gap {gap_ms:.3} ms", r.cycles);
+    let call_ms = r.max_call_ns as f64 * 1e-6;
+    eprintln!(
+        "{} cycles through three faults, their naming and five resets: longest gap {gap_ms:.3} ms, longest command call {call_ms:.3} ms",
+        r.cycles
+    );
     assert!(gap_ms <= 2.0, "a control cycle stalled: {gap_ms:.3} ms between two cycle starts");
+    // A command (power, a refused or a pending reset) returns within a period: its work
+    // is advanced by the cycles, not done inside the call.
+    // (Wall time: asserted where the test loop runs real-time, as the control thread does.)
+    if rt.fifo.is_ok() {
+        assert!(call_ms <= 1.0, "a command's call held the control thread for {call_ms:.3} ms");
+    }
 }
 
 /// After the MainDevice's distributed-clock set-up (propagation delays from the port

@@ -37,6 +37,32 @@ pub fn all_clear() -> SafetyIoMsg {
     }
 }
 
+/// The simulated inputs, and until when a held enabling device lasts without a renewal
+/// (`SimIoRequest.hold_ms`; `None`: as set, until changed).
+struct Sim {
+    inputs: SafetyIoMsg,
+    enabling_until: Option<std::time::Instant>,
+}
+
+impl Sim {
+    /// The inputs at `now`: a hold that was not renewed in time is let go (released).
+    fn at(&mut self, now: std::time::Instant) -> SafetyIoMsg {
+        if self.enabling_until.is_some_and(|until| until <= now) {
+            self.inputs.enabling = EnablingMsg::Released;
+            self.enabling_until = None;
+        }
+        self.inputs.clone()
+    }
+
+    /// A request, arrived at `now` (a hold is timed from its arrival).
+    fn apply(&mut self, r: &SimIoRequest, now: std::time::Instant) {
+        if r.enabling.is_some() {
+            self.enabling_until = r.hold_ms.map(|ms| now + Duration::from_millis(u64::from(ms)));
+        }
+        apply(&mut self.inputs, r);
+    }
+}
+
 fn apply(m: &mut SafetyIoMsg, r: &SimIoRequest) {
     if let Some(x) = r.estop_pressed {
         m.estop_pressed = x;
@@ -74,7 +100,7 @@ pub async fn run_with(
     if !keys::valid_name(robot) {
         return Err(NodeError::Name(robot.into()));
     }
-    let state = Arc::new(Mutex::new(initial));
+    let state = Arc::new(Mutex::new(Sim { inputs: initial, enabling_until: None }));
     let key = keys::io_safety(robot);
     let sim = session.declare_queryable(keys::io_sim(robot)).await?;
     let _token = session.liveliness().declare_token(keys::alive(robot, "safety-io")).await?;
@@ -94,8 +120,10 @@ pub async fn run_with(
             }
             let mut next = std::time::Instant::now();
             while !stp.load(std::sync::atomic::Ordering::Relaxed) {
-                let m =
-                    st.lock().map(|g| g.clone()).unwrap_or_else(|_| SafetyIoMsg { estop_pressed: true, ..all_clear() });
+                let m = st
+                    .lock()
+                    .map(|mut g| g.at(std::time::Instant::now()))
+                    .unwrap_or_else(|_| SafetyIoMsg { estop_pressed: true, ..all_clear() });
                 if let Ok(b) = encode(&m) {
                     let _ = ss.put(&sk, b).encoding(encoding::<SafetyIoMsg>()).wait();
                 }
@@ -129,8 +157,9 @@ pub async fn run_with(
                     Ok(r) => {
                         let m = match state.lock() {
                             Ok(mut g) => {
-                                apply(&mut g, &r);
-                                g.clone()
+                                let now = std::time::Instant::now();
+                                g.apply(&r, now);
+                                g.at(now)
                             }
                             Err(_) => continue,
                         };
@@ -163,4 +192,42 @@ pub fn spawn(session: &Session, robot: &str) -> tokio::sync::watch::Sender<bool>
         .await;
     });
     stop
+}
+
+#[cfg(test)]
+mod tests {
+    use std::time::Instant;
+
+    use super::*;
+
+    fn hold(ms: Option<u32>) -> SimIoRequest {
+        SimIoRequest { enabling: Some(EnablingMsg::Enabled), hold_ms: ms, ..Default::default() }
+    }
+
+    /// A pendant's hold (`hold_ms`) lasts from its arrival; renewed it goes on; not renewed
+    /// the simulated I/O lets go of it itself — a pendant that goes away cannot leave the
+    /// device held. A standing hold (no `hold_ms`, the command line's) stays.
+    #[test]
+    fn a_hold_that_is_not_renewed_is_let_go_and_a_standing_one_stays() {
+        let t0 = Instant::now();
+        let ms = |n: u64| Duration::from_millis(n);
+        let mut s =
+            Sim { inputs: SafetyIoMsg { enabling: EnablingMsg::Released, ..all_clear() }, enabling_until: None };
+        s.apply(&hold(Some(600)), t0);
+        assert_eq!(s.at(t0 + ms(599)).enabling, EnablingMsg::Enabled);
+        s.apply(&hold(Some(600)), t0 + ms(500));
+        assert_eq!(s.at(t0 + ms(1000)).enabling, EnablingMsg::Enabled, "renewed at 500 ms: held to 1100 ms");
+        // Another input changed meanwhile does not touch the hold's time.
+        s.apply(&SimIoRequest { door_closed: Some(false), ..Default::default() }, t0 + ms(1050));
+        assert_eq!(s.at(t0 + ms(1100)).enabling, EnablingMsg::Released, "not renewed: let go");
+        assert!(!s.at(t0 + ms(1100)).door_closed);
+        assert_eq!(s.at(t0 + ms(5000)).enabling, EnablingMsg::Released, "and it stays released");
+        s.apply(&hold(None), t0 + ms(6000));
+        assert_eq!(s.at(t0 + ms(600_000)).enabling, EnablingMsg::Enabled, "a standing hold stays");
+        // A release ends a pendant's hold at once; a hold after it starts again.
+        s.apply(&hold(Some(600)), t0 + ms(700_000));
+        s.apply(&SimIoRequest { enabling: Some(EnablingMsg::Released), ..Default::default() }, t0 + ms(700_100));
+        assert_eq!(s.at(t0 + ms(700_200)).enabling, EnablingMsg::Released);
+        assert_eq!(s.enabling_until, None);
+    }
 }

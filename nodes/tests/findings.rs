@@ -238,8 +238,34 @@ async fn a_tiny_speed_fraction_is_refused_not_run_at_full_speed() {
         let v = s["velocities"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap().abs()).fold(0.0, f64::max);
         assert!(v < 0.01, "a 0.1 % move runs at {v} rad/s");
     } else {
-        assert_eq!(r.code.as_deref(), Some("refused"), "{r:?}");
+        assert_eq!(r.code.as_deref(), Some("too-large"), "{r:?}");
     }
+}
+
+/// Issue 27, finding 9: a joint move longer than MAX_MOTION_S (600 s) answered `refused`
+/// where docs/protocol.md gives one code per bound, `too-large` (as move_linear answers).
+/// J4 turned 4.6 rad at the smallest speed fraction (0.001 of 410 °/s) takes ~640 s.
+#[tokio::test(flavor = "multi_thread")]
+async fn a_joint_move_longer_than_max_motion_s_is_too_large_and_nothing_moves() {
+    let (node, ep) = listening_session().await;
+    let _c = spawn_controller(&node, None);
+    let c = client_of(&ep).await;
+    let (st, _) = watch_state(&c).await;
+    wait_msg(&st, 5.0, |m| !m.safety.io_silent).await;
+    let ctl = acquire(&c, "op").await.unwrap();
+    power_and_home(&ctl, &st).await;
+    let before = wait(&st, 1.0, |_| true).await;
+    let target = vec![0.3, 0.6, 1.4, 4.6, 0.7, 0.0];
+    let r = command(&ctl, Command::MoveJoint { target, speed_fraction: Some(zenarm_wire::limits::MIN_SPEED_FRACTION) })
+        .await;
+    assert!(!r.ok && r.code.as_deref() == Some("too-large"), "{r:?}");
+    let words = r.message.as_deref().unwrap_or_default();
+    assert!(words.contains("MAX_MOTION_S"), "the words name the bound: {words}");
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let after = wait(&st, 1.0, |_| true).await;
+    assert_eq!(after["group"], "standby", "{after}");
+    let moved = joints(&before).iter().zip(joints(&after)).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(moved < 1e-6, "moved {moved} rad");
 }
 
 /// Issue 27, finding 6: a wrong-answering replica was never demoted. A peer declares a
@@ -297,6 +323,11 @@ async fn a_replica_that_answers_wrongly_is_left_out_and_costs_no_motion() {
         m.pipeline.map_or(0, |p| p.rejected)
     );
     assert!(m.stops.is_empty(), "{:?}", m.stops);
+    // The test tests something: the wrong replica was asked, and each of its answers
+    // checked on arrival and sent on to the healthy one (a failover), not to the loop.
+    assert!(rogue_asked >= 1, "the wrong replica was never asked");
+    let failovers = m.pipeline.map_or(0, |p| p.failovers);
+    assert!(failovers >= 1 && failovers as usize <= rogue_asked, "{failovers} failovers for {rogue_asked} wrong answers");
     // At most once per SUSPECT_FOR (2 s) of the lines, and once more at their start.
     assert!(rogue_asked as f64 <= secs / 2.0 + 2.0, "the wrong replica was asked {rogue_asked} times in {secs:.1} s");
 }

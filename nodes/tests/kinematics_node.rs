@@ -109,6 +109,77 @@ async fn remote_fk_and_ik_answer_like_the_library() {
     let _ = net.stop.send(true);
 }
 
+/// Per-client fairness (issue 27): requests wait in their client's turn (`?client=`, the
+/// client library's session id), so one client's flood of batches cannot hold up another
+/// client's request behind it. Sixteen 5 000-pose batches of the iterative solver from one
+/// client, then one small batch from another while most of the flood still waits: it is
+/// answered after at most two more of the flood's per worker (the one solving, and one
+/// whose turn came first) — in first-come order it would wait for all queued before it.
+#[tokio::test(flavor = "multi_thread")]
+async fn one_clients_flood_of_batches_does_not_hold_up_another_clients_request() {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let net = start().await;
+    let m = presets::rx60();
+    let seed = vec![0.0, 0.5, 1.5, 0.0, 0.8, 0.0];
+    let batch = |n: usize| {
+        let poses = (0..n)
+            .map(|i| PoseMsg::from_pose(&m.fk(&[0.1 + i as f64 * 1e-5, 0.5, 1.5, 0.0, 0.8, 0.0]).unwrap()))
+            .collect();
+        encode(&IkBatchRequest {
+            v: VERSION,
+            poses,
+            seed: seed.clone(),
+            chain: false,
+            options: IkOptionsMsg::default(),
+        })
+        .unwrap()
+    };
+    let key = keys::kin("rx60", "jacobian", KinService::IkBatch);
+    let flooded = Arc::new(AtomicUsize::new(0));
+    let ask_as = |client: &'static str, body: Vec<u8>, count: Option<Arc<AtomicUsize>>| {
+        let (c, key) = (net.client.clone(), format!("{key}?client={client}"));
+        tokio::spawn(async move {
+            let replies = c.get(key).payload(body).timeout(Duration::from_secs(60)).await.unwrap();
+            let r = replies.recv_async().await.expect("an answer");
+            let ok = r.result().is_ok_and(|s| decode::<IkBatchReply>(&s.payload().to_bytes()).is_ok());
+            assert!(ok, "{client}: not a batch answer");
+            if let Some(n) = count {
+                n.fetch_add(1, Ordering::SeqCst);
+            }
+        })
+    };
+    let big = batch(5000);
+    let flood: Vec<_> = (0..16).map(|_| ask_as("flood", big.clone(), Some(flooded.clone()))).collect();
+    // Asked once the flood's first answer came: its sixteen were sent together before it.
+    let t = std::time::Instant::now();
+    while flooded.load(Ordering::SeqCst) == 0 {
+        assert!(t.elapsed() < Duration::from_secs(30), "the flood is never answered");
+        tokio::time::sleep(Duration::from_millis(1)).await;
+    }
+    let at_send = flooded.load(Ordering::SeqCst);
+    ask_as("other", batch(1), None).await.unwrap();
+    let at_answer = flooded.load(Ordering::SeqCst);
+    for f in flood {
+        f.await.unwrap();
+    }
+    eprintln!("the other client's batch, sent after {at_send} of the flood's 16 answers, came after {at_answer}");
+    let ahead_bound = 2 * kinematics_node::client_workers();
+    assert!(
+        16 - at_send > ahead_bound + 2,
+        "too little of the flood left when the other client asked ({at_send} of 16 answered): no test"
+    );
+    // Each worker may finish the flood's batch it was solving and then one more whose turn
+    // came before the other client's request was queued.
+    let ahead = 2 * kinematics_node::client_workers();
+    assert!(
+        at_answer - at_send <= ahead,
+        "held up behind {} of the flood's batches (bound {ahead})",
+        at_answer - at_send
+    );
+    let _ = net.stop.send(true);
+}
+
 #[tokio::test(flavor = "multi_thread")]
 async fn batch_ik_solves_a_path() {
     let net = start().await;

@@ -189,9 +189,18 @@ async fn every_role_may_do_what_the_table_says_and_nothing_else() {
     // Phantom replicas: a viewer's liveliness tokens (a kinematics replica's, the
     // controller's) never reach the controller — not listed, never asked — and the
     // replica's own batch key, the controller pipeline's, is not the viewer's to ask.
+    // The controller's session watches every token that appears from here on: neither may.
+    let appearing = node.liveliness().declare_subscriber("zenarm/rx60/alive/**").await.unwrap();
     let _phantom = viewer.liveliness().declare_token("zenarm/rx60/alive/kin-analytic/phantom").await.unwrap();
     let _fake_controller = viewer.liveliness().declare_token("zenarm/rx60/alive/controller").await.unwrap();
     tokio::time::sleep(Duration::from_millis(500)).await;
+    while let Ok(Some(t)) = appearing.try_recv() {
+        let k = t.key_expr().to_string();
+        assert!(
+            !k.ends_with("/phantom") && k != "zenarm/rx60/alive/controller",
+            "a viewer's token reached the controller: {k}"
+        );
+    }
     let listed = st.borrow().clone().unwrap().replicas;
     assert!(listed.iter().all(|r| r.instance != "phantom"), "a viewer's token became a replica: {listed:?}");
     assert!(!listed.is_empty(), "the kinematics node's own replica is listed");

@@ -47,6 +47,14 @@ pub const MAX_LEASE_TTL_MS: f64 = 5000.0;
 /// heartbeats of any real link.
 pub const MIN_LEASE_TTL_MS: f64 = 20.0;
 
+/// Longest hold of the simulated enabling device (`SimIoRequest.hold_ms`, ms): a pendant
+/// renews its hold every 150 ms and asks 600; past the hold without a renewal the
+/// simulated I/O releases the device itself.
+pub const MAX_ENABLING_HOLD_MS: u32 = 5000;
+
+/// Shortest hold of the simulated enabling device (ms).
+pub const MIN_ENABLING_HOLD_MS: u32 = 50;
+
 /// How long a hand-over ticket may be redeemed (ms).
 pub const HAND_OVER_TICKET_MS: f64 = 10_000.0;
 

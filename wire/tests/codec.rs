@@ -322,6 +322,22 @@ fn a_request_refuses_null_for_an_optional_field_and_a_reply_keeps_it() {
     let e = decode::<SimIoRequest>(br#"{"v": 2, "estop_pressed": null}"#).unwrap_err();
     assert!(e.to_string().contains("leave the field out"), "{e}");
     assert!(decode::<SimIoRequest>(br#"{"v": 2}"#).is_ok(), "left out: nothing changes");
+    // A pendant's hold of the enabling device: bounded, and only with "enabled".
+    let io = |body: &str| decode::<SimIoRequest>(body.as_bytes());
+    assert_eq!(io(r#"{"v": 2, "enabling": "enabled", "hold_ms": 600}"#).unwrap().hold_ms, Some(600));
+    for (body, words) in [
+        (r#"{"v": 2, "enabling": "enabled", "hold_ms": 49}"#, "MIN_ENABLING_HOLD_MS"),
+        (r#"{"v": 2, "enabling": "enabled", "hold_ms": 5001}"#, "MAX_ENABLING_HOLD_MS"),
+        (r#"{"v": 2, "enabling": "released", "hold_ms": 600}"#, "only with"),
+        (r#"{"v": 2, "hold_ms": 600}"#, "only with"),
+    ] {
+        let e = io(body).unwrap_err();
+        assert!(
+            matches!(&e, DecodeError::Invalid { field, .. } if field == "hold_ms") && e.to_string().contains(words),
+            "{body}: {e}"
+        );
+    }
+    assert!(io(r#"{"v": 2, "enabling": "enabled", "hold_ms": 6e9}"#).is_err(), "beyond u32");
     let twist = |jog: &str| {
         format!(
             r#"{{"v": 2, "lease": "{LEASE}", "seq": 1, "linear_m_s": [0.05, 0, 0], "angular_rad_s": [0, 0, 0]{jog}}}"#

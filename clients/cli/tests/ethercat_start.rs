@@ -35,6 +35,10 @@ fn ends(ns: &str, args: &[&str]) -> (bool, String, Duration) {
     };
     let mut err = String::new();
     c.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+    // Within the bring-up's own bound (every attempt included), plus the process's start
+    // and end.
+    let bound = zenarm_ethercat::BRINGUP_TIMEOUT + Duration::from_secs(5);
+    assert!(t.elapsed() <= bound, "`zenarm {}` ended after {:?} (bound {bound:?})", args.join(" "), t.elapsed());
     (status.success(), err, t.elapsed())
 }
 

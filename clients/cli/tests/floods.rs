@@ -216,6 +216,88 @@ fn the_holders_commands_are_never_busy_under_an_unsigned_flood() {
     });
 }
 
+/// A flood of `stop` (issue 26: anyone may send stop, so nobody may make it cost): 16 tasks
+/// of a second session asking `cmd/stop` again as soon as answered, 5 s. A stop is a flag
+/// the control thread reads every cycle, never a queued command: the controller's memory
+/// stays within its bound, the state keeps coming at its rate, the holder's heartbeat keeps
+/// its lease, and after the flood its commands are answered at once.
+#[test]
+fn a_flood_of_stops_costs_nobody_their_lease_their_state_or_the_memory() {
+    let _turn = common::one_controller_at_a_time();
+    let (child, ep) = up();
+    let pid = child.0.id();
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
+    rt.block_on(async move {
+        let operator = session(&ep).await;
+        let hostile = session(&ep).await;
+        let w = StateWatch::new(&operator, "rx60").await.unwrap();
+        w.first(Duration::from_secs(20)).await.expect("state");
+        let ctl = Control::acquire(&operator, "rx60", "operator", 1000.0).await.expect("control");
+        ready(&ctl, &w).await;
+        let stops_before = w.latest().map_or(0, |m| m.stops.len());
+        let stop = Arc::new(AtomicBool::new(false));
+        let sent = Arc::new(AtomicU64::new(0));
+        let mut flood = Vec::new();
+        for _ in 0..16 {
+            let (s, stop, sent) = (hostile.clone(), stop.clone(), sent.clone());
+            flood.push(tokio::spawn(async move {
+                let key = keys::cmd("rx60", "stop");
+                let t0 = Instant::now();
+                while !stop.load(Ordering::Relaxed) && t0.elapsed() < Duration::from_secs(30) {
+                    let asks: Vec<_> = (0..8)
+                        .map(|_| s.get(&key).payload(br#"{"v":2}"#.to_vec()).timeout(Duration::from_secs(2)).into_future())
+                        .collect();
+                    for a in asks {
+                        if let Ok(replies) = a.await {
+                            while replies.recv_async().await.is_ok() {}
+                        }
+                        sent.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+            }));
+        }
+        // Meanwhile: the state's age sampled every 10 ms.
+        let t0 = Instant::now();
+        let mut oldest = Duration::ZERO;
+        while t0.elapsed() < Duration::from_secs(5) {
+            if let Some((_, age)) = w.latest_with_age() {
+                oldest = oldest.max(age);
+            }
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+        stop.store(true, Ordering::Relaxed);
+        for f in flood {
+            let _ = f.await;
+        }
+        let flooded = sent.load(Ordering::Relaxed);
+        let asked = Instant::now();
+        let r = ctl.command(Command::Mode { mode: ModeMsg::T1 }).await;
+        let answered = asked.elapsed();
+        let m = w.latest().unwrap();
+        let rss = std::fs::read_to_string(format!("/proc/{pid}/status"))
+            .unwrap_or_default()
+            .lines()
+            .find(|l| l.starts_with("VmHWM:"))
+            .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse::<f64>().ok()))
+            .unwrap_or(0.0)
+            / 1024.0;
+        let lapsed: Vec<String> =
+            m.stops.iter().skip(stops_before).filter(|s| s.cause.cause == "lease-expired").map(|s| s.cause.words.clone()).collect();
+        eprintln!(
+            "{flooded} stops in 5 s: the state at most {:.0} ms old, holder {:?}, its command answered in {:.1} ms, peak RSS {rss:.0} MB",
+            oldest.as_secs_f64() * 1e3,
+            m.holder,
+            answered.as_secs_f64() * 1e3
+        );
+        assert!(flooded > 1000, "the flood ran ({flooded})");
+        assert!(lapsed.is_empty() && !ctl.is_lost() && m.holder.as_deref() == Some("operator"), "the lease lapsed: {lapsed:?}");
+        assert!(oldest < Duration::from_millis(250), "the state went {oldest:?} without a message");
+        assert!(r.as_ref().is_ok_and(|r| r.ok), "the holder's command after the flood: {r:?}");
+        assert!(answered < Duration::from_millis(500), "answered after {answered:?}");
+        assert!(rss > 0.0 && rss <= 256.0, "peak RSS {rss:.0} MB (bound 256 MB)");
+    });
+}
+
 #[test]
 fn one_unsafe_safety_message_stops_the_robot_100_times_of_100() {
     let _turn = common::one_controller_at_a_time();
@@ -228,22 +310,36 @@ fn one_unsafe_safety_message_stops_the_robot_100_times_of_100() {
         w.first(Duration::from_secs(20)).await.expect("state");
         let ctl = Control::acquire(&operator, "rx60", "operator", 1000.0).await.expect("control");
         let key = keys::io_safety("rx60");
-        let mut stopped = 0;
-        for _ in 0..100 {
+        // Three kinds, in turn: unreadable (no `v`, fields missing), `null`, and a valid
+        // message that reports the e-stop pressed — each one alone, between the simulated
+        // I/O's clear reports, must stop the robot.
+        let pressed = zenarm_wire::codec::encode(&SafetyIoMsg {
+            estop_pressed: true,
+            ..zenarm_nodes::safety_io::all_clear()
+        })
+        .unwrap();
+        let kinds: [Vec<u8>; 3] = [br#"{"estop_pressed": true}"#.to_vec(), b"null".to_vec(), pressed];
+        let mut stopped = [0usize; 3];
+        for i in 0..100 {
             back_to_standby(&ctl, &w).await;
             let before = w.latest().map_or(0, |m| m.stops.len());
-            // One message, unreadable (no `v`, fields missing): counted as unsafe inputs.
-            rogue.put(&key, br#"{"estop_pressed": true}"#.to_vec()).await.unwrap();
+            rogue.put(&key, kinds[i % 3].clone()).await.unwrap();
             let t = Instant::now();
             let mut saw = false;
             while !saw && t.elapsed() < Duration::from_secs(2) {
                 saw = w.latest().is_some_and(|m| m.stops.len() > before || m.state.latched.is_some());
                 tokio::time::sleep(Duration::from_millis(5)).await;
             }
-            stopped += usize::from(saw);
+            stopped[i % 3] += usize::from(saw);
         }
-        eprintln!("one unsafe message from a second publisher: {stopped} stops of 100");
-        assert_eq!(stopped, 100);
+        eprintln!(
+            "one unsafe message from a second publisher: {} stops of 100 (unreadable {} of 34, null {} of 33, e-stop pressed {} of 33)",
+            stopped.iter().sum::<usize>(),
+            stopped[0],
+            stopped[1],
+            stopped[2]
+        );
+        assert_eq!(stopped, [34, 33, 33]);
     });
 }
 

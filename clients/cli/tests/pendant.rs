@@ -22,11 +22,17 @@ struct Up {
 
 impl Up {
     fn start() -> Self {
-        let port = zenarm_nodes::net::free_loopback_port().expect("port");
-        let ep = format!("tcp/127.0.0.1:{port}");
+        let ep = format!("tcp/127.0.0.1:{}", zenarm_nodes::net::free_loopback_port().expect("port"));
+        let programs = concat!(env!("CARGO_MANIFEST_DIR"), "/../../programs");
+        let args = ["up", "--no-realtime", "--no-bridge", "--listen", &ep, "--pendant-addr", "127.0.0.1:0"];
+        Self::serve(&[&args[..], &["--pendant-programs", programs]].concat(), ep.clone())
+    }
+
+    /// `zenarm <args>`, a process that serves a pendant on a free port and reaches the robot
+    /// at `ep`, once its page shows a state.
+    fn serve(args: &[&str], ep: String) -> Self {
         let mut child = Command::new(env!("CARGO_BIN_EXE_zenarm"))
-            .args(["up", "--no-realtime", "--no-bridge", "--listen", &ep, "--pendant-addr", "127.0.0.1:0"])
-            .args(["--pendant-programs", concat!(env!("CARGO_MANIFEST_DIR"), "/../../programs")])
+            .args(args)
             .stdout(Stdio::piped())
             .spawn()
             .expect("spawn zenarm up");
@@ -287,6 +293,49 @@ fn the_pendant_api_refuses_bad_requests_and_changes_nothing() {
     assert_eq!(up.post("/api/enable", r#"{"held": false}"#).0, 200);
     std::thread::sleep(Duration::from_millis(200));
     assert_eq!(enabling(), "released");
+}
+
+/// The enabling device belongs to the pendant's session (issue 27): a pendant that runs as
+/// a process of its own holds the simulated device only as long as it renews the hold
+/// (`hold_ms`); killed (SIGKILL: no release sent), the simulated I/O lets go of the device
+/// itself within the hold's 600 ms. Before, the device stayed held for every client.
+#[test]
+fn a_pendant_that_goes_away_lets_go_of_its_enabling_device() {
+    let ep = format!("tcp/127.0.0.1:{}", zenarm_nodes::net::free_loopback_port().expect("port"));
+    let _up = Killed(
+        Command::new(env!("CARGO_BIN_EXE_zenarm"))
+            .args(["up", "--no-realtime", "--no-bridge", "--no-pendant", "--listen", &ep])
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("zenarm up"),
+    );
+    let enabling = || {
+        let o = zenarm(&["status", "--json", "--connect", &ep]);
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_default();
+        v["state"]["inputs"]["enabling"].as_str().unwrap_or_default().to_string()
+    };
+    let t = Instant::now();
+    while enabling() != "enabled" {
+        assert!(t.elapsed() < Duration::from_secs(20), "no state with the simulated device held");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    // Released on purpose from the command line: what the pendant's hold changes is seen.
+    let o = zenarm(&["io", "--enabling", "released", "--connect", &ep]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(enabling(), "released");
+    let pendant = Up::serve(&["pendant", "--pendant-addr", "127.0.0.1:0", "--connect", &ep], ep.clone());
+    let (st, r) = pendant.post("/api/enable", r#"{"held": true}"#);
+    assert_eq!(st, 200, "{r}");
+    assert_eq!(enabling(), "enabled", "held from the pendant");
+    let held_at = Instant::now();
+    drop(pendant); // SIGKILL: the pendant sends nothing more
+    while enabling() != "released" {
+        assert!(held_at.elapsed() < Duration::from_secs(3), "the killed pendant's device stays held");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let after = held_at.elapsed();
+    eprintln!("the killed pendant's enabling device let go after {:.0} ms", after.as_secs_f64() * 1e3);
+    assert!(after >= Duration::from_millis(300), "let go after {after:?}: the hold is 600 ms");
 }
 
 /// `zenarm replay` into a running `zenarm up`: the pendant shows the recording as robot

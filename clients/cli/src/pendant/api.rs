@@ -269,6 +269,7 @@ pub(super) async fn io(State(app): State<App>, Post { robot, body: i }: Post<IoB
         v: VERSION,
         estop_pressed: None,
         enabling,
+        hold_ms: None,
         light_curtain_clear: i.light_curtain_clear,
         door_closed: i.door_closed,
     };

@@ -9,7 +9,9 @@
 //! - `POST /api/enable?robot=R` with `{"held": bool}`: the enabling device as a deliberate
 //!   hold. The page sends `held: true` every [`ENABLE_REFRESH_MS`] while the button is
 //!   pressed; the server releases the device when that stops for [`ENABLE_HOLD`] — a closed
-//!   tab, a lost connection or a frozen page let go of it like a hand does.
+//!   tab, a lost connection or a frozen page let go of it like a hand does — and each press
+//!   renews the simulated I/O's own hold of [`ENABLE_HOLD`] (`io/sim`'s `hold_ms`), so a
+//!   pendant that goes away lets go of it too.
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -190,19 +192,29 @@ pub(super) struct EnableBody {
 
 /// `POST /api/enable`.
 pub(super) async fn enable(State(app): State<App>, Post { robot, body: e }: Post<EnableBody>) -> Result<Reply, Reply> {
-    let was = app.0.enabling.lock().ok().and_then(|mut m| {
-        if e.held { m.insert(robot.clone(), Instant::now() + ENABLE_HOLD) } else { m.remove(&robot) }
-    });
-    // The device is switched on its first press and on its release, not on each repeat.
-    if e.held != was.is_some() || !e.held {
-        set_enabling(&app, &robot, e.held).await?;
+    if let Ok(mut m) = app.0.enabling.lock() {
+        if e.held {
+            m.insert(robot.clone(), Instant::now() + ENABLE_HOLD);
+        } else {
+            m.remove(&robot);
+        }
     }
+    // Every press and every repeat renews the simulated I/O's own hold ([`ENABLE_HOLD`]
+    // from its arrival): the device is held only while this pendant keeps saying so, and a
+    // pendant that goes away (its process ended, its network cut) lets go of it within
+    // ENABLE_HOLD — by the simulated I/O, not by this server.
+    set_enabling(&app, &robot, e.held).await?;
     Ok(Reply::ok(if e.held { "enabling device held" } else { "enabling device released" }))
 }
 
 async fn set_enabling(app: &App, robot: &str, held: bool) -> Result<(), Reply> {
-    let enabling = Some(if held { EnablingMsg::Enabled } else { EnablingMsg::Released });
-    sim_io(app, robot, &SimIoRequest { enabling, ..Default::default() }).await
+    let r = if held {
+        let hold_ms = u32::try_from(ENABLE_HOLD.as_millis()).unwrap_or(zenarm_wire::limits::MAX_ENABLING_HOLD_MS);
+        SimIoRequest { enabling: Some(EnablingMsg::Enabled), hold_ms: Some(hold_ms), ..Default::default() }
+    } else {
+        SimIoRequest { enabling: Some(EnablingMsg::Released), ..Default::default() }
+    };
+    sim_io(app, robot, &r).await
 }
 
 /// Releases every enabling device whose page stopped repeating it.

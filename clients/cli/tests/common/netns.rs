@@ -83,11 +83,12 @@ impl Drop for Pair {
 /// into the file `ZENARM_SKIP_LOG` names when set (`.ci/run` lists them, and fails when it
 /// runs as root and one skipped).
 pub fn skip(test: &str, why: &str) {
+    use std::io::Write;
     let line = format!("skipped: {test}: {why}");
-    eprintln!("{line}");
-    println!("{line}");
+    // Straight to the process's standard error, past the test harness's capture (which
+    // hides a passing test's `eprintln!`): a plain `cargo test` shows the skip.
+    let _ = writeln!(std::io::stderr().lock(), "{line}");
     if let Ok(path) = std::env::var("ZENARM_SKIP_LOG") {
-        use std::io::Write;
         if let Ok(mut f) = std::fs::OpenOptions::new().create(true).append(true).open(path) {
             let _ = writeln!(f, "{line}");
         }
