@@ -327,7 +327,10 @@ async fn a_replica_that_answers_wrongly_is_left_out_and_costs_no_motion() {
     // checked on arrival and sent on to the healthy one (a failover), not to the loop.
     assert!(rogue_asked >= 1, "the wrong replica was never asked");
     let failovers = m.pipeline.map_or(0, |p| p.failovers);
-    assert!(failovers >= 1 && failovers as usize <= rogue_asked, "{failovers} failovers for {rogue_asked} wrong answers");
+    assert!(
+        failovers >= 1 && failovers as usize <= rogue_asked,
+        "{failovers} failovers for {rogue_asked} wrong answers"
+    );
     // At most once per SUSPECT_FOR (2 s) of the lines, and once more at their start.
     assert!(rogue_asked as f64 <= secs / 2.0 + 2.0, "the wrong replica was asked {rogue_asked} times in {secs:.1} s");
 }
