@@ -324,18 +324,30 @@ fn a_pendant_that_goes_away_lets_go_of_its_enabling_device() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(enabling(), "released");
     let pendant = Up::serve(&["pendant", "--pendant-addr", "127.0.0.1:0", "--connect", &ep], ep.clone());
-    let (st, r) = pendant.post("/api/enable", r#"{"held": true}"#);
-    assert_eq!(st, 200, "{r}");
-    assert_eq!(enabling(), "enabled", "held from the pendant");
-    let held_at = Instant::now();
+    // Held as a page holds it (repeated), until the state shows it held; one more repeat,
+    // then the kill at once — so the pendant server's own deadman (600 ms after the last
+    // repeat) never runs, and only the simulated I/O's hold can let go of the device.
+    let t = Instant::now();
+    loop {
+        let (st, r) = pendant.post("/api/enable", r#"{"held": true}"#);
+        assert_eq!(st, 200, "{r}");
+        if enabling() == "enabled" {
+            break;
+        }
+        assert!(t.elapsed() < Duration::from_secs(10), "never held from the pendant");
+    }
+    assert_eq!(pendant.post("/api/enable", r#"{"held": true}"#).0, 200);
+    let last = Instant::now();
     drop(pendant); // SIGKILL: the pendant sends nothing more
     while enabling() != "released" {
-        assert!(held_at.elapsed() < Duration::from_secs(3), "the killed pendant's device stays held");
+        assert!(last.elapsed() < Duration::from_secs(3), "the killed pendant's device stays held");
         std::thread::sleep(Duration::from_millis(20));
     }
-    let after = held_at.elapsed();
-    eprintln!("the killed pendant's enabling device let go after {:.0} ms", after.as_secs_f64() * 1e3);
-    assert!(after >= Duration::from_millis(300), "let go after {after:?}: the hold is 600 ms");
+    let after = last.elapsed();
+    eprintln!("the killed pendant's enabling device let go {:.0} ms after its last repeat", after.as_secs_f64() * 1e3);
+    // The hold runs 600 ms from its arrival at the simulated I/O, which the repeat's answer
+    // followed by its round trip (well under 150 ms).
+    assert!(after >= Duration::from_millis(450), "let go {after:?} after the last repeat: the hold is 600 ms");
 }
 
 /// `zenarm replay` into a running `zenarm up`: the pendant shows the recording as robot

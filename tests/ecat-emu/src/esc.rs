@@ -718,6 +718,44 @@ mod tests {
         assert_eq!(e.sync0.pulses, 3, "no pulse between the grid's times");
     }
 
+    /// Under SYNC0 a frame's outputs are taken at the next pulse, not when the frame
+    /// arrives (issue 26: the drives latch their targets at SYNC0): written before pulse k
+    /// they apply at k; written just after k they wait, unapplied, until k + 1.
+    #[test]
+    fn a_frame_after_its_pulse_applies_at_the_next_pulse_not_before() {
+        let mut e = esc();
+        // SM2 (the outputs: controlword, mode, target position) at 0x1100, enabled; OP.
+        let len = e.dict.rx_len();
+        assert_eq!(len, 7);
+        e.mem[0x0810..0x0812].copy_from_slice(&0x1100u16.to_le_bytes());
+        e.mem[0x0812..0x0814].copy_from_slice(&(len as u16).to_le_bytes());
+        e.mem[0x0816] = 0x01;
+        e.set_al(OP, None);
+        // SYNC0 every 1 ms from t = 10 ms.
+        let start = e.system_time(10_000_000);
+        e.mem[0x0990..0x0998].copy_from_slice(&start.to_le_bytes());
+        put_u32(&mut e.mem, 0x09A0, 1_000_000);
+        e.mem[0x0981] = 0x03;
+        let frame = |target: i32| {
+            let mut b = vec![0x0F, 0x00, crate::cia402::MODE_CSP as u8];
+            b.extend_from_slice(&target.to_le_bytes());
+            b
+        };
+        e.advance(9_000_000);
+        e.write(0x1100, &frame(1000), 9_500_000, 0, 1);
+        e.advance(9_900_000);
+        assert_eq!(e.drive.target_position, 0, "before its pulse the drive has not taken it");
+        e.advance(10_000_000);
+        assert_eq!(e.drive.target_position, 1000, "taken at the pulse after the frame");
+        // A frame 100 µs after its pulse: a period late.
+        e.write(0x1100, &frame(2000), 10_000_100, 0, 1);
+        e.advance(10_999_000);
+        assert_eq!(e.drive.target_position, 1000, "not applied when it arrived");
+        e.advance(11_000_000);
+        assert_eq!(e.drive.target_position, 2000, "applied at the next pulse");
+        assert_eq!(e.sync0.pulses, 2);
+    }
+
     #[test]
     fn preop_needs_the_mailbox_sync_managers_and_errors_latch_until_acknowledged() {
         let mut e = esc();
