@@ -209,17 +209,33 @@ async fn a_heavy_request_neither_holds_the_node_nor_the_others() {
     let _ = stop.send(true);
 }
 
-/// Finding 11: a bound that failed open. `move_joint` with `speed_fraction` 1e-20 ran at
-/// full speed (its duration overflowed); now it is refused and nothing moves.
-#[tokio::test(flavor = "multi_thread")]
-async fn a_tiny_speed_fraction_is_refused_not_run_at_full_speed() {
+/// A controller node on a session of its own, a client session that holds control as `op`,
+/// the arm powered and homed (the node and its safety I/O live as long as its fields do:
+/// bind every one, `..` would drop them).
+struct Homed {
+    _node: zenoh::Session,
+    _controller: tokio::sync::watch::Sender<bool>,
+    c: zenoh::Session,
+    st: StateRx,
+    ctl: zenarm_client::Control,
+}
+
+async fn homed() -> Homed {
     let (node, ep) = listening_session().await;
-    let _c = spawn_controller(&node, None);
+    let controller = spawn_controller(&node, None);
     let c = client_of(&ep).await;
     let (st, _) = watch_state(&c).await;
     wait_msg(&st, 5.0, |m| !m.safety.io_silent).await;
     let ctl = acquire(&c, "op").await.unwrap();
     power_and_home(&ctl, &st).await;
+    Homed { _node: node, _controller: controller, c, st, ctl }
+}
+
+/// Finding 11: a bound that failed open. `move_joint` with `speed_fraction` 1e-20 ran at
+/// full speed (its duration overflowed); now it is refused and nothing moves.
+#[tokio::test(flavor = "multi_thread")]
+async fn a_tiny_speed_fraction_is_refused_not_run_at_full_speed() {
+    let Homed { _node, _controller, c, st, ctl } = homed().await;
     let target = vec![0.3, 0.6, 1.4, 0.0, 0.7, 0.0];
     for f in [1e-20, 1e-300] {
         let body = format!(
@@ -247,13 +263,7 @@ async fn a_tiny_speed_fraction_is_refused_not_run_at_full_speed() {
 /// J4 turned 4.6 rad at the smallest speed fraction (0.001 of 410 °/s) takes ~640 s.
 #[tokio::test(flavor = "multi_thread")]
 async fn a_joint_move_longer_than_max_motion_s_is_too_large_and_nothing_moves() {
-    let (node, ep) = listening_session().await;
-    let _c = spawn_controller(&node, None);
-    let c = client_of(&ep).await;
-    let (st, _) = watch_state(&c).await;
-    wait_msg(&st, 5.0, |m| !m.safety.io_silent).await;
-    let ctl = acquire(&c, "op").await.unwrap();
-    power_and_home(&ctl, &st).await;
+    let Homed { _node, _controller, c: _c, st, ctl } = homed().await;
     let before = wait(&st, 1.0, |_| true).await;
     let target = vec![0.3, 0.6, 1.4, 4.6, 0.7, 0.0];
     let r = command(&ctl, Command::MoveJoint { target, speed_fraction: Some(zenarm_wire::limits::MIN_SPEED_FRACTION) })

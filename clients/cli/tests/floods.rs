@@ -71,6 +71,49 @@ async fn back_to_standby(ctl: &Control, w: &StateWatch) {
     panic!("not back to standby: {:?}", w.latest().map(|m| m.state));
 }
 
+/// Sixteen tasks of `hostile` asking unsigned `cmd/<verb>` again as soon as answered (8 in
+/// flight each), until the flag is set or `limit` passes: the flag, the count asked, the tasks.
+#[allow(clippy::type_complexity)]
+fn unsigned_flood(
+    hostile: &zenoh::Session,
+    verb: &'static str,
+    limit: Duration,
+) -> (Arc<AtomicBool>, Arc<AtomicU64>, Vec<tokio::task::JoinHandle<()>>) {
+    let stop = Arc::new(AtomicBool::new(false));
+    let sent = Arc::new(AtomicU64::new(0));
+    let mut flood = Vec::new();
+    for _ in 0..16 {
+        let (s, stop, sent) = (hostile.clone(), stop.clone(), sent.clone());
+        flood.push(tokio::spawn(async move {
+            let key = keys::cmd("rx60", verb);
+            let t0 = Instant::now();
+            while !stop.load(Ordering::Relaxed) && t0.elapsed() < limit {
+                let asks: Vec<_> = (0..8)
+                    .map(|_| s.get(&key).payload(br#"{"v":2}"#.to_vec()).timeout(Duration::from_secs(2)).into_future())
+                    .collect();
+                for a in asks {
+                    if let Ok(replies) = a.await {
+                        while replies.recv_async().await.is_ok() {}
+                    }
+                    sent.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+        }));
+    }
+    (stop, sent, flood)
+}
+
+/// The peak resident memory of process `pid` (MB, its VmHWM; 0 when unreadable).
+fn peak_rss_mb(pid: u32) -> f64 {
+    std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .unwrap_or_default()
+        .lines()
+        .find(|l| l.starts_with("VmHWM:"))
+        .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse::<f64>().ok()))
+        .unwrap_or(0.0)
+        / 1024.0
+}
+
 /// Power on and home under `ctl`; standby.
 async fn ready(ctl: &Control, w: &StateWatch) {
     assert!(ctl.command(Command::Power { on: true }).await.unwrap().ok);
@@ -166,27 +209,7 @@ fn the_holders_commands_are_never_busy_under_an_unsigned_flood() {
         let ctl = Control::acquire(&operator, "rx60", "operator", 1000.0).await.expect("control");
         // The flood: unsigned `home`, 16 tasks each asking again as soon as it is answered —
         // more in hand at once than the commands' queue holds (64), so that the queue is full.
-        let stop = Arc::new(AtomicBool::new(false));
-        let sent = Arc::new(AtomicU64::new(0));
-        let mut flood = Vec::new();
-        for _ in 0..16 {
-            let (s, stop, sent) = (hostile.clone(), stop.clone(), sent.clone());
-            flood.push(tokio::spawn(async move {
-                let key = keys::cmd("rx60", "home");
-                let t0 = Instant::now();
-                while !stop.load(Ordering::Relaxed) && t0.elapsed() < Duration::from_secs(60) {
-                    let asks: Vec<_> = (0..8)
-                        .map(|_| s.get(&key).payload(br#"{"v":2}"#.to_vec()).timeout(Duration::from_secs(2)).into_future())
-                        .collect();
-                    for a in asks {
-                        if let Ok(replies) = a.await {
-                            while replies.recv_async().await.is_ok() {}
-                        }
-                        sent.fetch_add(1, Ordering::Relaxed);
-                    }
-                }
-            }));
-        }
+        let (stop, sent, flood) = unsigned_flood(&hostile, "home", Duration::from_secs(60));
         tokio::time::sleep(Duration::from_millis(500)).await;
         let mut busy = 0;
         let mut refused = Vec::new();
@@ -235,27 +258,7 @@ fn a_flood_of_stops_costs_nobody_their_lease_their_state_or_the_memory() {
         let ctl = Control::acquire(&operator, "rx60", "operator", 1000.0).await.expect("control");
         ready(&ctl, &w).await;
         let stops_before = w.latest().map_or(0, |m| m.stops.len());
-        let stop = Arc::new(AtomicBool::new(false));
-        let sent = Arc::new(AtomicU64::new(0));
-        let mut flood = Vec::new();
-        for _ in 0..16 {
-            let (s, stop, sent) = (hostile.clone(), stop.clone(), sent.clone());
-            flood.push(tokio::spawn(async move {
-                let key = keys::cmd("rx60", "stop");
-                let t0 = Instant::now();
-                while !stop.load(Ordering::Relaxed) && t0.elapsed() < Duration::from_secs(30) {
-                    let asks: Vec<_> = (0..8)
-                        .map(|_| s.get(&key).payload(br#"{"v":2}"#.to_vec()).timeout(Duration::from_secs(2)).into_future())
-                        .collect();
-                    for a in asks {
-                        if let Ok(replies) = a.await {
-                            while replies.recv_async().await.is_ok() {}
-                        }
-                        sent.fetch_add(1, Ordering::Relaxed);
-                    }
-                }
-            }));
-        }
+        let (stop, sent, flood) = unsigned_flood(&hostile, "stop", Duration::from_secs(30));
         // Meanwhile: the state's age sampled every 10 ms.
         let t0 = Instant::now();
         let mut oldest = Duration::ZERO;
@@ -274,13 +277,7 @@ fn a_flood_of_stops_costs_nobody_their_lease_their_state_or_the_memory() {
         let r = ctl.command(Command::Mode { mode: ModeMsg::T1 }).await;
         let answered = asked.elapsed();
         let m = w.latest().unwrap();
-        let rss = std::fs::read_to_string(format!("/proc/{pid}/status"))
-            .unwrap_or_default()
-            .lines()
-            .find(|l| l.starts_with("VmHWM:"))
-            .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse::<f64>().ok()))
-            .unwrap_or(0.0)
-            / 1024.0;
+        let rss = peak_rss_mb(pid);
         let lapsed: Vec<String> =
             m.stops.iter().skip(stops_before).filter(|s| s.cause.cause == "lease-expired").map(|s| s.cause.words.clone()).collect();
         eprintln!(
@@ -444,13 +441,7 @@ fn the_holders_lines_complete_under_three_processes_of_ik_batch_floods() {
         let took = t0.elapsed();
         let stops: Vec<String> =
             w.latest().unwrap().stops.iter().skip(stops_before).map(|s| s.cause.words.clone()).collect();
-        let rss = std::fs::read_to_string(format!("/proc/{pid}/status"))
-            .unwrap_or_default()
-            .lines()
-            .find(|l| l.starts_with("VmHWM:"))
-            .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse::<f64>().ok()))
-            .unwrap_or(0.0)
-            / 1024.0;
+        let rss = peak_rss_mb(pid);
         let mut said = Vec::new();
         for f in floods {
             let o = f.wait_with_output().unwrap();

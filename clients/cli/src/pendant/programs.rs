@@ -8,10 +8,9 @@
 //!   problem and its line; the running program's status comes with each view;
 //! - `POST /api/enable?robot=R` with `{"held": bool}`: the enabling device as a deliberate
 //!   hold. The page sends `held: true` every [`ENABLE_REFRESH_MS`] while the button is
-//!   pressed; the server releases the device when that stops for [`ENABLE_HOLD`] — a closed
-//!   tab, a lost connection or a frozen page let go of it like a hand does — and each press
-//!   renews the simulated I/O's own hold of [`ENABLE_HOLD`] (`io/sim`'s `hold_ms`), so a
-//!   pendant that goes away lets go of it too.
+//!   pressed; each press renews the simulated I/O's own hold of [`ENABLE_HOLD`] (`io/sim`'s
+//!   `hold_ms`), which lets go of the device when that stops — a closed tab, a lost
+//!   connection, a frozen page or a pendant that went away let go of it like a hand does.
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -217,25 +216,17 @@ async fn set_enabling(app: &App, robot: &str, held: bool) -> Result<(), Reply> {
     sim_io(app, robot, &r).await
 }
 
-/// Releases every enabling device whose page stopped repeating it.
+/// Forgets every hold whose page stopped repeating it (the jog's check already reads a
+/// lapsed one as released). The device itself needs no message: the simulated I/O lets go
+/// of a hold that is not renewed within its `hold_ms` ([`ENABLE_HOLD`]), page gone or
+/// pendant gone alike.
 pub(super) async fn enabling_deadman(app: App) {
     let mut tick = tokio::time::interval(Duration::from_millis(50));
     loop {
         tick.tick().await;
-        let lapsed: Vec<String> = match app.0.enabling.lock() {
-            Ok(mut m) => {
-                let now = Instant::now();
-                let gone: Vec<String> = m.iter().filter(|(_, until)| **until <= now).map(|(r, _)| r.clone()).collect();
-                for r in &gone {
-                    m.remove(r);
-                }
-                gone
-            }
-            Err(_) => return,
-        };
-        for robot in lapsed {
-            let _ = set_enabling(&app, &robot, false).await;
-        }
+        let Ok(mut m) = app.0.enabling.lock() else { return };
+        let now = Instant::now();
+        m.retain(|_, until| *until > now);
     }
 }
 
