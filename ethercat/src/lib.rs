@@ -51,8 +51,8 @@ mod master;
 pub use axis::EcAxis;
 pub use bus::{
     ATTEMPT_TIMEOUT, BRINGUP_TIMEOUT, BrakeFeedback, BusFault, BusMonitor, BusReport, CycleStats, DI_BRAKE_ENGAGED,
-    DI_BRAKE_RELEASED, LinkCounters, MAX_LOST_FRAMES, Mode, Options, Progress, RECOVERY_CYCLES, Recovery,
-    STATUS_ATTEMPTS, SubDeviceInfo,
+    DI_BRAKE_RELEASED, LinkCounters, MAX_LOST_FRAMES, MAX_TRIM_FRACTION, Mode, Options, Progress, RECOVERY_CYCLES,
+    Recovery, STATUS_ATTEMPTS, SubDeviceInfo,
 };
 pub use error::EthercatError;
 #[cfg(feature = "master")]

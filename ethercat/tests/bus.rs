@@ -185,10 +185,13 @@ fn faults_are_named_resets_refused_then_done_and_the_cycles_never_stall() {
     let gap_ms = r.max_gap_ns as f64 * 1e-6;
     let call_ms = r.max_call_ns as f64 * 1e-6;
     eprintln!(
-        "{} cycles through three faults, their naming and five resets: longest gap {gap_ms:.3} ms, longest command call {call_ms:.3} ms",
+        "{} cycles through three faults, their naming and five resets: longest gap {gap_ms:.4} ms, longest command call {call_ms:.3} ms",
         r.cycles
     );
-    assert!(gap_ms <= 2.0, "a control cycle stalled: {gap_ms:.3} ms between two cycle starts");
+    // Two periods of the loop's grid — which the SYNC0 lock moves by at most
+    // MAX_TRIM_FRACTION a cycle — between two cycle starts: at most one cycle missed.
+    let two_periods_ms = 2.0 * PERIOD_NS as f64 * 1e-6 * (1.0 + zenarm_ethercat::MAX_TRIM_FRACTION);
+    assert!(gap_ms <= two_periods_ms, "a control cycle stalled: {gap_ms:.4} ms between two cycle starts");
     // A command (power, a refused or a pending reset) returns within a period: its work
     // is advanced by the cycles, not done inside the call.
     // (Wall time: asserted where the test loop runs real-time, as the control thread does.)
